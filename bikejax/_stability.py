@@ -1,0 +1,331 @@
+"""Linear stability of steady straight running: state matrix, eigenvalues, modes and
+the weave and capsize speeds.
+
+Conventions (Meijaard 2007): q = (roll phi, steer delta), both positive to the right;
+state x = (phi, delta, phi', delta'); the linear model M q'' + v C1 q' + (g K0 + v^2 K2) q = 0.
+
+Eigenvalues come from the characteristic quartic
+    p(s) = det(M s^2 + v C1 s + g K0 + v^2 K2) = a4 s^4 + a3 s^3 + a2 s^2 + a1 s + a0,
+factored in closed form into two real quadratics (Ferrari, with the largest real root of
+the resolvent cubic), and each root polished by Newton steps on p. Conjugate pairs stay
+exactly conjugate. This is a fixed sequence of elementwise operations, so it vectorizes
+over bicycles and speeds far better than batched LAPACK `eig` (kept as the reference in
+the tests).
+
+Columns of `eigenvalues(...)` are assigned by mode, not by sorting on the real part.
+The factorization pairs the roots so that the two pairs' mean real parts are as far apart
+as possible (the largest resolvent root); the pair with the larger mean is the weave, the
+other the capsize and castor roots:
+
+    column 0, 1: weave. A complex pair (column 0 has the positive imaginary part), or,
+                 below the speed where the pair forms (v_d = 0.684 m/s for the benchmark),
+                 the two real roots it forms from, larger first. At zero speed these are
+                 the two positive (unstable) roots of the static inverted pendulum.
+    column 2:    capsize, the larger root of the other pair.
+    column 3:    castor, the smaller root of the other pair.
+
+On light riderless bicycles (Browser, Pista, Yellow, ...) the capsize and castor roots
+meet at low speed and travel as a stable complex pair before they separate again; the
+other pair then occupies columns 2 and 3 with the positive imaginary part first. Ordering
+by pairs rather than by "the complex pair is the weave" keeps every column continuous
+in speed there too, which a sort by real or imaginary part does not.
+
+Critical speeds are exact roots, not grid searches. With w = v^2,
+    a0(w)            = det(g K0 + w K2)                     (quadratic in w)
+    h(w) = H3 / v^2  = (a3 a2 a1 - a4 a1^2 - a3^2 a0) / v^2 (quadratic in w),
+H3 being the Hurwitz determinant of order 3. A pair of eigenvalues crosses the imaginary
+axis where h = 0 and a1 / a3 > 0 (the crossing frequency is sqrt(a1 / a3)); h also
+vanishes where two real roots are opposite (r, -r), which happens on measured bicycles at
+low speed, and those zeros are rejected. The weave speed is the lowest zero of h where
+h changes sign from - to + (the pair turns stable); the capsize speed is the lowest zero
+of a0 above it where a0 changes sign from + to - (a real root enters the right
+half-plane). Both are NaN where no such speed exists.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Complex, Float
+
+from ._benchmark import Benchmark
+from ._linear import canonical
+
+__all__ = [
+    "MODES",
+    "CriticalSpeeds",
+    "LinearModel",
+    "characteristic_polynomial",
+    "critical_speeds",
+    "eigenvalues",
+    "linear_model",
+    "state_matrix",
+]
+
+MODES: tuple[str, str, str, str] = ("weave", "weave", "capsize", "castor")
+"""The mode held in each column of `eigenvalues(...)`."""
+
+
+class LinearModel(NamedTuple):
+    """The matrices of M q'' + v C1 q' + (g K0 + v^2 K2) q = f, and g [m/s^2]."""
+
+    M: Float[Array, "*batch 2 2"]
+    C1: Float[Array, "*batch 2 2"]
+    K0: Float[Array, "*batch 2 2"]
+    K2: Float[Array, "*batch 2 2"]
+    g: Float[Array, "*batch"]
+
+
+class CriticalSpeeds(NamedTuple):
+    """Weave and capsize speeds [m/s]; the bicycle is self-stable between them."""
+
+    weave: Float[Array, "*batch"]
+    capsize: Float[Array, "*batch"]
+
+
+def linear_model(bike: Benchmark | LinearModel) -> LinearModel:
+    """The linear model of a bicycle given as `Benchmark` or an existing `LinearModel`."""
+    if isinstance(bike, LinearModel):
+        return bike
+    if isinstance(bike, Benchmark):
+        return LinearModel(*canonical(bike), jnp.asarray(bike.g, dtype=jnp.float64))
+    raise TypeError(f"expected a Benchmark or LinearModel, got {type(bike).__name__}")
+
+
+def _det(a: Array, b: Array) -> Array:
+    """The mixed determinant det(a + b) - det(a) - det(b) of 2x2 stacks."""
+    return a[..., 0, 0] * b[..., 1, 1] + a[..., 1, 1] * b[..., 0, 0] - a[..., 0, 1] * b[..., 1, 0] - a[..., 1, 0] * b[..., 0, 1]
+
+
+def _det2(a: Array) -> Array:
+    return a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
+
+
+class _SpeedPolynomials(NamedTuple):
+    """Coefficients of p(s) as polynomials in w = v^2: a3 = v (a3_0), a2 = a2_0 + w a2_1,
+    a1 = v (a1_0 + w a1_1), a0 = a0_0 + w a0_1 + w^2 a0_2, a4 constant."""
+
+    a4: Array
+    a3_0: Array
+    a2_0: Array
+    a2_1: Array
+    a1_0: Array
+    a1_1: Array
+    a0_0: Array
+    a0_1: Array
+    a0_2: Array
+
+
+def _speed_polynomials(model: LinearModel) -> _SpeedPolynomials:
+    M, C1, K0, K2, g = model
+    gK0 = g[..., None, None] * K0
+    return _SpeedPolynomials(
+        a4=_det2(M),
+        a3_0=_det(M, C1),
+        a2_0=_det(M, gK0),
+        a2_1=_det(M, K2) + _det2(C1),
+        a1_0=_det(C1, gK0),
+        a1_1=_det(C1, K2),
+        a0_0=_det2(gK0),
+        a0_1=_det(gK0, K2),
+        a0_2=_det2(K2),
+    )
+
+
+def characteristic_polynomial(
+    bike: Benchmark | LinearModel, speeds: ArrayLike
+) -> Float[Array, "*batch n 5"]:
+    """Coefficients (a4, a3, a2, a1, a0) of det(M s^2 + v C1 s + g K0 + v^2 K2) at each speed."""
+    c = _speed_polynomials(linear_model(bike))
+    v = jnp.asarray(speeds, dtype=jnp.float64)
+    c = jax.tree.map(lambda x: x[..., None], c)  # broadcast bicycles against speeds
+    w = v * v
+    return jnp.stack(
+        jnp.broadcast_arrays(
+            c.a4, v * c.a3_0, c.a2_0 + w * c.a2_1, v * (c.a1_0 + w * c.a1_1), c.a0_0 + w * (c.a0_1 + w * c.a0_2)
+        ),
+        axis=-1,
+    )
+
+
+def state_matrix(bike: Benchmark | LinearModel, speed: ArrayLike) -> Float[Array, "*batch 4 4"]:
+    """The 4x4 matrix A of x' = A x, x = (roll, steer, roll rate, steer rate), at `speed` [m/s]."""
+    M, C1, K0, K2, g = linear_model(bike)
+    v = jnp.asarray(speed, dtype=jnp.float64)
+    K = g[..., None, None] * K0 + (v * v)[..., None, None] * K2
+    C = v[..., None, None] * C1
+    Minv = jnp.linalg.inv(M)
+    zero, eye = jnp.zeros_like(K), jnp.broadcast_to(jnp.eye(2), K.shape)
+    top = jnp.concatenate([zero, eye], axis=-1)
+    bottom = jnp.concatenate([-Minv @ K, -Minv @ C], axis=-1)
+    return jnp.concatenate([top, bottom], axis=-2)
+
+
+# --- roots of the quartic -------------------------------------------------------------
+
+
+def _safe_sqrt(x: Array) -> Array:
+    """sqrt(max(x, 0)) with a finite gradient everywhere (double-where guard)."""
+    positive = x > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
+def _largest_cubic_root(b: Array, c: Array, d: Array) -> Array:
+    """The largest real root of t^3 + b t^2 + c t + d (Cardano / trigonometric form)."""
+    shift = b / 3
+    P = c - b * shift
+    Q = d - c * shift + 2 * shift**3
+    disc = (Q / 2) ** 2 + (P / 3) ** 3
+    # one real root: t = u - P / (3 u), u^3 = -Q/2 - sign(Q) sqrt(disc)  (no cancellation)
+    sign_Q = jnp.where(Q >= 0, 1.0, -1.0)
+    u = jnp.cbrt(-Q / 2 - sign_Q * _safe_sqrt(disc))
+    u_safe = jnp.where(u == 0, 1.0, u)
+    one_real = jnp.where(u == 0, 0.0, u - P / (3 * u_safe))
+    # three real roots: the largest of 2 sqrt(-P/3) cos((theta - 2 pi k)/3)
+    r = _safe_sqrt(-P / 3)
+    r_safe = jnp.where(r > 0, r, 1.0)
+    cos_theta = jnp.clip(-Q / (2 * r_safe**3), -1.0, 1.0)
+    three_real = 2 * r * jnp.cos(jnp.arccos(cos_theta) / 3)
+    return jnp.where(disc > 0, one_real, three_real) - shift
+
+
+def _quadratic_roots(p: Array, q: Array) -> tuple[Array, Array, Array]:
+    """Roots of x^2 + p x + q: (first, second, is_complex). A complex pair has the
+    positive imaginary part first; two real roots come larger first."""
+    disc = p * p / 4 - q
+    is_complex = disc < 0
+    root = _safe_sqrt(jnp.abs(disc))
+    # real case without cancellation: x1 = -p/2 - sign(p) root, x2 = q / x1
+    sign_p = jnp.where(p >= 0, 1.0, -1.0)
+    big = -p / 2 - sign_p * root
+    small = jnp.where(big == 0, 0.0, q / jnp.where(big == 0, 1.0, big))
+    real_hi, real_lo = jnp.maximum(big, small), jnp.minimum(big, small)
+    first = jnp.where(is_complex, -p / 2 + 1j * root, real_hi + 0j)
+    second = jnp.where(is_complex, -p / 2 - 1j * root, real_lo + 0j)
+    return first, second, is_complex
+
+
+def _polish(z: Array, coefficients: tuple[Array, ...], steps: int = 2) -> Array:
+    """Newton steps on the monic quartic s^4 + b s^3 + c s^2 + d s + e at the roots z."""
+    b, c, d, e = coefficients
+    for _ in range(steps):
+        value = (((z + b) * z + c) * z + d) * z + e
+        slope = ((4 * z + 3 * b) * z + 2 * c) * z + d
+        z = z - jnp.where(slope == 0, 0.0, value / jnp.where(slope == 0, 1.0, slope))
+    return z
+
+
+def _quartic_mode_roots(a: Array) -> Complex[Array, "... 4"]:
+    """Roots of a4 s^4 + ... + a0 (last axis of `a`), ordered by mode (module docstring)."""
+    a4, a3, a2, a1, a0 = (a[..., i] for i in range(5))
+    b, c, d, e = a3 / a4, a2 / a4, a1 / a4, a0 / a4
+    # depressed quartic y^4 + p y^2 + q y + r, s = y - b/4
+    shift = b / 4
+    p = c - 6 * shift**2
+    q = d - 2 * c * shift + 8 * shift**3
+    r = e - d * shift + c * shift**2 - 3 * shift**4
+    # resolvent: (y^2 + m)^2 = 2m y^2 - q y + m^2 - r + ... , needs 8m^3 + 8p m^2 + (2p^2 - 8r) m - q^2 = 0
+    m = jnp.maximum(_largest_cubic_root(p, p * p / 4 - r, -q * q / 8), 0.0)
+    s = _safe_sqrt(2 * m)
+    s_safe = jnp.where(s > 0, s, 1.0)
+    half_q_over_s = jnp.where(s > 0, q / (2 * s_safe), 0.0)
+    # y^4 + p y^2 + q y + r = (y^2 + s y + p/2 + m - q/(2s)) (y^2 - s y + p/2 + m + q/(2s))
+    A1, A2, A_complex = _quadratic_roots(s, p / 2 + m - half_q_over_s)
+    B1, B2, B_complex = _quadratic_roots(-s, p / 2 + m + half_q_over_s)
+    coefficients = (b, c, d, e)
+
+    def polish_pair(z1, z2, is_complex):
+        z1 = _polish(z1 - shift, coefficients)
+        z2 = _polish(z2 - shift, coefficients)
+        z2 = jnp.where(is_complex, jnp.conj(z1), z2.real + 0j)
+        z1 = jnp.where(is_complex, z1, z1.real + 0j)
+        hi = jnp.where(is_complex, z1, jnp.where(z1.real >= z2.real, z1, z2))
+        lo = jnp.where(is_complex, z2, jnp.where(z1.real >= z2.real, z2, z1))
+        return hi, lo
+
+    # the factor with root sum +s (B) has the larger mean real part: it is the weave
+    weave_1, weave_2 = polish_pair(B1, B2, B_complex)
+    capsize, castor = polish_pair(A1, A2, A_complex)
+    columns = [weave_1, weave_2, capsize, castor]
+    return jnp.stack(columns, axis=-1)
+
+
+@jax.jit
+def _eigenvalues(model: LinearModel, speeds: Array) -> Array:
+    return _quartic_mode_roots(characteristic_polynomial(model, speeds))
+
+
+def eigenvalues(bike: Benchmark | LinearModel, speeds: ArrayLike) -> Complex[Array, "*batch n 4"]:
+    """Eigenvalues [1/s] of the linear model at each speed [m/s], columns by mode.
+
+    Returns complex128 of shape `(*batch, len(speeds), 4)`; columns follow `MODES`
+    (weave, weave, capsize, castor), see the module docstring. Jitted; compiles once per
+    shape of the bicycle batch and of `speeds`.
+    """
+    speeds = jnp.atleast_1d(jnp.asarray(speeds, dtype=jnp.float64))
+    if speeds.ndim != 1:
+        raise ValueError(f"speeds must be a 1-D array, got shape {speeds.shape}")
+    return _eigenvalues(linear_model(bike), speeds)
+
+
+# --- critical speeds ------------------------------------------------------------------
+
+
+def _quadratic_real_roots(a: Array, b: Array, c: Array) -> tuple[Array, Array]:
+    """Real roots of a w^2 + b w + c (NaN where absent); handles a = 0 exactly."""
+    disc = b * b - 4 * a * c
+    sign_b = jnp.where(b >= 0, 1.0, -1.0)
+    qq = -(b + sign_b * _safe_sqrt(disc)) / 2
+    valid = disc >= 0
+    root1 = jnp.where(valid & (a != 0), qq / jnp.where(a != 0, a, 1.0), jnp.nan)
+    root2 = jnp.where(valid & (qq != 0), c / jnp.where(qq != 0, qq, 1.0), jnp.nan)
+    return root1, root2
+
+
+def _lowest(candidates: list[Array], valid: list[Array]) -> Array:
+    stacked = jnp.stack([jnp.where(ok, x, jnp.inf) for x, ok in zip(candidates, valid)])
+    best = jnp.min(stacked, axis=0)
+    return jnp.where(jnp.isfinite(best), best, jnp.nan)
+
+
+@jax.jit
+def _critical_speeds(model: LinearModel) -> CriticalSpeeds:
+    c = _speed_polynomials(model)
+    # h(w) = a3_0 a2(w) a1v(w) - a4 a1v(w)^2 - a3_0^2 a0(w), with a1v = a1 / v
+    h2 = c.a3_0 * c.a2_1 * c.a1_1 - c.a4 * c.a1_1**2 - c.a3_0**2 * c.a0_2
+    h1 = c.a3_0 * (c.a2_0 * c.a1_1 + c.a2_1 * c.a1_0) - 2 * c.a4 * c.a1_0 * c.a1_1 - c.a3_0**2 * c.a0_1
+    h0 = c.a3_0 * c.a2_0 * c.a1_0 - c.a4 * c.a1_0**2 - c.a3_0**2 * c.a0_0
+    weave_roots = _quadratic_real_roots(h2, h1, h0)
+
+    def is_weave(w):
+        crossing_frequency_squared = (c.a1_0 + w * c.a1_1) / c.a3_0  # a1 / a3 at v = sqrt(w)
+        turns_stable = 2 * h2 * w + h1 > 0
+        return (w > 0) & (crossing_frequency_squared > 0) & turns_stable
+
+    w_weave = _lowest(list(weave_roots), [is_weave(w) for w in weave_roots])
+    capsize_roots = _quadratic_real_roots(c.a0_2, c.a0_1, c.a0_0)
+    floor = jnp.where(jnp.isnan(w_weave), 0.0, w_weave)
+
+    def is_capsize(w):
+        return (w > floor) & (2 * c.a0_2 * w + c.a0_1 < 0)
+
+    w_capsize = _lowest(list(capsize_roots), [is_capsize(w) for w in capsize_roots])
+    return CriticalSpeeds(_safe_sqrt_nan(w_weave), _safe_sqrt_nan(w_capsize))
+
+
+def _safe_sqrt_nan(w: Array) -> Array:
+    ok = w > 0
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, w, 1.0)), jnp.nan)
+
+
+def critical_speeds(bike: Benchmark | LinearModel) -> CriticalSpeeds:
+    """Weave and capsize speeds [m/s], exact (roots of the characteristic polynomial).
+
+    `weave`: the lowest speed at which the weave pair turns stable; `capsize`: the lowest
+    speed above it (above 0 if there is no weave speed) at which the capsize root turns
+    unstable. NaN where a bicycle has no such speed. Differentiable with `jax.grad`
+    wherever the speeds are finite; works on batched bicycles.
+    """
+    return _critical_speeds(linear_model(bike))
