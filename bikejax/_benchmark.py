@@ -7,14 +7,12 @@ rider B, front frame (fork and handlebar) H, front wheel F. All units SI.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
-import jax
 import numpy as np
 from jaxtyping import ArrayLike
 
-from ._parameter_set import InvalidParameterError, ParameterSet, check_inertia, check_positive
+from ._parameter_set import InvalidParameterError, ParameterSet, check_inertia, check_positive, parameter_set
 
 __all__ = ["Benchmark", "benchmark", "riderless"]
 
@@ -48,8 +46,7 @@ _FIELDS: dict[str, tuple[str, str]] = {
 }
 
 
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True, repr=False)
+@parameter_set
 class Benchmark(ParameterSet):
     """The 26 independent parameters of the Meijaard et al. (2007) benchmark bicycle.
 

@@ -1,9 +1,12 @@
 """A flat, immutable pytree of named physical parameters, validated at the boundary.
 
 Every leaf is a number or an array (so `jax.jit`, `jax.vmap`, `jax.grad` and optax work
-on it directly). Checks run when the values are concrete (construction from Python or
-NumPy numbers, a file, a batch of arrays) and are skipped for traced values inside
-`jit`/`vmap`/`grad`, where Python cannot branch on them.
+on it directly). Checks run when a user constructs one (keywords, `replace`, `from_dict`,
+a file) from concrete values, and are skipped for traced values inside `jit`/`vmap`/
+`grad`, where Python cannot branch on them. Pytree operations (`jax.tree.map`, the
+gradient that `jax.grad` returns, optimizer updates) rebuild instances without checks,
+since their leaves need not be a bicycle (a gradient may be zero or negative); call
+`validate()` on such a result to check it.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ from typing import Any, ClassVar, TypeVar
 import jax
 import numpy as np
 
-__all__ = ["InvalidParameterError", "ParameterSet", "lenient_triangle_inequality"]
+__all__ = ["InvalidParameterError", "ParameterSet", "lenient_triangle_inequality", "parameter_set"]
 
 _STRICT_TRIANGLE = contextvars.ContextVar("strict_triangle_inequality", default=True)
 
@@ -46,23 +49,49 @@ def _concrete(value: Any) -> np.ndarray | None:
     return None
 
 
+def parameter_set(cls: type[P]) -> type[P]:
+    """Class decorator: a frozen dataclass whose fields are all pytree leaves.
+
+    Unflattening bypasses `__init__` (and so the checks), see the module docstring.
+    """
+    cls = dataclasses.dataclass(frozen=True, repr=False)(cls)
+    names = tuple(f.name for f in dataclasses.fields(cls))
+
+    def flatten(obj):
+        return tuple(getattr(obj, n) for n in names), None
+
+    def unflatten(_, leaves):
+        obj = object.__new__(cls)
+        for name, leaf in zip(names, leaves):
+            object.__setattr__(obj, name, leaf)
+        return obj
+
+    jax.tree_util.register_pytree_node(cls, flatten, unflatten)
+    return cls
+
+
 class ParameterSet:
     """Base of the parameter pytrees (`Benchmark`, `Multibody`).
 
-    Subclasses are frozen dataclasses registered with `jax.tree_util.register_dataclass`
-    and implement `_check(values)`, which receives every field as a float64 NumPy array
-    (broadcast to a common batch shape) and raises `InvalidParameterError`.
+    Subclasses are decorated with `parameter_set` and implement `_check(values)`, which
+    receives every field as a float64 NumPy array (broadcast to a common batch shape)
+    and raises `InvalidParameterError`.
     """
 
     units: ClassVar[Mapping[str, str]] = {}
     descriptions: ClassVar[Mapping[str, str]] = {}
 
     def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self: P) -> P:
+        """Check concrete values (skipped if any is traced); return `self` or raise
+        `InvalidParameterError` naming the offending parameter."""
         values = {}
         for name in self.names():
             array = _concrete(getattr(self, name))
             if array is None:
-                return  # traced or placeholder leaves: checks happen at the boundary only
+                return self  # traced or placeholder leaves: checks happen at the boundary only
             values[name] = array
         bad = [name for name, a in values.items() if not np.all(np.isfinite(a))]
         if bad:
@@ -75,6 +104,7 @@ class ParameterSet:
                 f"{type(self).__name__}: parameter shapes do not broadcast: {shapes}"
             ) from error
         self._check(dict(zip(values, arrays)))
+        return self
 
     def _check(self, values: dict[str, np.ndarray]) -> None:
         raise NotImplementedError

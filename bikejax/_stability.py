@@ -207,8 +207,11 @@ def _quadratic_roots(p: Array, q: Array) -> tuple[Array, Array, Array]:
     return first, second, is_complex
 
 
-def _polish(z: Array, coefficients: tuple[Array, ...], steps: int = 2) -> Array:
-    """Newton steps on the monic quartic s^4 + b s^3 + c s^2 + d s + e at the roots z."""
+def _polish(z: Array, coefficients: tuple[Array, ...], steps: int = 1) -> Array:
+    """Newton steps on the monic quartic s^4 + b s^3 + c s^2 + d s + e at the roots z.
+
+    The closed form is already accurate to about 1e-14 relative; one step guards the
+    cases where the factorization loses digits to cancellation."""
     b, c, d, e = coefficients
     for _ in range(steps):
         value = (((z + b) * z + c) * z + d) * z + e
@@ -237,12 +240,12 @@ def _quartic_mode_roots(a: Array) -> Complex[Array, "... 4"]:
     coefficients = (b, c, d, e)
 
     def polish_pair(z1, z2, is_complex):
-        z1 = _polish(z1 - shift, coefficients)
-        z2 = _polish(z2 - shift, coefficients)
-        z2 = jnp.where(is_complex, jnp.conj(z1), z2.real + 0j)
-        z1 = jnp.where(is_complex, z1, z1.real + 0j)
-        hi = jnp.where(is_complex, z1, jnp.where(z1.real >= z2.real, z1, z2))
-        lo = jnp.where(is_complex, z2, jnp.where(z1.real >= z2.real, z2, z1))
+        # a complex pair: polish one root, the other is its conjugate; real roots in real arithmetic
+        z = _polish(z1 - shift, coefficients)
+        x1 = _polish(z1.real - shift, coefficients)
+        x2 = _polish(z2.real - shift, coefficients)
+        hi = jnp.where(is_complex, z, jnp.maximum(x1, x2) + 0j)
+        lo = jnp.where(is_complex, jnp.conj(z), jnp.minimum(x1, x2) + 0j)
         return hi, lo
 
     # the factor with root sum +s (B) has the larger mean real part: it is the weave

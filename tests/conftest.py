@@ -1,0 +1,43 @@
+"""Shared fixtures: reference data, the shipped bicycles, numerics pinned to float64."""
+
+import json
+import pathlib
+import warnings
+
+import jax
+import pytest
+
+import bikejax
+
+jax.config.update("jax_enable_x64", True)
+
+SHARED = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "reference"
+DATA = pathlib.Path(__file__).resolve().parent / "data" / "bicycleparameters"
+
+# Files of BicycleParameters that are complete benchmark parameter sets of real bicycles.
+# The Jason* files hold only a rider; Tms has massless wheels (both rejected by load).
+MEASURED = [
+    "Balanceassistv1", "Benchmark", "Browser", "Browserins", "Crescendo", "Fisher", "Pista",
+    "Rigid", "Rigidfakeyeadon", "Silver", "Yellow", "Yellowrev",
+]  # fmt: skip
+
+
+def reference(name: str) -> dict:
+    """A published reference table from ../shared/reference (the repository's sibling)."""
+    path = SHARED / f"{name}.json"
+    if not path.exists():
+        pytest.skip(f"reference data {path} not available")
+    return json.loads(path.read_text())
+
+
+def load_measured(name: str) -> bikejax.Benchmark:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # extra entries; triangle inequality of measured data
+        return bikejax.load(DATA / f"{name}Benchmark.txt", strict=False)
+
+
+@pytest.fixture(scope="session")
+def measured_bikes() -> dict[str, bikejax.Benchmark]:
+    bikes = {name: load_measured(name) for name in MEASURED}
+    bikes["riderless"] = bikejax.riderless()
+    return bikes

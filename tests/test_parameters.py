@@ -1,0 +1,95 @@
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import bikejax
+from bikejax import Benchmark, InvalidParameterError
+
+
+def test_fields_follow_bicycleparameters_names():
+    assert Benchmark.names() == tuple(
+        "w c lam g rR mR IRxx IRyy xB zB mB IBxx IByy IBzz IBxz xH zH mH IHxx IHyy IHzz IHxz rF mF IFxx IFyy".split()
+    )
+    for name in Benchmark.names():
+        assert Benchmark.units[name] and Benchmark.descriptions[name]
+
+
+def test_benchmark_values_are_meijaard_table_1():
+    from conftest import reference
+
+    published = reference("meijaard2007")["parameters"]
+    bike = bikejax.benchmark()
+    for name in Benchmark.names():
+        assert getattr(bike, name) == pytest.approx(published[name], rel=1e-15), name
+    assert bike.lam == math.pi / 10
+
+
+def test_riderless_matches_bicycleparameters_silver(measured_bikes):
+    silver, riderless = measured_bikes["Silver"], bikejax.riderless()
+    for name in Benchmark.names():
+        assert getattr(riderless, name) == pytest.approx(getattr(silver, name), rel=1e-9), name
+
+
+def test_is_a_pytree_for_jit_vmap_grad():
+    bike = bikejax.benchmark()
+    leaves = jax.tree.leaves(bike)
+    assert len(leaves) == 26
+    batch = jax.tree.map(lambda x: jnp.full((3,), x), bike)
+    assert jax.vmap(lambda b: b.w * b.c)(batch).shape == (3,)
+    grad = jax.grad(lambda b: b.w**2 + b.c)(bike)
+    assert isinstance(grad, Benchmark) and grad.w == pytest.approx(2 * 1.02) and grad.c == 1.0
+
+
+def test_is_immutable_and_replace_validates():
+    bike = bikejax.benchmark()
+    with pytest.raises(AttributeError):
+        bike.w = 2.0  # type: ignore[misc]
+    assert bike.replace(c=0.1).c == 0.1 and bike.c == 0.08
+    with pytest.raises(InvalidParameterError, match="unknown parameter.*trail"):
+        bike.replace(trail=0.1)
+
+
+@pytest.mark.parametrize(
+    ("changes", "named"),
+    [
+        ({"mB": -1.0}, "mB"),
+        ({"mF": 0.0}, "mF"),
+        ({"rR": -0.3}, "rR"),
+        ({"lam": 0.0}, "lam"),
+        ({"lam": math.pi / 2}, "lam"),
+        ({"c": float("nan")}, "c"),
+        ({"IBxz": 6.0}, "rear frame"),  # IBxx IBzz < IBxz^2: not positive definite
+        ({"IHyy": 1.0}, "front frame"),  # principal moment larger than the other two together
+        ({"IRyy": 0.2}, "rear wheel"),  # IRyy > 2 IRxx: no disc is like that
+        ({"IFxx": -0.1}, "front wheel"),
+    ],
+)
+def test_invalid_bicycles_raise_naming_the_parameter(changes, named):
+    with pytest.raises(InvalidParameterError, match=named):
+        bikejax.benchmark().replace(**changes)
+
+
+def test_batched_validation_names_the_parameter():
+    bike = bikejax.benchmark()
+    with pytest.raises(InvalidParameterError, match="mR"):
+        bike.replace(mR=np.array([2.0, -1.0]))
+    with pytest.raises(InvalidParameterError, match="do not broadcast"):
+        bike.replace(mR=np.ones(2), mF=np.ones(3))
+
+
+def test_from_dict_errors_name_missing_and_unknown():
+    values = bikejax.benchmark().to_dict()
+    with pytest.raises(InvalidParameterError, match="missing parameter.*IFyy"):
+        Benchmark.from_dict({k: v for k, v in values.items() if k != "IFyy"})
+    with pytest.raises(InvalidParameterError, match="unknown parameter.*speed"):
+        Benchmark.from_dict({**values, "speed": 5.0})
+    assert Benchmark.from_dict(values) == bikejax.benchmark()
+
+
+def test_traced_values_skip_validation():
+    # inside jit a negative mass cannot be detected; the check happens at the boundary
+    out = jax.jit(lambda m: bikejax.benchmark().replace(mB=m).mB * 2)(-1.0)
+    assert out == -2.0
