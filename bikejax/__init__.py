@@ -10,6 +10,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from . import plot as plot  # noqa: E402
 from ._benchmark import Benchmark as Benchmark  # noqa: E402
 from ._benchmark import benchmark as benchmark  # noqa: E402
 from ._benchmark import riderless as riderless  # noqa: E402

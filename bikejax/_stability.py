@@ -96,7 +96,12 @@ def linear_model(bike: Benchmark | LinearModel) -> LinearModel:
 
 def _det(a: Array, b: Array) -> Array:
     """The mixed determinant det(a + b) - det(a) - det(b) of 2x2 stacks."""
-    return a[..., 0, 0] * b[..., 1, 1] + a[..., 1, 1] * b[..., 0, 0] - a[..., 0, 1] * b[..., 1, 0] - a[..., 1, 0] * b[..., 0, 1]
+    return (
+        a[..., 0, 0] * b[..., 1, 1]
+        + a[..., 1, 1] * b[..., 0, 0]
+        - a[..., 0, 1] * b[..., 1, 0]
+        - a[..., 1, 0] * b[..., 0, 1]
+    )
 
 
 def _det2(a: Array) -> Array:
@@ -134,9 +139,7 @@ def _speed_polynomials(model: LinearModel) -> _SpeedPolynomials:
     )
 
 
-def characteristic_polynomial(
-    bike: Benchmark | LinearModel, speeds: ArrayLike
-) -> Float[Array, "*batch n 5"]:
+def characteristic_polynomial(bike: Benchmark | LinearModel, speeds: ArrayLike) -> Float[Array, "*batch n 5"]:
     """Coefficients (a4, a3, a2, a1, a0) of det(M s^2 + v C1 s + g K0 + v^2 K2) at each speed."""
     c = _speed_polynomials(linear_model(bike))
     v = jnp.asarray(speeds, dtype=jnp.float64)

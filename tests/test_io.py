@@ -2,10 +2,10 @@ import warnings
 
 import numpy as np
 import pytest
+from conftest import DATA
 
 import bikejax
 from bikejax import InvalidParameterError
-from conftest import DATA
 
 
 @pytest.mark.parametrize("suffix", [".txt", ".yml"])

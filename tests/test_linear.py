@@ -1,9 +1,9 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+from conftest import reference
 
 import bikejax
-from conftest import reference
 
 
 def test_canonical_matrices_equal_meijaard_to_1e_13():

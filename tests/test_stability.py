@@ -2,10 +2,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import reference
 
 import bikejax
 from bikejax._stability import _quadratic_real_roots, _speed_polynomials
-from conftest import reference
 
 SPEEDS = np.linspace(0.0, 12.0, 1201)
 
@@ -29,7 +29,12 @@ def test_benchmark_eigenvalues_equal_meijaard_table_2():
         v = row["v"]
         # the published castering value at v = 7 is a transcription slip (see the json note)
         castering = -18.1578846612520209 if v == 7 else row["castering"]
-        expected = [row["weave"][0] + 1j * row["weave"][1], row["weave"][0] - 1j * row["weave"][1], row["capsize"], castering]
+        expected = [
+            row["weave"][0] + 1j * row["weave"][1],
+            row["weave"][0] - 1j * row["weave"][1],
+            row["capsize"],
+            castering,
+        ]
         np.testing.assert_allclose(eigs[v], expected, rtol=2e-14, atol=1e-13, err_msg=f"v = {v}")
 
 
@@ -162,7 +167,9 @@ def test_vmap_over_1000_random_bicycles_equals_loop():
         single = bikejax.critical_speeds(bikes[i])
         np.testing.assert_allclose(batched_speeds.weave[i], single.weave, rtol=1e-14)
         np.testing.assert_allclose(batched_speeds.capsize[i], single.capsize, rtol=1e-14)
-        np.testing.assert_allclose(batched_eigs[i], np.asarray(bikejax.eigenvalues(bikes[i], speeds)), rtol=1e-14, atol=1e-14)
+        np.testing.assert_allclose(
+            batched_eigs[i], np.asarray(bikejax.eigenvalues(bikes[i], speeds)), rtol=1e-14, atol=1e-14
+        )
     assert 0.5 < np.isfinite(batched_speeds.weave).mean() < 1.0  # both kinds are exercised
 
 
