@@ -259,8 +259,8 @@ def _quartic_mode_roots(a: Array) -> Complex[Array, "... 4"]:
 
 
 @jax.jit
-def _eigenvalues(model: LinearModel, speeds: Array) -> Array:
-    return _quartic_mode_roots(characteristic_polynomial(model, speeds))
+def _eigenvalues(bike: Benchmark | LinearModel, speeds: Array) -> Array:
+    return _quartic_mode_roots(characteristic_polynomial(bike, speeds))
 
 
 def eigenvalues(bike: Benchmark | LinearModel, speeds: ArrayLike) -> Complex[Array, "*batch n 4"]:
@@ -273,7 +273,7 @@ def eigenvalues(bike: Benchmark | LinearModel, speeds: ArrayLike) -> Complex[Arr
     speeds = jnp.atleast_1d(jnp.asarray(speeds, dtype=jnp.float64))
     if speeds.ndim != 1:
         raise ValueError(f"speeds must be a 1-D array, got shape {speeds.shape}")
-    return _eigenvalues(linear_model(bike), speeds)
+    return _eigenvalues(bike, speeds)
 
 
 # --- critical speeds ------------------------------------------------------------------
@@ -297,8 +297,8 @@ def _lowest(candidates: list[Array], valid: list[Array]) -> Array:
 
 
 @jax.jit
-def _critical_speeds(model: LinearModel) -> CriticalSpeeds:
-    c = _speed_polynomials(model)
+def _critical_speeds(bike: Benchmark | LinearModel) -> CriticalSpeeds:
+    c = _speed_polynomials(linear_model(bike))
     # h(w) = a3_0 a2(w) a1v(w) - a4 a1v(w)^2 - a3_0^2 a0(w), with a1v = a1 / v
     h2 = c.a3_0 * c.a2_1 * c.a1_1 - c.a4 * c.a1_1**2 - c.a3_0**2 * c.a0_2
     h1 = c.a3_0 * (c.a2_0 * c.a1_1 + c.a2_1 * c.a1_0) - 2 * c.a4 * c.a1_0 * c.a1_1 - c.a3_0**2 * c.a0_1
@@ -334,4 +334,4 @@ def critical_speeds(bike: Benchmark | LinearModel) -> CriticalSpeeds:
     unstable. NaN where a bicycle has no such speed. Differentiable with `jax.grad`
     wherever the speeds are finite; works on batched bicycles.
     """
-    return _critical_speeds(linear_model(bike))
+    return _critical_speeds(bike)
