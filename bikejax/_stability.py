@@ -189,7 +189,8 @@ def _largest_cubic_root(b: Array, c: Array, d: Array) -> Array:
     # three real roots: the largest of 2 sqrt(-P/3) cos((theta - 2 pi k)/3)
     r = _safe_sqrt(-P / 3)
     r_safe = jnp.where(r > 0, r, 1.0)
-    cos_theta = jnp.clip(-Q / (2 * r_safe**3), -1.0, 1.0)
+    # where disc > 0 this branch is unused: keep arccos away from +-1 (finite gradients)
+    cos_theta = jnp.clip(jnp.where(disc > 0, 0.0, -Q / (2 * r_safe**3)), -1.0, 1.0)
     three_real = 2 * r * jnp.cos(jnp.arccos(cos_theta) / 3)
     return jnp.where(disc > 0, one_real, three_real) - shift
 
@@ -232,14 +233,24 @@ def _quartic_mode_roots(a: Array) -> Complex[Array, "... 4"]:
     p = c - 6 * shift**2
     q = d - 2 * c * shift + 8 * shift**3
     r = e - d * shift + c * shift**2 - 3 * shift**4
-    # resolvent: (y^2 + m)^2 = 2m y^2 - q y + m^2 - r + ... , needs 8m^3 + 8p m^2 + (2p^2 - 8r) m - q^2 = 0
-    m = jnp.maximum(_largest_cubic_root(p, p * p / 4 - r, -q * q / 8), 0.0)
+    # resolvent cubic of the factorization below: 8m^3 + 8p m^2 + (2p^2 - 8r) m - q^2 = 0,
+    # largest real root by Cardano, polished by Newton steps (Cardano loses digits near m = 0)
+    m = _largest_cubic_root(p, p * p / 4 - r, -q * q / 8)
+    for _ in range(2):
+        value = ((m + p) * m + p * p / 4 - r) * m - q * q / 8
+        slope = (3 * m + 2 * p) * m + p * p / 4 - r
+        m = m - jnp.where(slope == 0, 0.0, value / jnp.where(slope == 0, 1.0, slope))
+    m = jnp.maximum(m, 0.0)
     s = _safe_sqrt(2 * m)
-    s_safe = jnp.where(s > 0, s, 1.0)
-    half_q_over_s = jnp.where(s > 0, q / (2 * s_safe), 0.0)
+    # m = 0 (q = 0 with two pairs of opposite roots): the biquadratic (y^2 + alpha)(y^2 + beta)
+    degenerate = m <= 1e-10 * (jnp.abs(p) + jnp.sqrt(jnp.abs(r)))
+    s_safe = jnp.where(degenerate, 1.0, s)
+    half_q_over_s = jnp.where(degenerate, 0.0, q / (2 * s_safe))
+    half_gap = _safe_sqrt(p * p / 4 - r)
+    s = jnp.where(degenerate, 0.0, s)
     # y^4 + p y^2 + q y + r = (y^2 + s y + p/2 + m - q/(2s)) (y^2 - s y + p/2 + m + q/(2s))
-    A1, A2, A_complex = _quadratic_roots(s, p / 2 + m - half_q_over_s)
-    B1, B2, B_complex = _quadratic_roots(-s, p / 2 + m + half_q_over_s)
+    A1, A2, A_complex = _quadratic_roots(s, jnp.where(degenerate, p / 2 + half_gap, p / 2 + m - half_q_over_s))
+    B1, B2, B_complex = _quadratic_roots(-s, jnp.where(degenerate, p / 2 - half_gap, p / 2 + m + half_q_over_s))
     coefficients = (b, c, d, e)
 
     def polish_pair(z1, z2, is_complex):

@@ -201,3 +201,22 @@ def test_state_matrix_layout():
 def test_eigenvalues_rejects_bad_speed_shape():
     with pytest.raises(ValueError, match="1-D"):
         bikejax.eigenvalues(bikejax.benchmark(), np.zeros((2, 2)))
+
+
+def test_eigenvalues_equal_lapack_at_rest_and_for_negative_trail():
+    """At v = 0 with negative trail the steer is statically stable: roots +-a and +-ib, for
+    which the factorization degenerates (resolvent root m = 0) and the biquadratic is used."""
+    speeds = np.concatenate([[0.0, 1e-9, 1e-6, 1e-3], np.linspace(0.01, 12.0, 200)])
+    for c in (-0.3, -0.1, -0.05, -0.008, 0.0, 0.5):
+        bike = bikejax.benchmark().replace(c=c)
+        error = match_error(np.asarray(bikejax.eigenvalues(bike, speeds)), lapack_eigenvalues(bike, speeds))
+        assert error < 1e-11, (c, error)
+
+
+def test_eigenvalues_of_random_bicycles_equal_lapack():
+    bikes = random_bikes(200, seed=2)
+    batch = jax.tree.map(lambda *x: jnp.asarray(x), *bikes)
+    speeds = np.concatenate([[0.0, 1e-6], np.linspace(0.05, 15.0, 60)])
+    ours = np.asarray(bikejax.eigenvalues(batch, speeds))
+    lapack = np.linalg.eigvals(np.asarray(bikejax.state_matrix(jax.tree.map(lambda x: x[:, None], batch), speeds)))
+    assert match_error(ours, lapack) < 1e-10
