@@ -123,6 +123,155 @@ def _save_plot(make_figure: Callable[[], Any], path: str) -> None:
     print(f"wrote {path}")
 
 
+def _optimize(args: argparse.Namespace) -> None:
+    import optax
+
+    from ._design import named_objective, optimize
+    from ._io import save
+
+    bike = bike_from_argument(args.bike)
+    free = [name.strip() for name in args.free.split(",") if name.strip()]
+    bounds: dict[str, tuple[float, float]] = {}
+    for item in filter(None, (text.strip() for text in ",".join(args.bounds).split(","))):
+        name, sep, interval = item.partition("=")
+        lo, colon, hi = interval.partition(":")
+        try:
+            if not (sep and colon):
+                raise ValueError
+            bounds[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise CommandError(f"--bounds: expected name=lo:hi such as c=0.02:0.15, got {item!r}") from None
+    objective, maximize = named_objective(
+        args.objective, speed=args.speed, frequency=args.frequency, target=args.target
+    )
+    if args.sense:
+        maximize = args.sense == "max"
+    result = optimize(
+        bike, objective, free, bounds=bounds, constraints=args.constraint, steps=args.steps,
+        optimizer=optax.adam(args.learning_rate), maximize=maximize,
+    )  # fmt: skip
+    history = result.history
+    print(f"bicycle    {args.bike}")
+    print(f"objective  {args.objective} ({'maximize' if maximize else 'minimize'})")
+    print(f"{'step':>6}  {'objective':>14}  " + "  ".join(f"{name:>12}" for name in free))
+    every = args.every or max(1, result.steps // 10)
+    shown = sorted({*range(0, result.steps + 1, every), result.steps})
+    for k in shown:
+        row = "  ".join(f"{history.parameters[name][k]:12.6g}" for name in free)
+        print(f"{k:6d}  {history.objective[k]:14.8g}  {row}")
+    print(f"status     {result.status} after {result.steps} steps, gradient norm {result.grad_norm:.3g}")
+    for label, b in (("before", bike), ("after", result.bike)):
+        weave, capsize = (float(x) for x in critical_speeds(b))
+        print(f"{label:<6}     weave {weave:.6g} m/s, capsize {capsize:.6g} m/s")
+    save(result.bike, args.output, description=f"bikejax optimize --objective {args.objective} --free {args.free}")
+    print(f"wrote {args.output}")
+
+
+def _influence(args: argparse.Namespace) -> None:
+    from ._multibody_parameters import to_multibody
+    from ._sweep import TABLE7, TABLE7_CLASSES, elasticities, influence_index, spearman, write_csv, write_json
+
+    try:
+        start, stop, count = args.kappa.split(":")
+        kappa = np.linspace(float(start), float(stop), int(count))
+    except ValueError:
+        raise CommandError(f"--kappa: expected start:stop:count such as 0.5:1.5:101, got {args.kappa!r}") from None
+    if kappa.size < 2 or not np.all(np.isfinite(kappa)):
+        raise CommandError(f"--kappa: need at least 2 finite scale factors, got {args.kappa!r}")
+    mb = to_multibody(bike_from_argument(args.bike))
+
+    def progress(done: int, total: int) -> None:
+        bar = "#" * (30 * done // total)
+        print(f"\r[{bar:<30}] {100 * done // total:3d}% {done}/{total} variants", end="", file=sys.stderr)
+        if done == total:
+            print(file=sys.stderr)
+
+    result = influence_index(mb, kappa=kappa, chunk_size=args.chunk, progress=progress)
+    local = elasticities(mb)
+    print(f"bicycle  {args.bike}   kappa {kappa[0]:g} ... {kappa[-1]:g} ({kappa.size} values)")
+    print(f"{'parameter':<10} {'s_e':>7} {'class':<7} {'seed':>7} {'seed class':<10} {'elasticity':>11}")
+    for row in result.rows():
+        e = local.elasticity[local.names.index(row["name"])]
+        print(
+            f"{row['name']:<10} {row['index']:7.4f} {row['class']:<7} {row['seed_index']:7.4f} "
+            f"{row['seed_class']:<10} {e:11.4f}"
+        )
+    ours = [n for _, n in sorted(zip(-result.index, result.names))[:6]]
+    seed = sorted(TABLE7, key=lambda n: -TABLE7[n])[:6]
+    print(f"top 6    {' '.join(ours)} (seed: {' '.join(seed)}; {len(set(ours) & set(seed))} shared)")
+    agree = sum(c == TABLE7_CLASSES[n] for n, c in zip(result.names, result.classes))
+    rho = spearman(result.index, [TABLE7[n] for n in result.names])
+    print(f"Spearman rank correlation with the seed's Table 7: {rho:.3f}; classes agree for {agree}/28")
+    if args.json:
+        write_json(result, args.json)
+        print(f"wrote {args.json}")
+    if args.csv:
+        write_csv(result, args.csv)
+        print(f"wrote {args.csv}")
+    if args.plot:
+        from .plot import influence_bars
+
+        _save_plot(lambda: influence_bars(result)[0], args.plot)
+
+
+def _simulate(args: argparse.Namespace) -> None:
+    """`bikejax simulate`: a nonlinear run beside the linear model from the same perturbation."""
+    from ._integrate import RESULTS, simulate, simulate_linear
+
+    bike = bike_from_argument(args.bike)
+    if args.save_every < 1:
+        raise CommandError(f"--save-every: must be a positive integer, got {args.save_every}")
+    common = dict(roll=args.roll, steer=args.steer, roll_rate=args.roll_rate, steer_rate=args.steer_rate)
+    torques = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
+    run = simulate(
+        bike, args.speed, args.t_final, args.dt, mode=args.mode, save_every=args.save_every, **common, **torques
+    )
+    linear = simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)
+    status = RESULTS(int(run.status))
+    t, roll, steer = (np.asarray(x) for x in (run.t, run.roll, run.steer))
+    print(f"bicycle             {args.bike}")
+    print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
+    print(f"status              {status.name}" + (f" at t = {float(run.event_time):.4g} s" if status else ""))
+    print(f"max |roll|          {np.max(np.abs(roll)):.6g} rad (linear {np.max(np.abs(np.asarray(linear.roll))):.6g})")
+    print(
+        f"max |steer|         {np.max(np.abs(steer)):.6g} rad (linear {np.max(np.abs(np.asarray(linear.steer))):.6g})"
+    )
+    print(f"final roll, steer   {roll[-1]:.6g}, {steer[-1]:.6g} rad; heading {float(run.heading[-1]):.6g} rad")
+    print(f"final speed         {float(run.speed[-1]):.9g} m/s")
+    print(f"max residual        {float(np.max(np.asarray(run.constraint_residual))):.3g}")
+    energy = np.asarray(run.energy)
+    print(f"energy drift        {float(np.max(np.abs(energy - energy[0])) / abs(energy[0])):.3g} (relative)")
+    if args.csv:
+        names = ["t", "roll", "steer", "roll_rate", "steer_rate", "speed", "heading"]
+        columns = [np.asarray(getattr(run, n)) for n in names]
+        rear, front = np.asarray(run.rear_contact), np.asarray(run.front_contact)
+        extra = {"rear_x": rear[:, 0], "rear_y": rear[:, 1], "front_x": front[:, 0], "front_y": front[:, 1]}
+        extra |= {"constraint_residual": np.asarray(run.constraint_residual), "energy": energy}
+        extra |= {"linear_roll": np.asarray(linear.roll), "linear_steer": np.asarray(linear.steer)}
+        with open(args.csv, "w", newline="") as handle:
+            writer = csv.writer(handle)
+            writer.writerow(names + list(extra))
+            for row in zip(*columns, *extra.values()):
+                writer.writerow([repr(float(x)) for x in row])
+        print(f"wrote {args.csv}")
+    if args.plot:
+        _save_plot(lambda: _simulate_plot(run, linear, args), args.plot)
+
+
+def _simulate_plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
+    import matplotlib.pyplot as plt
+
+    from ._plot_simulate import ground_track, roll_steer_history
+
+    fig = plt.figure(figsize=(11.0, 5.5), layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.6, 1.0))
+    axes = (fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0]))
+    axes[1].sharex(axes[0])
+    roll_steer_history(run, linear, axes=axes, title=f"{args.bike}, v = {args.speed:g} m/s, {args.mode}")
+    ground_track(run, linear, labels=("nonlinear", "linear"), ax=fig.add_subplot(grid[:, 1]), title="ground track")
+    return fig
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="bikejax",
@@ -146,6 +295,76 @@ def build_parser() -> argparse.ArgumentParser:
     output.add_argument("--json", metavar="FILE", help="write critical speeds and eigenvalues as JSON")
     output.add_argument("--csv", metavar="FILE", help="write eigenvalues as CSV, one row per speed")
     stability.set_defaults(run=_stability)
+    from ._design import CONSTRAINTS, OBJECTIVES
+
+    optimize = commands.add_parser(
+        "optimize",
+        help="gradient-based design: optimize chosen parameters for an objective",
+        description="Optimize the free parameters of a bicycle for an objective with optax (Adam on a bounded "
+        "reparameterization; every iterate a valid bicycle), print the path and write the optimized bicycle "
+        "as a BicycleParameters file. Objectives: " + "; ".join(f"{name}: {text}" for name, text in OBJECTIVES.items()),
+    )
+    optimize.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+    optimize.add_argument("--objective", required=True, choices=list(OBJECTIVES), help="what to optimize")
+    optimize.add_argument("--free", required=True, help="comma-separated parameter names, e.g. c,IFyy")
+    optimize.add_argument(
+        "--bounds", action="append", default=[], metavar="NAME=LO:HI[,...]", help="bounds, e.g. c=0.02:0.15"
+    )
+    optimize.add_argument(
+        "--constraint", action="append", default=[], choices=list(CONSTRAINTS), help="hold a quantity fixed"
+    )
+    optimize.add_argument("--steps", type=int, default=200, help="optimizer steps (default: 200)")
+    optimize.add_argument("--learning-rate", type=float, default=0.05, help="Adam learning rate (default: 0.05)")
+    optimize.add_argument("--speed", type=float, default=5.0, help="m/s, for weave-damping, roll-gain (default: 5)")
+    optimize.add_argument("--frequency", type=float, default=0.0, help="rad/s, for roll-gain (default: 0, static)")
+    optimize.add_argument("--target", type=float, default=3.0, help="m/s, for weave-speed (default: 3)")
+    optimize.add_argument("--sense", choices=("min", "max"), help="override the objective's default sense")
+    optimize.add_argument("--every", type=int, default=0, help="print every N-th step (default: about 10 rows)")
+    optimize.add_argument(
+        "--output", default="OptimizedBenchmark.txt", metavar="FILE", help="where to write the optimized bicycle"
+    )
+    optimize.set_defaults(run=_optimize)
+    influence = commands.add_parser(
+        "influence",
+        help="stability influence index of 28 parameters (seed Table 7)",
+        description="Scale each of the seed's 28 multibody parameters by every kappa, compute the weave and "
+        "capsize speeds of all variants in batched calls, and print the stability influence index "
+        "s_e = 1 - min(v_c - v_w) / max(v_c - v_w) beside the seed's Table 7, with local elasticities.",
+    )
+    influence.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+    influence.add_argument(
+        "--kappa", default="0.5:1.5:101", help="scale factors start:stop:count (default: 0.5:1.5:101)"
+    )
+    influence.add_argument("--chunk", type=int, default=1024, help="variants per batched call (default: 1024)")
+    influence.add_argument("--plot", metavar="FILE", help="write the influence bar chart (PNG, PDF, SVG)")
+    influence.add_argument("--json", metavar="FILE", help="write the indices and critical-speed curves as JSON")
+    influence.add_argument("--csv", metavar="FILE", help="write the indices as CSV, one row per parameter")
+    influence.set_defaults(run=_influence)
+    simulate = commands.add_parser(
+        "simulate",
+        help="nonlinear multibody run from a perturbed straight run, beside the linear model",
+        description="Integrate the nonlinear multibody bicycle (RK4 with projection onto the constraints) from "
+        "upright straight running at --speed with the given perturbation, and the linear benchmark model from "
+        "the same perturbation (seed Section 3.3, Figures 5-8).",
+    )
+    simulate.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+    simulate.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
+    simulate.add_argument("--t-final", type=float, default=5.0, help="duration in s (default: 5)")
+    simulate.add_argument("--dt", type=float, default=1e-3, help="time step in s (default: 0.001)")
+    simulate.add_argument("--roll", type=float, default=0.0, help="initial roll angle in rad (default: 0)")
+    simulate.add_argument("--steer", type=float, default=0.0, help="initial steer angle in rad (default: 0)")
+    simulate.add_argument("--roll-rate", type=float, default=0.0, help="initial roll rate in rad/s (default: 0)")
+    simulate.add_argument("--steer-rate", type=float, default=0.0, help="initial steer rate in rad/s (default: 0)")
+    simulate.add_argument("--roll-torque", type=float, default=0.0, help="constant roll torque in N m (default: 0)")
+    simulate.add_argument("--steer-torque", type=float, default=0.0, help="constant steer torque in N m (default: 0)")
+    simulate.add_argument(
+        "--mode", choices=("driven", "coast"), default="driven",
+        help="driven: rear-wheel spin rate held; coast: free (default: driven)",
+    )  # fmt: skip
+    simulate.add_argument("--save-every", type=int, default=10, help="keep every N-th step (default: 10)")
+    simulate.add_argument("--plot", metavar="FILE", help="write roll, steer and the ground track (PNG, PDF, SVG)")
+    simulate.add_argument("--csv", metavar="FILE", help="write the saved samples as CSV")
+    simulate.set_defaults(run=_simulate)
     return parser
 
 

@@ -52,6 +52,8 @@ from jaxtyping import Array, ArrayLike, Complex, Float
 
 from ._benchmark import Benchmark
 from ._linear import canonical
+from ._linearize import linearize
+from ._multibody_parameters import Multibody
 
 __all__ = [
     "MODES",
@@ -85,13 +87,27 @@ class CriticalSpeeds(NamedTuple):
     capsize: Float[Array, "*batch"]
 
 
-def linear_model(bike: Benchmark | LinearModel) -> LinearModel:
-    """The linear model of a bicycle given as `Benchmark` or an existing `LinearModel`."""
+Bicycle = Benchmark | Multibody | LinearModel
+
+
+def linear_model(bike: Bicycle) -> LinearModel:
+    """The linear model of a bicycle: the closed form (`canonical`) of a `Benchmark`, the
+    exact multibody linearization (`linearize`) of a `Multibody`, or a `LinearModel` as is.
+
+    A batched `Multibody` is linearized by one `jax.vmap` over its flattened batch axes.
+    """
     if isinstance(bike, LinearModel):
         return bike
     if isinstance(bike, Benchmark):
         return LinearModel(*canonical(bike), jnp.asarray(bike.g, dtype=jnp.float64))
-    raise TypeError(f"expected a Benchmark or LinearModel, got {type(bike).__name__}")
+    if isinstance(bike, Multibody):
+        leaves = [jnp.asarray(x, jnp.float64) for x in jax.tree.leaves(bike)]
+        shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
+        flat = jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float64), shape).reshape(-1), bike)
+        matrices = jax.vmap(linearize)(flat)
+        M, C1, K0, K2 = (m.reshape(*shape, 2, 2) for m in matrices)
+        return LinearModel(M, C1, K0, K2, jnp.broadcast_to(jnp.asarray(bike.g, jnp.float64), shape))
+    raise TypeError(f"expected a Benchmark, Multibody or LinearModel, got {type(bike).__name__}")
 
 
 def _det(a: Array, b: Array) -> Array:
@@ -139,7 +155,7 @@ def _speed_polynomials(model: LinearModel) -> _SpeedPolynomials:
     )
 
 
-def characteristic_polynomial(bike: Benchmark | LinearModel, speeds: ArrayLike) -> Float[Array, "*batch n 5"]:
+def characteristic_polynomial(bike: Bicycle, speeds: ArrayLike) -> Float[Array, "*batch n 5"]:
     """Coefficients (a4, a3, a2, a1, a0) of det(M s^2 + v C1 s + g K0 + v^2 K2) at each speed."""
     c = _speed_polynomials(linear_model(bike))
     v = jnp.asarray(speeds, dtype=jnp.float64)
@@ -153,7 +169,7 @@ def characteristic_polynomial(bike: Benchmark | LinearModel, speeds: ArrayLike) 
     )
 
 
-def state_matrix(bike: Benchmark | LinearModel, speed: ArrayLike) -> Float[Array, "*batch 4 4"]:
+def state_matrix(bike: Bicycle, speed: ArrayLike) -> Float[Array, "*batch 4 4"]:
     """The 4x4 matrix A of x' = A x, x = (roll, steer, roll rate, steer rate), at `speed` [m/s]."""
     M, C1, K0, K2, g = linear_model(bike)
     v = jnp.asarray(speed, dtype=jnp.float64)
@@ -270,11 +286,11 @@ def _quartic_mode_roots(a: Array) -> Complex[Array, "... 4"]:
 
 
 @jax.jit
-def _eigenvalues(bike: Benchmark | LinearModel, speeds: Array) -> Array:
+def _eigenvalues(bike: Bicycle, speeds: Array) -> Array:
     return _quartic_mode_roots(characteristic_polynomial(bike, speeds))
 
 
-def eigenvalues(bike: Benchmark | LinearModel, speeds: ArrayLike) -> Complex[Array, "*batch n 4"]:
+def eigenvalues(bike: Bicycle, speeds: ArrayLike) -> Complex[Array, "*batch n 4"]:
     """Eigenvalues [1/s] of the linear model at each speed [m/s], columns by mode.
 
     Returns complex128 of shape `(*batch, len(speeds), 4)`; columns follow `MODES`
@@ -308,7 +324,7 @@ def _lowest(candidates: list[Array], valid: list[Array]) -> Array:
 
 
 @jax.jit
-def _critical_speeds(bike: Benchmark | LinearModel) -> CriticalSpeeds:
+def _critical_speeds(bike: Bicycle) -> CriticalSpeeds:
     c = _speed_polynomials(linear_model(bike))
     # h(w) = a3_0 a2(w) a1v(w) - a4 a1v(w)^2 - a3_0^2 a0(w), with a1v = a1 / v
     h2 = c.a3_0 * c.a2_1 * c.a1_1 - c.a4 * c.a1_1**2 - c.a3_0**2 * c.a0_2
@@ -337,7 +353,7 @@ def _safe_sqrt_nan(w: Array) -> Array:
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, w, 1.0)), jnp.nan)
 
 
-def critical_speeds(bike: Benchmark | LinearModel) -> CriticalSpeeds:
+def critical_speeds(bike: Bicycle) -> CriticalSpeeds:
     """Weave and capsize speeds [m/s], exact (roots of the characteristic polynomial).
 
     `weave`: the lowest speed at which the weave pair turns stable; `capsize`: the lowest

@@ -11,9 +11,14 @@ from typing import Any
 import numpy as np
 from jaxtyping import ArrayLike
 
+from ._plot_simulate import ground_track, roll_steer_history
+from ._plot_sweep import critical_speed_curves, influence_bars, trajectory_panels
 from ._stability import critical_speeds, eigenvalues
 
-__all__ = ["MODE_COLORS", "stability_map"]
+__all__ = [
+    "MODE_COLORS", "critical_speed_curves", "ground_track", "influence_bars", "roll_steer_history",
+    "stability_map", "trajectory_panels",
+]  # fmt: skip
 
 MODE_COLORS = {"weave": "tab:blue", "capsize": "tab:red", "castor": "tab:green"}
 

@@ -1,8 +1,16 @@
 """Shared fixtures: reference data, the shipped bicycles, numerics pinned to float64."""
 
 import json
+import os
 import pathlib
+import tempfile
 import warnings
+
+# One persistent compilation cache for the test processes, their notebook kernels and
+# subprocesses (set before JAX compiles anything): the integrator compiles for about a
+# minute, and several test files and notebooks need the same programs.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", os.path.join(tempfile.gettempdir(), "bikejax-test-jax-cache"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "1")
 
 import jax
 import pytest

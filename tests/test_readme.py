@@ -15,5 +15,6 @@ def test_readme_python_blocks_run(tmp_path, monkeypatch):
     assert blocks
     monkeypatch.chdir(tmp_path)
     (tmp_path / "tests").symlink_to(ROOT / "tests")
+    namespace: dict = {}  # the blocks build on each other, like cells of one session
     for block in blocks:
-        exec(compile(block, "README.md", "exec"), {})
+        exec(compile(block, "README.md", "exec"), namespace)

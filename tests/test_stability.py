@@ -220,3 +220,13 @@ def test_eigenvalues_of_random_bicycles_equal_lapack():
     ours = np.asarray(bikejax.eigenvalues(batch, speeds))
     lapack = np.linalg.eigvals(np.asarray(bikejax.state_matrix(jax.tree.map(lambda x: x[:, None], batch), speeds)))
     assert match_error(ours, lapack) < 1e-10
+
+
+def test_analysis_accepts_a_multibody_through_its_exact_linearization():
+    bike = bikejax.benchmark()
+    batch = jax.tree.map(lambda x: jnp.stack([x, x]), bikejax.to_multibody(bike))
+    speeds = bikejax.critical_speeds(batch)
+    np.testing.assert_allclose(np.asarray(speeds.weave), 4.29238253634111, rtol=1e-11)
+    np.testing.assert_allclose(np.asarray(speeds.capsize), 6.02426201538837, rtol=1e-11)
+    eigs = np.asarray(bikejax.eigenvalues(batch, [1.0, 5.0]))
+    np.testing.assert_allclose(eigs[1], np.asarray(bikejax.eigenvalues(bike, [1.0, 5.0])), rtol=1e-11, atol=1e-12)

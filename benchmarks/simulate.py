@@ -1,0 +1,100 @@
+"""Nonlinear runs: one 5 s run at dt = 1 ms and a vmapped batch, against in-process baselines.
+
+    python benchmarks/simulate.py [--quick] [--json FILE] [--batch N]
+
+Baselines, run in the same process: SciPy `solve_ivp` (RK45, rtol 1e-8) on the closed-form
+linear model (NumPy right-hand side), SciPy `solve_ivp` (RK45, rtol 1e-8) on the same
+nonlinear equations in minimal form (the jitted right-hand side called from Python, the way
+users drive JAX models from SciPy), and a Python loop of single `simulate` calls for the
+batch. Figures are after compilation; compile times are printed too.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from _timing import best_time, compile_time, parser, report
+from scipy.integrate import solve_ivp
+
+import bikejax
+from bikejax import _integrate as integrate
+from bikejax._multibody_parameters import to_multibody
+
+
+def linear_baseline(bike, speed, t_final):
+    M, C1, K0, K2 = (np.asarray(x) for x in bikejax.canonical(bike))
+    minv = np.linalg.inv(M)
+    stiffness = float(bike.g) * K0 + speed**2 * K2
+
+    def f(_, x):
+        return np.concatenate([x[2:], -minv @ (speed * C1 @ x[2:] + stiffness @ x[:2])])
+
+    return solve_ivp(f, (0, t_final), [0, 0, 0.5, 0], rtol=1e-8, atol=1e-10)
+
+
+def nonlinear_baseline(mb, speed, t_final):
+    model = integrate._model(mb)
+    spin = speed / float(mb.R_r)
+    rhs = jax.jit(lambda p, u: integrate._derivatives(model, model.gravity, p, u, "driven", spin, jnp.zeros(2))[1:])
+    p0 = np.asarray(integrate._initial_p(model, jnp.zeros(8)))
+
+    def f(_, y):
+        udot, pdot = rhs(y[:8], np.append(y[8:], spin))
+        return np.concatenate([pdot, udot])
+
+    jax.block_until_ready(rhs(p0, np.array([0.5, 0.0, spin])))
+    return solve_ivp(f, (0, t_final), np.concatenate([p0, [0.5, 0.0]]), rtol=1e-8, atol=1e-10)
+
+
+def main() -> None:
+    p = parser(__doc__.splitlines()[0])
+    p.add_argument("--batch", type=int, default=None, help="batch size (default 1024, --quick 32)")
+    args = p.parse_args()
+    batch = args.batch or (32 if args.quick else 1024)
+    loop_runs = 4 if args.quick else 8
+    bench = bikejax.benchmark()
+    mb = to_multibody(bench)
+    speed, t_final, dt = 5.0, 5.0, 1e-3
+
+    def single(rate=0.5):
+        return bikejax.simulate(mb, speed, t_final, dt, roll_rate=rate, save_every=10)
+
+    figures: dict[str, object] = {"steps per run": round(t_final / dt), "batch": batch}
+    figures["single: compile [s]"] = compile_time(single)
+    figures["single: run [s]"] = best_time(single, repeats=3)
+    figures["single: us per step"] = figures["single: run [s]"] / round(t_final / dt) * 1e6
+
+    start = time.perf_counter()
+    lin = linear_baseline(bench, speed, t_final)
+    figures["baseline scipy linear model [s]"] = time.perf_counter() - start
+    figures["baseline scipy linear model: rhs calls"] = int(lin.nfev)
+    start = time.perf_counter()
+    non = nonlinear_baseline(mb, speed, t_final)
+    figures["baseline scipy nonlinear (jitted rhs) [s]"] = time.perf_counter() - start
+    figures["baseline scipy nonlinear: rhs calls"] = int(non.nfev)
+    figures["ratio single vs scipy nonlinear"] = (
+        figures["baseline scipy nonlinear (jitted rhs) [s]"] / figures["single: run [s]"]
+    )
+    figures["ratio single vs scipy linear"] = figures["baseline scipy linear model [s]"] / figures["single: run [s]"]
+
+    rates = jnp.linspace(0.05, 0.5, batch)
+    batched = jax.jit(jax.vmap(lambda r: bikejax.simulate(mb, speed, t_final, dt, roll_rate=r, save_every=10)))
+    figures["batch: compile [s]"] = compile_time(lambda: batched(rates))
+    figures["batch: run [s]"] = best_time(lambda: batched(rates), repeats=1)
+    figures["batch: s per run"] = figures["batch: run [s]"] / batch
+    start = time.perf_counter()
+    for r in np.asarray(rates[:loop_runs]):
+        jax.block_until_ready(single(float(r)))
+    loop = (time.perf_counter() - start) / loop_runs * batch
+    figures["python loop of single runs (extrapolated) [s]"] = loop
+    figures["ratio batch vs python loop"] = loop / figures["batch: run [s]"]
+    check = jax.tree.map(lambda x: x[-1], batched(rates))
+    figures["batch max constraint residual"] = float(jnp.max(check.constraint_residual))
+    report(figures, args.json)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,344 @@
+"""The Whipple-Carvallo bicycle as a constrained four-body system (seed Section 2).
+
+Bodies (seed Fig. 1): 1 rear wheel, 2 rear frame with rider, 3 front frame (fork and
+handlebar), 4 front wheel; inertial data from a `Multibody` (see `_multibody_parameters`).
+
+Coordinates: `q` has 24 entries, `q[6i:6i+6] = (X, Y, Z, yaw, lean, pitch)` of body i+1:
+its mass centre in the seed's global axes (X forward, Y left, Z up, ground Z = 0) and
+Z-X-Y rotation angles with attitude `Rz(yaw) Rx(lean) Ry(pitch) A0_i` (`_multibody`). All
+four bodies have their Y axis along the axles, so the wheels spin in their pitch angle and
+the only singularity is a wheel lying flat (|lean| = 90 degrees); yaw is unbounded, so the
+model works at any heading (departure from the seed's X-Y-Z angles, which lock at 90
+degrees heading). Forward rolling has a positive wheel pitch rate. The reference
+configuration (seed Table 1 with r_B added to R_2, R_3, R_4, which the table omits) has
+all angles zero and the mass centres at the `Multibody` positions.
+
+Constraints, in the order of the seed's Eqs. 38 and 43:
+
+* C1 rear contact: height of the rear wheel's lowest rim point is zero (replaces Eq. 31,
+  exact at any attitude).
+* C2 drive, mode "driven" only: pitch_1 - pitch_2 = spin_rate t, the rear wheel's rotation
+  relative to the rear frame (Eq. 32 constrains the absolute wheel angle instead; both agree
+  to first order about straight running).
+* C3 revolute rear frame - rear wheel at the rear axle B (Eq. 33 with the bodies of Table 2
+  swapped so that the normals belong to the frame and the wheel's spin does not enter).
+* C4 revolute rear frame - front frame at C about the steer axis (Eq. 33, as Table 2).
+* C5 revolute front frame - front wheel at the front axle E (Eq. 33; the seed's Eq. 36
+  omits the fork offset: u_3(E) = (b_f, H_f - c_f, 0) when beta = epsilon).
+* C6 front contact height (replaces Eq. 37).
+* D1, D2 rear and front no-slip: global X and Y velocity of the wheel's material point at
+  the contact (Eqs. 39-42 generalized to any attitude).
+
+So 18 holonomic (17 in mode "coast") and 4 nonholonomic constraints, 24 - 22 = 2 degrees
+of freedom of velocity when driven (roll and steer rates), 3 when coasting.
+
+Functions for an integrator (issue 4) on the index-1 form `[[M, A^T], [A, 0]] [qdd; nu] =
+[Q_b; gamma]` with projection onto the constraints; all are pure, take `mb` first, accept
+traced inputs and use `mode` ("driven" or "coast") as a static option:
+
+* `reference_state(mb, speed)` -> (q, qdot) of upright straight running at `speed` [m/s].
+* `state(mb, yaw=, roll=, steer=, roll_rate=, steer_rate=, rear_spin_rate=, ...)` -> (q, qdot)
+  consistent with every constraint (rear frame pitch by Newton iteration).
+* `mass_matrix(mb, q)` (24, 24), block diagonal; `applied_forces(mb, q, qdot)` = Q_b
+  (gravity plus quadratic velocity vector).
+* `holonomic_residual(mb, q, t, mode=, spin_rate=)` C(q, t); `velocity_constraint_matrix(mb,
+  q, mode=)` A = [C_q; D]; `velocity_constraint_residual(mb, q, qdot, t, mode=, spin_rate=)`
+  = A qdot + C_t; `constraint_acceleration_term(mb, q, qdot, mode=)` gamma = -(dA/dt) qdot.
+* `accelerations(mb, q, qdot, mode=)` -> (qdd, nu).
+* `roll_steer(mb, q)` (roll, steer) in Meijaard's convention; `energy(mb, q, qdot)` T + U.
+
+Conventions for roll and steer (seed Eqs. 48-53, which give the same angles with steer of
+opposite sign and unsigned arctangents): roll is the lean angle of the rear frame (positive
+to the right: Meijaard's roll exactly, since Meijaard's axes are ours rotated by pi about
+X); steer is the rotation angle of the front frame relative to the rear frame about the
+downward steer axis (positive: front wheel turns right), from the relative rotation matrix,
+smooth for any angle.
+"""
+
+from __future__ import annotations
+
+from typing import Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike, Float
+
+from . import _multibody as mbd
+from ._multibody_parameters import (
+    Multibody,
+    _frame_lengths,
+    inertia_tensors,
+    mass_centres,
+    reference_orientations,
+)
+
+__all__ = [
+    "accelerations",
+    "applied_forces",
+    "constraint_acceleration_term",
+    "energy",
+    "holonomic_residual",
+    "mass_matrix",
+    "reference_state",
+    "roll_steer",
+    "state",
+    "velocity_constraint_matrix",
+    "velocity_constraint_residual",
+]
+
+Mode = Literal["driven", "coast"]
+Vector24 = Float[Array, "24"]
+Vector2 = Float[Array, "2"]
+
+_EX, _EY, _EZ = jnp.eye(3)
+_UP = _EZ
+_HORIZONTAL = jnp.stack([_EX, _EY])
+_ZERO3 = jnp.zeros(3)
+
+
+class _Parts(NamedTuple):
+    """The bicycle's bodies and joint data in body axes (derived from a Multibody)."""
+
+    bodies: mbd.RigidBody  # the four bodies stacked (leading axis 4)
+    radii: Array  # (R_r, R_f)
+    joints: tuple[Array, ...]  # the three revolute joints stacked (see _holonomic)
+    steer_axis: Array  # steer axis (down) in global axes, reference configuration
+
+
+# Revolute joints C3, C4, C5: (body i with the normals, body j with the axis) (seed Table 2).
+_JOINT_I, _JOINT_J = jnp.array([1, 1, 2]), jnp.array([0, 2, 3])
+_WHEELS = jnp.array([0, 3])
+
+
+def _parts(mb: Multibody) -> _Parts:
+    axes = reference_orientations(mb.beta, mb.epsilon)
+    centres = mass_centres(mb)
+    masses = jnp.stack([jnp.asarray(m, jnp.float64) for m in (mb.m_1, mb.m_2, mb.m_3, mb.m_4)])
+    L_r, _ = _frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
+    b = jnp.stack([0.0, 0.0, mb.R_r])
+    c = b + L_r * axes[1][:, 0]
+    e = jnp.stack([mb.W_b, 0.0, mb.R_f])
+    gamma = mb.epsilon - mb.beta  # the steer axis in body-2 axes is (sin gamma, -cos gamma, 0)
+    wheel_normals = jnp.stack([_EX, _EY])
+    steer_normals = jnp.stack([jnp.stack([jnp.cos(gamma), jnp.sin(gamma), 0.0]), _EZ])
+    local_i = jnp.stack([axes[1].T @ (b - centres[1]), axes[1].T @ (c - centres[1]), axes[2].T @ (e - centres[2])])
+    local_j = jnp.stack([_ZERO3, axes[2].T @ (c - centres[2]), _ZERO3])  # wheel centres at mass centres
+    return _Parts(
+        bodies=mbd.RigidBody(masses, inertia_tensors(mb), axes),
+        radii=jnp.stack([jnp.asarray(mb.R_r, jnp.float64), jnp.asarray(mb.R_f, jnp.float64)]),
+        joints=(local_i, jnp.stack([wheel_normals, steer_normals, wheel_normals]), local_j, jnp.stack([_EZ, _EX, _EZ])),
+        steer_axis=jnp.stack([jnp.sin(mb.epsilon), 0.0, -jnp.cos(mb.epsilon)]),
+    )
+
+
+def _body(p: _Parts, index) -> mbd.RigidBody:
+    return jax.tree.map(lambda x: x[index], p.bodies)
+
+
+def _check_mode(mode: str) -> None:
+    if mode not in ("driven", "coast"):
+        raise ValueError(f"mode must be 'driven' or 'coast', got {mode!r}")
+
+
+def _holonomic(p: _Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
+    """C(q) in the order of seed Eq. 38; the drive row C2 only when `drive_angle` is given.
+
+    The two wheel contacts and the three joints are each evaluated by one `vmap`."""
+    qs = q.reshape(4, 6)
+    height = jax.vmap(mbd.disc_height, in_axes=(0, 0, None, 0, None))
+    contacts = height(_body(p, _WHEELS), qs[_WHEELS], _EZ, p.radii, _UP)
+    local_i, normals_i, local_j, axis_j = p.joints
+    joints = jax.vmap(mbd.revolute)(
+        _body(p, _JOINT_I), qs[_JOINT_I], local_i, normals_i, _body(p, _JOINT_J), qs[_JOINT_J], local_j, axis_j
+    )
+    drive = [] if drive_angle is None else [mbd.prescribed_rotation(qs[0], qs[1], drive_angle)[None]]
+    return jnp.concatenate([contacts[:1], *drive, joints.reshape(15), contacts[1:]])
+
+
+def _nonholonomic(p: _Parts, q: Vector24, qdot: Vector24) -> Array:
+    """D(q) qdot (seed Eq. 43): X, Y slip velocities of the rear, then the front contact."""
+    slip = jax.vmap(mbd.disc_slip, in_axes=(0, 0, 0, None, 0, None))
+    wheels = _body(p, _WHEELS)
+    return slip(wheels, q.reshape(4, 6)[_WHEELS], qdot.reshape(4, 6)[_WHEELS], _EZ, p.radii, _HORIZONTAL).reshape(4)
+
+
+def _constraint_functions(p: _Parts, mode: Mode):
+    """(holonomic(q), nonholonomic(q, qdot)) at t = 0 for the assembly helpers."""
+    _check_mode(mode)
+    drive = 0.0 if mode == "driven" else None
+    return (lambda q: _holonomic(p, q, drive)), (lambda q, qdot: _nonholonomic(p, q, qdot))
+
+
+def _mass_blocks(p: _Parts, q: Vector24) -> Float[Array, "4 6 6"]:
+    return jax.vmap(mbd.mass_matrix)(p.bodies, q.reshape(4, 6))
+
+
+def _applied_forces(p: _Parts, q: Vector24, qdot: Vector24, g: ArrayLike) -> Vector24:
+    gravity = jnp.stack([0.0, 0.0, -g])
+
+    def body_forces(body, qi, vi):
+        return mbd.quadratic_velocity(body, qi, vi) + mbd.gravity_force(body, qi, gravity)
+
+    return jax.vmap(body_forces)(p.bodies, q.reshape(4, 6), qdot.reshape(4, 6)).reshape(24)
+
+
+def mass_matrix(mb: Multibody, q: Vector24) -> Float[Array, "24 24"]:
+    """System mass matrix (seed Eq. 28) [kg, kg m, kg m^2], block diagonal, by autodiff."""
+    return mbd.block_diagonal(_mass_blocks(_parts(mb), q))
+
+
+def applied_forces(mb: Multibody, q: Vector24, qdot: Vector24) -> Vector24:
+    """Q_b = Q_v + Q_e (seed Eq. 26): quadratic velocity vector plus gravity (-Z, mb.g)."""
+    return _applied_forces(_parts(mb), q, qdot, mb.g)
+
+
+def energy(mb: Multibody, q: Vector24, qdot: Vector24) -> Array:
+    """Total energy T + U [J], U = sum m_i g Z_i (seed Eq. 27)."""
+    gravity = jnp.stack([0.0, 0.0, -mb.g])
+
+    def body_energy(body, qi, vi):
+        return mbd.kinetic_energy(body, qi, vi) + mbd.potential_energy(body, qi, gravity)
+
+    return jnp.sum(jax.vmap(body_energy)(_parts(mb).bodies, q.reshape(4, 6), qdot.reshape(4, 6)))
+
+
+def holonomic_residual(
+    mb: Multibody, q: Vector24, t: ArrayLike = 0.0, *, mode: Mode = "coast", spin_rate: ArrayLike = 0.0
+) -> Array:
+    """C(q, t) [m and rad]: 18 entries when `mode="driven"` (rear wheel spinning relative to
+    the rear frame at `spin_rate` [rad/s] from angle 0 at t = 0), 17 when coasting."""
+    _check_mode(mode)
+    return _holonomic(_parts(mb), q, spin_rate * t if mode == "driven" else None)
+
+
+def velocity_constraint_matrix(mb: Multibody, q: Vector24, *, mode: Mode = "coast") -> Array:
+    """A = [C_q; D] (22 x 24 driven, 21 x 24 coasting), both blocks by `jax.jacfwd`."""
+    return mbd.velocity_constraint_matrix(*_constraint_functions(_parts(mb), mode), q)
+
+
+def velocity_constraint_residual(
+    mb: Multibody,
+    q: Vector24,
+    qdot: Vector24,
+    t: ArrayLike = 0.0,
+    *,
+    mode: Mode = "coast",
+    spin_rate: ArrayLike = 0.0,
+) -> Array:
+    """A qdot + C_t: the time derivative of C(q, t) stacked on D(q) qdot (zero on the
+    constraint manifold)."""
+    p = _parts(mb)
+    _check_mode(mode)
+    rate = spin_rate if mode == "driven" else None
+    holonomic = lambda x, s: _holonomic(p, x, None if rate is None else rate * s)  # noqa: E731
+    dc = jax.jvp(holonomic, (q, jnp.asarray(t, jnp.float64)), (qdot, jnp.ones((), jnp.float64)))[1]
+    return jnp.concatenate([dc, _nonholonomic(p, q, qdot)])
+
+
+def constraint_acceleration_term(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> Array:
+    """gamma = -(dA/dt) qdot, so that the constraints hold at acceleration level as
+    A qdd = gamma (the drive is linear in t, so it adds no term)."""
+    return mbd.constraint_acceleration_term(*_constraint_functions(_parts(mb), mode), q, qdot)
+
+
+def accelerations(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> tuple[Array, Array]:
+    """(qdd, nu) of the index-1 equations `M qdd + A^T nu = Q_b`, `A qdd = gamma`.
+
+    nu are the Lagrange multipliers in the order of A's rows [N, N m, m/s-conjugates].
+    """
+    p = _parts(mb)
+    holonomic, nonholonomic = _constraint_functions(p, mode)
+    a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
+    gamma = mbd.constraint_acceleration_term(holonomic, nonholonomic, q, qdot)
+    return mbd.index1_accelerations(_mass_blocks(p, q), a, _applied_forces(p, q, qdot, mb.g), gamma)
+
+
+def roll_steer(mb: Multibody, q: Vector24) -> Vector2:
+    """(roll, steer) [rad] in Meijaard's convention (both positive to the right).
+
+    Roll: lean angle of the rear frame. Steer: angle of the front frame's rotation relative
+    to the rear frame about the downward steer axis s, from Q = R_2^T R_3 = Rot(s, steer):
+    atan2(s . vee(Q), (tr Q - 1) / 2).
+    """
+    qs = q.reshape(4, 6)
+    relative = mbd.rotation(qs[1, 3:]).T @ mbd.rotation(qs[2, 3:])
+    axis = jnp.stack([jnp.sin(mb.epsilon), 0.0, -jnp.cos(mb.epsilon)])
+    steer = jnp.arctan2(axis @ mbd.vee(relative), 0.5 * (jnp.trace(relative) - 1.0))
+    return jnp.stack([qs[1, 4], steer])
+
+
+def reference_state(mb: Multibody, speed: ArrayLike) -> tuple[Vector24, Vector24]:
+    """(q, qdot) of upright straight running along +X at `speed` [m/s] through the
+    reference configuration at t = 0 (seed Table 1, run forward)."""
+    centres = mass_centres(mb)
+    q = jnp.concatenate([centres, jnp.zeros((4, 3))], axis=1).reshape(24)
+    v = jnp.asarray(speed, jnp.float64)
+    zero = jnp.zeros_like(v)
+    spins = (v / mb.R_r, zero, zero, v / mb.R_f)
+    qdot = jnp.stack([jnp.stack([v, zero, zero, zero, zero, s]) for s in spins]).reshape(24)
+    return q, qdot
+
+
+def _configuration(p: _Parts, pitch, yaw, roll, steer, x, y, rear_spin, front_spin) -> Vector24:
+    """q from the rear frame's (yaw, roll, pitch) in our axes, steer, rear contact (x, y)
+    and the wheels' rotations relative to their frames; satisfies every holonomic
+    constraint except the front contact height C6."""
+    local_i, _, local_j, _ = p.joints
+    r2 = mbd.rotation(jnp.stack([yaw, roll, pitch]))
+    axle = r2 @ _EY
+    lift = _UP - (_UP @ axle) * axle
+    centre = jnp.stack([x, y, 0.0]) + p.radii[0] * lift / jnp.sqrt(lift @ lift)
+    a2 = r2 @ p.bodies.orientation[1]
+    g2 = centre - a2 @ local_i[0]
+    r3 = r2 @ mbd.axis_rotation(p.steer_axis, steer)
+    a3 = r3 @ p.bodies.orientation[2]
+    g3 = g2 + a2 @ local_i[1] - a3 @ local_j[1]
+    angles3 = mbd.rotation_angles(mbd.rot_z(-yaw) @ r3) + jnp.stack([yaw, 0.0, 0.0])
+    return jnp.concatenate(
+        [
+            centre, jnp.stack([yaw, roll, pitch + rear_spin]),
+            g2, jnp.stack([yaw, roll, pitch]),
+            g3, angles3,
+            g3 + a3 @ local_i[2], angles3 + jnp.stack([0.0, 0.0, front_spin]),
+        ]
+    )  # fmt: skip
+
+
+def state(
+    mb: Multibody,
+    *,
+    yaw: ArrayLike = 0.0,
+    roll: ArrayLike = 0.0,
+    steer: ArrayLike = 0.0,
+    roll_rate: ArrayLike = 0.0,
+    steer_rate: ArrayLike = 0.0,
+    rear_spin_rate: ArrayLike = 0.0,
+    x: ArrayLike = 0.0,
+    y: ArrayLike = 0.0,
+    rear_spin: ArrayLike = 0.0,
+    front_spin: ArrayLike = 0.0,
+    iterations: int = 12,
+) -> tuple[Vector24, Vector24]:
+    """(q, qdot) satisfying every constraint, from Meijaard-convention angles.
+
+    `yaw` [rad]: heading of the rear frame, positive turning right (about Meijaard's z,
+    down); `roll`, `steer` [rad] and their rates [rad/s] as in `roll_steer`;
+    `rear_spin_rate` [rad/s]: rear wheel rotation rate relative to the rear frame, positive
+    rolling forward (the opposite of Meijaard's right-handed wheel rates); `x`, `y` [m]:
+    rear contact point (our axes, Y left); `rear_spin`, `front_spin` [rad]: wheel rotations
+    relative to their frames. The rear frame's pitch solves the front contact condition by
+    `iterations` Newton steps from 0. Returns coordinates in our axes.
+    """
+    p = _parts(mb)
+    f = lambda s: _configuration(p, s, -yaw, roll, steer, x, y, rear_spin, front_spin)  # noqa: E731
+    height = lambda s: mbd.disc_height(_body(p, 3), f(s)[18:], _EZ, p.radii[1], _UP)  # noqa: E731
+    pitch = jax.lax.fori_loop(
+        0, iterations, lambda _, s: s - height(s) / jax.grad(height)(s), jnp.zeros((), jnp.float64)
+    )
+    q = f(pitch)
+    holonomic, nonholonomic = _constraint_functions(p, "coast")
+    a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
+    spin = jnp.zeros(24).at[5].set(1.0).at[11].set(-1.0)
+    rows = jnp.concatenate([a, jax.jacfwd(lambda x_: roll_steer(mb, x_))(q), spin[None]])
+    rates = jnp.stack([roll_rate, steer_rate, rear_spin_rate]).astype(jnp.float64)
+    return q, jnp.linalg.solve(rows, jnp.concatenate([jnp.zeros(a.shape[0]), rates]))

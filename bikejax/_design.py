@@ -1,0 +1,461 @@
+"""Gradient-based design: differentiable objectives and a bounded optax optimizer.
+
+Objectives are pure functions of a bicycle (`Benchmark` or `Multibody`; a `Multibody` is
+converted exactly with `to_benchmark` for the linear ones) returning a float64 scalar,
+so `jax.grad` works on them:
+
+* `band_width(bike)`: width of the self-stable speed band, v_c - v_w [m/s]; defined and
+  finite everywhere (where there is no band: minus the `stability_margin` [1/s]).
+* `weave_speed(bike)`: the weave speed [m/s] (capped); `weave_speed_error(bike, target)`
+  its squared distance to a target [m^2/s^2], e.g. "self-stable from 3 m/s".
+* `weave_damping(bike, speed)`: decay rate -Re(lambda_weave) of the weave at a speed [1/s].
+* `roll_steer_gain(bike, speed, frequency)`: |H(i omega)| of roll per steer torque
+  [rad/(N m)], the handling transfer of the linear model.
+* `peak_roll(bike, simulate)`: the largest |roll| [rad] of a run of any simulate-like
+  callable (the nonlinear integrator, `bikejax.simulate`, adapted by a lambda).
+
+`optimize(bike, objective, free, bounds=..., constraints=..., steps=..., optimizer=...)`
+runs optax on an unconstrained reparameterization of the free parameters (module
+`_Transform`: a sigmoid onto finite bounds, an exponential onto half-open ones), rejects
+(by halving) any step that leaves the physically valid set (`validate()` on every
+iterate: PD inertias, triangle inequality, closing geometry), and returns an
+`OptimizeResult` with the bicycle, the path and the final gradient.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import NamedTuple, Protocol
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from jaxtyping import Array, ArrayLike, Float
+
+from ._benchmark import Benchmark
+from ._multibody_parameters import Multibody, to_benchmark
+from ._parameter_set import InvalidParameterError
+from ._stability import critical_speeds, eigenvalues, linear_model
+
+__all__ = [
+    "CONSTRAINTS",
+    "OBJECTIVES",
+    "History",
+    "Objective",
+    "OptimizeResult",
+    "band_width",
+    "named_objective",
+    "optimize",
+    "peak_roll",
+    "physical_range",
+    "roll_steer_gain",
+    "stability_margin",
+    "weave_damping",
+    "weave_speed",
+    "weave_speed_error",
+]
+
+Bike = Benchmark | Multibody
+Scalar = Float[Array, ""]
+
+
+class Objective(Protocol):
+    """A differentiable function of a bicycle returning a scalar (float64)."""
+
+    def __call__(self, bike: Bike, /) -> Scalar: ...
+
+
+def _as_benchmark(bike: Bike) -> Benchmark:
+    if isinstance(bike, Multibody):
+        return to_benchmark(bike)
+    if isinstance(bike, Benchmark):
+        return bike
+    raise TypeError(f"expected a Benchmark or Multibody, got {type(bike).__name__}")
+
+
+# --- objectives -----------------------------------------------------------------------
+
+
+def _capped(speed: Array, v_max: ArrayLike) -> Array:
+    """min(speed, v_max), with NaN (no such speed) read as v_max; finite gradients."""
+    return jnp.where(jnp.isnan(speed), v_max, jnp.minimum(jnp.where(jnp.isnan(speed), 0.0, speed), v_max))
+
+
+def weave_speed(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
+    """The weave speed v_w [m/s] (`critical_speeds(...).weave`), capped at `v_max`.
+
+    Where the weave never turns stable (NaN from `critical_speeds`) this returns `v_max`
+    with a zero gradient, so it is defined and finite everywhere.
+    """
+    return _capped(critical_speeds(_as_benchmark(bike)).weave, v_max)
+
+
+def weave_speed_error(bike: Bike, target: ArrayLike = 3.0, *, v_max: ArrayLike = 10.0) -> Scalar:
+    """(v_w - target)^2 [m^2/s^2], with v_w = `weave_speed(bike, v_max=v_max)`: minimize it
+    to make a bicycle self-stable from `target` [m/s] (a cargo or child's bicycle)."""
+    return (weave_speed(bike, v_max=v_max) - target) ** 2
+
+
+def stability_margin(bike: Bike, *, v_max: ArrayLike = 10.0, n: int = 401) -> Scalar:
+    """min over speeds v in [0, v_max] of max Re(lambda(v)) [1/s]: < 0 where some speed is
+    self-stable, > 0 (how far from stable the least unstable speed is) where none is.
+
+    Evaluated on a grid of `n` speeds, then on `n` speeds across the two cells around the
+    grid minimum (resolution v_max / (n - 1)^2 / 2). Its gradient is the gradient at the
+    minimizing grid speed (which itself is held fixed).
+    """
+    bench = _as_benchmark(bike)
+    cell = v_max / (n - 1)
+
+    def largest_real_part(speeds: Array) -> Array:
+        return jnp.max(jnp.real(eigenvalues(bench, speeds)), axis=-1)
+
+    coarse = jnp.linspace(0.0, 1.0, n) * v_max
+    centre = jax.lax.stop_gradient(coarse[jnp.argmin(largest_real_part(coarse))])
+    fine = jnp.clip(centre + jnp.linspace(-1.0, 1.0, n) * cell, 0.0, v_max)
+    return jnp.min(largest_real_part(fine))
+
+
+def band_width(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
+    """Width of the self-stable speed band: min(v_c, v_max) - v_w [m/s], or, where no speed
+    up to v_max is self-stable, -stability_margin(bike) [1/s] (<= 0).
+
+    v_w, v_c are `critical_speeds(bike)`; a capsize speed that does not exist (capsize stable
+    above v_w) counts as v_max. "No band" means v_w is NaN (the weave never turns stable) or
+    >= v_max. Both pieces are zero where the band closes, so the value is continuous there
+    up to the resolution of `stability_margin` (2.5e-4 m/s), it is never NaN, and its
+    gradient is finite everywhere; the gradient (and the unit) changes at the edge. Maximize
+    it: the negative piece pulls a bicycle without a band towards having one.
+    """
+    bench = _as_benchmark(bike)
+    weave, capsize = critical_speeds(bench)
+    has_band = jnp.isfinite(weave) & (weave < v_max)
+    width = _capped(capsize, v_max) - jnp.where(has_band, weave, 0.0)
+    return jnp.where(has_band, width, -stability_margin(bench, v_max=v_max))
+
+
+def weave_damping(bike: Bike, speed: ArrayLike) -> Scalar:
+    """Decay rate of the weave at `speed` [m/s]: -Re(lambda_weave) [1/s], positive when the
+    weave is damped (column 0 of `eigenvalues`, see `bikejax.MODES`). Maximize it."""
+    return -jnp.real(eigenvalues(_as_benchmark(bike), jnp.reshape(jnp.asarray(speed, jnp.float64), (1,)))[0, 0])
+
+
+def roll_steer_gain(bike: Bike, speed: ArrayLike, frequency: ArrayLike = 0.0) -> Scalar:
+    """|H(i omega)| [rad/(N m)]: amplitude of roll per unit steer torque at `speed` [m/s]
+    and angular frequency `frequency` = omega [rad/s] (0: the static gain).
+
+    H(s) = [(M s^2 + v C1 s + g K0 + v^2 K2)^-1]_(roll, steer) = -A_12(s) / det A(s) of the
+    linear model, roll and steer torque both positive to the right. Infinite where det A = 0
+    (a steady turn at the capsize speed for omega = 0, an undamped mode at omega).
+    """
+    M, C1, K0, K2, g = linear_model(_as_benchmark(bike))
+    v = jnp.asarray(speed, dtype=jnp.float64)
+    s = 1j * jnp.asarray(frequency, dtype=jnp.float64)
+    a = M * s**2 + v * C1 * s + g * K0 + v**2 * K2
+    det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
+    return jnp.abs(a[0, 1]) / jnp.abs(det)
+
+
+def peak_roll(bike: Bike, simulate: Callable[[Bike], ArrayLike]) -> Scalar:
+    """max |roll| [rad] over a run: `simulate(bike)` returns the roll angles of a
+    trajectory (any array; e.g. `lambda mb: bikejax.simulate(mb, 5.0, 3.0, 0.01, ...)`
+    followed by picking the roll, after a lateral push as the initial roll rate).
+    Differentiable when `simulate` is (a fixed-step `lax.scan` integrator is)."""
+    return jnp.max(jnp.abs(jnp.asarray(simulate(bike))))
+
+
+OBJECTIVES: dict[str, str] = {
+    "band-width": "maximize band_width, v_c - v_w [m/s]",
+    "weave-speed": "minimize weave_speed_error, (v_w - target)^2 [m^2/s^2]",
+    "weave-damping": "maximize weave_damping at speed, -Re(lambda_weave) [1/s]",
+    "roll-gain": "maximize roll_steer_gain at speed and frequency, |roll / steer torque| [rad/(N m)]",
+}
+"""The objectives by name (command line), each with its default sense."""
+
+
+def named_objective(
+    name: str, *, speed: float = 5.0, frequency: float = 0.0, target: float = 3.0
+) -> tuple[Objective, bool]:
+    """(objective, maximize) for a name of `OBJECTIVES`; `speed` [m/s] and `frequency`
+    [rad/s] parameterize weave-damping and roll-gain, `target` [m/s] weave-speed."""
+    table: dict[str, tuple[Objective, bool]] = {
+        "band-width": (band_width, True),
+        "weave-speed": (lambda bike: weave_speed_error(bike, target), False),
+        "weave-damping": (lambda bike: weave_damping(bike, speed), True),
+        "roll-gain": (lambda bike: roll_steer_gain(bike, speed, frequency), True),
+    }
+    if name not in table:
+        raise ValueError(f"unknown objective {name!r}; known: {', '.join(OBJECTIVES)}")
+    return table[name]
+
+
+# --- bounds and the reparameterization ------------------------------------------------
+
+_POSITIVE = {
+    Benchmark: (
+        "w", "g", "rR", "rF", "mR", "mB", "mH", "mF",
+        "IRxx", "IRyy", "IBxx", "IByy", "IBzz", "IHxx", "IHyy", "IHzz", "IFxx", "IFyy",
+    ),
+    Multibody: ("R_r", "R_f", "W_b", "g", *(f"{p}{i}" for i in range(1, 5) for p in ("m_", "I_xx", "I_yy", "I_zz"))),
+}  # fmt: skip
+_ANGLES = {Benchmark: {"lam": (0.0, math.pi / 2)}, Multibody: {"epsilon": (-math.pi / 2, math.pi / 2)}}
+# Multibody wheel mass centres sit at the axles: set from the geometry, never free.
+_AXLES = {"z_G1": "R_r", "x_G4": "W_b", "z_G4": "R_f", "x_G1": None, "y_G1": None, "y_G4": None}
+_CARRIER = {Benchmark: "mB", Multibody: "m_2"}  # absorbs mass changes under "total_mass"
+_MASSES = {Benchmark: ("mR", "mB", "mH", "mF"), Multibody: ("m_1", "m_2", "m_3", "m_4")}
+
+CONSTRAINTS: dict[str, str] = {
+    "total_mass": "hold the total mass: the rear frame (with rider) mass mB / m_2 takes up "
+    "every change of the other masses (and must not be free)",
+}
+"""Equality constraints `optimize` accepts, each enforced exactly by elimination."""
+
+
+def physical_range(kind: type[Bike], name: str) -> tuple[float, float]:
+    """The open interval of values of parameter `name` of `kind` (Benchmark or Multibody)
+    that validity allows on its own (masses, radii, diagonal inertias > 0; lam in
+    (0, pi/2); epsilon in (-pi/2, pi/2)); (-inf, inf) for the others. Joint conditions
+    (triangle inequality, closing geometry) are checked on every iterate instead."""
+    if name not in kind.names():
+        raise InvalidParameterError(f"{kind.__name__}: unknown parameter {name!r}")
+    if name in _POSITIVE[kind]:
+        return 0.0, math.inf
+    return _ANGLES[kind].get(name, (-math.inf, math.inf))
+
+
+class _Transform(NamedTuple):
+    """x = lo + (hi - lo) sigmoid(u) (finite bounds), lo + (x0 - lo) e^u or hi - (hi - x0) e^u
+    (one bound), x0 + |x0| u (none; scale 1 where x0 = 0): u is dimensionless and 0 or
+    logit(relative position) at the start, so one learning rate suits every parameter."""
+
+    names: tuple[str, ...]
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    x0: tuple[float, ...]
+
+    def physical(self, u: Array) -> dict[str, Array]:
+        out = {}
+        for k, (name, lo, hi, x0) in enumerate(zip(self.names, self.lo, self.hi, self.x0)):
+            if math.isfinite(lo) and math.isfinite(hi):
+                out[name] = lo + (hi - lo) * jax.nn.sigmoid(u[k])
+            elif math.isfinite(lo):
+                out[name] = lo + (x0 - lo) * jnp.exp(u[k])
+            elif math.isfinite(hi):
+                out[name] = hi - (hi - x0) * jnp.exp(u[k])
+            else:
+                out[name] = x0 + (abs(x0) or 1.0) * u[k]
+        return out
+
+    def initial(self) -> Array:
+        u = [
+            math.log((x0 - lo) / (hi - x0)) if math.isfinite(lo) and math.isfinite(hi) else 0.0
+            for lo, hi, x0 in zip(self.lo, self.hi, self.x0)
+        ]
+        return jnp.asarray(u, dtype=jnp.float64)
+
+
+def _scalar(bike: Bike, name: str) -> float:
+    value = np.asarray(getattr(bike, name), dtype=np.float64)
+    if value.shape != ():
+        raise ValueError(f"optimize: needs a single bicycle, but {name} has shape {value.shape}")
+    return float(value)
+
+
+def _transform(bike: Bike, free: Sequence[str], bounds: Mapping[str, tuple[float, float]]) -> _Transform:
+    kind = type(bike)
+    if isinstance(free, str) or not free:
+        raise ValueError("optimize: free must be a non-empty sequence of parameter names")
+    for name in free:
+        if name not in kind.names():
+            raise InvalidParameterError(f"optimize: unknown free parameter {name!r} of {kind.__name__}")
+        if kind is Multibody and name in _AXLES:
+            raise InvalidParameterError(f"optimize: {name} puts a wheel mass centre at its axle and cannot be free")
+    if len(set(free)) != len(free):
+        raise ValueError(f"optimize: free parameters repeat: {list(free)}")
+    extra = sorted(set(bounds) - set(free))
+    if extra:
+        raise ValueError(f"optimize: bounds given for {', '.join(extra)}, which are not free")
+    lo, hi, x0 = [], [], []
+    for name in free:
+        p_lo, p_hi = physical_range(kind, name)
+        b_lo, b_hi = (float(x) for x in bounds.get(name, (p_lo, p_hi)))
+        value = _scalar(bike, name)
+        if not b_lo < b_hi:
+            raise ValueError(f"optimize: bounds for {name} need lo < hi, got ({b_lo}, {b_hi})")
+        if b_lo < p_lo or b_hi > p_hi:
+            raise InvalidParameterError(
+                f"optimize: bounds ({b_lo}, {b_hi}) for {name} reach outside its physical range ({p_lo}, {p_hi})"
+            )
+        if not b_lo < value < b_hi:
+            raise ValueError(f"optimize: the initial {name} = {value:.6g} is not inside its bounds ({b_lo}, {b_hi})")
+        lo.append(b_lo)
+        hi.append(b_hi)
+        x0.append(value)
+    return _Transform(tuple(free), tuple(lo), tuple(hi), tuple(x0))
+
+
+def _assembler(bike: Bike, free: Sequence[str], constraints: Sequence[str]) -> Callable[[Mapping], Bike]:
+    """values of the free parameters -> the whole bicycle, constraints applied. Concrete
+    values are validated by the constructor (raising InvalidParameterError)."""
+    kind = type(bike)
+    unknown = sorted(set(constraints) - set(CONSTRAINTS))
+    if unknown:
+        raise ValueError(f"optimize: unknown constraint(s) {', '.join(unknown)}; known: {', '.join(CONSTRAINTS)}")
+    base = {name: _scalar(bike, name) for name in kind.names()}
+    carrier = _CARRIER[kind]
+    if "total_mass" in constraints and carrier in free:
+        raise ValueError(f"optimize: with the total_mass constraint {carrier} takes up mass changes and cannot be free")
+    total = sum(base[m] for m in _MASSES[kind])
+
+    def assemble(values: Mapping) -> Bike:
+        full = base | dict(values)
+        if "total_mass" in constraints:
+            full[carrier] = total - sum(full[m] for m in _MASSES[kind] if m != carrier)
+        if kind is Multibody:
+            full |= {name: full[source] for name, source in _AXLES.items() if source is not None}
+        return kind(**full)
+
+    return assemble
+
+
+# --- the optimizer --------------------------------------------------------------------
+
+
+class History(NamedTuple):
+    """The optimization path: one entry per evaluated iterate (the start included)."""
+
+    objective: np.ndarray  # objective values, in the objective's own units
+    parameters: dict[str, np.ndarray]  # free parameter values [their units]
+    grad_norm: np.ndarray  # |d objective / d u|, u the dimensionless variables (_Transform)
+
+
+class OptimizeResult(NamedTuple):
+    """What `optimize` returns.
+
+    `bike`: the optimized bicycle (validated, same type as the input); `value`: its
+    objective; `history`: the path; `grad_norm`: |d objective / d u| at the end (u the
+    dimensionless variables); `gradient`: d objective / d parameter at the end, by free
+    parameter [objective units per parameter unit] (nonzero at an active bound);
+    `converged`: grad_norm <= gtol; `status`: "converged", "max_steps" or "stalled"
+    (no step of 2^-30 the proposed one stayed physically valid); `steps`: steps taken.
+    """
+
+    bike: Bike
+    value: float
+    history: History
+    grad_norm: float
+    gradient: dict[str, float]
+    converged: bool
+    status: str
+    steps: int
+
+
+def optimize(
+    bike: Bike,
+    objective: Objective,
+    free: Sequence[str],
+    *,
+    bounds: Mapping[str, tuple[float, float]] | None = None,
+    constraints: Sequence[str] = (),
+    steps: int = 200,
+    optimizer: optax.GradientTransformation | None = None,
+    maximize: bool = False,
+    gtol: float = 1e-8,
+) -> OptimizeResult:
+    """Minimize (or with `maximize=True` maximize) `objective(bike)` over the parameters `free`.
+
+    **Arguments:**
+
+    - `bike`: a single `Benchmark` or `Multibody`; the other parameters stay fixed.
+    - `objective`: a differentiable function of a bicycle of that type returning a scalar
+      (the objectives of this module, or your own).
+    - `free`: names of the parameters to change, e.g. `["c", "IFyy"]` (trail via `c` or
+      `lam` in a Benchmark; via `H_f` or `epsilon` in a Multibody).
+    - `bounds`: `{name: (lo, hi)}`, inside `physical_range`; unbounded sides default to
+      it (e.g. masses (0, inf)). The initial value must lie strictly inside.
+    - `constraints`: names from `CONSTRAINTS`, e.g. `("total_mass",)`. The wheelbase is a
+      parameter in both parameterizations: it is held by leaving `w` / `W_b` out of `free`.
+    - `steps`: the most optimizer steps; `optimizer`: an optax transformation acting on
+      the dimensionless variables u (default `optax.adam(0.05)`); `gtol`: stop once
+      |d objective / d u| <= gtol.
+
+    Every iterate is a valid bicycle: bounds hold through the reparameterization, and a
+    step that breaks a joint condition (triangle inequality, geometry) is replaced by the
+    step without the move of one parameter (the first that is valid, so an active
+    condition holds that parameter), or else halved until it is valid. The step function
+    is jitted once per call. Returns an `OptimizeResult`.
+    """
+    if not callable(objective):
+        raise TypeError(f"optimize: objective must be callable, got {type(objective).__name__}")
+    if not isinstance(bike, (Benchmark, Multibody)):
+        raise TypeError(f"optimize: expected a Benchmark or Multibody, got {type(bike).__name__}")
+    if steps < 0:
+        raise ValueError(f"optimize: steps must be >= 0, got {steps}")
+    transform = _transform(bike, free, bounds or {})
+    assemble = _assembler(bike, free, constraints)
+    optimizer = optax.adam(0.05) if optimizer is None else optimizer
+    sign = -1.0 if maximize else 1.0
+
+    def evaluate(u: Array) -> tuple[Array, dict[str, Array], Array]:
+        """objective, its gradient by physical parameter, and sign * gradient by u."""
+        x, pullback = jax.vjp(transform.physical, u)
+        value, gradient = jax.value_and_grad(lambda x: objective(assemble(x)))(x)
+        return value, gradient, sign * pullback(gradient)[0]
+
+    @jax.jit
+    def step(u, state):
+        value, gradient, grad_u = evaluate(u)
+        updates, state = optimizer.update(grad_u, state, u)
+        return value, gradient, jnp.linalg.norm(grad_u), optax.apply_updates(u, updates), state
+
+    to_physical = jax.jit(transform.physical)
+    u = transform.initial()
+    state = optimizer.init(u)
+    values, norms, path = [], [], [u]
+    status = "max_steps"
+    for k in range(steps + 1):  # the last pass only evaluates the final iterate
+        value, gradient, norm, proposal, state = step(u, state)
+        values.append(float(value))
+        norms.append(float(norm))
+        if norm <= gtol:
+            status = "converged"
+            break
+        if k == steps:
+            break
+        accepted = _valid_step(assemble, to_physical, u, proposal)
+        if accepted is None:
+            status = "stalled"
+            break
+        u = accepted
+        path.append(u)
+    parameters = jax.jit(jax.vmap(transform.physical))(jnp.stack(path))
+    return OptimizeResult(
+        bike=assemble({k: float(v) for k, v in to_physical(u).items()}),
+        value=values[-1],
+        history=History(np.asarray(values), {k: np.asarray(v) for k, v in parameters.items()}, np.asarray(norms)),
+        grad_norm=norms[-1],
+        gradient={k: float(v) for k, v in gradient.items()},
+        converged=status == "converged",
+        status=status,
+        steps=len(path) - 1,
+    )
+
+
+def _valid_step(assemble, to_physical, u: Array, proposal: Array, halvings: int = 30) -> Array | None:
+    """The first valid bicycle among: the proposal; the proposal with one coordinate kept
+    at u (in order: a joint condition active on that parameter, as a triangle inequality
+    IFyy <= 2 IFxx, stops only its move); the proposal halved toward u, up to `halvings`
+    times. None if none is valid."""
+    n = u.shape[0]
+    keep = (proposal.at[j].set(u[j]) for j in range(n if n > 1 else 0))
+    halved = (u + 0.5**k * (proposal - u) for k in range(1, halvings + 1))
+    for candidate in itertools.chain([proposal], keep, halved):
+        try:
+            assemble({k: float(v) for k, v in to_physical(candidate).items()})
+            return candidate
+        except InvalidParameterError:
+            continue
+    return None

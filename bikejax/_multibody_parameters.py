@@ -1,0 +1,325 @@
+"""The seed's 47-parameter multibody description of the Whipple-Carvallo bicycle.
+
+Axes (seed Section 2): global X forward, Y to the left, Z up, origin at the rear contact
+point in the upright reference configuration. This is Meijaard's frame rotated by pi about
+X (x_M = X, y_M = -Y, z_M = -Z).
+
+Geometry (seed Eqs. 11-14): rear axle B = (0, 0, R_r); C = B + L_r (cos beta, 0, sin beta)
+is the point of the steer axis reached from B along the "rear frame line" at angle beta;
+D = C + L_f s with s = (sin eps, 0, -cos eps) the steer axis pointing down; the front axle
+E = D + H_f (cos eps, 0, sin eps) = (W_b, 0, R_f) (the seed's Eq. 12 prints the last step
+as a Y offset, a typo). The trail is T_b = R_f tan(eps) - H_f / cos(eps) (Eq. 14), so
+H_f = R_f sin(eps) - T_b cos(eps) is the perpendicular fork offset.
+
+Body axes in the reference configuration (seed Table 1): `A0_i = Rx(pi/2) Rz(alpha_i)`
+with alpha = (0, beta, eps - pi/2, 0): x_i forward (body 2: along B->C; body 3: down the
+steer axis), y_i up in the body's plane, z_i to the right along the axles. Inertia tensors
+`I_..i` are about the mass centre in these axes, which is what the seed's Tables 3-4 list
+(its Eq. 46 states only the rotation by 3 pi / 2 about X and omits the rotation by alpha_i
+about z_i, which its tables nevertheless contain).
+
+Choice of beta: `to_multibody` uses beta = eps as the seed does (Table 3: beta = eps =
+0.3142 rad). Then B->C is perpendicular to the steer axis (C is the foot of the
+perpendicular from the rear axle onto the steer axis), cos(beta - eps) = 1 in Eq. 13 and the
+steer axis is the body-2 y axis. Any beta with cos(beta - eps) > 0 describes the same
+bicycle (C only slides along the steer axis); only the body-2 axes of the inertia change.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike
+
+from ._benchmark import Benchmark
+from ._multibody import rot_z
+from ._parameter_set import (
+    InvalidParameterError,
+    ParameterSet,
+    check_inertia,
+    check_positive,
+    lenient_triangle_inequality,
+    parameter_set,
+)
+
+__all__ = ["Multibody", "multibody_geometry", "to_benchmark", "to_multibody"]
+
+_BODIES = {1: "rear wheel", 2: "rear frame (with rider)", 3: "front frame (fork, handlebar)", 4: "front wheel"}
+
+_FIELDS: dict[str, tuple[str, str]] = {
+    "R_r": ("m", "rear wheel radius"),
+    "R_f": ("m", "front wheel radius"),
+    "W_b": ("m", "wheelbase"),
+    "H_f": ("m", "fork offset: distance from the steer axis to the front axle, positive forward"),
+    "beta": ("rad", "rear frame angle: B->C above horizontal (seed Fig. 2)"),
+    "epsilon": ("rad", "caster angle: steer axis from vertical (Meijaard's lam)"),
+}
+for _i, _body in _BODIES.items():
+    _FIELDS |= {
+        f"x_G{_i}": ("m", f"{_body} mass centre X in the reference configuration (forward)"),
+        f"y_G{_i}": ("m", f"{_body} mass centre Y in the reference configuration (left)"),
+        f"z_G{_i}": ("m", f"{_body} mass centre Z in the reference configuration (up)"),
+        f"m_{_i}": ("kg", f"{_body} mass"),
+        f"I_xx{_i}": ("kg m^2", f"{_body} inertia tensor xx entry, body axes, about the mass centre"),
+        f"I_yy{_i}": ("kg m^2", f"{_body} inertia tensor yy entry"),
+        f"I_zz{_i}": ("kg m^2", f"{_body} inertia tensor zz entry (z: along the axles)"),
+        f"I_xy{_i}": ("kg m^2", f"{_body} inertia tensor xy entry (tensor entry, -sum m x y)"),
+        f"I_xz{_i}": ("kg m^2", f"{_body} inertia tensor xz entry"),
+        f"I_yz{_i}": ("kg m^2", f"{_body} inertia tensor yz entry"),
+    }
+_FIELDS["g"] = ("m/s^2", "gravitational acceleration (along -Z)")
+
+# Meijaard axes from the seed's global axes and back (a rotation by pi about X).
+_FLIP = np.diag([1.0, -1.0, -1.0])
+# Rx(pi/2) without rounding: body y up, body z to the right (global -Y).
+_UPRIGHT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+@parameter_set
+class Multibody(ParameterSet):
+    """The 47 parameters of the seed's multibody bicycle (Eqs. 11, 29-30 and g).
+
+    Six geometric parameters `R_r R_f W_b H_f beta epsilon`, then for each body i = 1..4
+    (rear wheel, rear frame with rider, front frame, front wheel) the mass-centre position
+    `x_Gi y_Gi z_Gi` in the reference configuration (global axes X forward, Y left, Z up;
+    the seed's Table 3 rows R_i), the mass `m_i` and the inertia tensor entries
+    `I_xxi ... I_yzi` about the mass centre in body axes (see the module docstring), then
+    `g`. Every field is a float or an array (a batch); construct by keyword or with
+    `to_multibody(benchmark)`.
+
+    Validation (concrete values only): finite; radii, W_b, masses and g > 0;
+    |epsilon| < pi/2; cos(beta - epsilon) > 0; the geometry closes with L_r > 0 (L_f may have
+    either sign: it is negative when the front axle's foot on the steer axis lies above C,
+    a valid bicycle, e.g. a near-vertical steer axis with a large front wheel);
+    the wheel mass centres at their axles (0, 0, R_r) and (W_b, 0, R_f); each inertia
+    tensor positive definite and obeying the triangle inequality.
+    """
+
+    R_r: ArrayLike
+    R_f: ArrayLike
+    W_b: ArrayLike
+    H_f: ArrayLike
+    beta: ArrayLike
+    epsilon: ArrayLike
+    x_G1: ArrayLike
+    y_G1: ArrayLike
+    z_G1: ArrayLike
+    m_1: ArrayLike
+    I_xx1: ArrayLike
+    I_yy1: ArrayLike
+    I_zz1: ArrayLike
+    I_xy1: ArrayLike
+    I_xz1: ArrayLike
+    I_yz1: ArrayLike
+    x_G2: ArrayLike
+    y_G2: ArrayLike
+    z_G2: ArrayLike
+    m_2: ArrayLike
+    I_xx2: ArrayLike
+    I_yy2: ArrayLike
+    I_zz2: ArrayLike
+    I_xy2: ArrayLike
+    I_xz2: ArrayLike
+    I_yz2: ArrayLike
+    x_G3: ArrayLike
+    y_G3: ArrayLike
+    z_G3: ArrayLike
+    m_3: ArrayLike
+    I_xx3: ArrayLike
+    I_yy3: ArrayLike
+    I_zz3: ArrayLike
+    I_xy3: ArrayLike
+    I_xz3: ArrayLike
+    I_yz3: ArrayLike
+    x_G4: ArrayLike
+    y_G4: ArrayLike
+    z_G4: ArrayLike
+    m_4: ArrayLike
+    I_xx4: ArrayLike
+    I_yy4: ArrayLike
+    I_zz4: ArrayLike
+    I_xy4: ArrayLike
+    I_xz4: ArrayLike
+    I_yz4: ArrayLike
+    g: ArrayLike
+
+    units = {name: unit for name, (unit, _) in _FIELDS.items()}
+    descriptions = {name: text for name, (_, text) in _FIELDS.items()}
+
+    def _check(self, v: dict[str, np.ndarray]) -> None:
+        owner = "Multibody"
+        check_positive(v, ("R_r", "R_f", "W_b", "m_1", "m_2", "m_3", "m_4", "g"), owner)
+        if not np.all(np.abs(v["epsilon"]) < math.pi / 2):
+            raise InvalidParameterError(f"{owner}: epsilon must satisfy |epsilon| < pi/2")
+        if not np.all(np.cos(v["beta"] - v["epsilon"]) > 0):
+            raise InvalidParameterError(f"{owner}: beta, epsilon must satisfy cos(beta - epsilon) > 0")
+        rear_length, _ = _frame_lengths(*(v[n] for n in ("R_r", "R_f", "W_b", "H_f", "beta", "epsilon")))
+        if not np.all(np.asarray(rear_length) > 0):
+            raise InvalidParameterError(
+                f"{owner}: geometry does not close: L_r <= 0, the steer axis is not ahead of the rear "
+                "axle along the rear frame line (check R_r, R_f, W_b, H_f, beta, epsilon)"
+            )
+        scale = np.maximum(v["R_r"], v["W_b"])
+        for name, target in {
+            "x_G1": 0.0, "y_G1": 0.0, "z_G1": v["R_r"], "x_G4": v["W_b"], "y_G4": 0.0, "z_G4": v["R_f"],
+        }.items():  # fmt: skip
+            if not np.all(np.abs(v[name] - target) <= 1e-12 * scale):
+                wheel = "rear" if name.endswith("1") else "front"
+                raise InvalidParameterError(f"{owner}: {name} must put the {wheel} wheel mass centre at its axle")
+        for i, body in _BODIES.items():
+            names = tuple(f"I_{a}{i}" for a in ("xx", "xy", "xz", "xy", "yy", "yz", "xz", "yz", "zz"))
+            tensor = np.stack([v[n] for n in names], -1).reshape(*v[names[0]].shape, 3, 3)
+            check_inertia(tensor, f"the {body} ({', '.join(dict.fromkeys(names))})", owner)
+
+
+assert Multibody.names() == tuple(_FIELDS), "field order must match the documentation table"
+
+
+def _frame_lengths(R_r, R_f, W_b, H_f, beta, epsilon) -> tuple[Array, Array]:
+    """L_r and L_f of seed Eq. 13 [m]."""
+    dx = W_b - H_f * jnp.cos(epsilon)
+    dz = R_f - R_r - H_f * jnp.sin(epsilon)
+    den = jnp.cos(beta - epsilon)
+    return (jnp.cos(epsilon) * dx + jnp.sin(epsilon) * dz) / den, (jnp.sin(beta) * dx - jnp.cos(beta) * dz) / den
+
+
+def reference_orientations(beta: ArrayLike, epsilon: ArrayLike) -> Array:
+    """The four body attitudes A0_i = Rx(pi/2) Rz(alpha_i), alpha = (0, beta, eps - pi/2, 0),
+    of the reference configuration (columns: body axes in global axes), shape (..., 4, 3, 3)."""
+    beta, epsilon = jnp.broadcast_arrays(jnp.asarray(beta, jnp.float64), jnp.asarray(epsilon, jnp.float64))
+    zero = jnp.zeros_like(beta)
+    return jnp.stack([_UPRIGHT @ rot_z(a) for a in (zero, beta, epsilon - math.pi / 2, zero)], -3)
+
+
+def _stack_vectors(rows: list[list[Any]]) -> Array:
+    """(..., len(rows), len(row)) array from nested lists of broadcastable scalars."""
+    flat = jnp.broadcast_arrays(*(jnp.asarray(x, jnp.float64) for row in rows for x in row))
+    return jnp.stack(flat, -1).reshape(*flat[0].shape, len(rows), len(rows[0]))
+
+
+def inertia_tensors(mb: Multibody) -> Array:
+    """The four inertia tensors (body axes, about the mass centres), shape (..., 4, 3, 3)."""
+    d = mb.to_dict()
+    pairs = ("xx", "xy", "xz", "xy", "yy", "yz", "xz", "yz", "zz")
+    stacked = _stack_vectors([[d[f"I_{a}{i}"] for a in pairs] for i in range(1, 5)])
+    return stacked.reshape(*stacked.shape[:-2], 4, 3, 3)
+
+
+def mass_centres(mb: Multibody) -> Array:
+    """Reference mass-centre positions (global axes), shape (..., 4, 3)."""
+    d = mb.to_dict()
+    return _stack_vectors([[d[f"{c}_G{i}"] for c in "xyz"] for i in range(1, 5)])
+
+
+def multibody_geometry(mb: Multibody) -> dict[str, Array]:
+    """Derived geometry [m] (seed Eqs. 13-18): T_b, L_r, a_r, b_r, c_r, L_f, a_f, b_f, c_f, H_f.
+
+    a_r, b_r: distances along B->C from B to the projection of the rear frame mass centre
+    and from there to C; c_r: its signed distance from the line B-C, positive along body-2
+    y (up; the seed's Eq. 16 gives the unsigned norm). a_f, b_f, c_f likewise for the front
+    frame along C->D (down the steer axis), c_f positive forward (body-3 y).
+    """
+    L_r, L_f = _frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
+    axes = reference_orientations(mb.beta, mb.epsilon)
+    centres = mass_centres(mb)
+    rear_axle = _stack_vectors([[0.0, 0.0, mb.R_r]])[..., 0, :]
+    head = rear_axle + L_r[..., None] * axes[..., 1, :, 0]
+    rear = jnp.einsum("...ji,...j->...i", axes[..., 1, :, :], centres[..., 1, :] - rear_axle)
+    front = jnp.einsum("...ji,...j->...i", axes[..., 2, :, :], centres[..., 2, :] - head)
+    return {
+        "T_b": mb.R_f * jnp.tan(mb.epsilon) - mb.H_f / jnp.cos(mb.epsilon),
+        "L_r": L_r,
+        "a_r": rear[..., 0],
+        "b_r": L_r - rear[..., 0],
+        "c_r": rear[..., 1],
+        "L_f": L_f,
+        "a_f": front[..., 0],
+        "b_f": L_f - front[..., 0],
+        "c_f": front[..., 1],
+        "H_f": jnp.asarray(mb.H_f, dtype=jnp.float64),
+    }
+
+
+def _benchmark_inertias(bench: Benchmark) -> Array:
+    """Meijaard's four inertia tensors (Meijaard axes), shape (..., 4, 3, 3)."""
+    b = bench
+    rows = [
+        [b.IRxx, 0, 0, 0, b.IRyy, 0, 0, 0, b.IRxx],
+        [b.IBxx, 0, b.IBxz, 0, b.IByy, 0, b.IBxz, 0, b.IBzz],
+        [b.IHxx, 0, b.IHxz, 0, b.IHyy, 0, b.IHxz, 0, b.IHzz],
+        [b.IFxx, 0, 0, 0, b.IFyy, 0, 0, 0, b.IFxx],
+    ]
+    stacked = _stack_vectors(rows)
+    return stacked.reshape(*stacked.shape[:-2], 4, 3, 3)
+
+
+def to_multibody(bench: Benchmark, *, beta: ArrayLike | None = None) -> Multibody:
+    """The multibody parameters of a benchmark bicycle (seed Section 3.1, Eqs. 12-18, 46-47).
+
+    `beta` defaults to `bench.lam` (the seed's choice, beta = epsilon). Mass centres are
+    flipped to Z up; inertia tensors are rotated from Meijaard's axes into the body axes,
+    I_i = F_i^T I_M,i F_i with F_i = diag(1, -1, -1) A0_i (Eqs. 46-47 plus the reference
+    rotation alpha_i about z_i). Exact to rounding; works on batched and traced benchmarks.
+    A broken inertia triangle inequality (accepted for measured data by `load(path,
+    strict=False)`) warns instead of raising, since rotations keep the principal moments.
+    """
+    b = bench
+    epsilon = jnp.asarray(b.lam, dtype=jnp.float64)
+    beta = epsilon if beta is None else jnp.asarray(beta, dtype=jnp.float64)
+    frames = jnp.asarray(_FLIP) @ reference_orientations(beta, epsilon)
+    tensors = jnp.swapaxes(frames, -1, -2) @ _benchmark_inertias(b) @ frames
+    values: dict[str, Any] = {
+        "R_r": b.rR, "R_f": b.rF, "W_b": b.w, "H_f": b.rF * jnp.sin(epsilon) - b.c * jnp.cos(epsilon),
+        "beta": beta, "epsilon": epsilon,
+    }  # fmt: skip
+    positions = [(0.0, 0.0, b.rR), (b.xB, 0.0, -b.zB), (b.xH, 0.0, -b.zH), (b.w, 0.0, b.rF)]
+    masses = (b.mR, b.mB, b.mH, b.mF)
+    entries = {"xx": (0, 0), "yy": (1, 1), "zz": (2, 2), "xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
+    for i in range(4):
+        values |= dict(zip((f"x_G{i + 1}", f"y_G{i + 1}", f"z_G{i + 1}"), positions[i]))
+        values[f"m_{i + 1}"] = masses[i]
+        values |= {f"I_{name}{i + 1}": tensors[..., i, r, c] for name, (r, c) in entries.items()}
+    values["g"] = b.g
+    arrays = jnp.broadcast_arrays(*(jnp.asarray(values[n], dtype=jnp.float64) for n in Multibody.names()))
+    with lenient_triangle_inequality():  # rotations keep principal moments: bench was accepted
+        return Multibody(**dict(zip(Multibody.names(), arrays)))
+
+
+def to_benchmark(mb: Multibody) -> Benchmark:
+    """The benchmark parameters of a multibody bicycle (inverse of `to_multibody`).
+
+    Raises InvalidParameterError (concrete values only) if `mb` is not a benchmark bicycle:
+    lateral mass-centre offsets y_G2, y_G3, inertia products with the lateral axis
+    (I_xz, I_yz of all bodies), wheels not axisymmetric (I_xx != I_yy or I_xy != 0).
+    """
+    values = {n: np.asarray(x) for n, x in mb.to_dict().items() if not isinstance(x, jax.core.Tracer)}
+    if len(values) == len(Multibody.names()):
+        inertia = np.abs(np.stack([values[f"I_{a}{i}"] for i in range(1, 5) for a in ("xx", "yy", "zz")]))
+        tol = 1e-12 * np.max(inertia, axis=0)
+        bad = [n for n in ("y_G2", "y_G3") if not np.all(np.abs(values[n]) <= 1e-12 * values["W_b"])]
+        bad += [
+            f"I_{a}{i}" for i in range(1, 5) for a in ("xz", "yz") if not np.all(np.abs(values[f"I_{a}{i}"]) <= tol)
+        ]
+        for i in (1, 4):
+            if not np.all(np.abs(values[f"I_xx{i}"] - values[f"I_yy{i}"]) <= tol):
+                bad.append(f"I_xx{i} != I_yy{i}")
+            if not np.all(np.abs(values[f"I_xy{i}"]) <= tol):
+                bad.append(f"I_xy{i}")
+        if bad:
+            raise InvalidParameterError(f"to_benchmark: not a benchmark bicycle: {', '.join(bad)}")
+    frames = jnp.asarray(_FLIP) @ reference_orientations(mb.beta, mb.epsilon)
+    t = frames @ inertia_tensors(mb) @ jnp.swapaxes(frames, -1, -2)
+    with lenient_triangle_inequality():  # as in to_multibody: mb was accepted
+        return Benchmark(
+            w=mb.W_b, c=multibody_geometry(mb)["T_b"], lam=mb.epsilon, g=mb.g,
+            rR=mb.R_r, mR=mb.m_1, IRxx=t[..., 0, 0, 0], IRyy=t[..., 0, 1, 1],
+            xB=mb.x_G2, zB=-mb.z_G2, mB=mb.m_2,
+            IBxx=t[..., 1, 0, 0], IByy=t[..., 1, 1, 1], IBzz=t[..., 1, 2, 2], IBxz=t[..., 1, 0, 2],
+            xH=mb.x_G3, zH=-mb.z_G3, mH=mb.m_3,
+            IHxx=t[..., 2, 0, 0], IHyy=t[..., 2, 1, 1], IHzz=t[..., 2, 2, 2], IHxz=t[..., 2, 0, 2],
+            rF=mb.R_f, mF=mb.m_4, IFxx=t[..., 3, 0, 0], IFyy=t[..., 3, 1, 1],
+        )  # fmt: skip
