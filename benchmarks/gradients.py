@@ -48,6 +48,16 @@ def main() -> None:
         figures[f"{label}_gradient_s"] = t_g / n
         figures[f"{label}_gradient_over_forward"] = t_g / t_f
         figures[f"{label}_fd_gradient_over_forward"] = t_d / t_f
+    # the gradient of one scalar objective, the band width v_c - v_w, for a whole batch:
+    # one reverse pass through the batched computation (the bicycles are independent)
+    x = jnp.broadcast_to(x0, (n_batch, len(NAMES)))
+    band = jax.jit(lambda x: jax.vmap(speeds)(x) @ jnp.array([-1.0, 1.0]))
+    band_grad = jax.jit(jax.grad(lambda x: jnp.sum(band(x))))
+    compile_time(lambda: band(x))
+    figures["batch_band_width_gradient_compile_s"] = compile_time(lambda: band_grad(x))
+    figures["batch_band_width_gradient_over_forward"] = best_time(lambda: band_grad(x), 5) / best_time(
+        lambda: band(x), 5
+    )
     figures["gradient_vs_fd_max_abs_diff"] = float(
         jnp.max(jnp.abs(reverse(x0) - (lambda v: (v[: len(NAMES)] - v[len(NAMES) :]).T / (2 * h))(fd(x0))))
     )
@@ -55,13 +65,12 @@ def main() -> None:
     bike = bikejax.benchmark()
     bounds = {"c": (0.02, 0.15), "IFyy": (0.1, 0.3)}
     run = lambda s: bikejax.optimize(bike, bikejax.band_width, ["c", "IFyy"], bounds=bounds, steps=s, maximize=True)  # noqa: E731
-    timed = {}
-    for s in (1, n_steps):  # each call compiles once: steps/s from the difference
-        start = time.perf_counter()
-        result = run(s)
-        timed[s] = time.perf_counter() - start
-    figures["optimize_call_with_compile_s"] = timed[1]
-    figures["optimize_steps_per_s"] = (n_steps - 1) / (timed[n_steps] - timed[1])
+    start = time.perf_counter()
+    run(n_steps)
+    figures["optimize_call_with_compile_s"] = time.perf_counter() - start
+    start = time.perf_counter()
+    result = run(n_steps)  # the same call again: compiled programs are cached
+    figures["optimize_steps_per_s"] = n_steps / (time.perf_counter() - start)
     figures["optimize_band_width_m_per_s"] = result.value
     report(figures, args.json)
 

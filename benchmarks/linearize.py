@@ -5,19 +5,19 @@ batch, the batched throughput after compilation (bicycles per second), and the b
 a Python loop over single (already compiled) `linearize` calls. Prints a summary and a JSON
 line. `--quick` uses small sizes for CI.
 
-    python benchmarks/linearize.py [--quick] [--batch N]
+    python benchmarks/linearize.py [--quick] [--batch N] [--json FILE]
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _timing import parser as benchmark_parser
+from _timing import report
 
 import bikejax
 
@@ -31,8 +31,7 @@ def _batch(size: int) -> bikejax.Multibody:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="small sizes for CI")
+    parser = benchmark_parser(__doc__.splitlines()[0])
     parser.add_argument("--batch", type=int, default=None, help="bicycles per batched call")
     args = parser.parse_args()
     size = args.batch or (64 if args.quick else 1024)
@@ -70,10 +69,7 @@ def main() -> None:
         "speedup": round(batched_rate / loop_rate, 2),
         "max_relative_error_vs_canonical": error,
     }
-    print(f"vmap(linearize), batch {size}: compile {compile_s:.1f} s, {batched_rate:,.0f} bicycles/s")
-    print(f"Python loop of single linearize calls: {loop_rate:,.0f} bicycles/s ({result['speedup']}x slower)")
-    print(f"relative error against canonical(): {error:.1e}")
-    print(json.dumps(result))
+    report(result, args.json)
 
 
 if __name__ == "__main__":

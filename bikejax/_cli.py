@@ -272,6 +272,10 @@ def _simulate_plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
     return fig
 
 
+def _add_bike_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="bikejax",
@@ -286,7 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Print the weave and capsize speeds of a bicycle (exact roots of the characteristic "
         "polynomial) and write its eigenvalues against speed, columns by mode (weave, weave, capsize, castor).",
     )
-    stability.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+    _add_bike_argument(stability)
     stability.add_argument(
         "--speeds", default="0:10:201", help="speed grid start:stop:count in m/s (default: 0:10:201)"
     )
@@ -304,7 +308,7 @@ def build_parser() -> argparse.ArgumentParser:
         "reparameterization; every iterate a valid bicycle), print the path and write the optimized bicycle "
         "as a BicycleParameters file. Objectives: " + "; ".join(f"{name}: {text}" for name, text in OBJECTIVES.items()),
     )
-    optimize.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+    _add_bike_argument(optimize)
     optimize.add_argument("--objective", required=True, choices=list(OBJECTIVES), help="what to optimize")
     optimize.add_argument("--free", required=True, help="comma-separated parameter names, e.g. c,IFyy")
     optimize.add_argument(
@@ -331,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
         "capsize speeds of all variants in batched calls, and print the stability influence index "
         "s_e = 1 - min(v_c - v_w) / max(v_c - v_w) beside the seed's Table 7, with local elasticities.",
     )
-    influence.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+    _add_bike_argument(influence)
     influence.add_argument(
         "--kappa", default="0.5:1.5:101", help="scale factors start:stop:count (default: 0.5:1.5:101)"
     )
@@ -347,7 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
         "upright straight running at --speed with the given perturbation, and the linear benchmark model from "
         "the same perturbation (seed Section 3.3, Figures 5-8).",
     )
-    simulate.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+    _add_bike_argument(simulate)
     simulate.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
     simulate.add_argument("--t-final", type=float, default=5.0, help="duration in s (default: 5)")
     simulate.add_argument("--dt", type=float, default=1e-3, help="time step in s (default: 0.001)")
