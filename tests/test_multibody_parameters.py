@@ -123,9 +123,10 @@ def test_seed_table_3():
 
 
 def test_seed_table_4():
-    # Table 4 is reproduced with Kooijman's steer axis tilt of exactly 21 degrees, which the
-    # seed prints as 0.3665 (its Table 9 prints 0.366): I_xy3 = 6.658e-6 pins it.
-    mb = to_multibody(bikejax.riderless().replace(lam=math.radians(21)))
+    # Table 4 is reproduced with Kooijman's steer axis tilt of exactly 21 degrees (as in
+    # riderless()), which the seed prints as 0.3665 (its Table 9: 0.366): I_xy3 = 6.658e-6 pins it.
+    assert bikejax.riderless().lam == math.radians(21)
+    mb = to_multibody(bikejax.riderless())
     _check_table(mb, TABLE4)
 
 
