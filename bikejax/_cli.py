@@ -21,7 +21,7 @@ import numpy as np
 
 from ._benchmark import Benchmark, benchmark, riderless
 from ._io import load
-from ._stability import MODES, critical_speeds, eigenvalues
+from ._stability import critical_speeds, eigenvalues
 
 BUILTIN_BIKES: dict[str, Callable[[], Benchmark]] = {"benchmark": benchmark, "riderless": riderless}
 
@@ -52,10 +52,7 @@ def speed_grid(text: str) -> np.ndarray:
     return grid
 
 
-def _mode_columns() -> list[str]:
-    names = ["weave_1", "weave_2", "capsize", "castor"]
-    assert [n.split("_")[0] for n in names] == list(MODES)
-    return names
+MODE_COLUMNS = ["weave_1", "weave_2", "capsize", "castor"]  # the columns of `MODES`, weave numbered
 
 
 def _stability(args: argparse.Namespace) -> None:
@@ -75,7 +72,7 @@ def _stability(args: argparse.Namespace) -> None:
         print("capsize speed  none (capsize never turns unstable above the weave speed)")
     if np.isfinite(weave) and np.isfinite(capsize):
         print(f"self-stable    {weave:.4f} < v < {capsize:.4f} m/s")
-    columns = _mode_columns()
+    columns = MODE_COLUMNS
     if args.json:
         payload = {
             "bike": args.bike,

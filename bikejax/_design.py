@@ -36,7 +36,7 @@ import optax
 from jaxtyping import Array, ArrayLike, Float
 
 from ._benchmark import Benchmark
-from ._multibody_parameters import Multibody, to_benchmark
+from ._multibody_parameters import Multibody, as_benchmark
 from ._parameter_set import InvalidParameterError
 from ._stability import critical_speeds, eigenvalues, linear_model
 
@@ -68,14 +68,6 @@ class Objective(Protocol):
     def __call__(self, bike: Bike, /) -> Scalar: ...
 
 
-def _as_benchmark(bike: Bike) -> Benchmark:
-    if isinstance(bike, Multibody):
-        return to_benchmark(bike)
-    if isinstance(bike, Benchmark):
-        return bike
-    raise TypeError(f"expected a Benchmark or Multibody, got {type(bike).__name__}")
-
-
 # --- objectives -----------------------------------------------------------------------
 
 
@@ -90,7 +82,7 @@ def weave_speed(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
     Where the weave never turns stable (NaN from `critical_speeds`) this returns `v_max`
     with a zero gradient, so it is defined and finite everywhere.
     """
-    return _capped(critical_speeds(_as_benchmark(bike)).weave, v_max)
+    return _capped(critical_speeds(as_benchmark(bike)).weave, v_max)
 
 
 def weave_speed_error(bike: Bike, target: ArrayLike = 3.0, *, v_max: ArrayLike = 10.0) -> Scalar:
@@ -107,7 +99,7 @@ def stability_margin(bike: Bike, *, v_max: ArrayLike = 10.0, n: int = 401) -> Sc
     grid minimum (resolution v_max / (n - 1)^2 / 2). Its gradient is the gradient at the
     minimizing grid speed (which itself is held fixed).
     """
-    bench = _as_benchmark(bike)
+    bench = as_benchmark(bike)
     cell = v_max / (n - 1)
 
     def largest_real_part(speeds: Array) -> Array:
@@ -130,7 +122,7 @@ def band_width(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
     gradient is finite everywhere; the gradient (and the unit) changes at the edge. Maximize
     it: the negative piece pulls a bicycle without a band towards having one.
     """
-    bench = _as_benchmark(bike)
+    bench = as_benchmark(bike)
     weave, capsize = critical_speeds(bench)
     has_band = jnp.isfinite(weave) & (weave < v_max)
     width = _capped(capsize, v_max) - jnp.where(has_band, weave, 0.0)
@@ -140,7 +132,7 @@ def band_width(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
 def weave_damping(bike: Bike, speed: ArrayLike) -> Scalar:
     """Decay rate of the weave at `speed` [m/s]: -Re(lambda_weave) [1/s], positive when the
     weave is damped (column 0 of `eigenvalues`, see `bikejax.MODES`). Maximize it."""
-    return -jnp.real(eigenvalues(_as_benchmark(bike), jnp.reshape(jnp.asarray(speed, jnp.float64), (1,)))[0, 0])
+    return -jnp.real(eigenvalues(as_benchmark(bike), jnp.reshape(jnp.asarray(speed, jnp.float64), (1,)))[0, 0])
 
 
 def roll_steer_gain(bike: Bike, speed: ArrayLike, frequency: ArrayLike = 0.0) -> Scalar:
@@ -151,7 +143,7 @@ def roll_steer_gain(bike: Bike, speed: ArrayLike, frequency: ArrayLike = 0.0) ->
     linear model, roll and steer torque both positive to the right. Infinite where det A = 0
     (a steady turn at the capsize speed for omega = 0, an undamped mode at omega).
     """
-    M, C1, K0, K2, g = linear_model(_as_benchmark(bike))
+    M, C1, K0, K2, g = linear_model(as_benchmark(bike))
     v = jnp.asarray(speed, dtype=jnp.float64)
     s = 1j * jnp.asarray(frequency, dtype=jnp.float64)
     a = M * s**2 + v * C1 * s + g * K0 + v**2 * K2

@@ -60,7 +60,7 @@ from . import _bicycle as bicycle
 from . import _multibody as mbd
 from ._benchmark import Benchmark
 from ._linear import canonical
-from ._multibody_parameters import Multibody, inertia_tensors, reference_orientations, to_multibody
+from ._multibody_parameters import Multibody, as_benchmark, as_multibody, inertia_tensors, reference_orientations
 
 __all__ = ["RESULTS", "Trajectory", "simulate", "simulate_linear"]
 
@@ -496,14 +496,6 @@ def _check_torque(name: str, torque: Any) -> None:
         raise ValueError(f"{name} must be finite, got {torque!r}")
 
 
-def _as_multibody(bike: Any) -> Multibody:
-    if isinstance(bike, Multibody):
-        return bike
-    if isinstance(bike, Benchmark):
-        return to_multibody(bike)
-    raise ValueError(f"bike must be a Multibody or a Benchmark, got {type(bike).__name__}")
-
-
 def simulate(
     mb: Multibody | Benchmark,
     speed: ArrayLike,
@@ -567,7 +559,7 @@ def simulate(
     if not isinstance(roll, jax.core.Tracer) and not isinstance(fall_angle, jax.core.Tracer):
         if abs(float(roll)) >= float(fall_angle):
             raise ValueError(f"roll must satisfy |roll| < fall_angle = {float(fall_angle):.4g}, got {roll!r}")
-    mb = _as_multibody(mb)
+    mb = as_multibody(mb)
     config = _Config(mode, n_save, every, _static_torque(roll_torque), _static_torque(steer_torque), unroll)
     f64 = lambda x: jnp.asarray(x, jnp.float64)  # noqa: E731
     return _simulate_jit(
@@ -654,13 +646,7 @@ def simulate_linear(
     `constraint_residual` 0, `energy` NaN, `status` ok). Accepts a `Benchmark` (a
     `Multibody` is converted by `to_benchmark`).
     """
-    if not isinstance(bike, Benchmark):
-        if isinstance(bike, Multibody):
-            from ._multibody_parameters import to_benchmark
-
-            bike = to_benchmark(bike)
-        else:
-            raise ValueError(f"bike must be a Benchmark or a Multibody, got {type(bike).__name__}")
+    bike = as_benchmark(bike)
     n_save, every = _steps(t_final, dt, save_every)
     _check_values(speed=speed, roll=roll, steer=steer, roll_rate=roll_rate, steer_rate=steer_rate)
     _check_torque("roll_torque", roll_torque)

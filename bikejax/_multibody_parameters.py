@@ -46,7 +46,7 @@ from ._parameter_set import (
     parameter_set,
 )
 
-__all__ = ["Multibody", "multibody_geometry", "to_benchmark", "to_multibody"]
+__all__ = ["Multibody", "as_benchmark", "as_multibody", "multibody_geometry", "to_benchmark", "to_multibody"]
 
 _BODIES = {1: "rear wheel", 2: "rear frame (with rider)", 3: "front frame (fork, handlebar)", 4: "front wheel"}
 
@@ -323,3 +323,21 @@ def to_benchmark(mb: Multibody) -> Benchmark:
             IHxx=t[..., 2, 0, 0], IHyy=t[..., 2, 1, 1], IHzz=t[..., 2, 2, 2], IHxz=t[..., 2, 0, 2],
             rF=mb.R_f, mF=mb.m_4, IFxx=t[..., 3, 0, 0], IFyy=t[..., 3, 1, 1],
         )  # fmt: skip
+
+
+def as_benchmark(bike: Benchmark | Multibody) -> Benchmark:
+    """`bike` in the benchmark parameterization (`to_benchmark` of a `Multibody`)."""
+    if isinstance(bike, Multibody):
+        return to_benchmark(bike)
+    if isinstance(bike, Benchmark):
+        return bike
+    raise TypeError(f"expected a Benchmark or Multibody, got {type(bike).__name__}")
+
+
+def as_multibody(bike: Benchmark | Multibody) -> Multibody:
+    """`bike` in the multibody parameterization (`to_multibody` of a `Benchmark`)."""
+    if isinstance(bike, Benchmark):
+        return to_multibody(bike)
+    if isinstance(bike, Multibody):
+        return bike
+    raise TypeError(f"expected a Benchmark or Multibody, got {type(bike).__name__}")

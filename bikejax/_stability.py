@@ -323,13 +323,19 @@ def _lowest(candidates: list[Array], valid: list[Array]) -> Array:
     return jnp.where(jnp.isfinite(best), best, jnp.nan)
 
 
-@jax.jit
-def _critical_speeds(bike: Bicycle) -> CriticalSpeeds:
-    c = _speed_polynomials(linear_model(bike))
-    # h(w) = a3_0 a2(w) a1v(w) - a4 a1v(w)^2 - a3_0^2 a0(w), with a1v = a1 / v
+def _hurwitz_quadratic(c: _SpeedPolynomials) -> tuple[Array, Array, Array]:
+    """Coefficients (h2, h1, h0) of h(w) = H3 / v^2 = h2 w^2 + h1 w + h0, from
+    h = a3_0 a2(w) a1v(w) - a4 a1v(w)^2 - a3_0^2 a0(w) with a1v = a1 / v."""
     h2 = c.a3_0 * c.a2_1 * c.a1_1 - c.a4 * c.a1_1**2 - c.a3_0**2 * c.a0_2
     h1 = c.a3_0 * (c.a2_0 * c.a1_1 + c.a2_1 * c.a1_0) - 2 * c.a4 * c.a1_0 * c.a1_1 - c.a3_0**2 * c.a0_1
     h0 = c.a3_0 * c.a2_0 * c.a1_0 - c.a4 * c.a1_0**2 - c.a3_0**2 * c.a0_0
+    return h2, h1, h0
+
+
+@jax.jit
+def _critical_speeds(bike: Bicycle) -> CriticalSpeeds:
+    c = _speed_polynomials(linear_model(bike))
+    h2, h1, h0 = _hurwitz_quadratic(c)
     weave_roots = _quadratic_real_roots(h2, h1, h0)
 
     def is_weave(w):

@@ -65,8 +65,8 @@ from ._multibody_parameters import (
     Multibody,
     _benchmark_inertias,
     _frame_lengths,
+    as_benchmark,
     inertia_tensors,
-    to_benchmark,
 )
 from ._stability import critical_speeds, eigenvalues
 
@@ -223,14 +223,10 @@ def _valid(bike: Bike) -> Array:
     return finite & jnp.all(positive > 0) & shape & _positive_definite(tensors)
 
 
-def _linear(bike: Bike) -> Benchmark:
-    return to_benchmark(bike) if isinstance(bike, Multibody) else bike
-
-
 def _evaluate(kind: type, row: Array, speeds: Array | None) -> dict[str, Array]:
     """Critical speeds (and eigenvalues at `speeds`) of one variant, with its flags."""
     bike = _unchecked(kind, list(row))
-    bench = _linear(bike)
+    bench = as_benchmark(bike)
     valid = _valid(bike)
     weave, capsize = critical_speeds(bench)
     # no capsize speed above the weave speed: the band is open (capsize = inf) if the
@@ -522,7 +518,7 @@ class Elasticities:
 
 
 def _width(kind: type, row: Array) -> Array:
-    weave, capsize = critical_speeds(_linear(_unchecked(kind, list(row))))
+    weave, capsize = critical_speeds(as_benchmark(_unchecked(kind, list(row))))
     return capsize - weave
 
 

@@ -5,7 +5,7 @@ import pytest
 from conftest import reference
 
 import bikejax
-from bikejax._stability import _quadratic_real_roots, _speed_polynomials
+from bikejax._stability import _hurwitz_quadratic, _quadratic_real_roots, _speed_polynomials
 
 SPEEDS = np.linspace(0.0, 12.0, 1201)
 
@@ -110,10 +110,7 @@ def test_spurious_hurwitz_zeros_are_rejected(measured_bikes):
     roots are opposite; that is no weave speed."""
     spurious = 0
     for bike in measured_bikes.values():
-        c = _speed_polynomials(bikejax.linear_model(bike))
-        h2 = c.a3_0 * c.a2_1 * c.a1_1 - c.a4 * c.a1_1**2 - c.a3_0**2 * c.a0_2
-        h1 = c.a3_0 * (c.a2_0 * c.a1_1 + c.a2_1 * c.a1_0) - 2 * c.a4 * c.a1_0 * c.a1_1 - c.a3_0**2 * c.a0_1
-        h0 = c.a3_0 * c.a2_0 * c.a1_0 - c.a4 * c.a1_0**2 - c.a3_0**2 * c.a0_0
+        h2, h1, h0 = _hurwitz_quadratic(_speed_polynomials(bikejax.linear_model(bike)))
         weave = float(bikejax.critical_speeds(bike).weave)
         for w in (float(r) for r in _quadratic_real_roots(h2, h1, h0)):
             if w > 0 and abs(np.sqrt(w) - weave) > 1e-6:
