@@ -21,6 +21,7 @@ from scipy.integrate import solve_ivp
 
 import bikejax
 from bikejax import _integrate as integrate
+from bikejax import _reduced as reduced
 from bikejax._multibody_parameters import to_multibody
 
 
@@ -36,17 +37,12 @@ def linear_baseline(bike, speed, t_final):
 
 
 def nonlinear_baseline(mb, speed, t_final):
-    model = integrate._model(mb)
+    rig = reduced.rig(mb)
     spin = speed / float(mb.R_r)
-    rhs = jax.jit(lambda p, u: integrate._derivatives(model, model.gravity, p, u, "driven", spin, jnp.zeros(2))[1:])
-    p0 = np.asarray(integrate._initial_p(model, jnp.zeros(8)))
-
-    def f(_, y):
-        udot, pdot = rhs(y[:8], np.append(y[8:], spin))
-        return np.concatenate([pdot, udot])
-
-    jax.block_until_ready(rhs(p0, np.array([0.5, 0.0, spin])))
-    return solve_ivp(f, (0, t_final), np.concatenate([p0, [0.5, 0.0]]), rtol=1e-8, atol=1e-10)
+    rhs = jax.jit(lambda y: reduced.derivative(rig, tuple(y), spin, (0.0, 0.0), "driven"))
+    y0 = np.asarray(jnp.stack(integrate._initial_state(rig, 0.0, 0.0, 0.5, 0.0, spin, "driven")))
+    jax.block_until_ready(rhs(y0))
+    return solve_ivp(lambda _, y: np.asarray(rhs(y)), (0, t_final), y0, rtol=1e-8, atol=1e-10)
 
 
 def main() -> None:
@@ -66,6 +62,12 @@ def main() -> None:
     figures["single: compile [s]"] = compile_time(single)
     figures["single: run [s]"] = best_time(single, repeats=3)
     figures["single: us per step"] = figures["single: run [s]"] / round(t_final / dt) * 1e6
+
+    def every_step():
+        return bikejax.simulate(mb, speed, t_final, dt, roll_rate=0.5)  # the default save_every=1
+
+    figures["single, every step saved: compile [s]"] = compile_time(every_step)
+    figures["single, every step saved: run [s]"] = best_time(every_step, repeats=3)
 
     start = time.perf_counter()
     lin = linear_baseline(bench, speed, t_final)

@@ -64,10 +64,11 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _multibody as mbd
+from . import _reduced as reduced
 from ._multibody_parameters import (
     Multibody,
-    _frame_lengths,
     inertia_tensors,
+    joint_points,
     mass_centres,
     reference_orientations,
 )
@@ -114,10 +115,7 @@ def _parts(mb: Multibody) -> _Parts:
     axes = reference_orientations(mb.beta, mb.epsilon)
     centres = mass_centres(mb)
     masses = jnp.stack([jnp.asarray(m, jnp.float64) for m in (mb.m_1, mb.m_2, mb.m_3, mb.m_4)])
-    L_r, _ = _frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
-    b = jnp.stack([0.0, 0.0, mb.R_r])
-    c = b + L_r * axes[1][:, 0]
-    e = jnp.stack([mb.W_b, 0.0, mb.R_f])
+    b, c, e = joint_points(mb)
     gamma = mb.epsilon - mb.beta  # the steer axis in body-2 axes is (sin gamma, -cos gamma, 0)
     wheel_normals = jnp.stack([_EX, _EY])
     steer_normals = jnp.stack([jnp.stack([jnp.cos(gamma), jnp.sin(gamma), 0.0]), _EZ])
@@ -279,31 +277,6 @@ def reference_state(mb: Multibody, speed: ArrayLike) -> tuple[Vector24, Vector24
     return q, qdot
 
 
-def _configuration(p: _Parts, pitch, yaw, roll, steer, x, y, rear_spin, front_spin) -> Vector24:
-    """q from the rear frame's (yaw, roll, pitch) in our axes, steer, rear contact (x, y)
-    and the wheels' rotations relative to their frames; satisfies every holonomic
-    constraint except the front contact height C6."""
-    local_i, _, local_j, _ = p.joints
-    r2 = mbd.rotation(jnp.stack([yaw, roll, pitch]))
-    axle = r2 @ _EY
-    lift = _UP - (_UP @ axle) * axle
-    centre = jnp.stack([x, y, 0.0]) + p.radii[0] * lift / jnp.sqrt(lift @ lift)
-    a2 = r2 @ p.bodies.orientation[1]
-    g2 = centre - a2 @ local_i[0]
-    r3 = r2 @ mbd.axis_rotation(p.steer_axis, steer)
-    a3 = r3 @ p.bodies.orientation[2]
-    g3 = g2 + a2 @ local_i[1] - a3 @ local_j[1]
-    angles3 = mbd.rotation_angles(mbd.rot_z(-yaw) @ r3) + jnp.stack([yaw, 0.0, 0.0])
-    return jnp.concatenate(
-        [
-            centre, jnp.stack([yaw, roll, pitch + rear_spin]),
-            g2, jnp.stack([yaw, roll, pitch]),
-            g3, angles3,
-            g3 + a3 @ local_i[2], angles3 + jnp.stack([0.0, 0.0, front_spin]),
-        ]
-    )  # fmt: skip
-
-
 def state(
     mb: Multibody,
     *,
@@ -330,7 +303,12 @@ def state(
     `iterations` Newton steps from 0. Returns coordinates in our axes.
     """
     p = _parts(mb)
-    f = lambda s: _configuration(p, s, -yaw, roll, steer, x, y, rear_spin, front_spin)  # noqa: E731
+    r = reduced.rig(mb)
+
+    def f(pitch):
+        p_ = (x, y, -yaw, roll, steer, pitch, rear_spin, front_spin)
+        return reduced.coordinates(r, jnp.stack([jnp.asarray(a, jnp.float64) for a in p_]))
+
     height = lambda s: mbd.disc_height(_body(p, 3), f(s)[18:], _EZ, p.radii[1], _UP)  # noqa: E731
     pitch = jax.lax.fori_loop(
         0, iterations, lambda _, s: s - height(s) / jax.grad(height)(s), jnp.zeros((), jnp.float64)

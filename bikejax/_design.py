@@ -24,6 +24,7 @@ iterate: PD inertias, triangle inequality, closing geometry), and returns an
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable, Mapping, Sequence
@@ -126,7 +127,9 @@ def band_width(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
     weave, capsize = critical_speeds(bench)
     has_band = jnp.isfinite(weave) & (weave < v_max)
     width = _capped(capsize, v_max) - jnp.where(has_band, weave, 0.0)
-    return jnp.where(has_band, width, -stability_margin(bench, v_max=v_max))
+    # the eigenvalue grid of the margin only where there is no band (both under vmap)
+    no_band = lambda b: -stability_margin(b, v_max=v_max)  # noqa: E731
+    return jax.lax.cond(has_band, lambda _: width, no_band, bench)
 
 
 def weave_damping(bike: Bike, speed: ArrayLike) -> Scalar:
@@ -168,6 +171,7 @@ OBJECTIVES: dict[str, str] = {
 """The objectives by name (command line), each with its default sense."""
 
 
+@functools.cache  # the same function for the same arguments: a compiled step is reused
 def named_objective(
     name: str, *, speed: float = 5.0, frequency: float = 0.0, target: float = 3.0
 ) -> tuple[Objective, bool]:
@@ -221,32 +225,37 @@ def physical_range(kind: type[Bike], name: str) -> tuple[float, float]:
 class _Transform(NamedTuple):
     """x = lo + (hi - lo) sigmoid(u) (finite bounds), lo + (x0 - lo) e^u or hi - (hi - x0) e^u
     (one bound), x0 + |x0| u (none; scale 1 where x0 = 0): u is dimensionless and 0 or
-    logit(relative position) at the start, so one learning rate suits every parameter."""
+    logit(relative position) at the start, so one learning rate suits every parameter.
+
+    Static (hashable, part of the compiled step's key): the names and which bounds are
+    finite. The values `lo`, `hi`, `x0` are arrays passed to `physical`, so a new bicycle
+    or new bounds reuse the compiled step."""
 
     names: tuple[str, ...]
-    lo: tuple[float, ...]
-    hi: tuple[float, ...]
-    x0: tuple[float, ...]
+    sides: tuple[tuple[bool, bool], ...]  # (finite lo, finite hi) per name
 
-    def physical(self, u: Array) -> dict[str, Array]:
+    def physical(self, limits: Array, u: Array) -> dict[str, Array]:
+        """The free parameters at u; `limits` rows (lo, hi, x0) per name."""
         out = {}
-        for k, (name, lo, hi, x0) in enumerate(zip(self.names, self.lo, self.hi, self.x0)):
-            if math.isfinite(lo) and math.isfinite(hi):
+        for k, (name, (has_lo, has_hi)) in enumerate(zip(self.names, self.sides)):
+            lo, hi, x0 = limits[k, 0], limits[k, 1], limits[k, 2]
+            if has_lo and has_hi:
                 out[name] = lo + (hi - lo) * jax.nn.sigmoid(u[k])
-            elif math.isfinite(lo):
+            elif has_lo:
                 out[name] = lo + (x0 - lo) * jnp.exp(u[k])
-            elif math.isfinite(hi):
+            elif has_hi:
                 out[name] = hi - (hi - x0) * jnp.exp(u[k])
             else:
-                out[name] = x0 + (abs(x0) or 1.0) * u[k]
+                out[name] = x0 + jnp.where(x0 == 0, 1.0, jnp.abs(x0)) * u[k]
         return out
 
-    def initial(self) -> Array:
-        u = [
-            math.log((x0 - lo) / (hi - x0)) if math.isfinite(lo) and math.isfinite(hi) else 0.0
-            for lo, hi, x0 in zip(self.lo, self.hi, self.x0)
-        ]
-        return jnp.asarray(u, dtype=jnp.float64)
+
+def _initial_u(transform: _Transform, limits: np.ndarray) -> Array:
+    u = [
+        math.log((x0 - lo) / (hi - x0)) if has_lo and has_hi else 0.0
+        for (lo, hi, x0), (has_lo, has_hi) in zip(limits, transform.sides)
+    ]
+    return jnp.asarray(u, dtype=jnp.float64)
 
 
 def _scalar(bike: Bike, name: str) -> float:
@@ -256,7 +265,10 @@ def _scalar(bike: Bike, name: str) -> float:
     return float(value)
 
 
-def _transform(bike: Bike, free: Sequence[str], bounds: Mapping[str, tuple[float, float]]) -> _Transform:
+def _transform(
+    bike: Bike, free: Sequence[str], bounds: Mapping[str, tuple[float, float]]
+) -> tuple[_Transform, np.ndarray]:
+    """(the transform, its limits: rows (lo, hi, x0) per free parameter)."""
     kind = type(bike)
     if isinstance(free, str) or not free:
         raise ValueError("optimize: free must be a non-empty sequence of parameter names")
@@ -270,7 +282,7 @@ def _transform(bike: Bike, free: Sequence[str], bounds: Mapping[str, tuple[float
     extra = sorted(set(bounds) - set(free))
     if extra:
         raise ValueError(f"optimize: bounds given for {', '.join(extra)}, which are not free")
-    lo, hi, x0 = [], [], []
+    limits = []
     for name in free:
         p_lo, p_hi = physical_range(kind, name)
         b_lo, b_hi = (float(x) for x in bounds.get(name, (p_lo, p_hi)))
@@ -283,34 +295,39 @@ def _transform(bike: Bike, free: Sequence[str], bounds: Mapping[str, tuple[float
             )
         if not b_lo < value < b_hi:
             raise ValueError(f"optimize: the initial {name} = {value:.6g} is not inside its bounds ({b_lo}, {b_hi})")
-        lo.append(b_lo)
-        hi.append(b_hi)
-        x0.append(value)
-    return _Transform(tuple(free), tuple(lo), tuple(hi), tuple(x0))
+        limits.append((b_lo, b_hi, value))
+    sides = tuple((math.isfinite(lo), math.isfinite(hi)) for lo, hi, _ in limits)
+    return _Transform(tuple(free), sides), np.asarray(limits, dtype=np.float64)
 
 
-def _assembler(bike: Bike, free: Sequence[str], constraints: Sequence[str]) -> Callable[[Mapping], Bike]:
-    """values of the free parameters -> the whole bicycle, constraints applied. Concrete
-    values are validated by the constructor (raising InvalidParameterError)."""
+class _Assembly(NamedTuple):
+    """How free values become a whole bicycle (static: kind and constraints)."""
+
+    kind: type
+    constraints: tuple[str, ...]
+
+    def __call__(self, bike: Bike, values: Mapping) -> Bike:
+        """`bike` with `values` substituted and the constraints applied; concrete values are
+        validated by the constructor (InvalidParameterError), traced ones are not."""
+        full = bike.to_dict() | dict(values)
+        if "total_mass" in self.constraints:
+            carrier = _CARRIER[self.kind]
+            total = sum(getattr(bike, m) for m in _MASSES[self.kind])
+            full[carrier] = total - sum(full[m] for m in _MASSES[self.kind] if m != carrier)
+        if self.kind is Multibody:
+            full |= {name: full[source] for name, source in _AXLES.items() if source is not None}
+        return self.kind(**full)
+
+
+def _assembly(bike: Bike, free: Sequence[str], constraints: Sequence[str]) -> _Assembly:
     kind = type(bike)
     unknown = sorted(set(constraints) - set(CONSTRAINTS))
     if unknown:
         raise ValueError(f"optimize: unknown constraint(s) {', '.join(unknown)}; known: {', '.join(CONSTRAINTS)}")
-    base = {name: _scalar(bike, name) for name in kind.names()}
     carrier = _CARRIER[kind]
     if "total_mass" in constraints and carrier in free:
         raise ValueError(f"optimize: with the total_mass constraint {carrier} takes up mass changes and cannot be free")
-    total = sum(base[m] for m in _MASSES[kind])
-
-    def assemble(values: Mapping) -> Bike:
-        full = base | dict(values)
-        if "total_mass" in constraints:
-            full[carrier] = total - sum(full[m] for m in _MASSES[kind] if m != carrier)
-        if kind is Multibody:
-            full |= {name: full[source] for name, source in _AXLES.items() if source is not None}
-        return kind(**full)
-
-    return assemble
+    return _Assembly(kind, tuple(constraints))
 
 
 # --- the optimizer --------------------------------------------------------------------
@@ -377,8 +394,10 @@ def optimize(
     Every iterate is a valid bicycle: bounds hold through the reparameterization, and a
     step that breaks a joint condition (triangle inequality, geometry) is replaced by the
     step without the move of one parameter (the first that is valid, so an active
-    condition holds that parameter), or else halved until it is valid. The step function
-    is jitted once per call. Returns an `OptimizeResult`.
+    condition holds that parameter), or else halved until it is valid. The step is compiled
+    once per objective, optimizer object, free names, bound sides and constraints, and
+    reused for any bicycle and bound values (pass the same optimizer object to reuse it).
+    Returns an `OptimizeResult`.
     """
     if not callable(objective):
         raise TypeError(f"optimize: objective must be callable, got {type(objective).__name__}")
@@ -386,30 +405,20 @@ def optimize(
         raise TypeError(f"optimize: expected a Benchmark or Multibody, got {type(bike).__name__}")
     if steps < 0:
         raise ValueError(f"optimize: steps must be >= 0, got {steps}")
-    transform = _transform(bike, free, bounds or {})
-    assemble = _assembler(bike, free, constraints)
-    optimizer = optax.adam(0.05) if optimizer is None else optimizer
-    sign = -1.0 if maximize else 1.0
-
-    def evaluate(u: Array) -> tuple[Array, dict[str, Array], Array]:
-        """objective, its gradient by physical parameter, and sign * gradient by u."""
-        x, pullback = jax.vjp(transform.physical, u)
-        value, gradient = jax.value_and_grad(lambda x: objective(assemble(x)))(x)
-        return value, gradient, sign * pullback(gradient)[0]
-
-    @jax.jit
-    def step(u, state):
-        value, gradient, grad_u = evaluate(u)
-        updates, state = optimizer.update(grad_u, state, u)
-        return value, gradient, jnp.linalg.norm(grad_u), optax.apply_updates(u, updates), state
-
-    to_physical = jax.jit(transform.physical)
-    u = transform.initial()
-    state = optimizer.init(u)
-    values, norms, path = [], [], [u]
+    transform, limits = _transform(bike, free, bounds or {})
+    setup = _Setup(
+        objective, _DEFAULT_OPTIMIZER if optimizer is None else optimizer, transform,
+        _assembly(bike, free, constraints), -1.0 if maximize else 1.0,
+    )  # fmt: skip
+    base = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), bike)
+    u = _initial_u(transform, limits)
+    limits = jnp.asarray(limits)
+    state = setup.optimizer.init(u)
+    values, norms = [], []
+    path = [_to_physical(transform, limits, u)]
     status = "max_steps"
     for k in range(steps + 1):  # the last pass only evaluates the final iterate
-        value, gradient, norm, proposal, state = step(u, state)
+        value, gradient, norm, proposal, state = _step(setup, base, limits, u, state)
         values.append(float(value))
         norms.append(float(norm))
         if norm <= gtol:
@@ -417,17 +426,16 @@ def optimize(
             break
         if k == steps:
             break
-        accepted = _valid_step(assemble, to_physical, u, proposal)
+        accepted = _valid_step(setup, bike, limits, u, proposal)
         if accepted is None:
             status = "stalled"
             break
-        u = accepted
-        path.append(u)
-    parameters = jax.jit(jax.vmap(transform.physical))(jnp.stack(path))
+        u, physical = accepted
+        path.append(physical)
     return OptimizeResult(
-        bike=assemble({k: float(v) for k, v in to_physical(u).items()}),
+        bike=setup.assembly(bike, path[-1]),
         value=values[-1],
-        history=History(np.asarray(values), {k: np.asarray(v) for k, v in parameters.items()}, np.asarray(norms)),
+        history=History(np.asarray(values), {k: np.array([x[k] for x in path]) for k in free}, np.asarray(norms)),
         grad_norm=norms[-1],
         gradient={k: float(v) for k, v in gradient.items()},
         converged=status == "converged",
@@ -436,18 +444,51 @@ def optimize(
     )
 
 
-def _valid_step(assemble, to_physical, u: Array, proposal: Array, halvings: int = 30) -> Array | None:
-    """The first valid bicycle among: the proposal; the proposal with one coordinate kept
-    at u (in order: a joint condition active on that parameter, as a triangle inequality
-    IFyy <= 2 IFxx, stops only its move); the proposal halved toward u, up to `halvings`
-    times. None if none is valid."""
+_DEFAULT_OPTIMIZER = optax.adam(0.05)  # one object, so that the compiled step is reused
+
+
+class _Setup(NamedTuple):
+    """The static part of an optimization: the key of its compiled step."""
+
+    objective: Objective
+    optimizer: optax.GradientTransformation
+    transform: _Transform
+    assembly: _Assembly
+    sign: float  # -1 to maximize
+
+
+@jax.jit(static_argnames=("setup",))
+def _step(setup: _Setup, bike: Bike, limits: Array, u: Array, state):
+    """(objective, its gradient by physical parameter, |grad_u|, proposed u, optimizer state)."""
+    x, pullback = jax.vjp(lambda u: setup.transform.physical(limits, u), u)
+    value, gradient = jax.value_and_grad(lambda x: setup.objective(setup.assembly(bike, x)))(x)
+    grad_u = setup.sign * pullback(gradient)[0]
+    updates, state = setup.optimizer.update(grad_u, state, u)
+    return value, gradient, jnp.linalg.norm(grad_u), optax.apply_updates(u, updates), state
+
+
+@jax.jit(static_argnames=("transform",))
+def _physical(transform: _Transform, limits: Array, u: Array) -> dict[str, Array]:
+    return transform.physical(limits, u)
+
+
+def _to_physical(transform: _Transform, limits: Array, u: Array) -> dict[str, float]:
+    return {k: float(v) for k, v in _physical(transform, limits, u).items()}
+
+
+def _valid_step(setup: _Setup, bike: Bike, limits: Array, u: Array, proposal: Array, halvings: int = 30):
+    """(u, free parameter values) of the first valid bicycle among: the proposal; the
+    proposal with one coordinate kept at u (in order: a joint condition active on that
+    parameter, as a triangle inequality IFyy <= 2 IFxx, stops only its move); the proposal
+    halved toward u, up to `halvings` times. None if none is valid."""
     n = u.shape[0]
     keep = (proposal.at[j].set(u[j]) for j in range(n if n > 1 else 0))
     halved = (u + 0.5**k * (proposal - u) for k in range(1, halvings + 1))
     for candidate in itertools.chain([proposal], keep, halved):
+        physical = _to_physical(setup.transform, limits, candidate)
         try:
-            assemble({k: float(v) for k, v in to_physical(candidate).items()})
-            return candidate
+            setup.assembly(bike, physical)
+            return candidate, physical
         except InvalidParameterError:
             continue
     return None

@@ -215,6 +215,15 @@ def mass_centres(mb: Multibody) -> Array:
     return _stack_vectors([[d[f"{c}_G{i}"] for c in "xyz"] for i in range(1, 5)])
 
 
+def joint_points(mb: Multibody) -> tuple[Array, Array, Array]:
+    """Reference positions [m] of the rear axle B, the head point C (where the steer axis
+    meets the rear frame's B-C line) and the front axle E (seed Table 1)."""
+    axes = reference_orientations(mb.beta, mb.epsilon)
+    L_r, _ = _frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
+    b = jnp.stack([0.0, 0.0, jnp.asarray(mb.R_r, jnp.float64)])
+    return b, b + L_r * axes[1][:, 0], jnp.stack([jnp.asarray(mb.W_b, jnp.float64), 0.0, mb.R_f])
+
+
 def multibody_geometry(mb: Multibody) -> dict[str, Array]:
     """Derived geometry [m] (seed Eqs. 13-18): T_b, L_r, a_r, b_r, c_r, L_f, a_f, b_f, c_f, H_f.
 

@@ -213,13 +213,14 @@ def test_total_mass_constraint_and_no_recompilation(bikes):
         return bikejax.weave_speed_error(b)
 
     masses = ("mR", "mB", "mH", "mF")
-    for steps in (3, 40):
+    for bike, steps in ((bike, 3), (bike, 40), (bikes["benchmark"], 5)):
         result = bikejax.optimize(bike, objective, ["mF", "xH"], constraints=("total_mass",), steps=steps)
         assert sum(float(getattr(result.bike, m)) for m in masses) == pytest.approx(
             sum(float(getattr(bike, m)) for m in masses), rel=1e-14
         )
         assert result.bike.mB != bike.mB
-    assert len(calls) == 2  # traced once per call (the jitted step), independent of steps
+    # traced once: the compiled step is reused across calls, step counts and bicycles
+    assert len(calls) == 1
 
 
 def test_multibody_trail_via_fork_offset_mirrors_the_benchmark(bikes):

@@ -17,11 +17,13 @@ from scipy.integrate import solve_ivp
 import bikejax
 from bikejax import _bicycle as bicycle
 from bikejax import _integrate as integrate
+from bikejax import _reduced as reduced
 from bikejax._multibody_parameters import to_multibody
 
 BENCH = bikejax.benchmark()
 MB = to_multibody(BENCH)
-MODEL = integrate._model(MB)
+RIG = reduced.rig(MB)
+PARTS = bicycle._parts(MB)
 SPEED = 5.0
 SPIN = SPEED / MB.R_r
 
@@ -32,22 +34,36 @@ def small_run():
     return bikejax.simulate(MB, SPEED, 5.0, 1e-3, roll_rate=1e-4)
 
 
+def _random_state(rng, mode):
+    """A state with random angles and rates, its pitch on the front contact condition."""
+    y = rng.normal(size=reduced.state_size(mode)) * np.array(
+        [1, 1, 2, 0.3, 0.4, 0, 3, 3, 1, 1, 5][: reduced.state_size(mode)]
+    )
+    y[reduced.PITCH], _ = reduced.solve_pitch(RIG, y[reduced.LEAN], y[reduced.STEER], 0.0, 12)
+    return jnp.asarray(y)
+
+
 @pytest.mark.parametrize("mode", ["driven", "coast"])
 def test_accelerations_equal_the_augmented_index1_solve(mode):
-    """Null-space q'' equals _bicycle.accelerations ([[M, A^T], [A, 0]] by Schur complement)."""
+    """q'' of the reduced equations (q' along the state's derivative) equals
+    _bicycle.accelerations ([[M, A^T], [A, 0]] by Schur complement)."""
     rng = np.random.default_rng(1)
-    derivatives = jax.jit(integrate._derivatives, static_argnums=(4,))
+    coordinates = lambda y, spin: integrate._coordinates(RIG, y, spin, mode)  # noqa: E731
+    derivative = lambda y, spin: reduced.derivative(RIG, tuple(y), spin, (0.0, 0.0), mode)  # noqa: E731
+
+    @jax.jit
+    def accelerations(y, spin):
+        (q, qdot), (_, qddot) = jax.jvp(lambda x: coordinates(x, spin), (y,), (derivative(y, spin),))
+        return q, qdot, qddot
+
     augmented = jax.jit(bicycle.accelerations, static_argnames=("mode",))
-    for _ in range(2):
-        p = jnp.asarray(rng.normal(size=8) * np.array([1, 1, 2, 0.3, 0.4, 0, 3, 3]))
-        p = integrate._initial_p(MODEL, p)
-        u = jnp.asarray(rng.normal(size=3) * np.array([1, 1, 5]) + np.array([0, 0, SPIN]))
-        q, qdot = integrate._velocity(MODEL, p, u, mode, jnp.asarray(u[2]))
+    for _ in range(3):
+        y, spin = _random_state(rng, mode), jnp.asarray(SPIN + rng.normal())
+        q, qdot, qddot = accelerations(y, spin)
         assert np.max(np.abs(bicycle.holonomic_residual(MB, q, mode="coast"))) < 1e-14
         assert np.max(np.abs(bicycle.velocity_constraint_residual(MB, q, qdot, mode="coast"))) < 1e-13
-        qdd, _, _ = derivatives(MODEL, MODEL.gravity, p, u, mode, u[2], jnp.zeros(2))
         reference, _ = augmented(MB, q, qdot, mode=mode)
-        assert np.max(np.abs(qdd - reference)) < 1e-10 * np.max(np.abs(reference))
+        assert np.max(np.abs(qddot - reference)) < 1e-10 * np.max(np.abs(reference))
 
 
 def test_small_perturbation_matches_linear_model(small_run):
@@ -83,43 +99,38 @@ def test_coast_conserves_energy_and_speed_is_free():
 # ----------------------------------------------------------------------- accuracy, order
 
 _CHAIN = integrate._Config("driven", 1, 50, None, None, 1)
-_chain = jax.jit(lambda q, v, dt, t0: integrate._run(MB, q, v, dt, SPIN, 1.0, _CHAIN, t0))
+_chain = jax.jit(lambda y, dt, t0: integrate._run(RIG, y, dt, SPIN, 1.0, _CHAIN, t0))
+_Y0 = integrate._initial_state(RIG, 0.0, 0.0, 0.5, 0.0, SPIN, "driven")
 
 
 def _integrate_chained(dt: float, t_final: float):
     """(roll, steer) at t_final from roll rate 0.5, by 50-step calls of one compiled run."""
-    p0 = integrate._initial_p(MODEL, jnp.zeros(8))
-    q, v = integrate._velocity(MODEL, p0, jnp.array([0.5, 0.0, SPIN]), "driven", SPIN)
-    t = 0.0
+    y, t = _Y0, 0.0
     for _ in range(round(t_final / (50 * dt))):
-        _, qs, vs, status, _ = _chain(q, v, dt, t)
-        q, v, t = qs[-1], vs[-1], t + 50 * dt
+        _, ys, status, _ = _chain(y, dt, t)
+        y, t = tuple(ys[-1]), t + 50 * dt
         assert int(status) == 0
-    return np.asarray(bicycle.roll_steer(MB, q))
+    return np.array([y[reduced.LEAN], y[reduced.STEER]])
 
 
 def _reference(t_final: float):
-    """DOP853 (rtol 1e-13) on the minimal state (p, u) with the same equations of motion."""
-    rhs = jax.jit(lambda p, u: integrate._derivatives(MODEL, MODEL.gravity, p, u, "driven", SPIN, jnp.zeros(2)))
-
-    def f(_, y):
-        _, udot, pdot = rhs(jnp.asarray(y[:8]), jnp.asarray(np.append(y[8:], SPIN)))
-        return np.concatenate([pdot, udot])
-
-    p0 = integrate._initial_p(MODEL, jnp.zeros(8))
-    sol = solve_ivp(f, (0, t_final), np.concatenate([p0, [0.5, 0.0]]), method="DOP853", rtol=1e-13, atol=1e-13)
-    p = integrate._initial_p(MODEL, jnp.asarray(sol.y[:8, -1]))  # remove the drift of the pitch
-    return np.asarray(bicycle.roll_steer(MB, integrate._configuration(MODEL, p)))
+    """DOP853 (rtol 1e-13) on the same state and equations of motion, from SciPy."""
+    rhs = jax.jit(lambda y: reduced.derivative(RIG, tuple(y), SPIN, (0.0, 0.0), "driven"))
+    sol = solve_ivp(
+        lambda _, y: np.asarray(rhs(y)), (0, t_final), np.asarray(_Y0), method="DOP853", rtol=1e-13, atol=1e-13
+    )
+    return sol.y[[reduced.LEAN, reduced.STEER], -1]
 
 
 def test_accuracy_against_tight_reference_and_fourth_order_convergence():
-    reference = _reference(1.0)
+    reference, short = _reference(5.0), _reference(1.0)
     dts = [0.02, 0.01, 0.005]
-    errors = [np.max(np.abs(_integrate_chained(dt, 1.0) - reference)) for dt in dts]
+    errors = [np.max(np.abs(_integrate_chained(dt, 1.0) - short)) for dt in dts]
     slope = np.polyfit(np.log(dts), np.log(errors), 1)[0]
     assert 3.6 < slope < 4.4, (errors, slope)
-    accurate = np.max(np.abs(_integrate_chained(1e-3, 1.0) - reference))
-    assert accurate < 1e-9, accurate
+    run = bikejax.simulate(MB, SPEED, 5.0, 1e-3, roll_rate=0.5, save_every=5000)
+    accurate = np.max(np.abs(np.array([run.roll[-1], run.steer[-1]]) - reference))
+    assert accurate < 1e-7, accurate
 
 
 # ----------------------------------------------------------------------- events, turns

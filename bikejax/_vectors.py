@@ -1,0 +1,112 @@
+"""3-vectors and 3x3 matrices as tuples of scalars, for the integrator's hot path.
+
+Why tuples: XLA fuses a graph of scalar element-wise operations into a few kernels, but
+every small `stack`, `concatenate` or `dot` on (3,) and (3, 3) arrays that has several
+users becomes a kernel of its own. On this project's 2-core CPU the right-hand side of
+`_reduced` compiled to 116 kernels written with arrays and to a handful written with these
+tuples (`benchmarks/simulate.py` has the figures). Under `jax.vmap` every scalar becomes a
+batch vector, so the same code is batch-friendly with no change.
+
+A `Vec` is `(x, y, z)`; a `Mat` is a tuple of three row `Vec`s. Entries are JAX scalars
+(or Python floats for constants). Only what `_reduced` needs is here.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax.numpy as jnp
+
+Scalar = Any  # a JAX scalar (a batch vector under vmap) or a Python float
+Vec = tuple[Scalar, Scalar, Scalar]
+Mat = tuple[Vec, Vec, Vec]
+
+ZERO: Vec = (0.0, 0.0, 0.0)
+EZ: Vec = (0.0, 0.0, 1.0)
+
+
+def vec(array: Any) -> Vec:
+    """A `Vec` from the last axis of a (..., 3) array."""
+    return (array[..., 0], array[..., 1], array[..., 2])
+
+
+def mat(array: Any) -> Mat:
+    """A `Mat` from the last two axes of a (..., 3, 3) array."""
+    return (vec(array[..., 0, :]), vec(array[..., 1, :]), vec(array[..., 2, :]))
+
+
+def add(*vectors: Vec) -> Vec:
+    return tuple(sum(components[1:], components[0]) for components in zip(*vectors))  # type: ignore[return-value]
+
+
+def sub(a: Vec, b: Vec) -> Vec:
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def scale(s: Scalar, a: Vec) -> Vec:
+    return (s * a[0], s * a[1], s * a[2])
+
+
+def dot(a: Vec, b: Vec) -> Scalar:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def column(m: Mat, j: int) -> Vec:
+    return (m[0][j], m[1][j], m[2][j])
+
+
+def transpose(m: Mat) -> Mat:
+    return (column(m, 0), column(m, 1), column(m, 2))
+
+
+def matvec(m: Mat, v: Vec) -> Vec:
+    return (dot(m[0], v), dot(m[1], v), dot(m[2], v))
+
+
+def matmul(a: Mat, b: Mat) -> Mat:
+    columns = transpose(b)
+    return tuple(tuple(dot(row, c) for c in columns) for row in a)  # type: ignore[return-value]
+
+
+def congruence(r: Mat, j: Mat) -> Mat:
+    """`r j r^T` (an inertia tensor rotated by r)."""
+    return matmul(matmul(r, j), transpose(r))
+
+
+def rot_x(c: Scalar, s: Scalar) -> Mat:
+    """Right-handed rotation about x from the angle's cosine and sine."""
+    return ((1.0, 0.0, 0.0), (0.0, c, -s), (0.0, s, c))
+
+
+def rot_y(c: Scalar, s: Scalar) -> Mat:
+    return ((c, 0.0, s), (0.0, 1.0, 0.0), (-s, 0.0, c))
+
+
+def rot_z(c: Scalar, s: Scalar) -> Mat:
+    return ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
+
+
+def axis_rotation(axis: Vec, angle: Scalar) -> Mat:
+    """Right-handed rotation by `angle` [rad] about the unit vector `axis` (Rodrigues)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    x, y, z = axis
+    k = 1.0 - c
+    return (
+        (c + k * x * x, k * x * y - s * z, k * x * z + s * y),
+        (k * x * y + s * z, c + k * y * y, k * y * z - s * x),
+        (k * x * z - s * y, k * y * z + s * x, c + k * z * z),
+    )
+
+
+def solve(a: tuple[tuple[Scalar, ...], ...], b: tuple[Scalar, ...]) -> tuple[Scalar, ...]:
+    """Solve a 2x2 or 3x3 system (rows of `a`) by Cramer's rule."""
+    if len(b) == 2:
+        det = a[0][0] * a[1][1] - a[0][1] * a[1][0]
+        return ((a[1][1] * b[0] - a[0][1] * b[1]) / det, (a[0][0] * b[1] - a[1][0] * b[0]) / det)
+    cofactors = (cross(a[1], a[2]), cross(a[2], a[0]), cross(a[0], a[1]))  # columns of a^-1 det
+    det = dot(a[0], cofactors[0])
+    return tuple(x / det for x in add(*(scale(bi, ci) for bi, ci in zip(b, cofactors))))
