@@ -43,7 +43,7 @@ def main() -> None:
         figures[f"{label}_gradient_compile_s"] = compile_time(lambda g=g, x=x: g(x))
         compile_time(lambda f=f, x=x: f(x))
         compile_time(lambda d=d, x=x: d(x))
-        t_f, t_g, t_d = (best_time(lambda fn=fn, x=x: fn(x), 5) for fn in (f, g, d))
+        t_f, t_g, t_d = (best_time(lambda fn=fn, x=x: fn(x), 20) for fn in (f, g, d))
         figures[f"{label}_forward_s"] = t_f / n
         figures[f"{label}_gradient_s"] = t_g / n
         figures[f"{label}_gradient_over_forward"] = t_g / t_f
@@ -55,8 +55,8 @@ def main() -> None:
     band_grad = jax.jit(jax.grad(lambda x: jnp.sum(band(x))))
     compile_time(lambda: band(x))
     figures["batch_band_width_gradient_compile_s"] = compile_time(lambda: band_grad(x))
-    figures["batch_band_width_gradient_over_forward"] = best_time(lambda: band_grad(x), 5) / best_time(
-        lambda: band(x), 5
+    figures["batch_band_width_gradient_over_forward"] = best_time(lambda: band_grad(x), 20) / best_time(
+        lambda: band(x), 20
     )
     figures["gradient_vs_fd_max_abs_diff"] = float(
         jnp.max(jnp.abs(reverse(x0) - (lambda v: (v[: len(NAMES)] - v[len(NAMES) :]).T / (2 * h))(fd(x0))))

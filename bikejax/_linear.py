@@ -32,6 +32,15 @@ def canonical(bike: Benchmark) -> tuple[Matrix2, Matrix2, Matrix2, Matrix2]:
     Shapes (..., 2, 2) for a batched `bike`. Units: M [kg m^2], C1 [kg m], K0 [kg m],
     K2 [kg] so that M q'' [N m] with q in rad, v in m/s, g in m/s^2.
     """
+    return tuple(_matrix(*m[0], *m[1]) for m in canonical_entries(bike))  # type: ignore[return-value]
+
+
+Entries = tuple[tuple[Array, Array], tuple[Array, Array]]
+
+
+def canonical_entries(bike: Benchmark) -> tuple[Entries, Entries, Entries, Entries]:
+    """`canonical` as ((m11, m12), (m21, m22)) scalars per matrix: element-wise code for
+    the critical speeds, whose gradient is then a few fused kernels."""
     b = bike
     sin, cos = jnp.sin(b.lam), jnp.cos(b.lam)
     zero = jnp.zeros_like(jnp.asarray(b.w, dtype=jnp.float64))
@@ -59,13 +68,12 @@ def canonical(bike: Benchmark) -> tuple[Matrix2, Matrix2, Matrix2, Matrix2]:
     ST = SR + SF
     SA = mA * uA + mu * mT * xT
 
-    M = _matrix(ITxx, IAlx + mu * ITxz, IAlx + mu * ITxz, IAll + 2 * mu * IAlz + mu**2 * ITzz)
-    C1 = _matrix(
-        zero,
-        mu * ST + SF * cos + ITxz / b.w * cos - mu * mT * zT,
-        -(mu * ST + SF * cos),
-        IAlz / b.w * cos + mu * (SA + ITzz / b.w * cos),
+    m12 = IAlx + mu * ITxz
+    M = ((ITxx, m12), (m12, IAll + 2 * mu * IAlz + mu**2 * ITzz))
+    C1 = (
+        (zero, mu * ST + SF * cos + ITxz / b.w * cos - mu * mT * zT),
+        (-(mu * ST + SF * cos), IAlz / b.w * cos + mu * (SA + ITzz / b.w * cos)),
     )
-    K0 = _matrix(mT * zT, -SA, -SA, -SA * sin)
-    K2 = _matrix(zero, (ST - mT * zT) / b.w * cos, zero, (SA + SF * sin) / b.w * cos)
+    K0 = ((mT * zT, -SA), (-SA, -SA * sin))
+    K2 = ((zero, (ST - mT * zT) / b.w * cos), (zero, (SA + SF * sin) / b.w * cos))
     return M, C1, K0, K2

@@ -51,7 +51,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Complex, Float
 
 from ._benchmark import Benchmark
-from ._linear import canonical
+from ._linear import Entries, canonical, canonical_entries
 from ._linearize import linearize
 from ._multibody_parameters import Multibody
 
@@ -110,18 +110,17 @@ def linear_model(bike: Bicycle) -> LinearModel:
     raise TypeError(f"expected a Benchmark, Multibody or LinearModel, got {type(bike).__name__}")
 
 
-def _det(a: Array, b: Array) -> Array:
-    """The mixed determinant det(a + b) - det(a) - det(b) of 2x2 stacks."""
-    return (
-        a[..., 0, 0] * b[..., 1, 1]
-        + a[..., 1, 1] * b[..., 0, 0]
-        - a[..., 0, 1] * b[..., 1, 0]
-        - a[..., 1, 0] * b[..., 0, 1]
-    )
+def _entries(matrix: Array) -> Entries:
+    return ((matrix[..., 0, 0], matrix[..., 0, 1]), (matrix[..., 1, 0], matrix[..., 1, 1]))
 
 
-def _det2(a: Array) -> Array:
-    return a[..., 0, 0] * a[..., 1, 1] - a[..., 0, 1] * a[..., 1, 0]
+def _det(a: Entries, b: Entries) -> Array:
+    """The mixed determinant det(a + b) - det(a) - det(b) of 2x2 matrices (as entries)."""
+    return a[0][0] * b[1][1] + a[1][1] * b[0][0] - a[0][1] * b[1][0] - a[1][0] * b[0][1]
+
+
+def _det2(a: Entries) -> Array:
+    return a[0][0] * a[1][1] - a[0][1] * a[1][0]
 
 
 class _SpeedPolynomials(NamedTuple):
@@ -139,9 +138,17 @@ class _SpeedPolynomials(NamedTuple):
     a0_2: Array
 
 
-def _speed_polynomials(model: LinearModel) -> _SpeedPolynomials:
-    M, C1, K0, K2, g = model
-    gK0 = g[..., None, None] * K0
+def _speed_polynomials(bike: Bicycle) -> _SpeedPolynomials:
+    """The coefficients of a bicycle, element-wise from `canonical_entries` for a
+    `Benchmark` (a cheaper gradient) and from the matrices of `linear_model` otherwise."""
+    if isinstance(bike, Benchmark):
+        M, C1, K0, K2 = canonical_entries(bike)
+        g = jnp.asarray(bike.g, jnp.float64)
+    else:
+        model = linear_model(bike)
+        M, C1, K0, K2 = (_entries(m) for m in model[:4])
+        g = model.g
+    gK0 = tuple(tuple(g * x for x in row) for row in K0)
     return _SpeedPolynomials(
         a4=_det2(M),
         a3_0=_det(M, C1),
@@ -157,7 +164,7 @@ def _speed_polynomials(model: LinearModel) -> _SpeedPolynomials:
 
 def characteristic_polynomial(bike: Bicycle, speeds: ArrayLike) -> Float[Array, "*batch n 5"]:
     """Coefficients (a4, a3, a2, a1, a0) of det(M s^2 + v C1 s + g K0 + v^2 K2) at each speed."""
-    c = _speed_polynomials(linear_model(bike))
+    c = _speed_polynomials(bike)
     v = jnp.asarray(speeds, dtype=jnp.float64)
     c = jax.tree.map(lambda x: x[..., None], c)  # broadcast bicycles against speeds
     w = v * v
@@ -334,24 +341,49 @@ def _hurwitz_quadratic(c: _SpeedPolynomials) -> tuple[Array, Array, Array]:
 
 @jax.jit
 def _critical_speeds(bike: Bicycle) -> CriticalSpeeds:
-    c = _speed_polynomials(linear_model(bike))
-    h2, h1, h0 = _hurwitz_quadratic(c)
-    weave_roots = _quadratic_real_roots(h2, h1, h0)
+    c = _speed_polynomials(bike)
+    h = _hurwitz_quadratic(c)
+    w_weave, w_capsize = _critical_roots(h, (c.a0_2, c.a0_1, c.a0_0), c.a1_0, c.a1_1, c.a3_0)
+    return CriticalSpeeds(_safe_sqrt_nan(w_weave), _safe_sqrt_nan(w_capsize))
+
+
+@jax.custom_jvp
+def _critical_roots(h, a0, a1_0, a1_1, a3_0) -> tuple[Array, Array]:
+    """(w_weave, w_capsize) = v^2 at the critical speeds: the lowest admissible roots of
+    the Hurwitz quadratic h(w) and of a0(w) (NaN where none)."""
+    weave_roots = _quadratic_real_roots(*h)
 
     def is_weave(w):
-        crossing_frequency_squared = (c.a1_0 + w * c.a1_1) / c.a3_0  # a1 / a3 at v = sqrt(w)
-        turns_stable = 2 * h2 * w + h1 > 0
+        crossing_frequency_squared = (a1_0 + w * a1_1) / a3_0  # a1 / a3 at v = sqrt(w)
+        turns_stable = 2 * h[0] * w + h[1] > 0
         return (w > 0) & (crossing_frequency_squared > 0) & turns_stable
 
     w_weave = _lowest(list(weave_roots), [is_weave(w) for w in weave_roots])
-    capsize_roots = _quadratic_real_roots(c.a0_2, c.a0_1, c.a0_0)
+    capsize_roots = _quadratic_real_roots(*a0)
     floor = jnp.where(jnp.isnan(w_weave), 0.0, w_weave)
 
     def is_capsize(w):
-        return (w > floor) & (2 * c.a0_2 * w + c.a0_1 < 0)
+        return (w > floor) & (2 * a0[0] * w + a0[1] < 0)
 
     w_capsize = _lowest(list(capsize_roots), [is_capsize(w) for w in capsize_roots])
-    return CriticalSpeeds(_safe_sqrt_nan(w_weave), _safe_sqrt_nan(w_capsize))
+    return w_weave, w_capsize
+
+
+@_critical_roots.defjvp
+def _critical_roots_jvp(primals, tangents):
+    """Implicit differentiation of a simple root w of q(w) = q2 w^2 + q1 w + q0:
+    w' = -(q2' w^2 + q1' w + q0') / q'(w); the root selection is piecewise constant, so it
+    has no derivative (a cheaper reverse pass than through the selection). NaN roots get
+    a zero tangent."""
+    roots = _critical_roots(*primals)
+
+    def tangent(q, dq, w):
+        w = jnp.where(jnp.isnan(w), 0.0, w)
+        slope = 2 * q[0] * w + q[1]
+        return -(dq[0] * w * w + dq[1] * w + dq[2]) / jnp.where(slope == 0, 1.0, slope)
+
+    (h, a0), (dh, da0) = primals[:2], tangents[:2]
+    return roots, (tangent(h, dh, roots[0]), tangent(a0, da0, roots[1]))
 
 
 def _safe_sqrt_nan(w: Array) -> Array:
