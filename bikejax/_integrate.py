@@ -28,7 +28,7 @@ coordinate partitioning, in the spirit of the seed:
 
 Speed: the right-hand side is written in scalar form (`_vectors`), which XLA fuses into a
 few kernels, and the four RK4 stages share one traced body (an inner `lax.scan`), so a
-step costs about 15 us on this project's 2-core CPU and a batch under `jax.vmap` is
+step costs about 19 us on this project's 2-core CPU and a batch under `jax.vmap` is
 vectorized over the runs (`benchmarks/simulate.py`).
 
 Conventions: roll, steer and their rates as `_bicycle.roll_steer` (Meijaard's, both

@@ -35,6 +35,11 @@ with `a_b`, `alpha_b` the accelerations at u' = 0 (a forward-mode derivative of 
 velocities along the rates), `J_b` the inertia tensors in global axes. The reduced mass
 matrix is 2x2 driven, 3x3 coasting. `tests/test_integrate.py` checks the resulting q''
 against the augmented solve of `_bicycle.accelerations`.
+
+**Derivatives.** `derivative` and `rates` carry custom JVPs computed by an array form of
+the same equations (end of the module), because XLA compiles the reverse pass of the
+scalar graphs pathologically slowly; `solve_pitch` is differentiated implicitly. The two
+forms are tested equal.
 """
 
 from __future__ import annotations

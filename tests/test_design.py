@@ -206,14 +206,14 @@ def test_optimize_target_weave_speed_and_active_triangle_inequality(bikes):
 
 
 def test_total_mass_constraint_and_no_recompilation(bikes):
-    bike, calls = bikes["riderless"], []
+    calls = []
 
     def objective(b):
         calls.append(1)  # runs only while tracing
         return bikejax.weave_speed_error(b)
 
     masses = ("mR", "mB", "mH", "mF")
-    for bike, steps in ((bike, 3), (bike, 40), (bikes["benchmark"], 5)):
+    for bike, steps in ((bikes["riderless"], 3), (bikes["riderless"], 40), (bikes["benchmark"], 5)):
         result = bikejax.optimize(bike, objective, ["mF", "xH"], constraints=("total_mass",), steps=steps)
         assert sum(float(getattr(result.bike, m)) for m in masses) == pytest.approx(
             sum(float(getattr(bike, m)) for m in masses), rel=1e-14

@@ -66,6 +66,28 @@ def test_accelerations_equal_the_augmented_index1_solve(mode):
         assert np.max(np.abs(qddot - reference)) < 1e-10 * np.max(np.abs(reference))
 
 
+@pytest.mark.parametrize("mode", ["driven", "coast"])
+def test_scalar_and_array_forms_agree_and_the_jvp_matches_differences(mode):
+    """The fast scalar form (the primal) equals the array form (its JVP), and that JVP
+    matches central differences of the scalar form."""
+    rng = np.random.default_rng(2)
+    tau = (jnp.asarray(0.3), jnp.asarray(-0.2))
+    scalar = jax.jit(lambda y, spin: reduced.derivative(RIG, tuple(y), spin, tau, mode))
+    array = jax.jit(lambda y, spin: reduced._derivative_arrays(RIG, y, spin, jnp.stack(tau), mode))
+    rates = jax.jit(lambda y, spin: reduced.rates(RIG, tuple(y), spin, mode))
+    rates_array = jax.jit(lambda y, spin: reduced._rates_arrays(RIG, y, spin, mode))
+    for _ in range(3):
+        y, spin = _random_state(rng, mode), jnp.asarray(SPIN + rng.normal())
+        for fast, reference in ((scalar, array), (rates, rates_array)):
+            a, b = np.asarray(fast(y, spin)), np.asarray(reference(y, spin))
+            assert np.max(np.abs(a - b)) < 1e-12 * np.max(np.abs(b))
+        direction = jnp.asarray(rng.normal(size=y.shape))
+        jvp = jax.jvp(scalar, (y, spin), (direction, jnp.zeros(())))[1]
+        h = 1e-6
+        difference = (scalar(y + h * direction, spin) - scalar(y - h * direction, spin)) / (2 * h)
+        assert np.max(np.abs(jvp - difference)) < 1e-6 * np.max(np.abs(jvp))
+
+
 def test_small_perturbation_matches_linear_model(small_run):
     linear = bikejax.simulate_linear(BENCH, SPEED, 5.0, 1e-3, roll_rate=1e-4)
     assert small_run.result == bikejax.RESULTS.ok
