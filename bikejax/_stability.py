@@ -397,6 +397,7 @@ def critical_speeds(bike: Bicycle) -> CriticalSpeeds:
     `weave`: the lowest speed at which the weave pair turns stable; `capsize`: the lowest
     speed above it (above 0 if there is no weave speed) at which the capsize root turns
     unstable. NaN where a bicycle has no such speed. Differentiable with `jax.grad`
-    wherever the speeds are finite; works on batched bicycles.
+    wherever the speeds are finite (implicit derivatives of the roots; a NaN speed has a
+    zero derivative); works on batched bicycles.
     """
     return _critical_speeds(bike)
