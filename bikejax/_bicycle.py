@@ -304,16 +304,10 @@ def state(
     """
     p = _parts(mb)
     r = reduced.rig(mb)
-
-    def f(pitch):
-        p_ = (x, y, -yaw, roll, steer, pitch, rear_spin, front_spin)
-        return reduced.coordinates(r, jnp.stack([jnp.asarray(a, jnp.float64) for a in p_]))
-
-    height = lambda s: mbd.disc_height(_body(p, 3), f(s)[18:], _EZ, p.radii[1], _UP)  # noqa: E731
-    pitch = jax.lax.fori_loop(
-        0, iterations, lambda _, s: s - height(s) / jax.grad(height)(s), jnp.zeros((), jnp.float64)
-    )
-    q = f(pitch)
+    zero = jnp.zeros((), jnp.float64)
+    pitch, _ = reduced.solve_pitch(r, zero + roll, zero + steer, zero, iterations)
+    coordinates = (x, y, -yaw, roll, steer, pitch, rear_spin, front_spin)
+    q = reduced.coordinates(r, jnp.stack([jnp.asarray(a, jnp.float64) for a in coordinates]))
     holonomic, nonholonomic = _constraint_functions(p, "coast")
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     spin = jnp.zeros(24).at[5].set(1.0).at[11].set(-1.0)

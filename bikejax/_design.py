@@ -321,6 +321,8 @@ class _Assembly(NamedTuple):
 
 def _assembly(bike: Bike, free: Sequence[str], constraints: Sequence[str]) -> _Assembly:
     kind = type(bike)
+    for name in kind.names():
+        _scalar(bike, name)  # a single bicycle: raises naming a batched parameter
     unknown = sorted(set(constraints) - set(CONSTRAINTS))
     if unknown:
         raise ValueError(f"optimize: unknown constraint(s) {', '.join(unknown)}; known: {', '.join(CONSTRAINTS)}")

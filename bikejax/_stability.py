@@ -377,10 +377,12 @@ def _critical_roots_jvp(primals, tangents):
     a zero tangent."""
     roots = _critical_roots(*primals)
 
-    def tangent(q, dq, w):
-        w = jnp.where(jnp.isnan(w), 0.0, w)
+    def tangent(q, dq, root):
+        missing = jnp.isnan(root)
+        w = jnp.where(missing, 0.0, root)
         slope = 2 * q[0] * w + q[1]
-        return -(dq[0] * w * w + dq[1] * w + dq[2]) / jnp.where(slope == 0, 1.0, slope)
+        change = -(dq[0] * w * w + dq[1] * w + dq[2]) / jnp.where(slope == 0, 1.0, slope)
+        return jnp.where(missing, 0.0, change)
 
     (h, a0), (dh, da0) = primals[:2], tangents[:2]
     return roots, (tangent(h, dh, roots[0]), tangent(a0, da0, roots[1]))
