@@ -5,8 +5,9 @@
 Baselines, run in the same process: SciPy `solve_ivp` (RK45, rtol 1e-8) on the closed-form
 linear model (NumPy right-hand side), SciPy `solve_ivp` (RK45, rtol 1e-8) on the same
 nonlinear equations in minimal form (the jitted right-hand side called from Python, the way
-users drive JAX models from SciPy), and a Python loop of single `simulate` calls for the
-batch. Figures are after compilation; compile times are printed too.
+users drive JAX models from SciPy), a Python loop of single `simulate` calls for the
+batch, and plain RK4 steps with the array form of the right-hand side against its scalar
+form (`_reduced`). Figures are after compilation; compile times are printed too.
 """
 
 from __future__ import annotations
@@ -45,6 +46,34 @@ def nonlinear_baseline(mb, speed, t_final):
     return solve_ivp(lambda _, y: np.asarray(rhs(y)), (0, t_final), y0, rtol=1e-8, atol=1e-10)
 
 
+def rk4_forms(mb, speed, steps, dt):
+    """Seconds for `steps` plain RK4 steps (no projection, no output) with the right-hand
+    side in `_reduced`'s scalar form and in its array form: the reason for the former."""
+    rig = reduced.rig(mb)
+    spin = speed / float(mb.R_r)
+    forms = (
+        lambda y: reduced.derivative(rig, tuple(y[i] for i in range(10)), spin, (0.0, 0.0), "driven"),
+        lambda y: reduced._derivative_arrays(rig, y, spin, jnp.zeros(2), "driven"),
+    )
+    times = []
+    for rhs in forms:
+
+        def step(y, _, rhs=rhs):
+            def stage(carry, cw):
+                k, total = carry
+                k = rhs(y + cw[0] * dt * k)
+                return (k, total + cw[1] * k), None
+
+            (_, total), _ = jax.lax.scan(stage, (jnp.zeros(10), jnp.zeros(10)), jnp.asarray(integrate._RK4))
+            return y + dt * total, None
+
+        run = jax.jit(lambda y0, step=step: jax.lax.scan(step, y0, None, length=steps)[0])
+        y0 = jnp.stack(integrate._initial_state(rig, 0.0, 0.0, 0.5, 0.0, spin, "driven"))
+        compile_time(lambda run=run, y0=y0: run(y0))
+        times.append(best_time(lambda run=run, y0=y0: run(y0), repeats=3))
+    return times
+
+
 def main() -> None:
     p = parser(__doc__.splitlines()[0])
     p.add_argument("--batch", type=int, default=None, help="batch size (default 1024, --quick 32)")
@@ -81,6 +110,11 @@ def main() -> None:
         figures["baseline scipy nonlinear (jitted rhs) [s]"] / figures["single: run [s]"]
     )
     figures["ratio single vs scipy linear"] = figures["baseline scipy linear model [s]"] / figures["single: run [s]"]
+
+    scalar_s, array_s = rk4_forms(mb, speed, round(t_final / dt), dt)
+    figures["rk4 steps, scalar-form rhs [s]"] = scalar_s
+    figures["rk4 steps, array-form rhs (baseline) [s]"] = array_s
+    figures["ratio scalar vs array form"] = array_s / scalar_s
 
     rates = jnp.linspace(0.05, 0.5, batch)
     batched = jax.jit(jax.vmap(lambda r: bikejax.simulate(mb, speed, t_final, dt, roll_rate=r, save_every=10)))

@@ -338,8 +338,8 @@ def _accelerations(r: Rig, angles, u, spin, mode):
 # The same equations with (..., 3) arrays: the derivatives of `derivative` and `rates`.
 # XLA compiles the reverse pass of the scalar graphs above pathologically slowly (the
 # gradient of one `derivative` call took 139 s and 4 GB to compile, against 1.3 s for the
-# call), and these arrays' in seconds; the scalar form stays the primal (it runs 2-4x
-# faster). `tests/test_integrate.py` checks that the two forms agree.
+# call), and these arrays' in seconds; the scalar form stays the primal (it runs 7-9x
+# faster: `benchmarks/simulate.py`). `tests/test_integrate.py` checks that the two forms agree.
 
 
 def _front_height_arrays(r: Rig, lean, steer, pitch):

@@ -3,11 +3,12 @@
 Why tuples: XLA fuses a graph of scalar element-wise operations into a few kernels, but
 every small `stack`, `concatenate` or `dot` on (3,) and (3, 3) arrays that has several
 users becomes a kernel of its own. On this project's 2-core CPU the right-hand side of
-`_reduced` compiled to 116 kernels written with (3,) and (3, 3) arrays and to 65 written
-with these tuples, and a 5000-step RK4 run took 0.17 s instead of 0.24 s (an earlier
-version with 3x3 matrix products and LU solves: 0.37 s). Under `jax.vmap` every scalar
-becomes a batch vector, so the same code is batch-friendly with no change. The price: XLA
-compiles the reverse pass of such graphs very slowly, which `_reduced` avoids.
+`_reduced` compiles to 64 kernels written with these tuples and to 155 in its array form
+(3x3 products, `jnp.linalg.solve`); 5000 RK4 steps run 7-9x faster with the tuples
+(`benchmarks/simulate.py`: 0.05 s against 0.36-0.45 s). Under
+`jax.vmap` every scalar becomes a batch vector, so the same code is batch-friendly with
+no change. The price: XLA compiles the reverse pass of such graphs very slowly, which
+`_reduced` avoids.
 
 A `Vec` is `(x, y, z)`; a `Mat` is a tuple of three row `Vec`s. Entries are JAX scalars
 (or Python floats for constants). Only what `_reduced` needs is here.
