@@ -2,10 +2,18 @@
 
     python benchmarks/gradients.py [--quick] [--json FILE]
 
-Gradient of (weave, capsize) speeds w.r.t. the 46 Multibody parameters (all but g, through
-the exact `to_benchmark`) and the 26 Benchmark parameters, by reverse mode, relative to one
-forward evaluation and to central finite differences (2 n forward evaluations, batched),
-for one bicycle and a batch; then `optimize` steps per second. All after compilation.
+Derivatives of the (weave, capsize) speeds w.r.t. the 46 Multibody parameters (all but g,
+through the exact `to_benchmark`), relative to one forward evaluation of the same shape:
+
+- one bicycle: the 2 x 46 Jacobian by reverse mode (`jax.jacrev`), by forward mode
+  (`jax.jacfwd`) and by central finite differences (92 forward evaluations, batched);
+- a batch of bicycles (a `Multibody` whose fields are arrays): the gradient of the band
+  width v_c - v_w w.r.t. every field (one reverse pass), and the per-bicycle Jacobians by
+  both modes (`jax.vmap`).
+
+The kernel counts (XLA fusions in the compiled programs) show where the reverse pass's
+cost comes from: the forward fuses into a handful of kernels, its transpose into over a
+hundred, each a pass over the batch. Then `optimize` steps per second. All after compilation.
 """
 
 from __future__ import annotations
@@ -20,6 +28,20 @@ import bikejax
 from bikejax._multibody_parameters import Multibody, to_benchmark, to_multibody
 
 NAMES = tuple(n for n in Multibody.names() if n != "g")
+REPEATS = 30
+
+
+def kernels(function, *args) -> int:
+    """Number of XLA fusions (kernels) in the compiled program of `function`."""
+    text = jax.jit(function).lower(*args).compile().as_text()
+    return text[text.index("ENTRY") :].count(" fusion(")
+
+
+def timed(figures, label, function, *args) -> float:
+    """Compile `function`, record its compile time, return its best run time [s]."""
+    compiled = jax.jit(function)
+    figures[f"{label}_compile_s"] = compile_time(lambda: compiled(*args))
+    return best_time(lambda: compiled(*args), REPEATS)
 
 
 def main() -> None:
@@ -27,40 +49,43 @@ def main() -> None:
     n_batch, n_steps = (1000, 50) if args.quick else (10_000, 300)
     mb = to_multibody(bikejax.benchmark())
     x0 = jnp.array([float(getattr(mb, n)) for n in NAMES])
+    figures: dict[str, float | int | str] = {"device": jax.devices()[0].platform, "parameters": len(NAMES)}
 
     def speeds(x):  # (weave, capsize) [m/s] from the 46 multibody parameters
         return jnp.stack(bikejax.critical_speeds(to_benchmark(mb.replace(**dict(zip(NAMES, x))))))
 
-    figures: dict[str, float | int | str] = {"device": jax.devices()[0].platform, "parameters": len(NAMES)}
-    forward, reverse = jax.jit(speeds), jax.jit(jax.jacrev(speeds))
     h = 1e-6 * jnp.maximum(jnp.abs(x0), 1e-2)
     steps = jnp.concatenate([jnp.diag(h), -jnp.diag(h)])
-    fd = jax.jit(lambda x: jax.vmap(speeds)(x + steps))
-    for label, n in (("single", 1), ("batch", n_batch)):
-        x = jnp.broadcast_to(x0, (n, len(NAMES)))
-        f, g = jax.jit(jax.vmap(forward)), jax.jit(jax.vmap(reverse))
-        d = jax.jit(jax.vmap(fd))
-        figures[f"{label}_gradient_compile_s"] = compile_time(lambda g=g, x=x: g(x))
-        compile_time(lambda f=f, x=x: f(x))
-        compile_time(lambda d=d, x=x: d(x))
-        t_f, t_g, t_d = (best_time(lambda fn=fn, x=x: fn(x), 20) for fn in (f, g, d))
-        figures[f"{label}_forward_s"] = t_f / n
-        figures[f"{label}_gradient_s"] = t_g / n
-        figures[f"{label}_gradient_over_forward"] = t_g / t_f
-        figures[f"{label}_fd_gradient_over_forward"] = t_d / t_f
-    # the gradient of one scalar objective, the band width v_c - v_w, for a whole batch:
-    # one reverse pass through the batched computation (the bicycles are independent)
+    differences = lambda x: jax.vmap(speeds)(x + steps)  # noqa: E731
+    t_forward = timed(figures, "single_forward", speeds, x0)
+    figures["single_forward_s"] = t_forward
+    for label, derivative in (("jacrev", jax.jacrev(speeds)), ("jacfwd", jax.jacfwd(speeds)), ("fd", differences)):
+        figures[f"single_{label}_over_forward"] = timed(figures, f"single_{label}", derivative, x0) / t_forward
+    fd = jax.jit(differences)(x0)
+    figures["jacrev_vs_fd_max_abs_diff"] = float(
+        jnp.max(jnp.abs(jax.jacrev(speeds)(x0) - (fd[: len(NAMES)] - fd[len(NAMES) :]).T / (2 * h)))
+    )
+
+    batch = jax.tree.map(lambda v: jnp.full((n_batch,), float(v)), mb)
+
+    def band_widths(bike):  # v_c - v_w [m/s] of each bicycle
+        weave, capsize = bikejax.critical_speeds(to_benchmark(bike))
+        return capsize - weave
+
+    # the gradient of the sum is each bicycle's gradient (the bicycles are independent);
+    # the forward baseline is the per-bicycle array (XLA runs the fused sum several times slower)
+    total = lambda bike: jnp.sum(band_widths(bike))  # noqa: E731
+    t_band = timed(figures, "batch_band_width", band_widths, batch)
+    figures["batch_band_width_s_per_bicycle"] = t_band / n_batch
+    t_grad = timed(figures, "batch_band_width_gradient", jax.grad(total), batch)
+    figures["batch_band_width_gradient_s_per_bicycle"] = t_grad / n_batch
+    figures["batch_band_width_gradient_over_forward"] = t_grad / t_band
+    figures["batch_band_width_kernels"] = kernels(band_widths, batch)
+    figures["batch_band_width_gradient_kernels"] = kernels(jax.grad(total), batch)
     x = jnp.broadcast_to(x0, (n_batch, len(NAMES)))
-    band = jax.jit(lambda x: jax.vmap(speeds)(x) @ jnp.array([-1.0, 1.0]))
-    band_grad = jax.jit(jax.grad(lambda x: jnp.sum(band(x))))
-    compile_time(lambda: band(x))
-    figures["batch_band_width_gradient_compile_s"] = compile_time(lambda: band_grad(x))
-    figures["batch_band_width_gradient_over_forward"] = best_time(lambda: band_grad(x), 20) / best_time(
-        lambda: band(x), 20
-    )
-    figures["gradient_vs_fd_max_abs_diff"] = float(
-        jnp.max(jnp.abs(reverse(x0) - (lambda v: (v[: len(NAMES)] - v[len(NAMES) :]).T / (2 * h))(fd(x0))))
-    )
+    t_speeds = timed(figures, "batch_forward", jax.vmap(speeds), x)
+    for label, jacobian in (("jacrev", jax.jacrev(speeds)), ("jacfwd", jax.jacfwd(speeds))):
+        figures[f"batch_{label}_over_forward"] = timed(figures, f"batch_{label}", jax.vmap(jacobian), x) / t_speeds
 
     bike = bikejax.benchmark()
     bounds = {"c": (0.02, 0.15), "IFyy": (0.1, 0.3)}

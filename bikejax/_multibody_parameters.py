@@ -224,6 +224,11 @@ def joint_points(mb: Multibody) -> tuple[Array, Array, Array]:
     return b, b + L_r * axes[1][:, 0], jnp.stack([jnp.asarray(mb.W_b, jnp.float64), 0.0, mb.R_f])
 
 
+def _trail(mb: Multibody) -> Array:
+    """The trail T_b = R_f tan(eps) - H_f / cos(eps) [m] (seed Eq. 14)."""
+    return mb.R_f * jnp.tan(mb.epsilon) - mb.H_f / jnp.cos(mb.epsilon)
+
+
 def multibody_geometry(mb: Multibody) -> dict[str, Array]:
     """Derived geometry [m] (seed Eqs. 13-18): T_b, L_r, a_r, b_r, c_r, L_f, a_f, b_f, c_f, H_f.
 
@@ -240,7 +245,7 @@ def multibody_geometry(mb: Multibody) -> dict[str, Array]:
     rear = jnp.einsum("...ji,...j->...i", axes[..., 1, :, :], centres[..., 1, :] - rear_axle)
     front = jnp.einsum("...ji,...j->...i", axes[..., 2, :, :], centres[..., 2, :] - head)
     return {
-        "T_b": mb.R_f * jnp.tan(mb.epsilon) - mb.H_f / jnp.cos(mb.epsilon),
+        "T_b": _trail(mb),
         "L_r": L_r,
         "a_r": rear[..., 0],
         "b_r": L_r - rear[..., 0],
@@ -320,18 +325,32 @@ def to_benchmark(mb: Multibody) -> Benchmark:
                 bad.append(f"I_xy{i}")
         if bad:
             raise InvalidParameterError(f"to_benchmark: not a benchmark bicycle: {', '.join(bad)}")
-    frames = jnp.asarray(_FLIP) @ reference_orientations(mb.beta, mb.epsilon)
-    t = frames @ inertia_tensors(mb) @ jnp.swapaxes(frames, -1, -2)
+    IRxx, IRyy, _, _ = _meijaard_inertia(mb, 1, 0.0)
+    IBxx, IByy, IBzz, IBxz = _meijaard_inertia(mb, 2, mb.beta)
+    IHxx, IHyy, IHzz, IHxz = _meijaard_inertia(mb, 3, mb.epsilon - math.pi / 2)
+    IFxx, IFyy, _, _ = _meijaard_inertia(mb, 4, 0.0)
     with lenient_triangle_inequality():  # as in to_multibody: mb was accepted
         return Benchmark(
-            w=mb.W_b, c=multibody_geometry(mb)["T_b"], lam=mb.epsilon, g=mb.g,
-            rR=mb.R_r, mR=mb.m_1, IRxx=t[..., 0, 0, 0], IRyy=t[..., 0, 1, 1],
-            xB=mb.x_G2, zB=-mb.z_G2, mB=mb.m_2,
-            IBxx=t[..., 1, 0, 0], IByy=t[..., 1, 1, 1], IBzz=t[..., 1, 2, 2], IBxz=t[..., 1, 0, 2],
-            xH=mb.x_G3, zH=-mb.z_G3, mH=mb.m_3,
-            IHxx=t[..., 2, 0, 0], IHyy=t[..., 2, 1, 1], IHzz=t[..., 2, 2, 2], IHxz=t[..., 2, 0, 2],
-            rF=mb.R_f, mF=mb.m_4, IFxx=t[..., 3, 0, 0], IFyy=t[..., 3, 1, 1],
+            w=mb.W_b, c=_trail(mb), lam=mb.epsilon, g=mb.g,
+            rR=mb.R_r, mR=mb.m_1, IRxx=IRxx, IRyy=IRyy,
+            xB=mb.x_G2, zB=-mb.z_G2, mB=mb.m_2, IBxx=IBxx, IByy=IByy, IBzz=IBzz, IBxz=IBxz,
+            xH=mb.x_G3, zH=-mb.z_G3, mH=mb.m_3, IHxx=IHxx, IHyy=IHyy, IHzz=IHzz, IHxz=IHxz,
+            rF=mb.R_f, mF=mb.m_4, IFxx=IFxx, IFyy=IFyy,
         )  # fmt: skip
+
+
+def _meijaard_inertia(mb: Multibody, i: int, alpha: ArrayLike) -> tuple[Array, Array, Array, Array]:
+    """Entries (xx, yy, zz, xz) of body i's inertia tensor in Meijaard's axes, F I F^T with
+    F = diag(1, -1, -1) A0_i, whose rows are (c, -s, 0), (0, 0, 1), (-s, -c, 0) for
+    c, s = cos, sin(alpha_i). Written entry by entry (not as batched 3x3 products) so that
+    `to_benchmark` fuses into the critical speeds: `python benchmarks/gradients.py` times it.
+    The xz, yz entries of I do not enter (`to_benchmark` requires them to be zero)."""
+    Ixx, Iyy, Izz, Ixy = (getattr(mb, f"I_{a}{i}") for a in ("xx", "yy", "zz", "xy"))
+    c, s = jnp.cos(alpha), jnp.sin(alpha)
+    xx = c * c * Ixx - 2 * c * s * Ixy + s * s * Iyy
+    zz = s * s * Ixx + 2 * c * s * Ixy + c * c * Iyy
+    xz = c * s * (Iyy - Ixx) + (s * s - c * c) * Ixy
+    return xx, jnp.asarray(Izz, jnp.float64), zz, xz
 
 
 def as_benchmark(bike: Benchmark | Multibody) -> Benchmark:
