@@ -11,14 +11,19 @@ from typing import Any
 import jax
 
 
-def best_time(function: Callable[[], Any], repeats: int = 3) -> float:
-    """Best wall time [s] of `repeats` calls, waiting for JAX results to be ready."""
-    best = float("inf")
+def wall_times(function: Callable[[], Any], repeats: int) -> list[float]:
+    """Sorted wall times [s] of `repeats` calls, waiting for JAX results to be ready."""
+    times = []
     for _ in range(repeats):
         start = time.perf_counter()
         jax.block_until_ready(function())
-        best = min(best, time.perf_counter() - start)
-    return best
+        times.append(time.perf_counter() - start)
+    return sorted(times)
+
+
+def best_time(function: Callable[[], Any], repeats: int = 3) -> float:
+    """Best wall time [s] of `repeats` calls."""
+    return wall_times(function, repeats)[0]
 
 
 def compile_time(function: Callable[[], Any]) -> float:

@@ -22,13 +22,14 @@ import time
 
 import jax
 import jax.numpy as jnp
-from _timing import best_time, compile_time, parser, report
+from _timing import compile_time, parser, report, wall_times
 
 import bikejax
 from bikejax._multibody_parameters import Multibody, to_benchmark, to_multibody
 
 NAMES = tuple(n for n in Multibody.names() if n != "g")
 REPEATS = 30
+SINGLE_REPEATS = 300
 
 
 def kernels(function, *args) -> int:
@@ -37,11 +38,12 @@ def kernels(function, *args) -> int:
     return text[text.index("ENTRY") :].count(" fusion(")
 
 
-def timed(figures, label, function, *args) -> float:
-    """Compile `function`, record its compile time, return its best run time [s]."""
+def timed(figures, label, function, *args, repeats: int = REPEATS) -> tuple[float, float]:
+    """Compile `function`, record its compile time, return its best and median run times [s]."""
     compiled = jax.jit(function)
     figures[f"{label}_compile_s"] = compile_time(lambda: compiled(*args))
-    return best_time(lambda: compiled(*args), REPEATS)
+    times = wall_times(lambda: compiled(*args), repeats)
+    return times[0], times[len(times) // 2]
 
 
 def main() -> None:
@@ -57,10 +59,13 @@ def main() -> None:
     h = 1e-6 * jnp.maximum(jnp.abs(x0), 1e-2)
     steps = jnp.concatenate([jnp.diag(h), -jnp.diag(h)])
     differences = lambda x: jax.vmap(speeds)(x + steps)  # noqa: E731
-    t_forward = timed(figures, "single_forward", speeds, x0)
-    figures["single_forward_s"] = t_forward
+    # one bicycle takes microseconds, where the wall time scatters: best and median of many calls
+    best, median = timed(figures, "single_forward", speeds, x0, repeats=SINGLE_REPEATS)
+    figures["single_forward_s"], figures["single_forward_median_s"] = best, median
     for label, derivative in (("jacrev", jax.jacrev(speeds)), ("jacfwd", jax.jacfwd(speeds)), ("fd", differences)):
-        figures[f"single_{label}_over_forward"] = timed(figures, f"single_{label}", derivative, x0) / t_forward
+        t_best, t_median = timed(figures, f"single_{label}", derivative, x0, repeats=SINGLE_REPEATS)
+        figures[f"single_{label}_over_forward"] = t_best / best
+        figures[f"single_{label}_over_forward_median"] = t_median / median
     fd = jax.jit(differences)(x0)
     figures["jacrev_vs_fd_max_abs_diff"] = float(
         jnp.max(jnp.abs(jax.jacrev(speeds)(x0) - (fd[: len(NAMES)] - fd[len(NAMES) :]).T / (2 * h)))
@@ -75,17 +80,17 @@ def main() -> None:
     # the gradient of the sum is each bicycle's gradient (the bicycles are independent);
     # the forward baseline is the per-bicycle array (XLA runs the fused sum several times slower)
     total = lambda bike: jnp.sum(band_widths(bike))  # noqa: E731
-    t_band = timed(figures, "batch_band_width", band_widths, batch)
+    t_band, _ = timed(figures, "batch_band_width", band_widths, batch)
     figures["batch_band_width_s_per_bicycle"] = t_band / n_batch
-    t_grad = timed(figures, "batch_band_width_gradient", jax.grad(total), batch)
+    t_grad, _ = timed(figures, "batch_band_width_gradient", jax.grad(total), batch)
     figures["batch_band_width_gradient_s_per_bicycle"] = t_grad / n_batch
     figures["batch_band_width_gradient_over_forward"] = t_grad / t_band
     figures["batch_band_width_kernels"] = kernels(band_widths, batch)
     figures["batch_band_width_gradient_kernels"] = kernels(jax.grad(total), batch)
     x = jnp.broadcast_to(x0, (n_batch, len(NAMES)))
-    t_speeds = timed(figures, "batch_forward", jax.vmap(speeds), x)
+    t_speeds, _ = timed(figures, "batch_forward", jax.vmap(speeds), x)
     for label, jacobian in (("jacrev", jax.jacrev(speeds)), ("jacfwd", jax.jacfwd(speeds))):
-        figures[f"batch_{label}_over_forward"] = timed(figures, f"batch_{label}", jax.vmap(jacobian), x) / t_speeds
+        figures[f"batch_{label}_over_forward"] = timed(figures, f"batch_{label}", jax.vmap(jacobian), x)[0] / t_speeds
 
     bike = bikejax.benchmark()
     bounds = {"c": (0.02, 0.15), "IFyy": (0.1, 0.3)}
