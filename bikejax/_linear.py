@@ -39,8 +39,8 @@ Entries = tuple[tuple[Array, Array], tuple[Array, Array]]
 
 
 def canonical_entries(bike: Benchmark) -> tuple[Entries, Entries, Entries, Entries]:
-    """`canonical` as ((m11, m12), (m21, m22)) scalars per matrix: element-wise code for
-    the critical speeds, whose gradient is then a few fused kernels."""
+    """`canonical` as ((m11, m12), (m21, m22)) scalars per matrix: element-wise code that
+    XLA fuses with the critical speeds (7 kernels in all; `benchmarks/gradients.py`)."""
     b = bike
     sin, cos = jnp.sin(b.lam), jnp.cos(b.lam)
     zero = jnp.zeros_like(jnp.asarray(b.w, dtype=jnp.float64))

@@ -400,8 +400,8 @@ def critical_speeds(bike: Bicycle) -> CriticalSpeeds:
     speed above it (above 0 if there is no weave speed) at which the capsize root turns
     unstable. NaN where a bicycle has no such speed. Differentiable with `jax.grad`
     wherever the speeds are finite (implicit derivatives of the roots; a NaN speed has a
-    zero derivative); works on batched bicycles. For one bicycle's Jacobian w.r.t. many
-    parameters `jax.jacfwd` is cheaper than `jax.jacrev`; for a batch, one `jax.grad` of
-    the summed objective is cheapest (figures: `benchmarks/gradients.py`).
+    zero derivative); works on batched bicycles. For a batch, one `jax.grad` of a summed
+    scalar objective is the cheapest derivative, and per-bicycle Jacobians cost half as
+    much by `jax.vmap(jax.jacfwd(...))` as by `jax.jacrev` (`benchmarks/gradients.py`).
     """
     return _critical_speeds(bike)
