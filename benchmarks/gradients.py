@@ -25,7 +25,7 @@ import jax.numpy as jnp
 from _timing import compile_time, parser, report, wall_times
 
 import bikejax
-from bikejax._multibody_parameters import Multibody, to_benchmark, to_multibody
+from bikejax import Multibody, to_benchmark, to_multibody
 
 NAMES = tuple(n for n in Multibody.names() if n != "g")
 REPEATS = 30

@@ -21,9 +21,9 @@ from _timing import best_time, compile_time, parser, report
 from scipy.integrate import solve_ivp
 
 import bikejax
-from bikejax import _integrate as integrate
-from bikejax import _reduced as reduced
-from bikejax._multibody_parameters import to_multibody
+from bikejax import to_multibody
+from bikejax._multibody import reduced
+from bikejax._simulate import integrate
 
 
 def linear_baseline(bike, speed, t_final):

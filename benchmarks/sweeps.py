@@ -22,11 +22,12 @@ import warnings
 
 import jax
 import numpy as np
+import scipy.stats
 from _timing import best_time, compile_time, parser, report
 
 import bikejax
-from bikejax._multibody_parameters import Multibody, to_benchmark, to_multibody
-from bikejax._parameter_set import lenient_triangle_inequality
+from bikejax import Multibody, to_benchmark, to_multibody
+from bikejax._parameters.parameter_set import lenient_triangle_inequality
 
 _TIES = {"R_r": ("z_G1",), "R_f": ("z_G4",), "W_b": ("x_G4",)}
 
@@ -35,7 +36,7 @@ def loop_study(mb: Multibody, kappa: np.ndarray, n: int) -> tuple[float, np.ndar
     """Seconds per variant and the band widths of the first n variants, one at a time."""
     single = jax.jit(lambda m: bikejax.critical_speeds(to_benchmark(m)))  # compiled once, then reused
     single(mb)
-    names = list(bikejax.TABLE7)
+    names = list(bikejax.pappalardo2021.TABLE7)
     pairs = [(name, k) for name in names for k in kappa][:n]
     widths = []
     start = time.perf_counter()
@@ -68,8 +69,8 @@ def main() -> None:
         print(json.dumps(device_figures(repeats)))
         return
     mb = to_multibody(bikejax.benchmark())
-    kappa = bikejax.KAPPA
-    n_variants = len(bikejax.TABLE7) * kappa.size
+    kappa = bikejax.pappalardo2021.KAPPA
+    n_variants = len(bikejax.pappalardo2021.TABLE7) * kappa.size
     figures: dict[str, float | int | str] = {"variants": n_variants}
     figures["compile_s"] = compile_time(lambda: bikejax.influence_index(mb).index)
     study_s = best_time(lambda: bikejax.influence_index(mb).index, repeats)
@@ -78,7 +79,7 @@ def main() -> None:
     big = np.linspace(0.5, 1.5, 1010)
     compile_time(lambda: bikejax.influence_index(mb, kappa=big).index)
     big_s = best_time(lambda: bikejax.influence_index(mb, kappa=big).index, repeats)
-    figures["study_x10_variants_per_s"] = len(bikejax.TABLE7) * big.size / big_s
+    figures["study_x10_variants_per_s"] = len(bikejax.pappalardo2021.TABLE7) * big.size / big_s
 
     n_loop = 300 if args.quick else n_variants
     per_variant, widths = loop_study(mb, kappa, n_loop)
@@ -100,8 +101,8 @@ def main() -> None:
     figures["devices_4_study_s"] = four["study_s"]
     figures["devices_4_compile_s"] = four["compile_s"]
     figures["ratio_4_vs_1_devices"] = one["study_s"] / four["study_s"]
-    seed = [bikejax.TABLE7[n] for n in study.names]
-    figures["spearman_vs_table7"] = bikejax.spearman(study.index, seed)
+    seed = [bikejax.pappalardo2021.TABLE7[n] for n in study.names]
+    figures["spearman_vs_table7"] = scipy.stats.spearmanr(study.index, seed).statistic
     report(figures, args.json)
 
 

@@ -1,79 +1,151 @@
 """bikejax: dynamics of the Whipple-Carvallo bicycle in JAX.
 
 Importing bikejax enables 64-bit floats in JAX (`jax_enable_x64`): every computation
-here is float64, and so is any JAX code you run after `import bikejax`.
+here is float64, and so is any JAX code you run after `import bikejax` (README, "Float64").
+Importing starts no JAX backend and allocates nothing on a device.
 
 Data flows one way: parameters (`Benchmark`, `Multibody`) -> models (`canonical`, the
 multibody `bicycle` and its `linearize`) -> analysis (`eigenvalues`, `critical_speeds`,
 `simulate`, `sweep`, `influence_index`, `optimize`) -> `plot` and the `bikejax` command.
+The published data of Pappalardo et al. (2021) are in `bikejax.pappalardo2021`.
 """
 
 import importlib.metadata
+import warnings
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
 
-from . import _bicycle as bicycle  # noqa: E402, F401  (the multibody model functions, `bikejax.bicycle`)
+from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
-from ._benchmark import Benchmark as Benchmark  # noqa: E402
-from ._benchmark import benchmark as benchmark  # noqa: E402
-from ._benchmark import riderless as riderless  # noqa: E402
-from ._design import CONSTRAINTS as CONSTRAINTS  # noqa: E402
-from ._design import OBJECTIVES as OBJECTIVES  # noqa: E402
-from ._design import History as History  # noqa: E402
-from ._design import Objective as Objective  # noqa: E402
-from ._design import OptimizeResult as OptimizeResult  # noqa: E402
-from ._design import band_width as band_width  # noqa: E402
-from ._design import named_objective as named_objective  # noqa: E402
-from ._design import optimize as optimize  # noqa: E402
-from ._design import peak_roll as peak_roll  # noqa: E402
-from ._design import physical_range as physical_range  # noqa: E402
-from ._design import roll_steer_gain as roll_steer_gain  # noqa: E402
-from ._design import stability_margin as stability_margin  # noqa: E402
-from ._design import weave_damping as weave_damping  # noqa: E402
-from ._design import weave_speed as weave_speed  # noqa: E402
-from ._design import weave_speed_error as weave_speed_error  # noqa: E402
-from ._integrate import RESULTS as RESULTS  # noqa: E402
-from ._integrate import Trajectory as Trajectory  # noqa: E402
-from ._integrate import simulate as simulate  # noqa: E402
-from ._integrate import simulate_linear as simulate_linear  # noqa: E402
-from ._io import load as load  # noqa: E402
-from ._io import save as save  # noqa: E402
-from ._linear import canonical as canonical  # noqa: E402
-from ._linearize import LinearizedDAE as LinearizedDAE  # noqa: E402
-from ._linearize import linearize as linearize  # noqa: E402
-from ._linearize import linearized_dae as linearized_dae  # noqa: E402
-from ._multibody_parameters import Multibody as Multibody  # noqa: E402
-from ._multibody_parameters import multibody_geometry as multibody_geometry  # noqa: E402
-from ._multibody_parameters import to_benchmark as to_benchmark  # noqa: E402
-from ._multibody_parameters import to_multibody as to_multibody  # noqa: E402
-from ._parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
-from ._stability import MODES as MODES  # noqa: E402
-from ._stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
-from ._stability import LinearModel as LinearModel  # noqa: E402
-from ._stability import characteristic_polynomial as characteristic_polynomial  # noqa: E402
-from ._stability import critical_speeds as critical_speeds  # noqa: E402
-from ._stability import eigenvalues as eigenvalues  # noqa: E402
-from ._stability import linear_model as linear_model  # noqa: E402
-from ._stability import state_matrix as state_matrix  # noqa: E402
-from ._sweep import FIGURE_STUDIES as FIGURE_STUDIES  # noqa: E402
-from ._sweep import KAPPA as KAPPA  # noqa: E402
-from ._sweep import TABLE7 as TABLE7  # noqa: E402
-from ._sweep import TABLE7_CLASSES as TABLE7_CLASSES  # noqa: E402
-from ._sweep import Elasticities as Elasticities  # noqa: E402
-from ._sweep import InfluenceIndex as InfluenceIndex  # noqa: E402
-from ._sweep import Sweep as Sweep  # noqa: E402
-from ._sweep import batch_sharding as batch_sharding  # noqa: E402
-from ._sweep import classify as classify  # noqa: E402
-from ._sweep import elasticities as elasticities  # noqa: E402
-from ._sweep import grid as grid  # noqa: E402
-from ._sweep import influence_index as influence_index  # noqa: E402
-from ._sweep import simulate_sweep as simulate_sweep  # noqa: E402
-from ._sweep import spearman as spearman  # noqa: E402
-from ._sweep import sweep as sweep  # noqa: E402
-from ._sweep import write_csv as write_csv  # noqa: E402
-from ._sweep import write_json as write_json  # noqa: E402
+from ._linear.canonical import canonical as canonical  # noqa: E402
+from ._linear.stability import MODES as MODES  # noqa: E402
+from ._linear.stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
+from ._linear.stability import LinearModel as LinearModel  # noqa: E402
+from ._linear.stability import characteristic_polynomial as characteristic_polynomial  # noqa: E402
+from ._linear.stability import critical_speeds as critical_speeds  # noqa: E402
+from ._linear.stability import eigenvalues as eigenvalues  # noqa: E402
+from ._linear.stability import linear_model as linear_model  # noqa: E402
+from ._linear.stability import state_matrix as state_matrix  # noqa: E402
+from ._multibody import bicycle as bicycle  # noqa: E402  (the multibody model functions)
+from ._multibody.linearize import LinearizedDAE as LinearizedDAE  # noqa: E402
+from ._multibody.linearize import linearize as linearize  # noqa: E402
+from ._multibody.linearize import linearized_dae as linearized_dae  # noqa: E402
+from ._parameters.benchmark import Benchmark as Benchmark  # noqa: E402
+from ._parameters.benchmark import benchmark as benchmark  # noqa: E402
+from ._parameters.benchmark import riderless as riderless  # noqa: E402
+from ._parameters.io import load as load  # noqa: E402
+from ._parameters.io import save as save  # noqa: E402
+from ._parameters.multibody import Multibody as Multibody  # noqa: E402
+from ._parameters.multibody import multibody_geometry as multibody_geometry  # noqa: E402
+from ._parameters.multibody import to_benchmark as to_benchmark  # noqa: E402
+from ._parameters.multibody import to_multibody as to_multibody  # noqa: E402
+from ._parameters.parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
+from ._simulate.integrate import RESULTS as RESULTS  # noqa: E402
+from ._simulate.integrate import Trajectory as Trajectory  # noqa: E402
+from ._simulate.integrate import simulate as simulate  # noqa: E402
+from ._simulate.integrate import simulate_linear as simulate_linear  # noqa: E402
+from ._studies.design import CONSTRAINTS as CONSTRAINTS  # noqa: E402
+from ._studies.design import OBJECTIVES as OBJECTIVES  # noqa: E402
+from ._studies.design import History as History  # noqa: E402
+from ._studies.design import Objective as Objective  # noqa: E402
+from ._studies.design import OptimizeResult as OptimizeResult  # noqa: E402
+from ._studies.design import band_width as band_width  # noqa: E402
+from ._studies.design import named_objective as named_objective  # noqa: E402
+from ._studies.design import optimize as optimize  # noqa: E402
+from ._studies.design import peak_roll as peak_roll  # noqa: E402
+from ._studies.design import physical_range as physical_range  # noqa: E402
+from ._studies.design import roll_steer_gain as roll_steer_gain  # noqa: E402
+from ._studies.design import stability_margin as stability_margin  # noqa: E402
+from ._studies.design import weave_damping as weave_damping  # noqa: E402
+from ._studies.design import weave_speed as weave_speed  # noqa: E402
+from ._studies.design import weave_speed_error as weave_speed_error  # noqa: E402
+from ._studies.figures import simulate_sweep as simulate_sweep  # noqa: E402
+from ._studies.influence import Elasticities as Elasticities  # noqa: E402
+from ._studies.influence import InfluenceIndex as InfluenceIndex  # noqa: E402
+from ._studies.influence import elasticities as elasticities  # noqa: E402
+from ._studies.influence import influence_index as influence_index  # noqa: E402
+from ._studies.runner import batch_sharding as batch_sharding  # noqa: E402
+from ._studies.sweep import Sweep as Sweep  # noqa: E402
+from ._studies.sweep import sweep as sweep  # noqa: E402
+from ._studies.tables import write_csv as write_csv  # noqa: E402
+from ._studies.tables import write_json as write_json  # noqa: E402
+from ._studies.variants import grid as grid  # noqa: E402
+
+_MOVED = {name: "pappalardo2021" for name in ("FIGURE_STUDIES", "KAPPA", "TABLE7", "TABLE7_CLASSES", "classify")}
+
+
+def __getattr__(name: str):
+    """The names that moved to `bikejax.pappalardo2021` still work, with a warning."""
+    if name in _MOVED:
+        warnings.warn(f"bikejax.{name} moved to bikejax.pappalardo2021.{name}", DeprecationWarning, stacklevel=2)
+        return getattr(pappalardo2021, name)
+    if name == "spearman":
+        warnings.warn("bikejax.spearman is deprecated: use scipy.stats.spearmanr", DeprecationWarning, stacklevel=2)
+        from ._studies.influence import rank_correlation
+
+        return rank_correlation
+    raise AttributeError(f"module 'bikejax' has no attribute {name!r}")
+
+
+__all__ = [
+    "CONSTRAINTS",
+    "MODES",
+    "OBJECTIVES",
+    "RESULTS",
+    "Benchmark",
+    "CriticalSpeeds",
+    "Elasticities",
+    "History",
+    "InfluenceIndex",
+    "InvalidParameterError",
+    "LinearModel",
+    "LinearizedDAE",
+    "Multibody",
+    "Objective",
+    "OptimizeResult",
+    "Sweep",
+    "Trajectory",
+    "band_width",
+    "batch_sharding",
+    "benchmark",
+    "bicycle",
+    "canonical",
+    "characteristic_polynomial",
+    "critical_speeds",
+    "eigenvalues",
+    "elasticities",
+    "grid",
+    "influence_index",
+    "linear_model",
+    "linearize",
+    "linearized_dae",
+    "load",
+    "multibody_geometry",
+    "named_objective",
+    "optimize",
+    "pappalardo2021",
+    "peak_roll",
+    "physical_range",
+    "plot",
+    "riderless",
+    "roll_steer_gain",
+    "save",
+    "simulate",
+    "simulate_linear",
+    "simulate_sweep",
+    "stability_margin",
+    "state_matrix",
+    "sweep",
+    "to_benchmark",
+    "to_multibody",
+    "weave_damping",
+    "weave_speed",
+    "weave_speed_error",
+    "write_csv",
+    "write_json",
+]
 
 try:
     __version__ = importlib.metadata.version("bikejax")

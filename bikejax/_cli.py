@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from ._benchmark import Benchmark, benchmark, riderless
-from ._io import load
-from ._stability import critical_speeds, eigenvalues
+from ._linear.stability import critical_speeds, eigenvalues
+from ._parameters.benchmark import Benchmark, benchmark, riderless
+from ._parameters.io import load
 
 BUILTIN_BIKES: dict[str, Callable[[], Benchmark]] = {"benchmark": benchmark, "riderless": riderless}
 
@@ -123,8 +123,8 @@ def _save_plot(make_figure: Callable[[], Any], path: str) -> None:
 def _optimize(args: argparse.Namespace) -> None:
     import optax
 
-    from ._design import named_objective, optimize
-    from ._io import save
+    from ._parameters.io import save
+    from ._studies.design import named_objective, optimize
 
     bike = bike_from_argument(args.bike)
     free = [name.strip() for name in args.free.split(",") if name.strip()]
@@ -165,8 +165,10 @@ def _optimize(args: argparse.Namespace) -> None:
 
 
 def _influence(args: argparse.Namespace) -> None:
-    from ._multibody_parameters import to_multibody
-    from ._sweep import TABLE7, TABLE7_CLASSES, elasticities, influence_index, spearman, write_csv, write_json
+    from ._parameters.multibody import to_multibody
+    from ._studies.influence import elasticities, influence_index, rank_correlation
+    from ._studies.tables import write_csv, write_json
+    from .pappalardo2021 import TABLE7, TABLE7_CLASSES
 
     try:
         start, stop, count = args.kappa.split(":")
@@ -197,7 +199,7 @@ def _influence(args: argparse.Namespace) -> None:
     seed = sorted(TABLE7, key=lambda n: -TABLE7[n])[:6]
     print(f"top 6    {' '.join(ours)} (seed: {' '.join(seed)}; {len(set(ours) & set(seed))} shared)")
     agree = sum(c == TABLE7_CLASSES[n] for n, c in zip(result.names, result.classes))
-    rho = spearman(result.index, [TABLE7[n] for n in result.names])
+    rho = rank_correlation(result.index, [TABLE7[n] for n in result.names])
     print(f"Spearman rank correlation with the seed's Table 7: {rho:.3f}; classes agree for {agree}/28")
     if args.json:
         write_json(result, args.json)
@@ -213,7 +215,7 @@ def _influence(args: argparse.Namespace) -> None:
 
 def _simulate(args: argparse.Namespace) -> None:
     """`bikejax simulate`: a nonlinear run beside the linear model from the same perturbation."""
-    from ._integrate import RESULTS, simulate, simulate_linear
+    from ._simulate.integrate import RESULTS, simulate, simulate_linear
 
     bike = bike_from_argument(args.bike)
     if args.save_every < 1:
@@ -258,7 +260,7 @@ def _simulate(args: argparse.Namespace) -> None:
 def _simulate_plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
     import matplotlib.pyplot as plt
 
-    from ._plot_simulate import ground_track, roll_steer_history
+    from .plot.simulate import ground_track, roll_steer_history
 
     fig = plt.figure(figsize=(11.0, 5.5), layout="constrained")
     grid = fig.add_gridspec(2, 2, width_ratios=(1.6, 1.0))
@@ -296,7 +298,7 @@ def build_parser() -> argparse.ArgumentParser:
     output.add_argument("--json", metavar="FILE", help="write critical speeds and eigenvalues as JSON")
     output.add_argument("--csv", metavar="FILE", help="write eigenvalues as CSV, one row per speed")
     stability.set_defaults(run=_stability)
-    from ._design import CONSTRAINTS, OBJECTIVES
+    from ._studies.design import CONSTRAINTS, OBJECTIVES
 
     optimize = commands.add_parser(
         "optimize",

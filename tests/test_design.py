@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import bikejax
+from bikejax import Multibody, to_benchmark, to_multibody
 from bikejax._cli import main
-from bikejax._multibody_parameters import Multibody, to_benchmark, to_multibody
 
 NAMES = bikejax.Benchmark.names()
 
@@ -239,7 +239,7 @@ def test_multibody_trail_via_fork_offset_mirrors_the_benchmark(bikes):
 
 
 def test_multibody_wheel_radius_keeps_the_geometry_and_matches_linearize(bikes):
-    linearize = pytest.importorskip("bikejax._linearize").linearize
+    linearize = pytest.importorskip("bikejax._multibody.linearize").linearize
     mb = to_multibody(bikes["benchmark"])
     result = bikejax.optimize(mb, bikejax.band_width, ["R_f", "m_4"], steps=20, maximize=True)
     opt = result.bike

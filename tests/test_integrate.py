@@ -15,10 +15,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import bikejax
-from bikejax import _bicycle as bicycle
-from bikejax import _integrate as integrate
-from bikejax import _reduced as reduced
-from bikejax._multibody_parameters import to_multibody
+from bikejax import bicycle, to_multibody
+from bikejax._multibody import reduced
+from bikejax._simulate import integrate
 
 BENCH = bikejax.benchmark()
 MB = to_multibody(BENCH)

@@ -11,7 +11,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import bikejax
-from bikejax import _linearize, bicycle
+from bikejax import bicycle
+from bikejax._multibody import linearize as _linearize
 
 batched_linearize = jax.jit(jax.vmap(bikejax.linearize))
 

@@ -7,7 +7,8 @@ import pytest
 import scipy.linalg
 
 import bikejax  # noqa: F401  (enables float64)
-from bikejax import _multibody as mbd
+from bikejax._core import rotations
+from bikejax._multibody import bodies as mbd
 
 KEY = jax.random.key(3)
 
@@ -16,7 +17,7 @@ def _random_body(key) -> mbd.RigidBody:
     k1, k2 = jax.random.split(key)
     a = jax.random.normal(k1, (3, 3))
     inertia = a @ a.T + jnp.eye(3)
-    orientation = mbd.rotation(jax.random.normal(k2, (3,)))
+    orientation = rotations.rotation(jax.random.normal(k2, (3,)))
     return mbd.RigidBody(jnp.asarray(2.5), inertia, orientation)
 
 
@@ -123,7 +124,7 @@ def test_revolute_joint_residual_and_rank():
     q1 = jnp.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
     axis_global = mbd.attitude(b1, q1[3:]) @ jnp.array([0.0, 0.0, 1.0])
     # body 2 rotated about the joint axis relative to body 1 and placed to share the point
-    a2 = mbd.axis_rotation(axis_global, 0.8) @ mbd.attitude(b1, q1[3:])
+    a2 = rotations.axis_rotation(axis_global, 0.8) @ mbd.attitude(b1, q1[3:])
     theta2 = mbd.rotation_angles(a2 @ b2.orientation.T)
     local1 = jnp.array([0.3, -0.1, 0.2])
     local2 = jnp.array([-0.2, 0.4, 0.1])
@@ -173,5 +174,5 @@ def test_block_diagonal_and_index1_solve():
 
 def test_rotation_angles_invert_rotation_at_any_heading():
     for theta in ([4.0, 0.3, -2.5], [-7.0, -1.2, 3.0], [np.pi / 2, 0.0, 0.0]):
-        angles = mbd.rotation_angles(mbd.rotation(jnp.array(theta)))
-        np.testing.assert_allclose(mbd.rotation(angles), mbd.rotation(jnp.array(theta)), atol=1e-15)
+        angles = mbd.rotation_angles(rotations.rotation(jnp.array(theta)))
+        np.testing.assert_allclose(rotations.rotation(angles), rotations.rotation(jnp.array(theta)), atol=1e-15)

@@ -5,7 +5,7 @@ import pytest
 from conftest import reference
 
 import bikejax
-from bikejax._stability import _hurwitz_quadratic, _quadratic_real_roots, _speed_polynomials
+from bikejax._linear.stability import _hurwitz_quadratic, _quadratic_real_roots, _speed_polynomials
 
 SPEEDS = np.linspace(0.0, 12.0, 1201)
 

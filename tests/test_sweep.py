@@ -15,12 +15,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
+import scipy.stats
 
 import bikejax
-from bikejax import _sweep
+from bikejax import Multibody, to_benchmark, to_multibody
 from bikejax._cli import main
-from bikejax._linearize import linearize
-from bikejax._multibody_parameters import Multibody, to_benchmark, to_multibody
+from bikejax._multibody.linearize import linearize
+from bikejax._studies import runner, variants
+from bikejax._studies.influence import rank_correlation
 
 # Fields of the 28 that the upright linear model cannot see: a wheel's I_yy (vertical
 # diametral axis; Meijaard's axisymmetric wheel uses I_xx), the rear and front frames'
@@ -51,7 +53,7 @@ def test_the_fast_path_equals_the_multibody_linearization(mb):
     """`to_benchmark` + closed-form speeds against the autodiff linearization of the DAE,
     and the four fields left out by `to_benchmark` truly have no effect on it (wheels kept
     axisymmetric: the wheel's I_xx and I_yy scaled together)."""
-    base = _sweep._base_row(mb)
+    base = variants.base_row(mb)
     names = Multibody.names()
     changes = [
         {}, {"I_zz2": 1.5}, {"I_zz3": 1.5}, {"I_xx1": 1.5, "I_yy1": 1.5}, {"I_xx4": 0.6, "I_yy4": 0.6},
@@ -65,18 +67,18 @@ def test_the_fast_path_equals_the_multibody_linearization(mb):
     @jax.jit
     def multibody_speeds(rows):
         def one(row):
-            bike = _sweep._unchecked(Multibody, list(row))
+            bike = variants.unchecked(Multibody, list(row))
             model = bikejax.LinearModel(*linearize(bike), jnp.asarray(bike.g))
             return jnp.stack(bikejax.critical_speeds(model))
 
         return jax.vmap(one)(rows)
 
     exact = np.asarray(multibody_speeds(jnp.asarray(rows)))
-    fast = _sweep._run(Multibody, rows, None, None, None, None)
+    fast = runner.run_variants(Multibody, rows, None, None, None, None)
     np.testing.assert_allclose(np.stack([fast["weave"], fast["capsize"]], -1), exact, rtol=1e-10)
     np.testing.assert_allclose(exact[1:3], exact[[0, 0]], rtol=1e-12)  # I_zz2, I_zz3: no effect
     # the axisymmetric wheel's inertia enters through I_xx alone in the fast path
-    only_xx = _sweep.sweep(mb, {"I_xx1": [1.5 * mb.I_xx1], "I_yy1": [mb.I_yy1]})
+    only_xx = bikejax.sweep(mb, {"I_xx1": [1.5 * mb.I_xx1], "I_yy1": [mb.I_yy1]})
     np.testing.assert_allclose([only_xx.weave[0], only_xx.capsize[0]], exact[3], rtol=1e-10)
 
 
@@ -150,9 +152,9 @@ def test_influence_index_follows_eq_55_and_compiles_once(mb, study):
     direct = bikejax.sweep(mb, "x_G2", study.kappa * float(mb.x_G2))
     width = direct.capsize - direct.weave
     assert study.index[h] == pytest.approx(1 - width.min() / width.max(), rel=1e-14)
-    cache = _sweep._batched._cache_size()
+    cache = runner.evaluate_rows._cache_size()
     again = bikejax.influence_index(mb, kappa=np.linspace(0.8, 1.2, 101))
-    assert _sweep._batched._cache_size() == cache  # same shape: no recompilation
+    assert runner.evaluate_rows._cache_size() == cache  # same shape: no recompilation
     assert np.all(again.index <= study.index + 1e-12)  # a narrower range moves less
 
 
@@ -161,14 +163,18 @@ def test_table7_reproduction(study):
     to 0.013; overall rank correlation 0.79 (disagreements: see the notebook)."""
     ours = dict(zip(study.names, study.index))
     for name in ("R_r", "R_f", "x_G2", "z_G2", "I_xx2"):
-        assert ours[name] == pytest.approx(bikejax.TABLE7[name], abs=0.013), name
-    seed = [bikejax.TABLE7[n] for n in study.names]
-    assert bikejax.spearman(study.index, seed) == pytest.approx(0.786, abs=0.005)
-    assert bikejax.spearman([1, 2, 3, 4], [10, 30, 20, 40]) == pytest.approx(0.8)
+        assert ours[name] == pytest.approx(bikejax.pappalardo2021.TABLE7[name], abs=0.013), name
+    seed = [bikejax.pappalardo2021.TABLE7[n] for n in study.names]
+    assert scipy.stats.spearmanr(study.index, seed).statistic == pytest.approx(0.786, abs=0.005)
+    ties = ([1, 2, 2, 4], [10, 30, 20, 40])  # the CLI's rank correlation, ties averaged as SciPy does
+    assert rank_correlation(*ties) == pytest.approx(scipy.stats.spearmanr(*ties).statistic, rel=1e-14)
     top = {n for _, n in sorted(zip(-study.index, study.names))[:6]}
-    assert top & set(bikejax.FIGURE_STUDIES) == {"R_f", "epsilon", "x_G2", "I_zz4"}
-    assert bikejax.classify([0.3, 0.31, 0.5, np.nan]) == ("low", "medium", "high", "n/a")
-    assert bikejax.TABLE7_CLASSES["m_3"] == "medium" and bikejax.TABLE7_CLASSES["m_2"] == "high"
+    assert top & set(bikejax.pappalardo2021.FIGURE_STUDIES) == {"R_f", "epsilon", "x_G2", "I_zz4"}
+    assert bikejax.pappalardo2021.classify([0.3, 0.31, 0.5, np.nan]) == ("low", "medium", "high", "n/a")
+    assert (
+        bikejax.pappalardo2021.TABLE7_CLASSES["m_3"] == "medium"
+        and bikejax.pappalardo2021.TABLE7_CLASSES["m_2"] == "high"
+    )
 
 
 def test_elasticities_match_central_differences(mb):
@@ -178,7 +184,7 @@ def test_elasticities_match_central_differences(mb):
     step = 1e-5
     for k, name in enumerate(result.names):
         value = result.values[k]
-        if value == 0.0 or name in _sweep._TIED or name in _sweep._ASYMMETRIC:
+        if value == 0.0 or name in variants.TIED or name in variants.ASYMMETRIC:
             assert result.elasticity[k] == 0.0, name
             continue
         pair = bikejax.sweep(mb, name, [value * (1 + step), value * (1 - step)])
@@ -193,7 +199,7 @@ def test_sharded_and_unsharded_results_are_identical(tmp_path):
         """
         import jax, numpy as np
         import bikejax
-        from bikejax._multibody_parameters import to_multibody
+        from bikejax import to_multibody
         assert len(jax.devices()) == 4
         mb = to_multibody(bikejax.benchmark())
         kappa = np.linspace(0.5, 1.5, 13)  # 28 x 13 = 364 variants, padded to chunks of 4

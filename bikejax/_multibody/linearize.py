@@ -40,9 +40,9 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _bicycle as bicycle
-from . import _multibody as mbd
-from ._multibody_parameters import Multibody
+from .._parameters.multibody import Multibody
+from . import bicycle as bicycle
+from . import bodies as mbd
 
 __all__ = ["LinearizedDAE", "linearize", "linearized_dae"]
 

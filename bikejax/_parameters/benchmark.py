@@ -12,7 +12,7 @@ import math
 import numpy as np
 from jaxtyping import ArrayLike
 
-from ._parameter_set import InvalidParameterError, ParameterSet, check_inertia, check_positive, parameter_set
+from .parameter_set import InvalidParameterError, ParameterSet, check_inertia, check_positive, parameter_set
 
 __all__ = ["Benchmark", "benchmark", "riderless"]
 

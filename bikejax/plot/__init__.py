@@ -11,9 +11,9 @@ from typing import Any
 import numpy as np
 from jaxtyping import ArrayLike
 
-from ._plot_simulate import ground_track, roll_steer_history
-from ._plot_sweep import critical_speed_curves, influence_bars, trajectory_panels
-from ._stability import critical_speeds, eigenvalues
+from .._linear.stability import critical_speeds, eigenvalues
+from .simulate import ground_track, roll_steer_history
+from .sweep import critical_speed_curves, influence_bars, trajectory_panels
 
 __all__ = [
     "MODE_COLORS", "critical_speed_curves", "ground_track", "influence_bars", "roll_steer_history",

@@ -14,7 +14,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from ._benchmark import Benchmark
+from .._parameters.benchmark import Benchmark
 
 __all__ = ["canonical"]
 

@@ -35,9 +35,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from ._benchmark import Benchmark
-from ._multibody import rot_z
-from ._parameter_set import (
+from .._core.rotations import rot_z
+from .benchmark import Benchmark
+from .parameter_set import (
     InvalidParameterError,
     ParameterSet,
     check_inertia,
@@ -157,7 +157,7 @@ class Multibody(ParameterSet):
             raise InvalidParameterError(f"{owner}: epsilon must satisfy |epsilon| < pi/2")
         if not np.all(np.cos(v["beta"] - v["epsilon"]) > 0):
             raise InvalidParameterError(f"{owner}: beta, epsilon must satisfy cos(beta - epsilon) > 0")
-        rear_length, _ = _frame_lengths(*(v[n] for n in ("R_r", "R_f", "W_b", "H_f", "beta", "epsilon")))
+        rear_length, _ = frame_lengths(*(v[n] for n in ("R_r", "R_f", "W_b", "H_f", "beta", "epsilon")))
         if not np.all(np.asarray(rear_length) > 0):
             raise InvalidParameterError(
                 f"{owner}: geometry does not close: L_r <= 0, the steer axis is not ahead of the rear "
@@ -179,7 +179,7 @@ class Multibody(ParameterSet):
 assert Multibody.names() == tuple(_FIELDS), "field order must match the documentation table"
 
 
-def _frame_lengths(R_r, R_f, W_b, H_f, beta, epsilon) -> tuple[Array, Array]:
+def frame_lengths(R_r, R_f, W_b, H_f, beta, epsilon) -> tuple[Array, Array]:
     """L_r and L_f of seed Eq. 13 [m]."""
     dx = W_b - H_f * jnp.cos(epsilon)
     dz = R_f - R_r - H_f * jnp.sin(epsilon)
@@ -219,7 +219,7 @@ def joint_points(mb: Multibody) -> tuple[Array, Array, Array]:
     """Reference positions [m] of the rear axle B, the head point C (where the steer axis
     meets the rear frame's B-C line) and the front axle E (seed Table 1)."""
     axes = reference_orientations(mb.beta, mb.epsilon)
-    L_r, _ = _frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
+    L_r, _ = frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
     b = jnp.stack([0.0, 0.0, jnp.asarray(mb.R_r, jnp.float64)])
     return b, b + L_r * axes[1][:, 0], jnp.stack([jnp.asarray(mb.W_b, jnp.float64), 0.0, mb.R_f])
 
@@ -237,7 +237,7 @@ def multibody_geometry(mb: Multibody) -> dict[str, Array]:
     y (up; the seed's Eq. 16 gives the unsigned norm). a_f, b_f, c_f likewise for the front
     frame along C->D (down the steer axis), c_f positive forward (body-3 y).
     """
-    L_r, L_f = _frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
+    L_r, L_f = frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
     axes = reference_orientations(mb.beta, mb.epsilon)
     centres = mass_centres(mb)
     rear_axle = _stack_vectors([[0.0, 0.0, mb.R_r]])[..., 0, :]
@@ -258,7 +258,7 @@ def multibody_geometry(mb: Multibody) -> dict[str, Array]:
     }
 
 
-def _benchmark_inertias(bench: Benchmark) -> Array:
+def benchmark_inertias(bench: Benchmark) -> Array:
     """Meijaard's four inertia tensors (Meijaard axes), shape (..., 4, 3, 3)."""
     b = bench
     rows = [
@@ -285,7 +285,7 @@ def to_multibody(bench: Benchmark, *, beta: ArrayLike | None = None) -> Multibod
     epsilon = jnp.asarray(b.lam, dtype=jnp.float64)
     beta = epsilon if beta is None else jnp.asarray(beta, dtype=jnp.float64)
     frames = jnp.asarray(_FLIP) @ reference_orientations(beta, epsilon)
-    tensors = jnp.swapaxes(frames, -1, -2) @ _benchmark_inertias(b) @ frames
+    tensors = jnp.swapaxes(frames, -1, -2) @ benchmark_inertias(b) @ frames
     values: dict[str, Any] = {
         "R_r": b.rR, "R_f": b.rF, "W_b": b.w, "H_f": b.rF * jnp.sin(epsilon) - b.c * jnp.cos(epsilon),
         "beta": beta, "epsilon": epsilon,

@@ -52,9 +52,9 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from . import _multibody as mbd
-from . import _vectors as v3
-from ._multibody_parameters import Multibody, inertia_tensors, joint_points, mass_centres, reference_orientations
+from .._core.rotations import axis_rotation, rot_x, rot_y, rot_z
+from .._parameters.multibody import Multibody, inertia_tensors, joint_points, mass_centres, reference_orientations
+from . import vectors as v3
 
 Mode = Literal["driven", "coast"]
 State = tuple[Any, ...]  # scalars, see the module docstring
@@ -351,13 +351,13 @@ def _pose_arrays(r: Rig, angles: Array):
     """(points (5, 3): mass centres and front contact, their velocities (6, 5, 3) and the
     angular velocities (6, 4, 3) per unit angle rate, attitudes (4, 3, 3))."""
     yaw, lean, steer, pitch, rear_spin, front_spin = (angles[i] for i in range(6))
-    yawed = mbd.rot_z(yaw)
-    leaned = yawed @ mbd.rot_x(lean)
-    rear = leaned @ mbd.rot_y(pitch)
+    yawed = rot_z(yaw)
+    leaned = yawed @ rot_x(lean)
+    rear = leaned @ rot_y(pitch)
     rear_centre = r.radii[0] * leaned[:, 2]
     g2 = rear_centre + rear @ r.rear_axle_to_g2
     head = g2 + rear @ r.g2_to_head
-    front = rear @ mbd.axis_rotation(r.steer_axis, steer)
+    front = rear @ axis_rotation(r.steer_axis, steer)
     g3 = head + front @ r.head_to_g3
     front_centre = g3 + front @ r.g3_to_front_axle
     front_axle = front[:, 1]
@@ -377,7 +377,7 @@ def _pose_arrays(r: Rig, angles: Array):
     rolling = jnp.cross(leaned[:, 1], rear_centre)  # the rear spin rolls the rest along
     velocities = velocities.at[4].set(jnp.broadcast_to(rolling, (5, 3)))
     omegas = axes[:, None] * moving[:, :4, None]  # (6, 4, 3)
-    rotations = jnp.stack([rear @ mbd.rot_y(rear_spin), rear, front, front @ mbd.rot_y(front_spin)])
+    rotations = jnp.stack([rear @ rot_y(rear_spin), rear, front, front @ rot_y(front_spin)])
     return points, velocities, omegas, rotations
 
 

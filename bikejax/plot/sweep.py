@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from ._sweep import FIGURE_STUDIES, TABLE7, InfluenceIndex
+from .._studies.influence import InfluenceIndex
+from ..pappalardo2021 import FIGURE_STUDIES, TABLE7
 
 __all__ = ["critical_speed_curves", "influence_bars", "trajectory_panels"]
 

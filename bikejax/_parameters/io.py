@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._benchmark import Benchmark
-from ._parameter_set import InvalidParameterError, lenient_triangle_inequality
+from .benchmark import Benchmark
+from .parameter_set import InvalidParameterError, lenient_triangle_inequality
 
 __all__ = ["load", "save"]
 

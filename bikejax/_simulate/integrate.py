@@ -55,12 +55,12 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
-from . import _bicycle as bicycle
-from . import _multibody as mbd
-from . import _reduced as reduced
-from ._benchmark import Benchmark
-from ._linear import canonical
-from ._multibody_parameters import Multibody, as_benchmark, as_multibody
+from .._linear.canonical import canonical
+from .._multibody import bicycle as bicycle
+from .._multibody import bodies as mbd
+from .._multibody import reduced as reduced
+from .._parameters.benchmark import Benchmark
+from .._parameters.multibody import Multibody, as_benchmark, as_multibody
 
 __all__ = ["RESULTS", "Trajectory", "simulate", "simulate_linear"]
 

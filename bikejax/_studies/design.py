@@ -36,10 +36,10 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
-from ._benchmark import Benchmark
-from ._multibody_parameters import Multibody, as_benchmark
-from ._parameter_set import InvalidParameterError
-from ._stability import critical_speeds, eigenvalues, linear_model
+from .._linear.stability import critical_speeds, eigenvalues, linear_model
+from .._parameters.benchmark import Benchmark
+from .._parameters.multibody import Multibody, as_benchmark
+from .._parameters.parameter_set import InvalidParameterError
 
 __all__ = [
     "CONSTRAINTS",

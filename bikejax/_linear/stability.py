@@ -50,10 +50,10 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Complex, Float
 
-from ._benchmark import Benchmark
-from ._linear import Entries, canonical, canonical_entries
-from ._linearize import linearize
-from ._multibody_parameters import Multibody
+from .._multibody.linearize import linearize
+from .._parameters.benchmark import Benchmark
+from .._parameters.multibody import Multibody
+from .canonical import Entries, canonical, canonical_entries
 
 __all__ = [
     "MODES",

@@ -63,15 +63,16 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Float
 
-from . import _multibody as mbd
-from . import _reduced as reduced
-from ._multibody_parameters import (
+from .._core import rotations
+from .._parameters.multibody import (
     Multibody,
     inertia_tensors,
     joint_points,
     mass_centres,
     reference_orientations,
 )
+from . import bodies as mbd
+from . import reduced as reduced
 
 __all__ = [
     "accelerations",
@@ -259,7 +260,7 @@ def roll_steer(mb: Multibody, q: Vector24) -> Vector2:
     atan2(s . vee(Q), (tr Q - 1) / 2).
     """
     qs = q.reshape(4, 6)
-    relative = mbd.rotation(qs[1, 3:]).T @ mbd.rotation(qs[2, 3:])
+    relative = rotations.rotation(qs[1, 3:]).T @ rotations.rotation(qs[2, 3:])
     axis = jnp.stack([jnp.sin(mb.epsilon), 0.0, -jnp.cos(mb.epsilon)])
     steer = jnp.arctan2(axis @ mbd.vee(relative), 0.5 * (jnp.trace(relative) - 1.0))
     return jnp.stack([qs[1, 4], steer])

@@ -1,0 +1,1 @@
+"""Shared numerical helpers used by several layers (no bicycle physics here)."""

@@ -1,0 +1,176 @@
+"""The stability influence index (Pappalardo et al. 2021, Eqs. 54-55) and elasticities."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, Sharding
+from jaxtyping import Array, ArrayLike
+
+from .._linear.stability import critical_speeds
+from .._parameters.multibody import as_benchmark
+from ..pappalardo2021 import KAPPA, TABLE7, TABLE7_CLASSES, classify
+from .runner import run_variants
+from .variants import Bike, base_row, check_names, unchecked
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class InfluenceIndex:
+    """The stability influence index (seed Eq. 55) of each parameter, with its curves.
+
+    `names` (the swept fields), `kappa` (n_kappa,), `base` (n_names,) the benchmark
+    values, `index` (n_names,), and per (name, kappa): `weave`, `capsize` [m/s], `valid`,
+    `stable`. `values` = kappa b_h; `width` the band width (0 where none, NaN if invalid);
+    `classes` the seed's qualitative class of each index.
+    """
+
+    names: tuple[str, ...] = dataclasses.field(metadata={"static": True})
+    kappa: np.ndarray
+    base: np.ndarray
+    index: np.ndarray
+    weave: np.ndarray
+    capsize: np.ndarray
+    valid: np.ndarray
+    stable: np.ndarray
+
+    @property
+    def values(self) -> np.ndarray:
+        return self.base[:, None] * self.kappa[None, :]
+
+    @property
+    def width(self) -> np.ndarray:
+        return band_width(self.weave, self.capsize, self.valid, self.stable)
+
+    @property
+    def classes(self) -> tuple[str, ...]:
+        return classify(self.index)
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One record per parameter: index and class, ours and the seed's Table 7."""
+        return [
+            {
+                "name": n,
+                "base": float(self.base[h]),
+                "index": float(self.index[h]),
+                "class": self.classes[h],
+                "seed_index": TABLE7.get(n),
+                "seed_class": TABLE7_CLASSES.get(n),
+                "invalid_variants": int(np.sum(~self.valid[h])),
+                "unstable_variants": int(np.sum(self.valid[h] & ~self.stable[h])),
+            }
+            for h, n in enumerate(self.names)
+        ]
+
+
+def band_width(weave, capsize, valid, stable):
+    return np.where(valid, np.where(stable, capsize - weave, 0.0), np.nan)
+
+
+def influence_index(
+    mb: Bike,
+    names: Sequence[str] = tuple(TABLE7),
+    *,
+    kappa: ArrayLike = KAPPA,
+    sharding: Sharding | Mesh | None = None,
+    chunk_size: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> InfluenceIndex:
+    """The stability influence index s_e of seed Eq. 55 for each parameter in `names`.
+
+    Each parameter b_h is scaled by every kappa (the others at their base values), all
+    len(names) x len(kappa) variants in one batched call (see `sweep` for `sharding`,
+    `chunk_size`, `progress`), and s_e^h = 1 - min(v_c - v_w) / max(v_c - v_w) over kappa.
+    Default: the seed's 28 parameters of Table 7 and kappa = 0.5 ... 1.5 (101 values),
+    i.e. +-50% about the benchmark (the seed does not state its ranges). A variant
+    without a self-stable band has width 0; invalid variants are ignored. Parameters that
+    do not enter the linear model give exactly 0.
+    """
+    names = tuple(names)
+    kappa = np.atleast_1d(np.asarray(kappa, dtype=np.float64))
+    if kappa.ndim != 1 or kappa.size < 2:
+        raise ValueError(f"kappa must be a 1-D array of at least 2 scale factors, got shape {kappa.shape}")
+    columns = check_names(type(mb), names)
+    base = base_row(mb)
+    rows = np.tile(base, (len(names), kappa.size, 1))
+    rows[np.arange(len(names)), :, columns] = base[columns][:, None] * kappa[None, :]
+    out = run_variants(type(mb), rows.reshape(-1, base.size), None, sharding, chunk_size, progress)
+    shaped = {k: v.reshape(len(names), kappa.size) for k, v in out.items()}
+    width = band_width(shaped["weave"], shaped["capsize"], shaped["valid"], shaped["stable"])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        index = 1.0 - np.nanmin(width, axis=1) / np.nanmax(width, axis=1)
+    return InfluenceIndex(
+        names, kappa, base[columns], index, shaped["weave"], shaped["capsize"], shaped["valid"], shaped["stable"]
+    )
+
+
+def rank_correlation(a: ArrayLike, b: ArrayLike) -> float:
+    """Spearman rank correlation of two 1-D arrays (average ranks for ties)."""
+
+    def ranks(x):
+        x = np.asarray(x, dtype=float)
+        order = np.argsort(x, kind="stable")
+        r = np.empty(x.size)
+        r[order] = np.arange(x.size, dtype=float)
+        for value in np.unique(x):  # average the ranks of ties
+            r[x == value] = r[x == value].mean()
+        return r
+
+    return float(np.corrcoef(ranks(a), ranks(b))[0, 1])
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Elasticities:
+    """Local sensitivities of the self-stable band at the base bicycle.
+
+    `names` (every field but g), `values` the base values, `gradient` d(v_c - v_w)/db
+    [m/s per unit of b], `elasticity` = gradient * b / (v_c - v_w) (dimensionless: the
+    relative change of the band width per relative change of b), `width` [m/s].
+    """
+
+    names: tuple[str, ...] = dataclasses.field(metadata={"static": True})
+    values: np.ndarray
+    gradient: np.ndarray
+    elasticity: np.ndarray
+    width: np.ndarray
+
+    def rows(self) -> list[dict[str, Any]]:
+        return [
+            {"name": n, "value": float(v), "gradient": float(d), "elasticity": float(e)}
+            for n, v, d, e in zip(self.names, self.values, self.gradient, self.elasticity)
+        ]
+
+
+def _width(kind: type, row: Array) -> Array:
+    weave, capsize = critical_speeds(as_benchmark(unchecked(kind, list(row))))
+    return capsize - weave
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _width_and_gradient(kind: type, row: Array) -> tuple[Array, Array]:
+    return jax.value_and_grad(lambda r: _width(kind, r))(row)
+
+
+def elasticities(bike: Bike) -> Elasticities:
+    """Elasticities of the band width v_c - v_w with respect to every parameter but g
+    (46 for a `Multibody`), from one `jax.value_and_grad` of the exact critical speeds.
+
+    e_b = (d(v_c - v_w)/db) b / (v_c - v_w). Multibody fields the linear model does not
+    see (module docstring: wheel mass centres tied to the axles, symmetry-breaking entries,
+    I_yy of the wheels) have e_b = 0; at a symmetric bicycle the symmetry-breaking ones
+    have zero first derivative in any model (a mirrored bicycle has the same eigenvalues).
+    NaN if the base bicycle has no self-stable band.
+    """
+    row = base_row(bike)
+    width, gradient = (np.asarray(x) for x in _width_and_gradient(type(bike), jnp.asarray(row)))
+    keep = [i for i, n in enumerate(type(bike).names()) if n != "g"]
+    elasticity = gradient[keep] * row[keep] / width
+    names = tuple(type(bike).names()[i] for i in keep)
+    return Elasticities(names, row[keep], gradient[keep], elasticity, width)
