@@ -19,6 +19,7 @@ jax.config.update("jax_enable_x64", True)
 
 from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
+from ._core.results import RESULTS as RESULTS  # noqa: E402
 from ._linear.canonical import canonical as canonical  # noqa: E402
 from ._linear.stability import MODES as MODES  # noqa: E402
 from ._linear.stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
@@ -42,7 +43,10 @@ from ._parameters.multibody import multibody_geometry as multibody_geometry  # n
 from ._parameters.multibody import to_benchmark as to_benchmark  # noqa: E402
 from ._parameters.multibody import to_multibody as to_multibody  # noqa: E402
 from ._parameters.parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
-from ._simulate.integrate import RESULTS as RESULTS  # noqa: E402
+from ._simulate.batch import simulate_batch as simulate_batch  # noqa: E402
+from ._simulate.events import Event as Event  # noqa: E402
+from ._simulate.events import EventState as EventState  # noqa: E402
+from ._simulate.integrate import SimulationError as SimulationError  # noqa: E402
 from ._simulate.integrate import Trajectory as Trajectory  # noqa: E402
 from ._simulate.integrate import simulate as simulate  # noqa: E402
 from ._simulate.integrate import simulate_linear as simulate_linear  # noqa: E402
@@ -97,6 +101,8 @@ __all__ = [
     "Benchmark",
     "CriticalSpeeds",
     "Elasticities",
+    "Event",
+    "EventState",
     "History",
     "InfluenceIndex",
     "InvalidParameterError",
@@ -105,6 +111,7 @@ __all__ = [
     "Multibody",
     "Objective",
     "OptimizeResult",
+    "SimulationError",
     "Sweep",
     "Trajectory",
     "band_width",
@@ -133,6 +140,7 @@ __all__ = [
     "roll_steer_gain",
     "save",
     "simulate",
+    "simulate_batch",
     "simulate_linear",
     "simulate_sweep",
     "stability_margin",

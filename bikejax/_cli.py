@@ -229,8 +229,15 @@ def _simulate(args: argparse.Namespace) -> None:
     status = RESULTS(int(run.status))
     t, roll, steer = (np.asarray(x) for x in (run.t, run.roll, run.steer))
     print(f"bicycle             {args.bike}")
-    print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
-    print(f"status              {status.name}" + (f" at t = {float(run.event_time):.4g} s" if status else ""))
+    if status == RESULTS.ok:
+        print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
+        print(f"status              {status.name}")
+    else:
+        stop = float(run.event_time)
+        print(
+            f"mode                {args.mode}, v = {args.speed:g} m/s, stopped at t = {stop:.4g} of {args.t_final:g} s"
+        )
+        print(f"status              {status.name} at t = {stop:.4g} s: {status.message}")
     print(f"max |roll|          {np.max(np.abs(roll)):.6g} rad (linear {np.max(np.abs(np.asarray(linear.roll))):.6g})")
     print(
         f"max |steer|         {np.max(np.abs(steer)):.6g} rad (linear {np.max(np.abs(np.asarray(linear.steer))):.6g})"

@@ -17,7 +17,7 @@ from scipy.integrate import solve_ivp
 import bikejax
 from bikejax import bicycle, to_multibody
 from bikejax._multibody import reduced
-from bikejax._simulate import integrate
+from bikejax._simulate import events, field, fixed, integrate
 
 BENCH = bikejax.benchmark()
 MB = to_multibody(BENCH)
@@ -119,18 +119,19 @@ def test_coast_conserves_energy_and_speed_is_free():
 
 # ----------------------------------------------------------------------- accuracy, order
 
-_CHAIN = integrate._Config("driven", 1, 50, None, None, 1)
-_chain = jax.jit(lambda y, dt, t0: integrate._run(RIG, y, dt, SPIN, 1.0, _CHAIN, t0))
-_Y0 = integrate._initial_state(RIG, 0.0, 0.0, 0.5, 0.0, SPIN, "driven")
+_DRIVE = field.Drive(RIG, jnp.asarray(SPIN), jnp.zeros(2), "driven", "constant", "constant")
+_NO_EVENTS = events.event_functions(jnp.asarray(1.0), (), jnp.asarray(SPIN))
+_chain = jax.jit(lambda y, dt, t0: fixed.integrate_fixed(_DRIVE, y, dt, 1, 50, _NO_EVENTS, t0=t0))
+_Y0 = field.initial_state(RIG, 0.0, 0.0, 0.5, 0.0, SPIN, "driven")
 
 
 def _integrate_chained(dt: float, t_final: float):
     """(roll, steer) at t_final from roll rate 0.5, by 50-step calls of one compiled run."""
     y, t = _Y0, 0.0
     for _ in range(round(t_final / (50 * dt))):
-        _, ys, status, _ = _chain(y, dt, t)
-        y, t = tuple(ys[-1]), t + 50 * dt
-        assert int(status) == 0
+        run = _chain(y, dt, t)
+        y, t = run.y[-1], t + 50 * dt
+        assert int(run.status) == 0
     return np.array([y[reduced.LEAN], y[reduced.STEER]])
 
 

@@ -1,53 +1,33 @@
-"""Nonlinear runs of the multibody bicycle (seed Section 3.3, Figures 5-8).
+"""Nonlinear runs of the multibody bicycle (Pappalardo et al. 2021, Section 3.3, Figures 5-8).
 
-A jitted, fixed-step integrator for the constrained equations of motion of `_bicycle`
-(24 absolute coordinates, 22 constraints driven / 21 coasting) by robust generalized
-coordinate partitioning, in the spirit of the seed:
+`simulate` integrates the constrained equations of motion in partitioned coordinates
+(`reduced`: the pitch and the dependent rates follow from the constraints), with the pitch
+projected onto the front contact condition after every step:
 
-* **Index-1 accelerations by the null-space method** (`_reduced`): the augmented system
-  `[[M, A^T], [A, 0]] [q''; nu] = [Q_b + Q_tau; gamma]` projected on a basis N of the
-  admissible velocities (`A N = 0`) is a 2x2 (driven) or 3x3 (coasting) system in the
-  independent rates (roll and steer rates, and the rear wheel's spin rate when coasting),
-  formed body by body in Newton-Euler form and solved by Cramer's rule. The resulting q''
-  equals the augmented solve of `_bicycle.accelerations` (tested to 1e-10).
-* **Coordinate partitioning.** The integrated state is the partitioned one: the
-  coordinates `p = (x, y, yaw, lean, steer, pitch, rear_spin, front_spin)` that
-  `_reduced.coordinates` maps onto the 24 coordinates (rear contact point, rear frame
-  attitude, steer, wheel angles relative to their frames) and the independent rates. The
-  dependent rates (yaw', pitch', front_spin', x', y') are solved from the velocity
-  constraints (front no-slip and front contact height rate) at every evaluation, so the
-  velocity constraints, holonomic and nonholonomic, hold exactly: that is the velocity
-  projection. `q` and `q'` are rebuilt from the state at the saved samples.
-* **Integration and projection.** Classical RK4 in `jax.lax.scan` (no Python loop over
-  steps); after every step the pitch is projected onto the front contact condition
-  `h = 0` by `_NEWTON` Newton iterations from its integrated value (it runs under jit,
-  vmap and differentiation), and the driven rear wheel angle is reset to `spin_rate t`. A
-  step whose projection leaves `|h|` above `_PROJECTION_TOL` (or NaN) stops the run with
-  `RESULTS.projection_failed`; a roll angle past `fall_angle` stops it with
-  `RESULTS.fallen` (later samples repeat the last state).
+* adaptively by default: an embedded Runge-Kutta pair (Tsitouras 5(4), or Dormand-Prince
+  8(5,3) for tight tolerances) under a PI step-size controller, output at given times by
+  the pair's dense output, events located on it (`adaptive`);
+* with `dt=`: classical RK4 at a fixed step in `lax.scan`, reverse-mode differentiable
+  (`fixed`).
 
-Speed: the right-hand side is written in scalar form (`_vectors`), which XLA fuses into a
-few kernels, and the four RK4 stages share one traced body (an inner `lax.scan`), so a
-step costs about 19 us on this project's 2-core CPU and a batch under `jax.vmap` is
-vectorized over the runs (`benchmarks/simulate.py`).
+One compile serves every run of a kind: the bicycle, `speed`, `t_final` (adaptive), the
+tolerances, `max_steps`, the initial conditions, numeric torques and save times are
+traced. Only the mode, the method, the number of samples, torque and event functions
+(and for `dt=` the step count) are static. Method, measurements and the choice of a
+stepper of our own over diffrax: `docs/integrator.md`.
 
-Conventions: roll, steer and their rates as `_bicycle.roll_steer` (Meijaard's, both
+Conventions: roll, steer and their rates as `bicycle.roll_steer` (Meijaard's, both
 positive to the right). `heading` is the rear frame's yaw in Meijaard's convention
 (positive turning right, -q[9]); contact paths are in the multibody's global axes (X
-forward, Y to the left: a top view). Torques: `roll_torque` acts between the ground and
-the rear frame about the roll (lean) coordinate, `steer_torque` between the rear and front
-frames about the steer axis (Meijaard's T_phi, T_delta: generalized forces of the roll and
-steer rates). Each may be a number or a function `f(t, x)` of time and
-`x = (roll, steer, roll_rate, steer_rate)` (e.g. a steer controller), used as a static
-argument (a new function compiles anew).
+forward, Y to the left: a top view). Torques: `field`.
 """
 
 from __future__ import annotations
 
-import enum
 import functools
 import math
-from collections.abc import Callable
+import warnings
+from collections.abc import Sequence
 from typing import Any, Literal, NamedTuple
 
 import jax
@@ -55,50 +35,56 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
+from .._core.results import RESULTS
 from .._linear.canonical import canonical
 from .._multibody import bicycle as bicycle
 from .._multibody import bodies as mbd
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_benchmark, as_multibody
+from .adaptive import Run, integrate_adaptive
+from .events import Event, event_functions
+from .field import Drive, initial_state, project, torque_value
+from .fixed import integrate_fixed
+from .solvers import PIController
+from .tableaus import TABLEAUS
 
-__all__ = ["RESULTS", "Trajectory", "simulate", "simulate_linear"]
+__all__ = ["RESULTS", "Event", "SimulationError", "Trajectory", "simulate", "simulate_linear"]
 
 Mode = Literal["driven", "coast"]
-Torque = float | Callable[[Array, Array], Array] | None
+Torque = float | Any | None
 
+DEFAULT_SAMPLES = 501  # saved samples of an adaptive run, evenly spaced over [0, t_final]
+DEFAULT_MAX_STEPS = 1_000_000
+_DIAGNOSTICS_CHUNK = 512  # samples per chunk of the per-sample outputs (bounded memory)
 _EZ = jnp.array([0.0, 0.0, 1.0])
-_NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
-_INITIAL_NEWTON = 12  # from pitch 0 for the initial conditions
-_PROJECTION_TOL = 1e-9  # [m] front contact height before the last Newton iteration
-_RK4 = np.array([[0.0, 1 / 6], [0.5, 1 / 3], [0.5, 1 / 3], [1.0, 1 / 6]])  # (c_i, b_i) of classical RK4
 
 
-class RESULTS(enum.IntEnum):
-    """Run status of a `Trajectory` (an integer array under vmap)."""
-
-    ok = 0
-    projection_failed = 1  # the Newton projection did not reach the constraint manifold
-    fallen = 2  # |roll| exceeded `fall_angle`; the run stopped there
+class SimulationError(RuntimeError):
+    """A failed run with `throw=True`: the message names the status and what it means."""
 
 
 class Trajectory(NamedTuple):
-    """A simulated run, one row per saved step (leading batch axes under vmap).
+    """A simulated run, one row per saved sample (leading batch axes under vmap).
 
-    Fields: `t` [s]; `q`, `qdot` the 24 coordinates and velocities of `_bicycle` (for
+    Fields: `t` [s]; `q`, `qdot` the 24 coordinates and velocities of `bicycle` (for
     `simulate_linear`: (roll, steer) and their rates); `roll`, `steer` [rad] and
     `roll_rate`, `steer_rate` [rad/s] (Meijaard's convention); `speed` [m/s] forward speed
     of the rear wheel centre along the heading; `heading` [rad] rear frame yaw, positive
     turning right; `rear_contact`, `front_contact` (n, 2) [m] contact points in the
     global X (forward), Y (left) axes; `constraint_residual` max |C| and |A q' + C_t| over
-    every constraint (`_bicycle` residual functions; 0 for the linear model);
-    `energy` [J] T + U (NaN for the linear model); `status` a `RESULTS` value and
-    `event_time` [s] the time of the failure or fall (NaN when ok).
+    every constraint (`bicycle` residual functions; 0 for the linear model); `energy` [J]
+    T + U (NaN for the linear model); `status` a `RESULTS` value; `event_time` [s] the time
+    of the event, failure or fall (NaN when ok); `event_index` the user event that ended
+    the run (its index in `events`, else -1); `steps`, `rejected` accepted and rejected
+    steps. With `diagnostics=False`, `q`, `qdot`, `front_contact`, `constraint_residual`
+    and `energy` are None. A run that stopped early repeats its final state (and time) in
+    the later samples.
     """
 
     t: Array
-    q: Array
-    qdot: Array
+    q: Array | None
+    qdot: Array | None
     roll: Array
     steer: Array
     roll_rate: Array
@@ -106,19 +92,29 @@ class Trajectory(NamedTuple):
     speed: Array
     heading: Array
     rear_contact: Array
-    front_contact: Array
-    constraint_residual: Array
-    energy: Array
+    front_contact: Array | None
+    constraint_residual: Array | None
+    energy: Array | None
     status: Array
     event_time: Array
+    event_index: Array
+    steps: Array
+    rejected: Array
 
     @property
     def result(self) -> RESULTS:
         """The status as a `RESULTS` member (unbatched trajectories only)."""
         return RESULTS(int(self.status))
 
+    @property
+    def message(self) -> str:
+        """What the status means, with the event time (unbatched trajectories only)."""
+        result = self.result
+        when = "" if result == RESULTS.ok else f" at t = {float(self.event_time):.6g} s"
+        return f"{result.name}{when}: {result.message}"
 
-# --------------------------------------------------------------------------- state
+
+# --------------------------------------------------------------------------- outputs
 
 
 def _coordinates(r: reduced.Rig, y: Array, spin_rate: Array, mode: Mode) -> tuple[Array, Array]:
@@ -128,134 +124,186 @@ def _coordinates(r: reduced.Rig, y: Array, spin_rate: Array, mode: Mode) -> tupl
     return jax.jvp(lambda p: reduced.coordinates(r, p), (y[:8],), (pdot,))
 
 
-def _initial_state(r: reduced.Rig, roll, steer, roll_rate, steer_rate, spin_rate, mode: Mode) -> tuple:
-    zero = jnp.zeros((), jnp.float64)
-    pitch, _ = reduced.solve_pitch(r, roll, steer, zero, _INITIAL_NEWTON)
-    rates = (roll_rate, steer_rate, spin_rate)[: reduced.state_size(mode) - 8]
-    return (zero, zero, zero, roll, steer, pitch, zero, zero, *rates)
+def _sample(mb: Multibody, parts, drive: Drive, y: Array, t: Array, diagnostics: bool) -> dict[str, Array]:
+    """Per-sample outputs (mapped over the saved samples by the caller); the state is
+    projected first (dense output lies off the constraint by the local error)."""
+    y, _ = project(drive, t, y)
+    r, mode, spin_rate = drive.rig, drive.mode, drive.spin_rate
+    pdot = reduced.rates(r, tuple(y[i] for i in range(y.shape[0])), spin_rate, mode)
+    yaw = y[reduced.YAW]
+    # the rear wheel centre's velocity along the heading: the contact's, plus the lean's lift turning with the yaw
+    lean = y[reduced.LEAN]
+    rolling = r.radii[0] * (pdot[reduced.PITCH] + pdot[reduced.REAR_SPIN] + pdot[reduced.YAW] * jnp.sin(lean))
+    out = dict(
+        roll=y[reduced.LEAN], steer=y[reduced.STEER], roll_rate=y[reduced.LEAN_RATE],
+        steer_rate=y[reduced.STEER_RATE], speed=rolling, heading=-yaw, rear_contact=y[:2],
+    )  # fmt: skip
+    if diagnostics:
+        q, qdot = _coordinates(r, y, spin_rate, mode)
+        front_wheel = bicycle._body(parts, 3)
+        front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ _EZ, r.radii[1], _EZ)
+        drive_args = dict(mode=mode, spin_rate=spin_rate)
+        residual = jnp.maximum(
+            jnp.max(jnp.abs(bicycle.holonomic_residual(mb, q, t, **drive_args))),
+            jnp.max(jnp.abs(bicycle.velocity_constraint_residual(mb, q, qdot, t, **drive_args))),
+        )
+        out |= dict(
+            q=q, qdot=qdot, front_contact=front_contact[:2], constraint_residual=residual,
+            energy=bicycle.energy(mb, q, qdot),
+        )  # fmt: skip
+    return out
 
 
-# --------------------------------------------------------------------------- integrator
-
-
-class _Config(NamedTuple):
-    mode: str
-    n_save: int
-    save_every: int
-    roll_torque: Any
-    steer_torque: Any
-    unroll: int
-
-
-def _torque(spec: Any, value: Array, t: Array, x: tuple) -> Array:
-    """A torque [N m]: `spec` None (zero), "constant" (the traced `value`) or f(t, x)."""
-    if spec is None:
-        return jnp.zeros((), jnp.float64)
-    if callable(spec):
-        return jnp.asarray(spec(t, jnp.stack(x)), jnp.float64).reshape(())
-    return value
-
-
-def _run(r: reduced.Rig, y0: tuple, dt, spin_rate, fall_angle, config: _Config, t0=0.0, torques=(0.0, 0.0)):
-    """(t, states (n_save + 1, n), status, event time) of a run from the state y0."""
-    mode = config.mode
-
-    def rhs(t, y):
-        x = (y[reduced.LEAN], y[reduced.STEER], y[reduced.LEAN_RATE], y[reduced.STEER_RATE])
-        tau = (_torque(config.roll_torque, torques[0], t, x), _torque(config.steer_torque, torques[1], t, x))
-        return reduced.derivative(r, y, spin_rate, tau, mode)
-
-    @functools.partial(jax.checkpoint, prevent_cse=False)  # reverse mode keeps the carry, not every scalar
-    def step(carry, _):
-        t, y, status, event = carry
-
-        def stage(state, coefficients):  # one RK4 stage: traced once, compiled once
-            k, total = state
-            c, w = coefficients[0], coefficients[1]
-            k = rhs(t + c * dt, tuple(a + c * dt * b for a, b in zip(y, k)))
-            k = tuple(k[i] for i in range(len(y)))
-            return (k, tuple(s + w * b for s, b in zip(total, k))), None
-
-        zero = tuple(jnp.zeros_like(a) for a in y)
-        (_, total), _ = jax.lax.scan(stage, (zero, zero), _RK4)
-        t1 = t + dt
-        y1 = [a + dt * b for a, b in zip(y, total)]
-        if mode == "driven":
-            y1[reduced.REAR_SPIN] = spin_rate * t1
-        y1[reduced.PITCH], gap = reduced.solve_pitch(r, y1[reduced.LEAN], y1[reduced.STEER], y1[reduced.PITCH], _NEWTON)
-        failed = ~(gap <= _PROJECTION_TOL) | ~jnp.isfinite(sum(y1))  # NaN or inf anywhere
-        fallen = jnp.abs(y1[reduced.LEAN]) > fall_angle
-        running = status == RESULTS.ok
-        new_status = jnp.where(failed, RESULTS.projection_failed, jnp.where(fallen, RESULTS.fallen, RESULTS.ok))
-        keep = running & ~failed  # a failed step is not kept; a fall is (the first state past it)
-        y_out = tuple(jnp.where(keep, a, b) for a, b in zip(y1, y))
-        status = jnp.where(running, new_status, status)
-        event = jnp.where(running & (new_status != RESULTS.ok), t1, event)
-        return (jnp.where(running, t1, t), y_out, status, event), None
-
-    def save(carry, _):
-        carry, _ = jax.lax.scan(step, carry, None, length=config.save_every, unroll=config.unroll)
-        return carry, (carry[0], carry[1])
-
-    def step_and_keep(carry, _):
-        carry, _ = step(carry, None)
-        return carry, (carry[0], carry[1])
-
-    def save_each(carry, _):  # save_every = 1: chunks of steps (a scan emitting every step is slower)
-        return jax.lax.scan(step_and_keep, carry, None, length=chunk, unroll=config.unroll)
-
-    t0 = jnp.asarray(t0, jnp.float64)
-    y0 = tuple(jnp.asarray(a, jnp.float64) for a in y0)
-    init = (t0, y0, jnp.asarray(RESULTS.ok, jnp.int32), jnp.asarray(jnp.nan, jnp.float64))
-    if config.save_every == 1:
-        chunk = math.gcd(config.n_save, 10)
-        final, (ts, ys) = jax.lax.scan(save_each, init, None, length=config.n_save // chunk)
-        ts, ys = ts.reshape(-1), tuple(a.reshape(-1) for a in ys)
-    else:
-        final, (ts, ys) = jax.lax.scan(save, init, None, length=config.n_save)
-    ys = jnp.concatenate([jnp.stack(y0)[None], jnp.stack(ys, axis=-1)])
-    return jnp.concatenate([t0[None], ts]), ys, final[2], final[3]
-
-
-def _diagnostics(mb: Multibody, parts, r: reduced.Rig, y, t, mode, spin_rate):
-    """Per-sample outputs (vmapped over the saved samples by the caller)."""
-    q, qdot = _coordinates(r, y, spin_rate, mode)
-    yaw = q[9]
-    speed = qdot[:2] @ jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
-    front_wheel = bicycle._body(parts, 3)
-    front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ _EZ, r.radii[1], _EZ)
-    drive = dict(mode=mode, spin_rate=spin_rate)
-    residual = jnp.maximum(
-        jnp.max(jnp.abs(bicycle.holonomic_residual(mb, q, t, **drive))),
-        jnp.max(jnp.abs(bicycle.velocity_constraint_residual(mb, q, qdot, t, **drive))),
+def _trajectory(mb: Multibody, drive: Drive, run: Run, diagnostics: bool, user_events: int) -> Trajectory:
+    parts = bicycle._parts(mb) if diagnostics else None
+    n = run.t.shape[0]
+    samples = jax.lax.map(
+        lambda ty: _sample(mb, parts, drive, ty[1], ty[0], diagnostics),
+        (run.t, run.y),
+        batch_size=min(n, _DIAGNOSTICS_CHUNK),
     )
+    none = dict.fromkeys(("q", "qdot", "front_contact", "constraint_residual", "energy"))
+    event_index = jnp.where(run.status == RESULTS.event, run.event_index - 1, -1) if user_events else -1
     return Trajectory(
-        t=t, q=q, qdot=qdot, roll=y[reduced.LEAN], steer=y[reduced.STEER], roll_rate=y[reduced.LEAN_RATE],
-        steer_rate=y[reduced.STEER_RATE], speed=speed, heading=-yaw, rear_contact=y[:2],
-        front_contact=front_contact[:2], constraint_residual=residual, energy=bicycle.energy(mb, q, qdot),
-        status=None, event_time=None,
+        t=run.t, **(none | samples), status=run.status, event_time=run.event_time,
+        event_index=jnp.asarray(event_index, jnp.int32), steps=run.steps, rejected=run.rejected,
     )  # fmt: skip
 
 
-@jax.jit(static_argnames=("config",))
-def _simulate_jit(mb, roll, steer, roll_rate, steer_rate, speed, dt, fall_angle, torques, config: _Config):
+# --------------------------------------------------------------------------- compiled runs
+
+
+class _Static(NamedTuple):
+    """What may trigger a compile: everything else is traced."""
+
+    mode: str
+    method: str
+    roll_torque: Any  # "constant" or f(t, x)
+    steer_torque: Any
+    events: tuple[Event, ...]
+    diagnostics: bool
+    n_save: int = 0  # fixed steps only
+    save_every: int = 0
+    unroll: int = 1
+
+
+def _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, static: _Static):
     r = reduced.rig(mb)
-    spin_rate = jnp.asarray(speed, jnp.float64) / mb.R_r
-    y0 = _initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, config.mode)
-    ts, ys, status, event = _run(r, y0, dt, spin_rate, fall_angle, config, 0.0, torques)
-    parts = bicycle._parts(mb)
-    samples = jax.vmap(lambda y, t: _diagnostics(mb, parts, r, y, t, config.mode, spin_rate))(ys, ts)
-    return samples._replace(status=status, event_time=event)
+    drive = Drive(r, spin_rate, torques, static.mode, static.roll_torque, static.steer_torque)
+    y0 = initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, static.mode)
+    return drive, y0
 
 
-# --------------------------------------------------------------------------- public API
+def _adaptive_run(
+    mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, t_final, rtol, atol, max_steps, dt0, fall_angle,
+    save_t, static: _Static,
+):  # fmt: skip
+    drive, y0 = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, static)
+    conditions = event_functions(fall_angle, static.events, spin_rate)
+    run = integrate_adaptive(
+        drive, TABLEAUS[static.method], y0, t_final, PIController(rtol, atol), max_steps, dt0, conditions, save_t
+    )
+    return _trajectory(mb, drive, run, static.diagnostics, len(static.events))
 
 
-def _steps(t_final: float, dt: float, save_every: int) -> tuple[int, int]:
-    """(number of saved intervals, steps per save), checking the static arguments."""
+def _fixed_run(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, dt, fall_angle, static: _Static):
+    drive, y0 = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, static)
+    conditions = event_functions(fall_angle, static.events, spin_rate)
+    run = integrate_fixed(drive, y0, dt, static.n_save, static.save_every, conditions, static.unroll)
+    return _trajectory(mb, drive, run, static.diagnostics, len(static.events))
+
+
+# XLA's CPU fusion emitters compile the scalar-form right-hand side about 1.8x slower for
+# the same run time (docs/integrator.md): the runs are compiled without them on the CPU.
+CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+
+
+@functools.cache
+def compiled(kind: Literal["adaptive", "fixed"]) -> Any:
+    """The jitted run of a kind (made on first use: the backend decides the options)."""
+    run = {"adaptive": _adaptive_run, "fixed": _fixed_run}[kind]
+    options = CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
+    return jax.jit(run, static_argnames=("static",), compiler_options=options)
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def _is_traced(value: Any) -> bool:
+    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(value))
+
+
+def _check_x64() -> None:
+    if not jax.config.read("jax_enable_x64"):
+        raise ValueError(
+            "bikejax needs 64-bit floats, and jax_enable_x64 is off: "
+            'call jax.config.update("jax_enable_x64", True) before using JAX'
+        )
+
+
+def _real_scalar(name: str, value: Any, *, positive: bool = False) -> Array:
+    """A float64 scalar from a number or 0-d array (checked when concrete; float32 input
+    is promoted with a warning, since it was already rounded)."""
+    if isinstance(value, (str, bytes, bool, np.bool_)) or value is None or isinstance(value, complex):
+        raise ValueError(f"{name} must be a real number, got {value!r}")
+    if not _is_traced(value):
+        array = np.asarray(value)
+        if array.ndim:
+            raise ValueError(
+                f"{name} must be a scalar (use jax.vmap or simulate_batch for a batch), got shape {array.shape}"
+            )
+        if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+            raise ValueError(f"{name} must be a real number, got {value!r} (dtype {array.dtype})")
+        if array.dtype in (np.float32, np.float16):
+            warnings.warn(
+                f"{name}: {array.dtype} input promoted to float64 (already rounded to {array.dtype})", stacklevel=3
+            )
+        if not np.isfinite(array):
+            raise ValueError(f"{name} must be finite, got {value!r}")
+        if positive and not array > 0:
+            raise ValueError(f"{name} must be > 0, got {value!r}")
+    return jnp.asarray(value, jnp.float64)
+
+
+def _torque_spec(name: str, torque: Any) -> tuple[Any, Array]:
+    """(static spec, traced value): "constant" with its value, or the function with 0."""
+    if callable(torque):
+        return torque, jnp.zeros((), jnp.float64)
+    if torque is None:
+        return "constant", jnp.zeros((), jnp.float64)
+    if isinstance(torque, (str, bytes)):
+        raise ValueError(f"{name} must be None, a number or a function f(t, x), got {torque!r}")
+    return "constant", _real_scalar(name, torque)
+
+
+def _save_times(saveat: Any, t_final: Array) -> Array:
+    """The save times: `saveat` None (DEFAULT_SAMPLES), an int n (n evenly spaced samples
+    over [0, t_final]; n = 1: t_final only) or an array of nondecreasing times in
+    [0, t_final]."""
+    if saveat is None:
+        saveat = DEFAULT_SAMPLES
+    if isinstance(saveat, (int, np.integer)) and not isinstance(saveat, bool):
+        if saveat < 1:
+            raise ValueError(f"saveat must be a positive number of samples or an array of times, got {saveat}")
+        fractions = np.linspace(0.0, 1.0, int(saveat)) if saveat > 1 else np.ones(1)
+        return t_final * jnp.asarray(fractions)
+    if _is_traced(saveat):
+        return jnp.atleast_1d(jnp.asarray(saveat, jnp.float64))
+    times = np.asarray(saveat, dtype=float)
+    if times.ndim != 1 or times.size == 0:
+        raise ValueError(f"saveat must be a number of samples or a 1-d array of times, got shape {times.shape}")
+    if not np.all(np.isfinite(times)) or np.any(np.diff(times) < 0) or times[0] < 0:
+        raise ValueError("saveat times must be finite, >= 0 and nondecreasing")
+    if not _is_traced(t_final) and times[-1] > float(t_final):
+        raise ValueError(f"saveat times must not exceed t_final = {float(t_final):g}, got {times[-1]:g}")
+    return jnp.asarray(times)
+
+
+def _fixed_steps(t_final: Any, dt: Any, save_every: Any, max_steps: int) -> tuple[int, int]:
+    """(number of saved intervals, steps per save) of a fixed-step run (static)."""
     for name, value in (("t_final", t_final), ("dt", dt)):
-        if isinstance(value, jax.core.Tracer) or np.ndim(value) != 0:
-            raise ValueError(f"{name} must be a Python number (it sets the number of steps), got {value!r}")
+        if _is_traced(value) or np.ndim(value) != 0:
+            raise ValueError(f"with dt=, {name} must be a Python number (it sets the number of steps), got {value!r}")
         if not math.isfinite(float(value)):
             raise ValueError(f"{name} must be finite, got {value!r}")
     t_final, dt = float(t_final), float(dt)
@@ -264,6 +312,11 @@ def _steps(t_final: float, dt: float, save_every: int) -> tuple[int, int]:
     if t_final <= 0:
         raise ValueError(f"t_final must be > 0, got {t_final!r}")
     n = round(t_final / dt)
+    if n > max_steps:
+        raise ValueError(
+            f"t_final / dt = {t_final / dt:.4g} steps exceeds max_steps = {max_steps}: "
+            "raise max_steps, take a larger dt, or leave dt out (adaptive steps)"
+        )
     if n < 1 or abs(n * dt - t_final) > 1e-9 * max(t_final, 1.0):
         raise ValueError(f"t_final must be a multiple of dt, got t_final={t_final!r}, dt={dt!r}")
     if not isinstance(save_every, (int, np.integer)) or isinstance(save_every, bool) or save_every < 1:
@@ -273,110 +326,189 @@ def _steps(t_final: float, dt: float, save_every: int) -> tuple[int, int]:
     return n // int(save_every), int(save_every)
 
 
-def _check_values(**values: Any) -> None:
-    """NaN / infinite / out-of-range initial conditions (concrete values only)."""
-    for name, value in values.items():
-        if isinstance(value, jax.core.Tracer):
-            continue
-        array = np.asarray(value, dtype=float)
-        if array.ndim:
-            raise ValueError(f"{name} must be a scalar (use jax.vmap for a batch), got shape {array.shape}")
-        if not np.isfinite(array):
-            raise ValueError(f"{name} must be finite, got {value!r}")
+def _from_turn(turn: Any, given: dict[str, Any]) -> dict[str, Any]:
+    """Initial conditions from a steady turn (duck-typed: `.roll`, `.steer` [rad],
+    `.spin_rate` [rad/s], `.steer_torque` [N m])."""
+    missing = [a for a in ("roll", "steer", "spin_rate", "steer_torque") if not hasattr(turn, a)]
+    if missing:
+        raise ValueError(f"turn must have attributes roll, steer, spin_rate, steer_torque; missing {missing}")
+    clashes = [name for name, value in given.items() if value is not None]
+    if clashes:
+        raise ValueError(f"turn= sets the speed, roll, steer and steer torque: leave out {', '.join(clashes)}")
+    return dict(roll=turn.roll, steer=turn.steer, spin_rate=turn.spin_rate, steer_torque=turn.steer_torque)
 
 
-def _check_torque(name: str, torque: Any) -> None:
-    if torque is None or callable(torque):
-        return
-    if isinstance(torque, jax.core.Tracer):
-        raise ValueError(f"{name} must be a Python number or a function f(t, x), not a traced value")
-    try:
-        value = float(torque)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be None, a number or a function f(t, x), got {torque!r}") from None
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {torque!r}")
+def _raise_on_failure(run: Trajectory) -> None:
+    if _is_traced(run.status):
+        raise ValueError("throw=True needs concrete results: under jit or vmap leave it False and check .status")
+    status = np.asarray(run.status)
+    failed = [i for i, s in enumerate(status.ravel()) if RESULTS(int(s)).failed]
+    if failed:
+        i = failed[0]
+        first = RESULTS(int(status.ravel()[i]))
+        when = float(np.asarray(run.event_time).ravel()[i])
+        where = f" (run {i} of {status.size}; {len(failed)} failed)" if status.ndim else ""
+        raise SimulationError(f"simulate: {first.name} at t = {when:.6g} s{where}: {first.message}")
+
+
+# --------------------------------------------------------------------------- public API
 
 
 def simulate(
     mb: Multibody | Benchmark,
-    speed: ArrayLike,
-    t_final: float,
-    dt: float = 1e-3,
+    speed: ArrayLike | None,
+    t_final: ArrayLike,
+    dt: float | None = None,
     *,
-    roll: ArrayLike = 0.0,
-    steer: ArrayLike = 0.0,
+    roll: ArrayLike | None = None,
+    steer: ArrayLike | None = None,
     roll_rate: ArrayLike = 0.0,
     steer_rate: ArrayLike = 0.0,
     mode: Mode = "driven",
     roll_torque: Torque = None,
     steer_torque: Torque = None,
-    save_every: int = 1,
+    turn: Any = None,
+    rtol: ArrayLike = 1e-8,
+    atol: ArrayLike = 1e-10,
+    method: Literal["tsit5", "dop853"] = "tsit5",
+    saveat: int | ArrayLike | None = None,
+    dt0: ArrayLike = 1e-2,
+    max_steps: int | ArrayLike = DEFAULT_MAX_STEPS,
+    events: Sequence[Event] = (),
     fall_angle: ArrayLike = math.pi / 3,
+    throw: bool = False,
+    diagnostics: bool | None = None,
+    save_every: int = 1,
     unroll: int = 1,
 ) -> Trajectory:
-    """Run the nonlinear multibody bicycle from a perturbed straight run (seed Section 3.3).
+    """Run the nonlinear multibody bicycle from a perturbed straight run or a steady turn
+    (Pappalardo et al. 2021, Section 3.3).
 
     **Arguments:**
 
     - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`).
-    - `speed` [m/s]: sets the initial rear-wheel spin rate relative to the rear frame to
-      `speed / R_r` (the seed's v = R_r omega); held constant in mode "driven".
-    - `t_final`, `dt` [s]: `t_final` a multiple of `dt`; fixed-step RK4 with projection.
+    - `speed` [m/s]: sets the rear-wheel spin rate relative to the rear frame to
+      `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
+    - `t_final` [s]: the run's end (traced in the adaptive integrator).
+    - `dt` [s]: None (default) integrates adaptively; a number selects fixed-step RK4
+      (`t_final` a multiple of `dt`; a static step count; reverse-mode differentiable).
     - `roll`, `steer` [rad], `roll_rate`, `steer_rate` [rad/s]: initial perturbation in
-      Meijaard's convention; yaw, positions and wheel angles start at zero, the pitch and
-      the dependent velocities are solved so that every constraint holds.
+      Meijaard's convention (roll and steer default 0); yaw, positions and wheel angles
+      start at zero, the pitch and the dependent velocities are solved so that every
+      constraint holds.
     - `mode`: "driven" (rear-wheel spin relative to the frame constant) or "coast".
     - `roll_torque`, `steer_torque` [N m]: None, a number, or `f(t, x)` of time and
-      `x = (roll, steer, roll_rate, steer_rate)`.
-    - `save_every`: keep every k-th step (k must divide the number of steps).
-    - `fall_angle` [rad]: a run with |roll| past it stops with `RESULTS.fallen`.
-    - `unroll`: `jax.lax.scan` unroll factor of the inner step loop (speed only).
+      `x = (roll, steer, roll_rate, steer_rate)` returning a real scalar.
+    - `turn`: start exactly in a steady turn: any object with `.roll`, `.steer` [rad],
+      `.spin_rate` [rad/s] and `.steer_torque` [N m] (e.g. a steady turn's solution). The
+      pitch follows by projection and the steer torque is held; pass `speed=None` and no
+      roll, steer or steer torque (`roll_rate`, `steer_rate` kicks are allowed).
+    - `rtol`, `atol`: the adaptive integrator's tolerances on every state component.
+    - `method`: "tsit5" (Tsitouras 5(4), default) or "dop853" (8th order, for rtol
+      below about 1e-10).
+    - `saveat`: the adaptive run's output: None (501 samples evenly spaced over
+      [0, t_final]), a number of evenly spaced samples (1: the final state only) or an
+      array of times in [0, t_final] (by dense output).
+    - `dt0` [s]: the first adaptive step to try; `max_steps`: the most steps (accepted
+      and rejected; adaptive: the run stops with `RESULTS.max_steps`; fixed: a larger
+      `t_final / dt` is refused).
+    - `events`: `Event`s that end the run where their condition changes sign.
+    - `fall_angle` [rad]: a run with |roll| reaching it stops with `RESULTS.fallen`, at
+      the located `event_time`.
+    - `throw`: raise `SimulationError` with the status message when a run fails
+      (projection failed, max steps, NaN, step too small) instead of returning it.
+    - `diagnostics`: also output `q`, `qdot`, `front_contact`, `constraint_residual` and
+      `energy` (None: with `dt=` only; they more than double the compile time and memory).
+    - `save_every` (fixed steps only): keep every k-th step; `unroll`: its scan unroll.
 
-    **Returns:** a `Trajectory` with `t_final / dt / save_every + 1` samples (t = 0 first).
+    **Returns:** a `Trajectory`: with `dt`, `t_final / dt / save_every + 1` samples (t = 0
+    first); adaptive, one sample per save time.
 
-    Under `jax.vmap` over initial conditions or bicycles (`mb` with array leaves) a batch
-    is one compiled call; `t_final`, `dt`, `mode`, `save_every` and the torque functions
-    are static. Raises ValueError naming the argument for NaN inputs, `dt <= 0`,
-    `t_final` not a multiple of `dt`, an unknown mode, or |roll| >= `fall_angle`.
+    Under `jax.vmap` over initial conditions, speeds, `t_final`, tolerances or bicycles
+    (`mb` with array leaves) a batch is one compiled call in which every run keeps its own
+    steps and status (`simulate_batch` chunks and shards large batches). Raises ValueError
+    naming the argument for NaN inputs, `dt <= 0`, `t_final` not a multiple of `dt`, an
+    unknown mode or method, or |roll| >= `fall_angle`, and TypeError for a torque or
+    event function whose output is not a real scalar.
 
     !!! example
         >>> import bikejax
-        >>> run = bikejax.simulate(bikejax.benchmark(), 5.0, 1.0, roll_rate=0.5, save_every=100)
+        >>> run = bikejax.simulate(bikejax.benchmark(), 5.0, 1.0, roll_rate=0.5, saveat=11)
         >>> run.roll.shape, bikejax.RESULTS(int(run.status)).name
         ((11,), 'ok')
     """
+    _check_x64()
     if mode not in ("driven", "coast"):
         raise ValueError(f"mode must be 'driven' or 'coast', got {mode!r}")
-    n_save, every = _steps(t_final, dt, save_every)
-    _check_values(
-        speed=speed, roll=roll, steer=steer, roll_rate=roll_rate, steer_rate=steer_rate, fall_angle=fall_angle
-    )
-    _check_torque("roll_torque", roll_torque)
-    _check_torque("steer_torque", steer_torque)
-    if not isinstance(unroll, int) or unroll < 1:
-        raise ValueError(f"unroll must be a positive integer, got {unroll!r}")
-    if not isinstance(fall_angle, jax.core.Tracer) and not 0 < float(fall_angle) < math.pi / 2:
-        raise ValueError(f"fall_angle must be in (0, pi/2), got {fall_angle!r}")
-    if not isinstance(roll, jax.core.Tracer) and not isinstance(fall_angle, jax.core.Tracer):
-        if abs(float(roll)) >= float(fall_angle):
-            raise ValueError(f"roll must satisfy |roll| < fall_angle = {float(fall_angle):.4g}, got {roll!r}")
+    if turn is not None:
+        given = dict(speed=speed, roll=roll, steer=steer, steer_torque=steer_torque)
+        start = _from_turn(turn, given)
+        roll, steer, steer_torque = start["roll"], start["steer"], start["steer_torque"]
+    elif speed is None:
+        raise ValueError("speed must be a number [m/s] (None only with turn=)")
     mb = as_multibody(mb)
-    config = _Config(mode, n_save, every, _static_torque(roll_torque), _static_torque(steer_torque), unroll)
-    f64 = lambda x: jnp.asarray(x, jnp.float64)  # noqa: E731
-    return _simulate_jit(
-        mb, f64(roll), f64(steer), f64(roll_rate), f64(steer_rate), f64(speed), f64(dt), f64(fall_angle),
-        jnp.stack([f64(_torque_value(roll_torque)), f64(_torque_value(steer_torque))]), config,
-    )  # fmt: skip
-
-
-def _static_torque(torque: Any) -> Any:
-    """The static part of a torque: "constant" (value traced, no recompile) or f."""
-    return torque if callable(torque) else "constant"  # None is the constant 0
-
-
-def _torque_value(torque: Any) -> float:
-    return 0.0 if torque is None or callable(torque) else float(torque)
+    values = dict(
+        roll=_real_scalar("roll", 0.0 if roll is None else roll),
+        steer=_real_scalar("steer", 0.0 if steer is None else steer),
+        roll_rate=_real_scalar("roll_rate", roll_rate),
+        steer_rate=_real_scalar("steer_rate", steer_rate),
+    )
+    if turn is not None:
+        spin_rate = jnp.asarray(turn.spin_rate, jnp.float64)
+    else:
+        spin_rate = _real_scalar("speed", speed) / mb.R_r
+    fall = _real_scalar("fall_angle", fall_angle, positive=True)
+    if not _is_traced(fall_angle) and not float(fall_angle) < math.pi / 2:
+        raise ValueError(f"fall_angle must be in (0, pi/2), got {fall_angle!r}")
+    if not _is_traced((roll, fall_angle)) and abs(float(values["roll"])) >= float(fall_angle):
+        raise ValueError(f"roll must satisfy |roll| < fall_angle = {float(fall_angle):.4g}, got {roll!r}")
+    roll_spec, roll_value = _torque_spec("roll_torque", roll_torque)
+    steer_spec, steer_value = _torque_spec("steer_torque", steer_torque)
+    torques = jnp.stack([roll_value, steer_value])
+    events = tuple(events)
+    for i, event in enumerate(events):
+        if not isinstance(event, Event):
+            raise TypeError(f"events[{i}] must be a bikejax.Event, got {type(event).__name__}")
+    diagnostics = dt is not None if diagnostics is None else diagnostics
+    if not isinstance(diagnostics, bool):
+        raise ValueError(f"diagnostics must be None, True or False, got {diagnostics!r}")
+    common = dict(mode=mode, roll_torque=roll_spec, steer_torque=steer_spec, events=events, diagnostics=diagnostics)
+    if not isinstance(max_steps, (int, np.integer)) and not _is_traced(max_steps):
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    if not _is_traced(max_steps) and max_steps < 1:
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+    args = (mb, *values.values(), spin_rate, torques)
+    if dt is not None:
+        if not isinstance(unroll, int) or unroll < 1:
+            raise ValueError(f"unroll must be a positive integer, got {unroll!r}")
+        if saveat is not None:
+            raise ValueError("saveat is for adaptive runs; with dt= use save_every")
+        if _is_traced(max_steps):
+            raise ValueError("with dt=, max_steps must be a Python integer")
+        n_save, every = _fixed_steps(t_final, dt, save_every, int(max_steps))
+        static = _Static(method="rk4", n_save=n_save, save_every=every, unroll=unroll, **common)
+        run = compiled("fixed")(*args, jnp.asarray(dt, jnp.float64), fall, static=static)
+    else:
+        if save_every != 1:
+            raise ValueError("save_every is for fixed steps (dt=); adaptive runs save at saveat")
+        if method not in ("tsit5", "dop853"):
+            raise ValueError(f"method must be 'tsit5' or 'dop853', got {method!r}")
+        t_end = _real_scalar("t_final", t_final, positive=True)
+        tolerances = (_real_scalar("rtol", rtol, positive=True), _real_scalar("atol", atol, positive=True))
+        if not _is_traced(rtol) and float(rtol) < 1e-14:
+            raise ValueError(f"rtol must be >= 1e-14 (float64 round-off), got {rtol!r}")
+        save_t = _save_times(saveat, t_end)
+        static = _Static(method=method, **common)
+        steps = (
+            jnp.asarray(max_steps, jnp.int32)
+            if _is_traced(max_steps)
+            else jnp.asarray(min(max_steps, 2**31 - 1), jnp.int32)
+        )
+        first = _real_scalar("dt0", dt0, positive=True)
+        run = compiled("adaptive")(*args, t_end, *tolerances, steps, first, fall, save_t, static=static)
+    if throw:
+        _raise_on_failure(run)
+    return run
 
 
 # --------------------------------------------------------------------------- linear model
@@ -392,7 +524,12 @@ def _linear_jit(bike, speed, x0, dt, torques, *, n_save, save_every, roll_torque
 
     def rhs(t, y):  # y = (roll, steer, roll_rate, steer_rate, yaw, x, y_m) in Meijaard's axes
         x = y[:4]
-        tau = jnp.stack([_torque(roll_torque, torques[0], t, x), _torque(steer_torque, torques[1], t, x)])
+        tau = jnp.stack(
+            [
+                torque_value("roll_torque", roll_torque, torques[0], t, x),
+                torque_value("steer_torque", steer_torque, torques[1], t, x),
+            ]
+        )
         acc = minv @ (tau - v * C1 @ x[2:] - stiffness @ x[:2])
         yaw_rate = (v * x[1] + bike.c * x[3]) * cos_lam / bike.w
         return jnp.concatenate([x[2:], acc, jnp.stack([yaw_rate, v * jnp.cos(y[4]), v * jnp.sin(y[4])])])
@@ -422,6 +559,8 @@ def _linear_jit(bike, speed, x0, dt, torques, *, n_save, save_every, roll_torque
         speed=jnp.full(n, v), heading=heading, rear_contact=rear, front_contact=front,
         constraint_residual=jnp.zeros(n), energy=jnp.full(n, jnp.nan),
         status=jnp.asarray(RESULTS.ok, jnp.int32), event_time=jnp.asarray(jnp.nan, jnp.float64),
+        event_index=jnp.asarray(-1, jnp.int32), steps=jnp.asarray(n_save * save_every, jnp.int32),
+        rejected=jnp.asarray(0, jnp.int32),
     )  # fmt: skip
 
 
@@ -438,24 +577,29 @@ def simulate_linear(
     roll_torque: Torque = None,
     steer_torque: Torque = None,
     save_every: int = 1,
+    max_steps: int = DEFAULT_MAX_STEPS,
 ) -> Trajectory:
     """The linear benchmark model `M q'' + v C1 q' + (g K0 + v^2 K2) q = f` (`canonical`)
-    from the same perturbation as `simulate`, by the same fixed-step RK4.
+    from the same perturbation as `simulate`, by fixed-step RK4.
 
-    Same arguments and output fields as `simulate` (`q`, `qdot` are (roll, steer) and
-    their rates; `heading` integrates Meijaard's yaw rate `(v delta + c delta') cos(lam)
-    / w`; the rear contact moves at `speed` along the heading, the front one is `w` ahead;
-    `constraint_residual` 0, `energy` NaN, `status` ok). Accepts a `Benchmark` (a
-    `Multibody` is converted by `to_benchmark`).
+    Same arguments and output fields as `simulate` with `dt` (`q`, `qdot` are (roll,
+    steer) and their rates; `heading` integrates Meijaard's yaw rate `(v delta + c delta')
+    cos(lam) / w`; the rear contact moves at `speed` along the heading, the front one is
+    `w` ahead; `constraint_residual` 0, `energy` NaN, `status` ok). Accepts a `Benchmark`
+    (a `Multibody` is converted by `to_benchmark`).
     """
+    _check_x64()
     bike = as_benchmark(bike)
-    n_save, every = _steps(t_final, dt, save_every)
-    _check_values(speed=speed, roll=roll, steer=steer, roll_rate=roll_rate, steer_rate=steer_rate)
-    _check_torque("roll_torque", roll_torque)
-    _check_torque("steer_torque", steer_torque)
-    x0 = jnp.stack([jnp.asarray(a, jnp.float64) for a in (roll, steer, roll_rate, steer_rate)])
+    n_save, every = _fixed_steps(t_final, dt, save_every, max_steps)
+    x0 = jnp.stack(
+        [
+            _real_scalar(n, v)
+            for n, v in zip(("roll", "steer", "roll_rate", "steer_rate"), (roll, steer, roll_rate, steer_rate))
+        ]
+    )
+    roll_spec, roll_value = _torque_spec("roll_torque", roll_torque)
+    steer_spec, steer_value = _torque_spec("steer_torque", steer_torque)
     return _linear_jit(
-        bike, jnp.asarray(speed, jnp.float64), x0, jnp.asarray(dt, jnp.float64),
-        jnp.array([_torque_value(roll_torque), _torque_value(steer_torque)]), n_save=n_save, save_every=every,
-        roll_torque=_static_torque(roll_torque), steer_torque=_static_torque(steer_torque),
+        bike, _real_scalar("speed", speed), x0, jnp.asarray(dt, jnp.float64), jnp.stack([roll_value, steer_value]),
+        n_save=n_save, save_every=every, roll_torque=roll_spec, steer_torque=steer_spec,
     )  # fmt: skip

@@ -36,6 +36,7 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
+from .._core.results import RESULTS
 from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_benchmark
@@ -350,8 +351,9 @@ class OptimizeResult(NamedTuple):
     objective; `history`: the path; `grad_norm`: |d objective / d u| at the end (u the
     dimensionless variables); `gradient`: d objective / d parameter at the end, by free
     parameter [objective units per parameter unit] (nonzero at an active bound);
-    `converged`: grad_norm <= gtol; `status`: "converged", "max_steps" or "stalled"
-    (no step of 2^-30 the proposed one stayed physically valid); `steps`: steps taken.
+    `converged`: grad_norm <= gtol; `status`: `RESULTS.converged`, `RESULTS.max_steps` or
+    `RESULTS.stalled` (no step of 2^-30 the proposed one stayed physically valid), which
+    compare equal to their names and carry a `.message`; `steps`: steps taken.
     """
 
     bike: Bike
@@ -360,7 +362,7 @@ class OptimizeResult(NamedTuple):
     grad_norm: float
     gradient: dict[str, float]
     converged: bool
-    status: str
+    status: RESULTS
     steps: int
 
 
@@ -418,19 +420,19 @@ def optimize(
     state = setup.optimizer.init(u)
     values, norms = [], []
     path = [_to_physical(transform, limits, u)]
-    status = "max_steps"
+    status = RESULTS.max_steps
     for k in range(steps + 1):  # the last pass only evaluates the final iterate
         value, gradient, norm, proposal, state = _step(setup, base, limits, u, state)
         values.append(float(value))
         norms.append(float(norm))
         if norm <= gtol:
-            status = "converged"
+            status = RESULTS.converged
             break
         if k == steps:
             break
         accepted = _valid_step(setup, bike, limits, u, proposal)
         if accepted is None:
-            status = "stalled"
+            status = RESULTS.stalled
             break
         u, physical = accepted
         path.append(physical)
@@ -440,7 +442,7 @@ def optimize(
         history=History(np.asarray(values), {k: np.array([x[k] for x in path]) for k in free}, np.asarray(norms)),
         grad_norm=norms[-1],
         gradient={k: float(v) for k, v in gradient.items()},
-        converged=status == "converged",
+        converged=status == RESULTS.converged,
         status=status,
         steps=len(path) - 1,
     )

@@ -1,0 +1,75 @@
+"""The status of a run or an optimization: one enumeration, with messages (in the style
+of diffrax's `RESULTS`).
+
+`simulate` stores a member's integer value in `Trajectory.status` (an int32 array, one
+per run under `jax.vmap`); `optimize` returns the member itself. A member also compares
+equal to its name (`RESULTS.converged == "converged"`), so code written against the
+former string statuses keeps working.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+
+__all__ = ["RESULTS"]
+
+_MESSAGES = {
+    "ok": "the run reached t_final",
+    "projection_failed": "the pitch projection did not reach the front contact condition (|h| above tolerance)",
+    "fallen": "the bicycle fell: |roll| reached fall_angle",
+    "max_steps": "the maximum number of steps was reached before the end (raise max_steps)",
+    "event": "a user event occurred and ended the run",
+    "nonfinite": "the state or its derivative became NaN or infinite (e.g. a torque function returned NaN)",
+    "step_too_small": "the adaptive step size fell below its minimum (the motion is too violent or singular)",
+    "converged": "the gradient norm fell below gtol",
+    "stalled": "no step of 2^-30 the proposed one stayed physically valid",
+}
+
+
+class RESULTS(enum.IntEnum):
+    """Status codes; `RESULTS.<name>.message` says what happened.
+
+    Runs (`simulate`): `ok`, `projection_failed`, `fallen`, `max_steps`, `event`,
+    `nonfinite`, `step_too_small`. Optimizations (`optimize`): `converged`, `max_steps`,
+    `stalled`. `ok` and `converged` are the successful ends.
+    """
+
+    ok = 0
+    projection_failed = 1
+    fallen = 2
+    max_steps = 3
+    event = 4
+    nonfinite = 5
+    step_too_small = 6
+    converged = 7
+    stalled = 8
+
+    @property
+    def message(self) -> str:
+        return _MESSAGES[self.name]
+
+    @property
+    def failed(self) -> bool:
+        """True for the ends that are errors (`throw=True` raises on them); `ok`,
+        `converged`, `fallen` and a user `event` are answers."""
+        return self not in (RESULTS.ok, RESULTS.converged, RESULTS.fallen, RESULTS.event)
+
+    def __eq__(self, other: object) -> bool:
+        if isinstance(other, str):
+            return self.name == other
+        return int.__eq__(self, other)
+
+    def __ne__(self, other: object) -> bool:
+        return not self == other
+
+    __hash__ = enum.IntEnum.__hash__
+
+    def __str__(self) -> str:
+        return self.name
+
+    @classmethod
+    def describe(cls, status) -> list[str]:
+        """'name: message' for each status value of an array (any shape), flattened."""
+        return [f"{cls(int(s)).name}: {cls(int(s)).message}" for s in np.ravel(np.asarray(status))]

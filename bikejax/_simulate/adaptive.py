@@ -1,0 +1,183 @@
+"""The adaptive driver: error-controlled steps in one `lax.while_loop`, the constraint
+projection after every accepted step, output at given times by dense output, events.
+
+Every argument but the tableau, the vector field's static specs and the event functions
+is a traced value: `t_final`, the tolerances, `max_steps`, the initial state and the save
+times change without a new compile (`docs/integrator.md`). Under `jax.vmap` every run
+keeps its own step size, status and step count, and stops on its own (the loop runs while
+any run is running; a finished run's carry no longer changes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array
+
+from .._core.results import RESULTS
+from . import events as ev
+from .field import PROJECTION_TOL, Drive, project, vector_field
+from .solvers import PIController, error_norm, interpolate, propose_step, rk_stages, step_end
+from .tableaus import Tableau
+
+__all__ = ["Run", "integrate_adaptive"]
+
+_RUNNING = -1
+MIN_STEP = 1e-12  # [s] relative to max(1, |t|): smaller proposed steps end the run (step_too_small)
+
+
+class Run(NamedTuple):
+    """A driver's output: save times and states (n_save, n), status and event time (NaN
+    when none), the event's index (-1 none, 0 the fall, 1 + i user event i), accepted and
+    rejected step counts."""
+
+    t: Array
+    y: Array
+    status: Array
+    event_time: Array
+    event_index: Array
+    steps: Array
+    rejected: Array
+
+
+class _Carry(NamedTuple):
+    t: Array
+    y: Array
+    h: Array
+    err_prev: Array
+    g: Array
+    status: Array
+    event_time: Array
+    event_index: Array
+    steps: Array
+    rejected: Array
+    saved: Array
+    save_index: Array
+
+
+def integrate_adaptive(
+    drive: Drive,
+    tableau: Tableau,
+    y0: Array,
+    t_final: Array,
+    controller: PIController,
+    max_steps: Array,
+    h0: Array,
+    conditions: Callable[[Array, Array], Array],
+    save_t: Array,
+) -> Run:
+    """Integrate from (0, y0) to t_final; `conditions(t, y)` the event functions
+    (`events.event_functions`), `save_t` (n_save,) nondecreasing save times."""
+    rhs = vector_field(drive)
+    n_save = save_t.shape[0]
+    t0 = jnp.zeros((), jnp.float64)
+
+    def save(carry_saved, index, t, h, y, k, t_end):
+        """Dense output at every save time in (t, t_end]; `index` the first unsaved."""
+
+        def cond(state):
+            i, _ = state
+            return (i < n_save) & (save_t[jnp.minimum(i, n_save - 1)] <= t_end)
+
+        def body(state):
+            i, saved = state
+            theta = jnp.clip((save_t[i] - t) / h, 0.0, 1.0)
+            return i + 1, saved.at[i].set(interpolate(tableau, y, h, k, theta))
+
+        index, saved = jax.lax.while_loop(cond, body, (index, carry_saved))
+        return saved, index
+
+    def body(c: _Carry) -> _Carry:
+        remaining = t_final - c.t
+        last = c.h >= remaining
+        h = jnp.where(last, remaining, c.h)
+        k = rk_stages(rhs, tableau, c.t, c.y, h)
+        y1 = step_end(tableau, c.y, h, k)
+        err = error_norm(tableau, c.y, y1, h, k, controller.rtol, controller.atol)
+        field_ok = jnp.all(jnp.isfinite(k[0]))  # f at the (finite) current state
+        accept = (err <= 1.0) & field_ok
+        t1 = jnp.where(last, t_final, c.t + h)
+        # events on the dense output before the projection (the pitch off by the local error)
+        g1 = conditions(t1, y1)
+        hit = accept & ev.triggered(c.g, g1)
+        any_hit = jnp.any(hit)
+
+        def g_at(theta):
+            return conditions(c.t + theta * h, interpolate(tableau, c.y, h, k, theta))
+
+        theta = ev.locate(g_at, c.g, g1, hit, h)
+        first = jnp.argmin(jnp.where(hit, theta, jnp.inf))
+        theta_e = jnp.where(any_hit, theta[first], 1.0)
+        t_end = jnp.where(any_hit, c.t + theta_e * h, t1)
+        y_end, gap = project(drive, t_end, jnp.where(any_hit, interpolate(tableau, c.y, h, k, theta_e), y1))
+        projected = gap <= PROJECTION_TOL
+        keep = accept & projected
+        any_hit = any_hit & projected
+        saved, save_index = save(c.saved, c.save_index, c.t, h, c.y, k, jnp.where(keep, t_end, -jnp.inf))
+
+        h_next = propose_step(controller, tableau, h, jnp.where(field_ok, err, jnp.inf), c.err_prev)
+        h_next = jnp.where(accept & last, c.h, h_next)  # the final, shortened step does not set the size
+        too_small = ~accept & (h_next < MIN_STEP * jnp.maximum(1.0, jnp.abs(c.t)))
+        status = jnp.where(
+            ~field_ok,
+            RESULTS.nonfinite,
+            jnp.where(
+                accept & ~projected,
+                RESULTS.projection_failed,
+                jnp.where(
+                    any_hit,
+                    jnp.where(first == 0, RESULTS.fallen, RESULTS.event),
+                    jnp.where(too_small, RESULTS.step_too_small, _RUNNING),
+                ),
+            ),
+        )
+        stopped_at = jnp.where(accept, t_end, c.t)
+        return _Carry(
+            t=jnp.where(keep, t_end, c.t),
+            y=jnp.where(keep, y_end, c.y),
+            h=h_next,
+            err_prev=jnp.where(accept, jnp.maximum(err, 1e-4), c.err_prev),
+            g=jnp.where(keep, g1, c.g),
+            status=status.astype(jnp.int32),
+            event_time=jnp.where(status != _RUNNING, stopped_at, c.event_time),
+            event_index=jnp.where(any_hit, first, c.event_index).astype(jnp.int32),
+            steps=c.steps + accept,
+            rejected=c.rejected + ~accept,
+            saved=saved,
+            save_index=save_index,
+        )
+
+    def cond(c: _Carry) -> Array:
+        return (c.status == _RUNNING) & (c.t < t_final) & (c.steps + c.rejected < max_steps)
+
+    at_start = save_t <= t0
+    init = _Carry(
+        t=t0,
+        y=y0,
+        h=jnp.minimum(h0, t_final),
+        err_prev=jnp.ones(()),
+        g=conditions(t0, y0),
+        status=jnp.asarray(_RUNNING, jnp.int32),
+        event_time=jnp.asarray(jnp.nan),
+        event_index=jnp.asarray(-1, jnp.int32),
+        steps=jnp.asarray(0, jnp.int32),
+        rejected=jnp.asarray(0, jnp.int32),
+        saved=jnp.where(at_start[:, None], y0, jnp.nan * y0),
+        save_index=jnp.sum(at_start).astype(jnp.int32),
+    )
+    c = jax.lax.while_loop(cond, body, init)
+    status = jnp.where(c.status == _RUNNING, jnp.where(c.t >= t_final, RESULTS.ok, RESULTS.max_steps), c.status)
+    event_time = jnp.where(status == RESULTS.max_steps, c.t, c.event_time)
+    unreached = jnp.arange(n_save) >= c.save_index  # after a stop: the final state, at its time
+    return Run(
+        t=jnp.where(unreached, c.t, save_t),
+        y=jnp.where(unreached[:, None], c.y, c.saved),
+        status=status.astype(jnp.int32),
+        event_time=jnp.where(status == RESULTS.ok, jnp.nan, event_time),
+        event_index=c.event_index,
+        steps=c.steps,
+        rejected=c.rejected,
+    )

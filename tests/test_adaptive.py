@@ -1,0 +1,204 @@
+"""The adaptive integrator: accuracy against fixed-step RK4, tolerance scaling, energy,
+located events, statuses, one compile per kind of run, and the input checks.
+
+Independent truth: classical RK4 at dt = 1 ms (error about 1e-11 rad here), energy
+conservation when coasting, and the fixed-step run's fall time. The compiled runs are
+shared: batches of three (`_BATCH`) and the default single run, so the file compiles a
+handful of programs.
+"""
+
+import math
+import types
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import load_measured
+
+import bikejax
+from bikejax import RESULTS, to_multibody
+from bikejax._simulate import integrate
+
+MB = to_multibody(bikejax.benchmark())
+SPEED = 5.0
+_BIKES = [MB, to_multibody(load_measured("Browser")), to_multibody(load_measured("Pista"))]
+_BATCH = jax.tree.map(lambda *x: jnp.stack(x), *_BIKES)
+
+
+def _fixed(mode):
+    run = jax.vmap(
+        lambda m: bikejax.simulate(m, SPEED, 5.0, 1e-3, roll_rate=0.5, mode=mode, save_every=5000, diagnostics=False)
+    )(_BATCH)
+    assert np.all(np.asarray(run.status) == RESULTS.ok)
+    return run
+
+
+def _adaptive(bikes, rtol, mode="driven", **kwargs):
+    """Final states of three runs, one compiled batch per mode (rtol traced)."""
+    run = jax.vmap(
+        lambda m, tol: bikejax.simulate(m, SPEED, 5.0, roll_rate=0.5, mode=mode, rtol=tol, atol=tol, saveat=1, **kwargs)
+    )(bikes, jnp.asarray(rtol))
+    assert np.all(np.asarray(run.status) == RESULTS.ok), run.status
+    return run
+
+
+def _angles(run):
+    return np.stack([np.asarray(run.roll)[:, -1], np.asarray(run.steer)[:, -1]])
+
+
+@pytest.mark.parametrize("mode", ["driven", "coast"])
+def test_adaptive_at_tight_tolerance_matches_rk4_on_three_bicycles(mode):
+    """rtol 1e-10 against RK4 at dt = 1 ms over 5 s: benchmark, Browser, Pista."""
+    fixed, adaptive = _fixed(mode), _adaptive(_BATCH, [1e-10] * 3, mode)
+    error = np.max(np.abs(_angles(adaptive) - _angles(fixed)))
+    assert error < 1e-8, error
+    assert np.all(np.asarray(adaptive.steps) < 5000 / 5)  # far fewer steps than RK4
+
+
+def test_error_scales_with_the_tolerance():
+    reference = _angles(_fixed("driven"))[:, 0]
+    same = jax.tree.map(lambda x: jnp.stack([x] * 3), MB)
+    run = _adaptive(same, [1e-5, 1e-7, 1e-9])
+    errors = np.max(np.abs(_angles(run) - reference[:, None]), axis=0)
+    assert np.all(np.diff(errors) < 0), errors
+    slope = np.polyfit(np.log([1e-5, 1e-7, 1e-9]), np.log(errors), 1)[0]
+    assert 0.6 < slope < 1.3, (errors, slope)
+    steps = np.asarray(run.steps)
+    assert np.all(np.diff(steps) > 0), steps
+
+
+def test_coasting_conserves_energy_at_tight_tolerance():
+    run = bikejax.simulate(
+        MB, SPEED, 10.0, roll_rate=0.5, mode="coast", rtol=1e-10, atol=1e-12, saveat=11, diagnostics=True
+    )
+    assert run.result == RESULTS.ok
+    energy = np.asarray(run.energy)
+    assert np.max(np.abs(energy - energy[0])) <= 1e-9 * abs(energy[0])
+    assert np.max(np.asarray(run.constraint_residual)) < 1e-10  # the saved samples are projected too
+    qdot, heading = np.asarray(run.qdot), -np.asarray(run.heading)
+    along = qdot[:, 0] * np.cos(heading) + qdot[:, 1] * np.sin(heading)
+    np.testing.assert_allclose(np.asarray(run.speed), along, rtol=0, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def fall():
+    """The default adaptive run (driven, rtol 1e-8) far below the weave speed: it falls."""
+    return bikejax.simulate(MB, 1.0, 5.0, roll=0.05)
+
+
+def test_located_fall_time_matches_the_fixed_step_run(fall):
+    fixed = bikejax.simulate(MB, 1.0, 5.0, 1e-3, roll=0.05)  # the compiled run of test_integrate
+    assert fall.result == fixed.result == RESULTS.fallen
+    assert abs(float(fall.event_time) - float(fixed.event_time)) < 1e-6
+    assert abs(abs(float(fall.roll[-1])) - math.pi / 3) < 1e-9  # stopped at the fall, not a step later
+    after = np.asarray(fall.t) >= float(fall.event_time)
+    assert np.all(np.asarray(fall.t)[after] == float(fall.event_time))  # later samples repeat it
+
+
+def test_changing_traced_arguments_does_not_recompile(fall):
+    run = integrate.compiled("adaptive")
+    before = run._cache_size()
+    for kwargs in (
+        dict(t_final=2.0),
+        dict(speed=4.0),
+        dict(roll_rate=0.3),
+        dict(rtol=1e-6, atol=1e-9),
+        dict(max_steps=50),
+        dict(fall_angle=1.0),
+        dict(steer_torque=0.2),
+        dict(turn=types.SimpleNamespace(roll=0.01, steer=0.01, spin_rate=15.0, steer_torque=0.0), speed=None),
+    ):
+        args = dict(speed=1.0, t_final=5.0, roll=0.05) | kwargs
+        if "turn" in args:
+            del args["roll"]
+        bikejax.simulate(MB, args.pop("speed"), args.pop("t_final"), **args)
+    assert run._cache_size() == before
+
+
+def test_max_steps_status_and_throw(fall):
+    run = bikejax.simulate(MB, 1.0, 5.0, roll=0.05, max_steps=5)
+    assert run.result == RESULTS.max_steps and int(run.steps) + int(run.rejected) == 5
+    assert float(run.event_time) < 5.0 and np.all(np.isfinite(np.asarray(run.roll)))
+    assert "max_steps" in run.message
+    with pytest.raises(integrate.SimulationError, match="max_steps at t = .* maximum number of steps"):
+        bikejax.simulate(MB, 1.0, 5.0, roll=0.05, max_steps=5, throw=True)
+    assert bikejax.simulate(MB, 1.0, 5.0, roll=0.05, throw=True).result == RESULTS.fallen  # an answer
+
+
+def test_batch_members_end_independently_with_user_events(fall):
+    """One batch: a fall, an uneventful run, a run stopped by a user event, and a NaN
+    steer torque (traced, so only the run can tell)."""
+    limit = bikejax.Event(lambda t, s: 0.02 - jnp.abs(s.steer), name="steer limit")
+    speeds, rolls = jnp.array([1.0, 5.0, 5.0, 5.0]), jnp.array([0.05, 0.0, 0.0, 0.0])
+    rates, torques = jnp.array([0.0, 1e-3, 0.5, 0.0]), jnp.array([0.0, 0.0, 0.0, jnp.nan])
+    batch = jax.vmap(
+        lambda v, r, p, tau: bikejax.simulate(MB, v, 5.0, roll=r, roll_rate=p, steer_torque=tau, events=[limit])
+    )(speeds, rolls, rates, torques)
+    statuses = [RESULTS(int(s)) for s in batch.status]
+    assert statuses == [RESULTS.fallen, RESULTS.ok, RESULTS.event, RESULTS.nonfinite]
+    assert list(np.asarray(batch.event_index)) == [-1, -1, 0, -1]
+    assert abs(float(batch.event_time[0]) - float(fall.event_time)) < 1e-9
+    assert abs(abs(float(batch.steer[2, -1])) - 0.02) < 1e-9  # stopped at the limit
+    assert len(set(np.asarray(batch.steps[:3]).tolist())) == 3  # each run took its own steps
+    with pytest.raises(TypeError, match=r"events\[0\] \(bad\).*real scalar"):
+        bikejax.simulate(MB, 5.0, 1.0, events=[bikejax.Event(lambda t, s: "no", name="bad")])
+
+
+def test_steady_turn_start_holds_the_turn():
+    """turn=: a steady turn reached by a long fixed-step run, restarted exactly there."""
+    settled = bikejax.simulate(MB, SPEED, 50.0, 1e-2, steer_torque=0.1)  # the run of test_integrate
+    turn = types.SimpleNamespace(
+        roll=settled.roll[-1], steer=settled.steer[-1], spin_rate=SPEED / float(MB.R_r), steer_torque=0.1
+    )
+    run = bikejax.simulate(MB, None, 5.0, turn=turn)
+    assert run.result == RESULTS.ok
+    assert np.ptp(np.asarray(run.roll)) < 1e-4 and np.ptp(np.asarray(run.steer)) < 1e-4
+    with pytest.raises(ValueError, match="leave out roll"):
+        bikejax.simulate(MB, None, 5.0, turn=turn, roll=0.1)
+
+
+@pytest.mark.parametrize(
+    "torque, error, message",
+    [
+        (lambda t, x: "1", TypeError, "real scalar"),
+        (lambda t, x: x[:2], ValueError, "shape"),
+        (lambda t, x: x[0] > 0, TypeError, "real number"),
+    ],
+)
+def test_torque_functions_are_checked_when_traced(torque, error, message):
+    with pytest.raises(error, match=f"steer_torque.*{message}"):
+        bikejax.simulate(MB, SPEED, 1.0, steer_torque=torque)
+
+
+def test_float64_is_enforced_and_float32_input_warns():
+    jax.config.update("jax_enable_x64", False)
+    try:
+        with pytest.raises(ValueError, match="jax_enable_x64"):
+            bikejax.simulate(MB, SPEED, 1.0)
+    finally:
+        jax.config.update("jax_enable_x64", True)
+    with pytest.warns(UserWarning, match="roll_rate: float32 input promoted"):
+        bikejax.simulate(MB, 1.0, 5.0, roll=0.05, roll_rate=np.float32(0.1))
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(t_final=-1.0), "t_final"),
+        (dict(rtol=0.0), "rtol"),
+        (dict(rtol=1e-16), "rtol"),
+        (dict(saveat=[0.0, 2.0]), "saveat"),
+        (dict(saveat=[1.0, 0.5]), "saveat"),
+        (dict(method="rk45"), "method"),
+        (dict(save_every=10), "save_every"),
+        (dict(max_steps=0), "max_steps"),
+        (dict(speed=None), "speed"),
+        (dict(roll_rate="0.1"), "roll_rate"),
+        (dict(dt=1e-4, t_final=1e3), "max_steps"),
+    ],
+)
+def test_bad_adaptive_inputs_raise_naming_the_argument(kwargs, message):
+    args = dict(speed=SPEED, t_final=1.0) | kwargs
+    with pytest.raises(ValueError, match=message):
+        bikejax.simulate(MB, args.pop("speed"), args.pop("t_final"), **args)
