@@ -9,6 +9,7 @@ handful of programs.
 
 import math
 import types
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -22,7 +23,9 @@ from bikejax._simulate import integrate
 
 MB = to_multibody(bikejax.benchmark())
 SPEED = 5.0
-_BIKES = [MB, to_multibody(load_measured("Browser")), to_multibody(load_measured("Pista"))]
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore")  # measured inertias slightly off the triangle inequality
+    _BIKES = [MB, to_multibody(load_measured("Browser")), to_multibody(load_measured("Pista"))]
 _BATCH = jax.tree.map(lambda *x: jnp.stack(x), *_BIKES)
 
 
@@ -83,12 +86,13 @@ def test_coasting_conserves_energy_at_tight_tolerance():
 
 @pytest.fixture(scope="module")
 def fall():
-    """The default adaptive run (driven, rtol 1e-8) far below the weave speed: it falls."""
-    return bikejax.simulate(MB, 1.0, 5.0, roll=0.05)
+    """The default adaptive run (driven, rtol 1e-8) below the weave speed: it falls."""
+    return bikejax.simulate(MB, 2.0, 5.0, roll=0.05)
 
 
-def test_located_fall_time_matches_the_fixed_step_run(fall):
-    fixed = bikejax.simulate(MB, 1.0, 5.0, 1e-3, roll=0.05)  # the compiled run of test_integrate
+def test_located_fall_time_matches_a_fine_fixed_step_run(fall):
+    """RK4 at dt = 0.1 ms, its fall located on its continuous extension."""
+    fixed = bikejax.simulate(MB, 2.0, 2.0, 1e-4, roll=0.05, save_every=20_000, diagnostics=False)
     assert fall.result == fixed.result == RESULTS.fallen
     assert abs(float(fall.event_time) - float(fixed.event_time)) < 1e-6
     assert abs(abs(float(fall.roll[-1])) - math.pi / 3) < 1e-9  # stopped at the fall, not a step later
@@ -109,7 +113,7 @@ def test_changing_traced_arguments_does_not_recompile(fall):
         dict(steer_torque=0.2),
         dict(turn=types.SimpleNamespace(roll=0.01, steer=0.01, spin_rate=15.0, steer_torque=0.0), speed=None),
     ):
-        args = dict(speed=1.0, t_final=5.0, roll=0.05) | kwargs
+        args = dict(speed=2.0, t_final=5.0, roll=0.05) | kwargs
         if "turn" in args:
             del args["roll"]
         bikejax.simulate(MB, args.pop("speed"), args.pop("t_final"), **args)
@@ -117,29 +121,30 @@ def test_changing_traced_arguments_does_not_recompile(fall):
 
 
 def test_max_steps_status_and_throw(fall):
-    run = bikejax.simulate(MB, 1.0, 5.0, roll=0.05, max_steps=5)
+    run = bikejax.simulate(MB, 2.0, 5.0, roll=0.05, max_steps=5)
     assert run.result == RESULTS.max_steps and int(run.steps) + int(run.rejected) == 5
     assert float(run.event_time) < 5.0 and np.all(np.isfinite(np.asarray(run.roll)))
     assert "max_steps" in run.message
     with pytest.raises(integrate.SimulationError, match="max_steps at t = .* maximum number of steps"):
-        bikejax.simulate(MB, 1.0, 5.0, roll=0.05, max_steps=5, throw=True)
-    assert bikejax.simulate(MB, 1.0, 5.0, roll=0.05, throw=True).result == RESULTS.fallen  # an answer
+        bikejax.simulate(MB, 2.0, 5.0, roll=0.05, max_steps=5, throw=True)
+    assert bikejax.simulate(MB, 2.0, 5.0, roll=0.05, throw=True).result == RESULTS.fallen  # an answer
 
 
 def test_batch_members_end_independently_with_user_events(fall):
     """One batch: a fall, an uneventful run, a run stopped by a user event, and a NaN
     steer torque (traced, so only the run can tell)."""
-    limit = bikejax.Event(lambda t, s: 0.02 - jnp.abs(s.steer), name="steer limit")
-    speeds, rolls = jnp.array([1.0, 5.0, 5.0, 5.0]), jnp.array([0.05, 0.0, 0.0, 0.0])
+    finish = bikejax.Event(lambda t, s: 20.0 - s.x, name="finish line")  # the rear contact 20 m ahead
+    speeds, rolls = jnp.array([2.0, 3.5, 5.0, 5.0]), jnp.array([0.05, 0.0, 0.0, 0.0])
     rates, torques = jnp.array([0.0, 1e-3, 0.5, 0.0]), jnp.array([0.0, 0.0, 0.0, jnp.nan])
     batch = jax.vmap(
-        lambda v, r, p, tau: bikejax.simulate(MB, v, 5.0, roll=r, roll_rate=p, steer_torque=tau, events=[limit])
+        lambda v, r, p, tau: bikejax.simulate(MB, v, 5.0, roll=r, roll_rate=p, steer_torque=tau, events=[finish])
     )(speeds, rolls, rates, torques)
     statuses = [RESULTS(int(s)) for s in batch.status]
     assert statuses == [RESULTS.fallen, RESULTS.ok, RESULTS.event, RESULTS.nonfinite]
     assert list(np.asarray(batch.event_index)) == [-1, -1, 0, -1]
-    assert abs(float(batch.event_time[0]) - float(fall.event_time)) < 1e-9
-    assert abs(abs(float(batch.steer[2, -1])) - 0.02) < 1e-9  # stopped at the limit
+    assert abs(float(batch.event_time[0]) - float(fall.event_time)) < 1e-6  # (other steps, same tolerance)
+    assert abs(float(batch.rear_contact[2, -1, 0]) - 20.0) < 1e-9  # stopped at the line
+    assert 3.9 < float(batch.event_time[2]) < 4.1
     assert len(set(np.asarray(batch.steps[:3]).tolist())) == 3  # each run took its own steps
     with pytest.raises(TypeError, match=r"events\[0\] \(bad\).*real scalar"):
         bikejax.simulate(MB, 5.0, 1.0, events=[bikejax.Event(lambda t, s: "no", name="bad")])
@@ -179,7 +184,7 @@ def test_float64_is_enforced_and_float32_input_warns():
     finally:
         jax.config.update("jax_enable_x64", True)
     with pytest.warns(UserWarning, match="roll_rate: float32 input promoted"):
-        bikejax.simulate(MB, 1.0, 5.0, roll=0.05, roll_rate=np.float32(0.1))
+        bikejax.simulate(MB, 2.0, 5.0, roll=0.05, roll_rate=np.float32(0.1))
 
 
 @pytest.mark.parametrize(

@@ -219,11 +219,22 @@ CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 
 
 @functools.cache
-def compiled(kind: Literal["adaptive", "fixed"]) -> Any:
-    """The jitted run of a kind (made on first use: the backend decides the options)."""
+def compiled(kind: Literal["adaptive", "fixed"], nested: bool = False) -> Any:
+    """The jitted run of a kind (made on first use: the backend decides the options; a
+    jit nested in the caller's `jit` or `vmap` takes none)."""
     run = {"adaptive": _adaptive_run, "fixed": _fixed_run}[kind]
-    options = CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
+    options = CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" and not nested else None
     return jax.jit(run, static_argnames=("static",), compiler_options=options)
+
+
+def _call(kind: Literal["adaptive", "fixed"], *args: Any, static: _Static) -> Trajectory:
+    if not _is_traced(args):
+        try:
+            return compiled(kind)(*args, static=static)
+        except ValueError as error:  # under the caller's jit with concrete arguments
+            if "compiler_options" not in str(error):
+                raise
+    return compiled(kind, nested=True)(*args, static=static)
 
 
 # --------------------------------------------------------------------------- checks
@@ -460,7 +471,7 @@ def simulate(
     fall = _real_scalar("fall_angle", fall_angle, positive=True)
     if not _is_traced(fall_angle) and not float(fall_angle) < math.pi / 2:
         raise ValueError(f"fall_angle must be in (0, pi/2), got {fall_angle!r}")
-    if not _is_traced((roll, fall_angle)) and abs(float(values["roll"])) >= float(fall_angle):
+    if not _is_traced((roll, fall_angle)) and abs(float(0.0 if roll is None else roll)) >= float(fall_angle):
         raise ValueError(f"roll must satisfy |roll| < fall_angle = {float(fall_angle):.4g}, got {roll!r}")
     roll_spec, roll_value = _torque_spec("roll_torque", roll_torque)
     steer_spec, steer_value = _torque_spec("steer_torque", steer_torque)
@@ -487,7 +498,7 @@ def simulate(
             raise ValueError("with dt=, max_steps must be a Python integer")
         n_save, every = _fixed_steps(t_final, dt, save_every, int(max_steps))
         static = _Static(method="rk4", n_save=n_save, save_every=every, unroll=unroll, **common)
-        run = compiled("fixed")(*args, jnp.asarray(dt, jnp.float64), fall, static=static)
+        run = _call("fixed", *args, jnp.asarray(dt, jnp.float64), fall, static=static)
     else:
         if save_every != 1:
             raise ValueError("save_every is for fixed steps (dt=); adaptive runs save at saveat")
@@ -505,7 +516,7 @@ def simulate(
             else jnp.asarray(min(max_steps, 2**31 - 1), jnp.int32)
         )
         first = _real_scalar("dt0", dt0, positive=True)
-        run = compiled("adaptive")(*args, t_end, *tolerances, steps, first, fall, save_t, static=static)
+        run = _call("adaptive", *args, t_end, *tolerances, steps, first, fall, save_t, static=static)
     if throw:
         _raise_on_failure(run)
     return run
