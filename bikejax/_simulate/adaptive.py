@@ -1,5 +1,11 @@
-"""The adaptive driver: error-controlled steps in one `lax.while_loop`, the constraint
-projection after every accepted step, output at given times by dense output, events.
+"""The adaptive driver: error-controlled steps, the constraint projection after every
+accepted step, output at given times by dense output, events.
+
+The run is a `lax.scan` over the save times whose body steps (a `lax.while_loop`) until
+the last step covers the next save time, then evaluates that step's dense output there:
+the samples come out of the scan, so no output buffer is carried through the loop
+(under `vmap` a carried buffer is rewritten at every save, which made a batch of 1024
+runs 15x slower).
 
 Every argument but the tableau, the vector field's static specs and the event functions
 is a traced value: `t_final`, the tolerances, `max_steps`, the initial state and the save
@@ -46,7 +52,7 @@ class Run(NamedTuple):
 class _Carry(NamedTuple):
     t: Array
     y: Array
-    h: Array
+    h: Array  # the next step to try
     err_prev: Array
     g: Array
     status: Array
@@ -54,8 +60,10 @@ class _Carry(NamedTuple):
     event_index: Array
     steps: Array
     rejected: Array
-    saved: Array
-    save_index: Array
+    step_t: Array  # the last accepted step: its start, size, start state and stages
+    step_h: Array
+    step_y: Array
+    step_k: Array
 
 
 def integrate_adaptive(
@@ -72,23 +80,7 @@ def integrate_adaptive(
     """Integrate from (0, y0) to t_final; `conditions(t, y)` the event functions
     (`events.event_functions`), `save_t` (n_save,) nondecreasing save times."""
     rhs = vector_field(drive)
-    n_save = save_t.shape[0]
     t0 = jnp.zeros((), jnp.float64)
-
-    def save(carry_saved, index, t, h, y, k, t_end):
-        """Dense output at every save time in (t, t_end]; `index` the first unsaved."""
-
-        def cond(state):
-            i, _ = state
-            return (i < n_save) & (save_t[jnp.minimum(i, n_save - 1)] <= t_end)
-
-        def body(state):
-            i, saved = state
-            theta = jnp.clip((save_t[i] - t) / h, 0.0, 1.0)
-            return i + 1, saved.at[i].set(interpolate(tableau, y, h, k, theta))
-
-        index, saved = jax.lax.while_loop(cond, body, (index, carry_saved))
-        return saved, index
 
     def body(c: _Carry) -> _Carry:
         remaining = t_final - c.t
@@ -116,7 +108,6 @@ def integrate_adaptive(
         projected = gap <= PROJECTION_TOL
         keep = accept & projected
         any_hit = any_hit & projected
-        saved, save_index = save(c.saved, c.save_index, c.t, h, c.y, k, jnp.where(keep, t_end, -jnp.inf))
 
         h_next = propose_step(controller, tableau, h, jnp.where(field_ok, err, jnp.inf), c.err_prev)
         h_next = jnp.where(accept & last, c.h, h_next)  # the final, shortened step does not set the size
@@ -146,14 +137,24 @@ def integrate_adaptive(
             event_index=jnp.where(any_hit, first, c.event_index).astype(jnp.int32),
             steps=c.steps + accept,
             rejected=c.rejected + ~accept,
-            saved=saved,
-            save_index=save_index,
+            step_t=jnp.where(keep, c.t, c.step_t),
+            step_h=jnp.where(keep, h, c.step_h),
+            step_y=jnp.where(keep, c.y, c.step_y),
+            step_k=jnp.where(keep, k, c.step_k),
         )
 
-    def cond(c: _Carry) -> Array:
+    def running(c: _Carry) -> Array:
         return (c.status == _RUNNING) & (c.t < t_final) & (c.steps + c.rejected < max_steps)
 
-    at_start = save_t <= t0
+    def sample(c: _Carry, t_save: Array) -> tuple[_Carry, tuple[Array, Array]]:
+        c = jax.lax.while_loop(lambda c: running(c) & (c.t < t_save), body, c)
+        covered = t_save <= c.t  # else the run stopped before t_save: its final state and time
+        theta = jnp.clip((t_save - c.step_t) / jnp.where(c.step_h > 0, c.step_h, 1.0), 0.0, 1.0)
+        dense = interpolate(tableau, c.step_y, c.step_h, c.step_k, theta)
+        y = jnp.where(covered & (c.step_h > 0) & (t_save < c.t), dense, c.y)
+        return c, (jnp.where(covered, t_save, c.t), y)
+
+    n_stages = len(tableau.c)
     init = _Carry(
         t=t0,
         y=y0,
@@ -165,16 +166,18 @@ def integrate_adaptive(
         event_index=jnp.asarray(-1, jnp.int32),
         steps=jnp.asarray(0, jnp.int32),
         rejected=jnp.asarray(0, jnp.int32),
-        saved=jnp.where(at_start[:, None], y0, jnp.nan * y0),
-        save_index=jnp.sum(at_start).astype(jnp.int32),
+        step_t=t0,
+        step_h=jnp.zeros(()),
+        step_y=y0,
+        step_k=jnp.zeros((n_stages, y0.shape[0])),
     )
-    c = jax.lax.while_loop(cond, body, init)
+    # t_final last: the run goes to its end (events, status) whatever the save times
+    c, (ts, ys) = jax.lax.scan(sample, init, jnp.concatenate([save_t, t_final[None]]))
     status = jnp.where(c.status == _RUNNING, jnp.where(c.t >= t_final, RESULTS.ok, RESULTS.max_steps), c.status)
     event_time = jnp.where(status == RESULTS.max_steps, c.t, c.event_time)
-    unreached = jnp.arange(n_save) >= c.save_index  # after a stop: the final state, at its time
     return Run(
-        t=jnp.where(unreached, c.t, save_t),
-        y=jnp.where(unreached[:, None], c.y, c.saved),
+        t=ts[:-1],
+        y=ys[:-1],
         status=status.astype(jnp.int32),
         event_time=jnp.where(status == RESULTS.ok, jnp.nan, event_time),
         event_index=c.event_index,

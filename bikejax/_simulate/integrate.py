@@ -125,9 +125,11 @@ def _coordinates(r: reduced.Rig, y: Array, spin_rate: Array, mode: Mode) -> tupl
 
 
 def _sample(mb: Multibody, parts, drive: Drive, y: Array, t: Array, diagnostics: bool) -> dict[str, Array]:
-    """Per-sample outputs (mapped over the saved samples by the caller); the state is
-    projected first (dense output lies off the constraint by the local error)."""
-    y, _ = project(drive, t, y)
+    """Per-sample outputs (mapped over the saved samples by the caller). With the
+    diagnostics, the state is projected first (dense output lies off the constraint by
+    the local error); without, only the pitch would change, which no output shows."""
+    if diagnostics:
+        y, _ = project(drive, t, y)
     r, mode, spin_rate = drive.rig, drive.mode, drive.spin_rate
     pdot = reduced.rates(r, tuple(y[i] for i in range(y.shape[0])), spin_rate, mode)
     yaw = y[reduced.YAW]

@@ -23,13 +23,18 @@ __all__ = ["PIController", "error_norm", "interpolate", "propose_step", "rk_stag
 RHS = Callable[[Array, Array], Array]
 
 
+def _combine(weights: Array, k: Array) -> Array:
+    """sum_i weights_i k_i, as a fused multiply-add (a tiny `dot` is slow under vmap on the CPU)."""
+    return jnp.sum(weights[:, None] * k, axis=0)
+
+
 def rk_stages(rhs: RHS, tableau: Tableau, t: Array, y: Array, h: Array) -> Array:
     """The stage derivatives k (s, n) of one step of size h from (t, y)."""
     a, c = jnp.asarray(tableau.a), jnp.asarray(tableau.c)
 
     def stage(k, row):
         i, a_i, c_i = row
-        k_i = rhs(t + c_i * h, y + h * (a_i @ k))
+        k_i = rhs(t + c_i * h, y + h * _combine(a_i, k))
         return k.at[i].set(k_i), None
 
     k0 = jnp.zeros((len(tableau.c), y.shape[0]), y.dtype)
@@ -39,7 +44,7 @@ def rk_stages(rhs: RHS, tableau: Tableau, t: Array, y: Array, h: Array) -> Array
 
 def step_end(tableau: Tableau, y: Array, h: Array, k: Array) -> Array:
     """The propagated solution y0 + h sum b_i k_i."""
-    return y + h * (jnp.asarray(tableau.b) @ k)
+    return y + h * _combine(jnp.asarray(tableau.b), k)
 
 
 def error_norm(tableau: Tableau, y0: Array, y1: Array, h: Array, k: Array, rtol: Array, atol: Array) -> Array:
@@ -48,11 +53,11 @@ def error_norm(tableau: Tableau, y0: Array, y1: Array, h: Array, k: Array, rtol:
     for DOP853 Hairer's blend of its fifth- and third-order estimates (II.10). NaN or inf
     anywhere gives inf (a rejected step)."""
     scale = atol + rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
-    err = h * (jnp.asarray(tableau.e) @ k) / scale
+    err = h * _combine(jnp.asarray(tableau.e), k) / scale
     if tableau.e3 is None:
         norm = jnp.sqrt(jnp.mean(err**2))
     else:
-        err3 = h * (jnp.asarray(tableau.e3) @ k) / scale
+        err3 = h * _combine(jnp.asarray(tableau.e3), k) / scale
         e5, e3 = jnp.sum(err**2), jnp.sum(err3**2)
         denominator = e5 + 0.01 * e3
         safe = jnp.where(denominator > 0, denominator, 1.0)
@@ -65,7 +70,7 @@ def interpolate(tableau: Tableau, y0: Array, h: Array, k: Array, theta: Array) -
     """The dense output y(t0 + theta h), 0 <= theta <= 1, of a step (`Tableau.p`)."""
     p = jnp.asarray(tableau.p)
     powers = theta ** jnp.arange(1, p.shape[1] + 1)
-    return y0 + h * ((p @ powers) @ k)
+    return y0 + h * _combine(jnp.sum(p * powers, axis=1), k)
 
 
 class PIController(NamedTuple):
