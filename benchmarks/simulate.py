@@ -7,7 +7,8 @@ Figures (after compilation; compile times are printed too), for a 5 s benchmark 
 v = 5 m/s from a roll rate of 0.5 rad/s, driven, 501 samples:
 
 * ours: Tsit5 at rtol 1e-8 (the default) against RK4 at dt = 1 ms (the baseline), errors
-  of the final roll and steer against a tight reference (our DOP853 at rtol 1e-13);
+  of the final roll and steer against a tight reference (our DOP853 at rtol 1e-13; with
+  --quick RK4 at 1 ms);
 * a batch of N runs (1024; --quick 32) against a Python loop of single runs;
 * 10 000 runs by `simulate_batch` (full mode only);
 * diffrax `Tsit5` and `Dopri8` under its `PIDController` and SciPy `DOP853` (the jitted
@@ -118,15 +119,19 @@ def main() -> None:
 
     figures["compile: adaptive single [s]"] = compile_time(adaptive)
     figures["compile: rk4 single [s]"] = compile_time(rk4)
-    figures["compile: adaptive dop853 single [s]"] = compile_time(lambda: adaptive(1e-13, method="dop853"))
-    reference = final_angles(adaptive(1e-13, method="dop853"))
+    if args.quick:  # RK4 at 1 ms (error about 2e-13 rad here) as the reference: one compile less
+        reference = final_angles(rk4())
+    else:
+        figures["compile: adaptive dop853 single [s]"] = compile_time(lambda: adaptive(1e-13, method="dop853"))
+        reference = final_angles(adaptive(1e-13, method="dop853"))
 
     run = adaptive()
     figures["adaptive rtol 1e-8: steps (rejected)"] = f"{int(run.steps)} ({int(run.rejected)})"
     figures["adaptive rtol 1e-8: run [s]"] = best_time(adaptive, repeats=5)
     figures["adaptive rtol 1e-8: error [rad]"] = float(np.max(np.abs(final_angles(run) - reference)))
     figures["rk4 dt=1ms (baseline): run [s]"] = best_time(rk4, repeats=3)
-    figures["rk4 dt=1ms: error [rad]"] = float(np.max(np.abs(final_angles(rk4()) - reference)))
+    if not args.quick:
+        figures["rk4 dt=1ms: error [rad]"] = float(np.max(np.abs(final_angles(rk4()) - reference)))
     figures["ratio adaptive vs rk4 (target >= 5)"] = (
         figures["rk4 dt=1ms (baseline): run [s]"] / figures["adaptive rtol 1e-8: run [s]"]
     )
