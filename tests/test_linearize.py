@@ -87,8 +87,8 @@ def test_speed_dependence_is_exactly_polynomial():
     the separation, which uses (1, 0) and (0, 1))."""
     mb = bikejax.to_multibody(bikejax.riderless())
     m, c1, k0, k2 = bikejax.linearize(mb)
-    reduce = jax.jit(lambda mb, v, g: _linearize._reduced(bicycle._parts(mb), mb, _linearize._static(
-        bicycle._parts(mb), mb, bicycle.reference_state(mb, 0.0)[0]), v, g))  # fmt: skip
+    reduce = jax.jit(lambda mb, v, g: _linearize._reduced(bicycle.parts(mb), mb, _linearize._static(
+        bicycle.parts(mb), mb, bicycle.reference_state(mb, 0.0)[0]), v, g))  # fmt: skip
     for v, g in ((0.5, 9.81), (3.0, 1.62), (7.0, 0.0), (12.0, 20.0)):
         mv, cv, kv = reduce(mb, v, g)
         np.testing.assert_allclose(mv, m, rtol=1e-13, atol=1e-13)

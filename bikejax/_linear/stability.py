@@ -50,9 +50,8 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Complex, Float
 
-from .._multibody.linearize import linearize
 from .._parameters.benchmark import Benchmark
-from .._parameters.multibody import Multibody
+from .._parameters.multibody import Multibody, to_benchmark
 from .canonical import Entries, canonical, canonical_entries
 
 __all__ = [
@@ -91,22 +90,19 @@ Bicycle = Benchmark | Multibody | LinearModel
 
 
 def linear_model(bike: Bicycle) -> LinearModel:
-    """The linear model of a bicycle: the closed form (`canonical`) of a `Benchmark`, the
-    exact multibody linearization (`linearize`) of a `Multibody`, or a `LinearModel` as is.
+    """The linear model of a bicycle: the closed form (`canonical`) of a `Benchmark` or of
+    a `Multibody` through its exact conversion `to_benchmark`, or a `LinearModel` as is.
 
-    A batched `Multibody` is linearized by one `jax.vmap` over its flattened batch axes.
+    The multibody linearization (`linearize`) is the explicit, independent route to the same
+    matrices (tests compare the two to 1e-14); it is not taken here because it compiles for
+    seconds where the conversion takes microseconds.
     """
     if isinstance(bike, LinearModel):
         return bike
     if isinstance(bike, Benchmark):
         return LinearModel(*canonical(bike), jnp.asarray(bike.g, dtype=jnp.float64))
     if isinstance(bike, Multibody):
-        leaves = [jnp.asarray(x, jnp.float64) for x in jax.tree.leaves(bike)]
-        shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
-        flat = jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float64), shape).reshape(-1), bike)
-        matrices = jax.vmap(linearize)(flat)
-        M, C1, K0, K2 = (m.reshape(*shape, 2, 2) for m in matrices)
-        return LinearModel(M, C1, K0, K2, jnp.broadcast_to(jnp.asarray(bike.g, jnp.float64), shape))
+        return linear_model(to_benchmark(bike))
     raise TypeError(f"expected a Benchmark, Multibody or LinearModel, got {type(bike).__name__}")
 
 
@@ -140,7 +136,9 @@ class _SpeedPolynomials(NamedTuple):
 
 def _speed_polynomials(bike: Bicycle) -> _SpeedPolynomials:
     """The coefficients of a bicycle, element-wise from `canonical_entries` for a
-    `Benchmark` (a cheaper gradient) and from the matrices of `linear_model` otherwise."""
+    `Benchmark` or `Multibody` (a cheaper gradient) and from a `LinearModel`'s matrices."""
+    if isinstance(bike, Multibody):
+        bike = to_benchmark(bike)
     if isinstance(bike, Benchmark):
         M, C1, K0, K2 = canonical_entries(bike)
         g = jnp.asarray(bike.g, jnp.float64)

@@ -61,6 +61,7 @@ from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._core import rotations
@@ -92,13 +93,13 @@ Mode = Literal["driven", "coast"]
 Vector24 = Float[Array, "24"]
 Vector2 = Float[Array, "2"]
 
-_EX, _EY, _EZ = jnp.eye(3)
+_EX, _EY, _EZ = np.eye(3)
 _UP = _EZ
-_HORIZONTAL = jnp.stack([_EX, _EY])
-_ZERO3 = jnp.zeros(3)
+_HORIZONTAL = np.stack([_EX, _EY])
+_ZERO3 = np.zeros(3)
 
 
-class _Parts(NamedTuple):
+class Parts(NamedTuple):
     """The bicycle's bodies and joint data in body axes (derived from a Multibody)."""
 
     bodies: mbd.RigidBody  # the four bodies stacked (leading axis 4)
@@ -108,11 +109,11 @@ class _Parts(NamedTuple):
 
 
 # Revolute joints C3, C4, C5: (body i with the normals, body j with the axis) (seed Table 2).
-_JOINT_I, _JOINT_J = jnp.array([1, 1, 2]), jnp.array([0, 2, 3])
-_WHEELS = jnp.array([0, 3])
+_JOINT_I, _JOINT_J = np.array([1, 1, 2]), np.array([0, 2, 3])
+_WHEELS = np.array([0, 3])
 
 
-def _parts(mb: Multibody) -> _Parts:
+def parts(mb: Multibody) -> Parts:
     axes = reference_orientations(mb.beta, mb.epsilon)
     centres = mass_centres(mb)
     masses = jnp.stack([jnp.asarray(m, jnp.float64) for m in (mb.m_1, mb.m_2, mb.m_3, mb.m_4)])
@@ -122,7 +123,7 @@ def _parts(mb: Multibody) -> _Parts:
     steer_normals = jnp.stack([jnp.stack([jnp.cos(gamma), jnp.sin(gamma), 0.0]), _EZ])
     local_i = jnp.stack([axes[1].T @ (b - centres[1]), axes[1].T @ (c - centres[1]), axes[2].T @ (e - centres[2])])
     local_j = jnp.stack([_ZERO3, axes[2].T @ (c - centres[2]), _ZERO3])  # wheel centres at mass centres
-    return _Parts(
+    return Parts(
         bodies=mbd.RigidBody(masses, inertia_tensors(mb), axes),
         radii=jnp.stack([jnp.asarray(mb.R_r, jnp.float64), jnp.asarray(mb.R_f, jnp.float64)]),
         joints=(local_i, jnp.stack([wheel_normals, steer_normals, wheel_normals]), local_j, jnp.stack([_EZ, _EX, _EZ])),
@@ -130,7 +131,7 @@ def _parts(mb: Multibody) -> _Parts:
     )
 
 
-def _body(p: _Parts, index) -> mbd.RigidBody:
+def body(p: Parts, index) -> mbd.RigidBody:
     return jax.tree.map(lambda x: x[index], p.bodies)
 
 
@@ -139,40 +140,40 @@ def _check_mode(mode: str) -> None:
         raise ValueError(f"mode must be 'driven' or 'coast', got {mode!r}")
 
 
-def _holonomic(p: _Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
+def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
     """C(q) in the order of seed Eq. 38; the drive row C2 only when `drive_angle` is given.
 
     The two wheel contacts and the three joints are each evaluated by one `vmap`."""
     qs = q.reshape(4, 6)
     height = jax.vmap(mbd.disc_height, in_axes=(0, 0, None, 0, None))
-    contacts = height(_body(p, _WHEELS), qs[_WHEELS], _EZ, p.radii, _UP)
+    contacts = height(body(p, _WHEELS), qs[_WHEELS], _EZ, p.radii, _UP)
     local_i, normals_i, local_j, axis_j = p.joints
     joints = jax.vmap(mbd.revolute)(
-        _body(p, _JOINT_I), qs[_JOINT_I], local_i, normals_i, _body(p, _JOINT_J), qs[_JOINT_J], local_j, axis_j
+        body(p, _JOINT_I), qs[_JOINT_I], local_i, normals_i, body(p, _JOINT_J), qs[_JOINT_J], local_j, axis_j
     )
     drive = [] if drive_angle is None else [mbd.prescribed_rotation(qs[0], qs[1], drive_angle)[None]]
     return jnp.concatenate([contacts[:1], *drive, joints.reshape(15), contacts[1:]])
 
 
-def _nonholonomic(p: _Parts, q: Vector24, qdot: Vector24) -> Array:
+def _nonholonomic(p: Parts, q: Vector24, qdot: Vector24) -> Array:
     """D(q) qdot (seed Eq. 43): X, Y slip velocities of the rear, then the front contact."""
     slip = jax.vmap(mbd.disc_slip, in_axes=(0, 0, 0, None, 0, None))
-    wheels = _body(p, _WHEELS)
+    wheels = body(p, _WHEELS)
     return slip(wheels, q.reshape(4, 6)[_WHEELS], qdot.reshape(4, 6)[_WHEELS], _EZ, p.radii, _HORIZONTAL).reshape(4)
 
 
-def _constraint_functions(p: _Parts, mode: Mode):
+def constraint_functions(p: Parts, mode: Mode):
     """(holonomic(q), nonholonomic(q, qdot)) at t = 0 for the assembly helpers."""
     _check_mode(mode)
     drive = 0.0 if mode == "driven" else None
     return (lambda q: _holonomic(p, q, drive)), (lambda q, qdot: _nonholonomic(p, q, qdot))
 
 
-def _mass_blocks(p: _Parts, q: Vector24) -> Float[Array, "4 6 6"]:
+def mass_blocks(p: Parts, q: Vector24) -> Float[Array, "4 6 6"]:
     return jax.vmap(mbd.mass_matrix)(p.bodies, q.reshape(4, 6))
 
 
-def _applied_forces(p: _Parts, q: Vector24, qdot: Vector24, g: ArrayLike) -> Vector24:
+def _applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: ArrayLike) -> Vector24:
     gravity = jnp.stack([0.0, 0.0, -g])
 
     def body_forces(body, qi, vi):
@@ -183,12 +184,12 @@ def _applied_forces(p: _Parts, q: Vector24, qdot: Vector24, g: ArrayLike) -> Vec
 
 def mass_matrix(mb: Multibody, q: Vector24) -> Float[Array, "24 24"]:
     """System mass matrix (seed Eq. 28) [kg, kg m, kg m^2], block diagonal, by autodiff."""
-    return mbd.block_diagonal(_mass_blocks(_parts(mb), q))
+    return mbd.block_diagonal(mass_blocks(parts(mb), q))
 
 
 def applied_forces(mb: Multibody, q: Vector24, qdot: Vector24) -> Vector24:
     """Q_b = Q_v + Q_e (seed Eq. 26): quadratic velocity vector plus gravity (-Z, mb.g)."""
-    return _applied_forces(_parts(mb), q, qdot, mb.g)
+    return _applied_forces(parts(mb), q, qdot, mb.g)
 
 
 def energy(mb: Multibody, q: Vector24, qdot: Vector24) -> Array:
@@ -198,7 +199,7 @@ def energy(mb: Multibody, q: Vector24, qdot: Vector24) -> Array:
     def body_energy(body, qi, vi):
         return mbd.kinetic_energy(body, qi, vi) + mbd.potential_energy(body, qi, gravity)
 
-    return jnp.sum(jax.vmap(body_energy)(_parts(mb).bodies, q.reshape(4, 6), qdot.reshape(4, 6)))
+    return jnp.sum(jax.vmap(body_energy)(parts(mb).bodies, q.reshape(4, 6), qdot.reshape(4, 6)))
 
 
 def holonomic_residual(
@@ -207,12 +208,12 @@ def holonomic_residual(
     """C(q, t) [m and rad]: 18 entries when `mode="driven"` (rear wheel spinning relative to
     the rear frame at `spin_rate` [rad/s] from angle 0 at t = 0), 17 when coasting."""
     _check_mode(mode)
-    return _holonomic(_parts(mb), q, spin_rate * t if mode == "driven" else None)
+    return _holonomic(parts(mb), q, spin_rate * t if mode == "driven" else None)
 
 
 def velocity_constraint_matrix(mb: Multibody, q: Vector24, *, mode: Mode = "coast") -> Array:
     """A = [C_q; D] (22 x 24 driven, 21 x 24 coasting), both blocks by `jax.jacfwd`."""
-    return mbd.velocity_constraint_matrix(*_constraint_functions(_parts(mb), mode), q)
+    return mbd.velocity_constraint_matrix(*constraint_functions(parts(mb), mode), q)
 
 
 def velocity_constraint_residual(
@@ -226,7 +227,7 @@ def velocity_constraint_residual(
 ) -> Array:
     """A qdot + C_t: the time derivative of C(q, t) stacked on D(q) qdot (zero on the
     constraint manifold)."""
-    p = _parts(mb)
+    p = parts(mb)
     _check_mode(mode)
     rate = spin_rate if mode == "driven" else None
     holonomic = lambda x, s: _holonomic(p, x, None if rate is None else rate * s)  # noqa: E731
@@ -237,7 +238,7 @@ def velocity_constraint_residual(
 def constraint_acceleration_term(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> Array:
     """gamma = -(dA/dt) qdot, so that the constraints hold at acceleration level as
     A qdd = gamma (the drive is linear in t, so it adds no term)."""
-    return mbd.constraint_acceleration_term(*_constraint_functions(_parts(mb), mode), q, qdot)
+    return mbd.constraint_acceleration_term(*constraint_functions(parts(mb), mode), q, qdot)
 
 
 def accelerations(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> tuple[Array, Array]:
@@ -245,11 +246,11 @@ def accelerations(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "c
 
     nu are the Lagrange multipliers in the order of A's rows [N, N m, m/s-conjugates].
     """
-    p = _parts(mb)
-    holonomic, nonholonomic = _constraint_functions(p, mode)
+    p = parts(mb)
+    holonomic, nonholonomic = constraint_functions(p, mode)
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     gamma = mbd.constraint_acceleration_term(holonomic, nonholonomic, q, qdot)
-    return mbd.index1_accelerations(_mass_blocks(p, q), a, _applied_forces(p, q, qdot, mb.g), gamma)
+    return mbd.index1_accelerations(mass_blocks(p, q), a, _applied_forces(p, q, qdot, mb.g), gamma)
 
 
 def roll_steer(mb: Multibody, q: Vector24) -> Vector2:
@@ -303,13 +304,13 @@ def state(
     relative to their frames. The rear frame's pitch solves the front contact condition by
     `iterations` Newton steps from 0. Returns coordinates in our axes.
     """
-    p = _parts(mb)
+    p = parts(mb)
     r = reduced.rig(mb)
     zero = jnp.zeros((), jnp.float64)
     pitch, _ = reduced.solve_pitch(r, zero + roll, zero + steer, zero, iterations)
     coordinates = (x, y, -yaw, roll, steer, pitch, rear_spin, front_spin)
     q = reduced.coordinates(r, jnp.stack([jnp.asarray(a, jnp.float64) for a in coordinates]))
-    holonomic, nonholonomic = _constraint_functions(p, "coast")
+    holonomic, nonholonomic = constraint_functions(p, "coast")
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     spin = jnp.zeros(24).at[5].set(1.0).at[11].set(-1.0)
     rows = jnp.concatenate([a, jax.jacfwd(lambda x_: roll_steer(mb, x_))(q), spin[None]])

@@ -40,6 +40,7 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 from jaxtyping import Array, ArrayLike, Float
 
+from .._linear.stability import LinearModel
 from .._parameters.multibody import Multibody
 from . import bicycle as bicycle
 from . import bodies as mbd
@@ -77,11 +78,11 @@ class _Static(NamedTuple):
     lu: tuple[Array, Array]  # LU factors of B = [A; rho_q]
 
 
-def _static(p: bicycle._Parts, mb: Multibody, q: Array) -> _Static:
-    holonomic, nonholonomic = bicycle._constraint_functions(p, "driven")
+def _static(p: bicycle.Parts, mb: Multibody, q: Array) -> _Static:
+    holonomic, nonholonomic = bicycle.constraint_functions(p, "driven")
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     rho_q = jax.jacfwd(lambda x: bicycle.roll_steer(mb, x))(q)
-    mass = mbd.block_diagonal(bicycle._mass_blocks(p, q))
+    mass = mbd.block_diagonal(bicycle.mass_blocks(p, q))
     return _Static(mass, a, rho_q, jsl.lu_factor(jnp.concatenate([a, rho_q])))
 
 
@@ -95,7 +96,7 @@ class _Forces(NamedTuple):
     gravity_q: Array  # dQ_e/dq for g = 1
 
 
-def _forces(p: bicycle._Parts, q: Array, qdot: Array) -> _Forces:
+def _forces(p: bicycle.Parts, q: Array, qdot: Array) -> _Forces:
     """Per-body forces and Jacobians (each body's forces depend on its own 12 numbers only:
     the Jacobians are block diagonal and computed block by block)."""
     unit_gravity = jnp.array([0.0, 0.0, -1.0])
@@ -118,10 +119,10 @@ def _forces(p: bicycle._Parts, q: Array, qdot: Array) -> _Forces:
     )
 
 
-def _reactions(p: bicycle._Parts, nu: Array):
+def _reactions(p: bicycle.Parts, nu: Array):
     """x -> A(x)^T nu: constraint forces at fixed multipliers (gradients of nu . C and of
     nu . D(x) qdot in qdot)."""
-    holonomic, nonholonomic = bicycle._constraint_functions(p, "driven")
+    holonomic, nonholonomic = bicycle.constraint_functions(p, "driven")
     n = nu.shape[0] - 4
 
     def reactions(x):
@@ -131,9 +132,9 @@ def _reactions(p: bicycle._Parts, nu: Array):
     return reactions
 
 
-def _rates(p: bicycle._Parts, mb: Multibody, qdot: Array):
+def _rates(p: bicycle.Parts, mb: Multibody, qdot: Array):
     """x -> [A(x) qdot; rho_q(x) qdot]: velocity constraints and (roll, steer) rates."""
-    holonomic, nonholonomic = bicycle._constraint_functions(p, "driven")
+    holonomic, nonholonomic = bicycle.constraint_functions(p, "driven")
 
     def rates(x):
         roll_steer_rate = jax.jvp(lambda y: bicycle.roll_steer(mb, y), (x,), (qdot,))[1]
@@ -148,7 +149,7 @@ def _directional(f, q: Array, directions: Array) -> Array:
     return jax.vmap(lambda d: jax.jvp(f, (q,), (d,))[1], in_axes=1, out_axes=1)(directions)
 
 
-def _reduced(p: bicycle._Parts, mb: Multibody, s: _Static, speed: ArrayLike, g: ArrayLike):
+def _reduced(p: bicycle.Parts, mb: Multibody, s: _Static, speed: ArrayLike, g: ArrayLike):
     """(M_r, C_r, K_r) in (roll, steer) at one (speed, g), matrix free: every Jacobian is
     applied to the 2 columns of N (or of W N) only (module docstring)."""
     q, qdot = bicycle.reference_state(mb, speed)
@@ -176,7 +177,7 @@ def _reduced(p: bicycle._Parts, mb: Multibody, s: _Static, speed: ArrayLike, g: 
 def linearized_dae(mb: Multibody, speed: ArrayLike) -> LinearizedDAE:
     """The full linearized DAE (24 coordinates, 22 constraints) at `speed` [m/s] with
     gravity mb.g; see `LinearizedDAE`. Dense Jacobians by `jax.jacfwd`."""
-    p = bicycle._parts(mb)
+    p = bicycle.parts(mb)
     q, qdot = bicycle.reference_state(mb, speed)
     s = _static(p, mb, q)
     f = _forces(p, q, qdot)
@@ -195,16 +196,16 @@ def linearized_dae(mb: Multibody, speed: ArrayLike) -> LinearizedDAE:
 
 
 @jax.jit
-def linearize(mb: Multibody) -> tuple[Matrix2, Matrix2, Matrix2, Matrix2]:
-    """(M, C1, K0, K2) of the multibody bicycle in Meijaard's form (see `canonical`):
+def linearize(mb: Multibody) -> LinearModel:
+    """The `LinearModel` (M, C1, K0, K2, g) of the multibody bicycle in Meijaard's form (see `canonical`):
 
         M q'' + v C1 q' + (g K0 + v^2 K2) q = f,   q = (roll, steer), both positive right,
 
     by exact linearization of the DAE (`jax.jacfwd`/`jax.jvp` through the constraints,
     module docstring). Units as `canonical`. Batch with `jax.vmap(linearize)(batched_mb)`.
     """
-    p = bicycle._parts(mb)
+    p = bicycle.parts(mb)
     s = _static(p, mb, bicycle.reference_state(mb, 0.0)[0])
     points = jnp.array([[1.0, 0.0], [0.0, 1.0]])  # (v, g): speed terms, then gravity terms
     mass, c, k = jax.vmap(lambda vg: _reduced(p, mb, s, vg[0], vg[1]))(points)
-    return mass[0], c[0], k[1], k[0]
+    return LinearModel(mass[0], c[0], k[1], k[0], jnp.asarray(mb.g, jnp.float64))

@@ -67,7 +67,7 @@ __all__ = ["RESULTS", "Trajectory", "simulate", "simulate_linear"]
 Mode = Literal["driven", "coast"]
 Torque = float | Callable[[Array, Array], Array] | None
 
-_EZ = jnp.array([0.0, 0.0, 1.0])
+_EZ = np.array([0.0, 0.0, 1.0])
 _NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
 _INITIAL_NEWTON = 12  # from pitch 0 for the initial conditions
 _PROJECTION_TOL = 1e-9  # [m] front contact height before the last Newton iteration
@@ -222,7 +222,7 @@ def _diagnostics(mb: Multibody, parts, r: reduced.Rig, y, t, mode, spin_rate):
     q, qdot = _coordinates(r, y, spin_rate, mode)
     yaw = q[9]
     speed = qdot[:2] @ jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
-    front_wheel = bicycle._body(parts, 3)
+    front_wheel = bicycle.body(parts, 3)
     front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ _EZ, r.radii[1], _EZ)
     drive = dict(mode=mode, spin_rate=spin_rate)
     residual = jnp.maximum(
@@ -243,7 +243,7 @@ def _simulate_jit(mb, roll, steer, roll_rate, steer_rate, speed, dt, fall_angle,
     spin_rate = jnp.asarray(speed, jnp.float64) / mb.R_r
     y0 = _initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, config.mode)
     ts, ys, status, event = _run(r, y0, dt, spin_rate, fall_angle, config, 0.0, torques)
-    parts = bicycle._parts(mb)
+    parts = bicycle.parts(mb)
     samples = jax.vmap(lambda y, t: _diagnostics(mb, parts, r, y, t, config.mode, spin_rate))(ys, ts)
     return samples._replace(status=status, event_time=event)
 
