@@ -188,19 +188,19 @@ def _influence(args: argparse.Namespace) -> None:
     result = influence_index(mb, kappa=kappa, chunk_size=args.chunk, progress=progress)
     local = elasticities(mb)
     print(f"bicycle  {args.bike}   kappa {kappa[0]:g} ... {kappa[-1]:g} ({kappa.size} values)")
-    print(f"{'parameter':<10} {'s_e':>7} {'class':<7} {'seed':>7} {'seed class':<10} {'elasticity':>11}")
+    print(f"{'parameter':<10} {'s_e':>7} {'class':<7} {'paper':>7} {'paper class':<10} {'elasticity':>11}")
     for row in result.rows():
         e = local.elasticity[local.names.index(row["name"])]
         print(
-            f"{row['name']:<10} {row['index']:7.4f} {row['class']:<7} {row['seed_index']:7.4f} "
-            f"{row['seed_class']:<10} {e:11.4f}"
+            f"{row['name']:<10} {row['index']:7.4f} {row['class']:<7} {row['paper_index']:7.4f} "
+            f"{row['paper_class']:<10} {e:11.4f}"
         )
     ours = [n for _, n in sorted(zip(-result.index, result.names))[:6]]
-    seed = sorted(TABLE7, key=lambda n: -TABLE7[n])[:6]
-    print(f"top 6    {' '.join(ours)} (seed: {' '.join(seed)}; {len(set(ours) & set(seed))} shared)")
+    paper = sorted(TABLE7, key=lambda n: -TABLE7[n])[:6]
+    print(f"top 6    {' '.join(ours)} (paper: {' '.join(paper)}; {len(set(ours) & set(paper))} shared)")
     agree = sum(c == TABLE7_CLASSES[n] for n, c in zip(result.names, result.classes))
     rho = rank_correlation(result.index, [TABLE7[n] for n in result.names])
-    print(f"Spearman rank correlation with the seed's Table 7: {rho:.3f}; classes agree for {agree}/28")
+    print(f"Spearman rank correlation with Pappalardo et al.'s Table 7: {rho:.3f}; classes agree for {agree}/28")
     if args.json:
         write_json(result, args.json)
         print(f"wrote {args.json}")
@@ -329,10 +329,10 @@ def build_parser() -> argparse.ArgumentParser:
     optimize.set_defaults(run=_optimize)
     influence = commands.add_parser(
         "influence",
-        help="stability influence index of 28 parameters (seed Table 7)",
-        description="Scale each of the seed's 28 multibody parameters by every kappa, compute the weave and "
+        help="stability influence index of 28 parameters (Pappalardo et al. 2021, Table 7)",
+        description="Scale each of Pappalardo et al.'s 28 multibody parameters by every kappa, compute the weave and "
         "capsize speeds of all variants in batched calls, and print the stability influence index "
-        "s_e = 1 - min(v_c - v_w) / max(v_c - v_w) beside the seed's Table 7, with local elasticities.",
+        "s_e = 1 - min(v_c - v_w) / max(v_c - v_w) beside Pappalardo et al.'s Table 7, with local elasticities.",
     )
     _add_bike_argument(influence)
     influence.add_argument(
@@ -348,7 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="nonlinear multibody run from a perturbed straight run, beside the linear model",
         description="Integrate the nonlinear multibody bicycle (RK4 with projection onto the constraints) from "
         "upright straight running at --speed with the given perturbation, and the linear benchmark model from "
-        "the same perturbation (seed Section 3.3, Figures 5-8).",
+        "the same perturbation (Pappalardo et al. 2021, Section 3.3, Figures 5-8).",
     )
     _add_bike_argument(simulate)
     simulate.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")

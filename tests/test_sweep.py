@@ -234,7 +234,7 @@ def test_tables_round_trip(tmp_path, study, mb):
     with open(tmp_path / "t.csv") as handle:
         rows = list(csv.DictReader(handle))
     assert [r["name"] for r in rows] == list(study.names)
-    assert float(rows[1]["index"]) == study.index[1] and rows[1]["seed_index"] == "0.9424"
+    assert float(rows[1]["index"]) == study.index[1] and rows[1]["paper_index"] == "0.9424"
     bikejax.write_json(study, tmp_path / "t.json")
     data = json.loads((tmp_path / "t.json").read_text())
     assert data["kappa"] == study.kappa.tolist()

@@ -1,11 +1,11 @@
-"""The closed-form linear benchmark model (Meijaard et al. 2007; seed Appendix A).
+"""The closed-form linear benchmark model (Meijaard et al. 2007; Pappalardo et al. 2021, Appendix A).
 
     M q'' + v C1 q' + (g K0 + v^2 K2) q = f,    q = (roll phi, steer delta),
 
 with f = (roll torque T_phi, steer torque T_delta). Roll is positive to the right, steer
 positive to the right (Meijaard's axes: x forward, y right, z down).
 
-Departure from the seed: its Eq. 77 writes K = K0 + v^2 K2 and its Eq. 79 gives
+Departure from Pappalardo et al. (2021): its Eq. 77 writes K = K0 + v^2 K2 and its Eq. 79 gives
 K0 without g; here, as in Meijaard 2007, K0 excludes g and K = g K0 + v^2 K2.
 """
 
@@ -27,7 +27,7 @@ def _matrix(a, b, c, d) -> Array:
 
 
 def canonical(bike: Benchmark) -> tuple[Matrix2, Matrix2, Matrix2, Matrix2]:
-    """The matrices (M, C1, K0, K2) of the linear benchmark model, seed Eqs. 57-81.
+    """The matrices (M, C1, K0, K2) of the linear benchmark model, Pappalardo et al. 2021, Eqs. 57-81.
 
     Shapes (..., 2, 2) for a batched `bike`. Units: M [kg m^2], C1 [kg m], K0 [kg m],
     K2 [kg] so that M q'' [N m] with q in rad, v in m/s, g in m/s^2.

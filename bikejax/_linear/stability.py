@@ -1,45 +1,6 @@
-"""Linear stability of steady straight running: state matrix, eigenvalues, modes and
-the weave and capsize speeds.
-
-Conventions (Meijaard 2007): q = (roll phi, steer delta), both positive to the right;
-state x = (phi, delta, phi', delta'); the linear model M q'' + v C1 q' + (g K0 + v^2 K2) q = 0.
-
-Eigenvalues come from the characteristic quartic
-    p(s) = det(M s^2 + v C1 s + g K0 + v^2 K2) = a4 s^4 + a3 s^3 + a2 s^2 + a1 s + a0,
-factored in closed form into two real quadratics (Ferrari, with the largest real root of
-the resolvent cubic), and each root polished by Newton steps on p. Conjugate pairs stay
-exactly conjugate. This is a fixed sequence of elementwise operations, so it vectorizes
-over bicycles and speeds far better than batched LAPACK `eig` (kept as the reference in
-the tests).
-
-Columns of `eigenvalues(...)` are assigned by mode, not by sorting on the real part.
-The factorization pairs the roots so that the two pairs' mean real parts are as far apart
-as possible (the largest resolvent root); the pair with the larger mean is the weave, the
-other the capsize and castor roots:
-
-    column 0, 1: weave. A complex pair (column 0 has the positive imaginary part), or,
-                 below the speed where the pair forms (v_d = 0.684 m/s for the benchmark),
-                 the two real roots it forms from, larger first. At zero speed these are
-                 the two positive (unstable) roots of the static inverted pendulum.
-    column 2:    capsize, the larger root of the other pair.
-    column 3:    castor, the smaller root of the other pair.
-
-On light riderless bicycles (Browser, Pista, Yellow, ...) the capsize and castor roots
-meet at low speed and travel as a stable complex pair before they separate again; the
-other pair then occupies columns 2 and 3 with the positive imaginary part first. Ordering
-by pairs rather than by "the complex pair is the weave" keeps every column continuous
-in speed there too, which a sort by real or imaginary part does not.
-
-Critical speeds are exact roots, not grid searches. With w = v^2,
-    a0(w)            = det(g K0 + w K2)                     (quadratic in w)
-    h(w) = H3 / v^2  = (a3 a2 a1 - a4 a1^2 - a3^2 a0) / v^2 (quadratic in w),
-H3 being the Hurwitz determinant of order 3. A pair of eigenvalues crosses the imaginary
-axis where h = 0 and a1 / a3 > 0 (the crossing frequency is sqrt(a1 / a3)); h also
-vanishes where two real roots are opposite (r, -r), which happens on measured bicycles at
-low speed, and those zeros are rejected. The weave speed is the lowest zero of h where
-h changes sign from - to + (the pair turns stable); the capsize speed is the lowest zero
-of a0 above it where a0 changes sign from + to - (a real root enters the right
-half-plane). Both are NaN where no such speed exists.
+"""Linear stability of steady straight running: state matrix, eigenvalues by mode, and the
+exact weave and capsize speeds (Meijaard 2007 conventions: q = (roll, steer), positive
+right). Method (closed-form quartic by mode, Hurwitz roots): `docs/linear_stability.md`.
 """
 
 from __future__ import annotations

@@ -1,19 +1,19 @@
-"""The Whipple-Carvallo bicycle as a constrained four-body system (seed Section 2).
+"""The Whipple-Carvallo bicycle as a constrained four-body system (Pappalardo et al. 2021, Section 2).
 
-Bodies (seed Fig. 1): 1 rear wheel, 2 rear frame with rider, 3 front frame (fork and
+Bodies (Pappalardo et al. 2021, Fig. 1): 1 rear wheel, 2 rear frame with rider, 3 front frame (fork and
 handlebar), 4 front wheel; inertial data from a `Multibody` (see `_multibody_parameters`).
 
 Coordinates: `q` has 24 entries, `q[6i:6i+6] = (X, Y, Z, yaw, lean, pitch)` of body i+1:
-its mass centre in the seed's global axes (X forward, Y left, Z up, ground Z = 0) and
+its mass centre in Pappalardo et al.'s global axes (X forward, Y left, Z up, ground Z = 0) and
 Z-X-Y rotation angles with attitude `Rz(yaw) Rx(lean) Ry(pitch) A0_i` (`_multibody`). All
 four bodies have their Y axis along the axles, so the wheels spin in their pitch angle and
 the only singularity is a wheel lying flat (|lean| = 90 degrees); yaw is unbounded, so the
-model works at any heading (departure from the seed's X-Y-Z angles, which lock at 90
+model works at any heading (departure from Pappalardo et al.'s X-Y-Z angles, which lock at 90
 degrees heading). Forward rolling has a positive wheel pitch rate. The reference
-configuration (seed Table 1 with r_B added to R_2, R_3, R_4, which the table omits) has
+configuration (Pappalardo et al. 2021, Table 1 with r_B added to R_2, R_3, R_4, which the table omits) has
 all angles zero and the mass centres at the `Multibody` positions.
 
-Constraints, in the order of the seed's Eqs. 38 and 43:
+Constraints, in the order of Pappalardo et al.'s Eqs. 38 and 43:
 
 * C1 rear contact: height of the rear wheel's lowest rim point is zero (replaces Eq. 31,
   exact at any attitude).
@@ -23,7 +23,7 @@ Constraints, in the order of the seed's Eqs. 38 and 43:
 * C3 revolute rear frame - rear wheel at the rear axle B (Eq. 33 with the bodies of Table 2
   swapped so that the normals belong to the frame and the wheel's spin does not enter).
 * C4 revolute rear frame - front frame at C about the steer axis (Eq. 33, as Table 2).
-* C5 revolute front frame - front wheel at the front axle E (Eq. 33; the seed's Eq. 36
+* C5 revolute front frame - front wheel at the front axle E (Eq. 33; Pappalardo et al.'s Eq. 36
   omits the fork offset: u_3(E) = (b_f, H_f - c_f, 0) when beta = epsilon).
 * C6 front contact height (replaces Eq. 37).
 * D1, D2 rear and front no-slip: global X and Y velocity of the wheel's material point at
@@ -47,7 +47,7 @@ traced inputs and use `mode` ("driven" or "coast") as a static option:
 * `accelerations(mb, q, qdot, mode=)` -> (qdd, nu).
 * `roll_steer(mb, q)` (roll, steer) in Meijaard's convention; `energy(mb, q, qdot)` T + U.
 
-Conventions for roll and steer (seed Eqs. 48-53, which give the same angles with steer of
+Conventions for roll and steer (Pappalardo et al. 2021, Eqs. 48-53, which give the same angles with steer of
 opposite sign and unsigned arctangents): roll is the lean angle of the rear frame (positive
 to the right: Meijaard's roll exactly, since Meijaard's axes are ours rotated by pi about
 X); steer is the rotation angle of the front frame relative to the rear frame about the
@@ -108,7 +108,7 @@ class Parts(NamedTuple):
     steer_axis: Array  # steer axis (down) in global axes, reference configuration
 
 
-# Revolute joints C3, C4, C5: (body i with the normals, body j with the axis) (seed Table 2).
+# Revolute joints C3, C4, C5: (body i with the normals, body j with the axis) (Pappalardo et al. 2021, Table 2).
 _JOINT_I, _JOINT_J = np.array([1, 1, 2]), np.array([0, 2, 3])
 _WHEELS = np.array([0, 3])
 
@@ -141,7 +141,7 @@ def _check_mode(mode: str) -> None:
 
 
 def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
-    """C(q) in the order of seed Eq. 38; the drive row C2 only when `drive_angle` is given.
+    """C(q) in the order of Pappalardo et al. 2021, Eq. 38; the drive row C2 only when `drive_angle` is given.
 
     The two wheel contacts and the three joints are each evaluated by one `vmap`."""
     qs = q.reshape(4, 6)
@@ -156,7 +156,7 @@ def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
 
 
 def _nonholonomic(p: Parts, q: Vector24, qdot: Vector24) -> Array:
-    """D(q) qdot (seed Eq. 43): X, Y slip velocities of the rear, then the front contact."""
+    """D(q) qdot (Pappalardo et al. 2021, Eq. 43): X, Y slip velocities of the rear, then the front contact."""
     slip = jax.vmap(mbd.disc_slip, in_axes=(0, 0, 0, None, 0, None))
     wheels = body(p, _WHEELS)
     return slip(wheels, q.reshape(4, 6)[_WHEELS], qdot.reshape(4, 6)[_WHEELS], _EZ, p.radii, _HORIZONTAL).reshape(4)
@@ -183,17 +183,17 @@ def _applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: ArrayLike) -> Vect
 
 
 def mass_matrix(mb: Multibody, q: Vector24) -> Float[Array, "24 24"]:
-    """System mass matrix (seed Eq. 28) [kg, kg m, kg m^2], block diagonal, by autodiff."""
+    """System mass matrix (Pappalardo et al. 2021, Eq. 28) [kg, kg m, kg m^2], block diagonal, by autodiff."""
     return mbd.block_diagonal(mass_blocks(parts(mb), q))
 
 
 def applied_forces(mb: Multibody, q: Vector24, qdot: Vector24) -> Vector24:
-    """Q_b = Q_v + Q_e (seed Eq. 26): quadratic velocity vector plus gravity (-Z, mb.g)."""
+    """Q_b = Q_v + Q_e (Pappalardo et al. 2021, Eq. 26): quadratic velocity vector plus gravity (-Z, mb.g)."""
     return _applied_forces(parts(mb), q, qdot, mb.g)
 
 
 def energy(mb: Multibody, q: Vector24, qdot: Vector24) -> Array:
-    """Total energy T + U [J], U = sum m_i g Z_i (seed Eq. 27)."""
+    """Total energy T + U [J], U = sum m_i g Z_i (Pappalardo et al. 2021, Eq. 27)."""
     gravity = jnp.stack([0.0, 0.0, -mb.g])
 
     def body_energy(body, qi, vi):
@@ -269,7 +269,7 @@ def roll_steer(mb: Multibody, q: Vector24) -> Vector2:
 
 def reference_state(mb: Multibody, speed: ArrayLike) -> tuple[Vector24, Vector24]:
     """(q, qdot) of upright straight running along +X at `speed` [m/s] through the
-    reference configuration at t = 0 (seed Table 1, run forward)."""
+    reference configuration at t = 0 (Pappalardo et al. 2021, Table 1, run forward)."""
     centres = mass_centres(mb)
     q = jnp.concatenate([centres, jnp.zeros((4, 3))], axis=1).reshape(24)
     v = jnp.asarray(speed, jnp.float64)

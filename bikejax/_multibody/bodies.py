@@ -3,19 +3,19 @@
 Nothing here is bicycle specific (the bicycle is `_bicycle.py`). Conventions:
 
 * Global axes: any right-handed inertial frame with `up` the unit vector opposite to
-  gravity (the bicycle uses the seed's X forward, Y left, Z up).
-* Body coordinates (seed Eqs. 1-2): `q_i = (R_i, theta_i)`, six numbers per body, with
-  `R_i` the global position of the body's **mass centre** [m] (so the seed's offset
+  gravity (the bicycle uses Pappalardo et al.'s X forward, Y left, Z up).
+* Body coordinates (Pappalardo et al. 2021, Eqs. 1-2): `q_i = (R_i, theta_i)`, six numbers per body, with
+  `R_i` the global position of the body's **mass centre** [m] (so Pappalardo et al.'s offset
   u_i(G_i) of Eqs. 19-24 is zero) and `theta_i = (yaw, lean, pitch)` [rad].
-* Rotation coordinates (departure from the seed's X-Y-Z angles, Eqs. 3-5 and 8, which lock
+* Rotation coordinates (departure from Pappalardo et al.'s X-Y-Z angles, Eqs. 3-5 and 8, which lock
   at a 90 degree heading of the bicycle): the body's attitude is
   `A_i = Rz(yaw) Rx(lean) Ry(pitch) A0_i`, with `A0_i` the constant attitude of the body
   axes in the reference configuration (`RigidBody.orientation`). The Z-X-Y angles are
   singular only at |lean| = 90 degrees (the body's Y axis vertical); yaw is unbounded.
-* The body-frame angular velocity is `w_i = A0_i^T G(theta_i) thetadot_i` (seed Eqs. 7-8),
+* The body-frame angular velocity is `w_i = A0_i^T G(theta_i) thetadot_i` (Pappalardo et al. 2021, Eqs. 7-8),
   G in closed form for the Z-X-Y angles (`rate_matrix`; the tests check skew(w) = A^T dA/dt).
 
-Dynamics (seed Eqs. 19-28, derived by autodiff from the kinetic energy, never by hand):
+Dynamics (Pappalardo et al. 2021, Eqs. 19-28, derived by autodiff from the kinetic energy, never by hand):
 
 * kinetic energy `T_i = m/2 |dR/dt|^2 + w^T I w / 2` (Eq. 19, with u(G) = 0),
 * mass matrix `M_i = d^2 T_i / dqdot^2` (Eq. 22: blockdiag(m I, G^T I G)),
@@ -28,7 +28,7 @@ autodiff in `velocity_constraint_matrix` and `constraint_acceleration_term`):
 * `revolute` (Eq. 33): a common point and two orthogonality conditions between two
   vectors normal to the joint axis on body i and the axis on body j (5 equations).
 * `prescribed_rotation` (Eq. 32): the pitch coordinate of body i minus that of body j
-  (relative rotation about a common Y axis) equals a given function of time; the seed's
+  (relative rotation about a common Y axis) equals a given function of time; Pappalardo et al.'s
   form constrains an absolute angle.
 * knife-edge disc on the ground plane (departure from Eqs. 31, 37, 40, 42, which hold only
   at zero heading): the contact point is the lowest rim point
@@ -121,7 +121,7 @@ def attitude(body: RigidBody, theta: Vector3) -> Matrix3:
 
 
 def rate_matrix(theta: Vector3) -> Matrix3:
-    """G of `w = G thetadot` for `rotation(theta)` (seed Eq. 8 for our Z-X-Y angles), the
+    """G of `w = G thetadot` for `rotation(theta)` (Pappalardo et al. 2021, Eq. 8 for our Z-X-Y angles), the
     angular velocity in the rotated axes; singular only at cos(lean) = 0."""
     _, lean, pitch = theta[0], theta[1], theta[2]
     cl, sl, cp, sp = jnp.cos(lean), jnp.sin(lean), jnp.cos(pitch), jnp.sin(pitch)
@@ -132,18 +132,18 @@ def rate_matrix(theta: Vector3) -> Matrix3:
 
 
 def angular_velocity(body: RigidBody, theta: Vector3, thetadot: Vector3) -> Vector3:
-    """Body-frame angular velocity `w = A0^T G(theta) thetadot` [rad/s] (seed Eq. 7)."""
+    """Body-frame angular velocity `w = A0^T G(theta) thetadot` [rad/s] (Pappalardo et al. 2021, Eq. 7)."""
     return body.orientation.T @ (rate_matrix(theta) @ thetadot)
 
 
 def point(body: RigidBody, q: Coordinates, local: Vector3) -> Vector3:
     """Global position of the body point with body-frame offset `local` from the mass
-    centre (seed Eq. 6)."""
+    centre (Pappalardo et al. 2021, Eq. 6)."""
     return q[:3] + attitude(body, q[3:]) @ local
 
 
 def kinetic_energy(body: RigidBody, q: Coordinates, qdot: Coordinates) -> Array:
-    """Kinetic energy [J] (seed Eq. 19 with the reference point at the mass centre)."""
+    """Kinetic energy [J] (Pappalardo et al. 2021, Eq. 19 with the reference point at the mass centre)."""
     w = angular_velocity(body, q[3:], qdot[3:])
     return 0.5 * body.mass * (qdot[:3] @ qdot[:3]) + 0.5 * w @ body.inertia @ w
 
@@ -154,21 +154,21 @@ def potential_energy(body: RigidBody, q: Coordinates, gravity: Vector3) -> Array
 
 
 def mass_matrix(body: RigidBody, q: Coordinates) -> Float[Array, "6 6"]:
-    """Body mass matrix, the Hessian of T in qdot (seed Eq. 22), by autodiff (symmetrized
+    """Body mass matrix, the Hessian of T in qdot (Pappalardo et al. 2021, Eq. 22), by autodiff (symmetrized
     to remove rounding asymmetry)."""
     hessian = jax.hessian(kinetic_energy, argnums=2)(body, q, jnp.zeros_like(q))
     return 0.5 * (hessian + hessian.T)
 
 
 def quadratic_velocity(body: RigidBody, q: Coordinates, qdot: Coordinates) -> Coordinates:
-    """Quadratic velocity vector `Q_v = dT/dq - (d/dq dT/dqdot) qdot` (seed Eq. 23)."""
+    """Quadratic velocity vector `Q_v = dT/dq - (d/dq dT/dqdot) qdot` (Pappalardo et al. 2021, Eq. 23)."""
     grad_q = jax.grad(kinetic_energy, argnums=1)(body, q, qdot)
     momentum = lambda x: jax.grad(kinetic_energy, argnums=2)(body, x, qdot)  # noqa: E731
     return grad_q - jax.jvp(momentum, (q,), (qdot,))[1]
 
 
 def gravity_force(body: RigidBody, q: Coordinates, gravity: Vector3) -> Coordinates:
-    """Generalized gravity force `-dU/dq` (seed Eq. 24) for the acceleration `gravity`."""
+    """Generalized gravity force `-dU/dq` (Pappalardo et al. 2021, Eq. 24) for the acceleration `gravity`."""
     return -jax.grad(potential_energy, argnums=1)(body, q, gravity)
 
 
@@ -182,7 +182,7 @@ def revolute(
     local_j: Vector3,
     axis_j: Vector3,
 ) -> Vector5:
-    """Revolute joint (seed Eq. 33): `[r_i(P) - r_j(P); v2_i . v1_j; v3_i . v1_j]`.
+    """Revolute joint (Pappalardo et al. 2021, Eq. 33): `[r_i(P) - r_j(P); v2_i . v1_j; v3_i . v1_j]`.
 
     `local_i`, `local_j`: the joint point in each body's axes (from its mass centre);
     `normals_i`: two body-i vectors normal to the joint axis; `axis_j`: the axis in body j.
@@ -193,7 +193,7 @@ def revolute(
 
 
 def prescribed_rotation(q_i: Coordinates, q_j: Coordinates, angle: ArrayLike) -> Array:
-    """Prescribed relative rotation (seed Eq. 32, relative form): pitch_i - pitch_j - angle.
+    """Prescribed relative rotation (Pappalardo et al. 2021, Eq. 32, relative form): pitch_i - pitch_j - angle.
 
     Exact as a relative rotation when bodies i and j share yaw and lean (a revolute
     joint about their common Y axis, e.g. a wheel on its axle).
@@ -213,7 +213,7 @@ def disc_contact_point(centre: Vector3, axle: Vector3, radius: ArrayLike, up: Ve
 def disc_height(body: RigidBody, q: Coordinates, axle: Vector3, radius: ArrayLike, up: Vector3) -> Array:
     """Holonomic contact condition: height of the disc's lowest point above the plane
     through the origin normal to `up` [m] (`axle` in body axes; disc centred at the mass
-    centre). Exact for any attitude (replaces the seed's Eqs. 31 and 37)."""
+    centre). Exact for any attitude (replaces Pappalardo et al.'s Eqs. 31 and 37)."""
     a = attitude(body, q[3:]) @ axle
     return up @ q[:3] - radius * jnp.sqrt(1.0 - (up @ a) ** 2)
 
@@ -228,7 +228,7 @@ def disc_slip(
 ) -> Vector2:
     """Velocity [m/s] of the disc's material point at the contact along the two
     `horizontal` unit vectors (no slip: both zero). Linear in `qdot`. Generalizes the
-    seed's Eqs. 39-42 to any attitude."""
+    Pappalardo et al.'s Eqs. 39-42 to any attitude."""
     a = attitude(body, q[3:])
     up = jnp.cross(horizontal[0], horizontal[1])
     contact = disc_contact_point(q[:3], a @ axle, radius, up)
@@ -237,7 +237,7 @@ def disc_slip(
 
 
 def block_diagonal(blocks: Float[Array, "n k k"]) -> Float[Array, "nk nk"]:
-    """Dense block-diagonal matrix from a stack of square blocks (seed Eq. 28)."""
+    """Dense block-diagonal matrix from a stack of square blocks (Pappalardo et al. 2021, Eq. 28)."""
     n, k, _ = blocks.shape
     eye = jnp.eye(n, dtype=blocks.dtype)
     return (eye[:, None, :, None] * blocks[:, :, None, :]).reshape(n * k, n * k)
@@ -273,7 +273,7 @@ def index1_accelerations(
     """Solve `[[M, A^T], [A, 0]] [qdd; nu] = [Q_b; gamma]` for a block-diagonal M.
 
     Uses the Schur complement `A M^-1 A^T nu = A M^-1 Q_b - gamma` with M inverted block by
-    block. Returns `(qdd, nu)`; nu are the Lagrange multipliers (seed's sign: M qdd + A^T nu
+    block. Returns `(qdd, nu)`; nu are the Lagrange multipliers (Pappalardo et al.'s sign: M qdd + A^T nu
     = Q_b).
     """
     n = mass_blocks.shape[0]

@@ -3,7 +3,7 @@
 The operating point is the driven bicycle (`_bicycle`, mode "driven") in its reference
 configuration at t = 0 moving along +X at speed v, with nominal multipliers nu0 from
 `A^T nu0 = Q_b` (q'' = 0). Perturbing `M q'' + A^T nu = Q_b`, `C(q, t) = 0`, `D(q) q' = 0`
-gives the linear DAE (seed Section 2.4, "composite" matrices; here by `jax.jacfwd`)
+gives the linear DAE (Pappalardo et al. 2021, Section 2.4, "composite" matrices; here by `jax.jacfwd`)
 
     M dq'' + R dq' + K dq + A^T dnu = 0,      A dq' + A' dq = 0,
 

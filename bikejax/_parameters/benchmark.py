@@ -122,7 +122,7 @@ assert Benchmark.names() == tuple(_FIELDS), "field order must match the document
 
 
 def benchmark() -> Benchmark:
-    """The benchmark bicycle with rider of Meijaard et al. (2007), Table 1 (seed Table 8).
+    """The benchmark bicycle with rider of Meijaard et al. (2007), Table 1 (Pappalardo et al. 2021, Table 8).
 
     lam is exactly pi/10. Weave speed 4.29238253634111 m/s, capsize 6.02426201538837 m/s.
     """
@@ -136,11 +136,11 @@ def benchmark() -> Benchmark:
 
 
 def riderless() -> Benchmark:
-    """The riderless bicycle of Kooijman et al. (2008), as printed in the seed's Table 9.
+    """The riderless bicycle of Kooijman et al. (2008), as printed in Pappalardo et al.'s Table 9.
 
     lam is 21 degrees (0.36652 rad), as in Kooijman's paper and in BicycleParameters'
-    "Silver" file of the same bicycle; the seed prints it rounded to 0.366 rad. Weave
-    speed 3.98 m/s and capsize 7.89 m/s (the seed reads about 3.99 and 7.90 off its map).
+    "Silver" file of the same bicycle; Pappalardo et al. (2021) prints it rounded to 0.366 rad. Weave
+    speed 3.98 m/s and capsize 7.89 m/s (Pappalardo et al. (2021) reads about 3.99 and 7.90 off its map).
     Reference: Kooijman, Schwab, Meijaard (2008), Multibody Syst. Dyn. 19:115-132.
     """
     return Benchmark(

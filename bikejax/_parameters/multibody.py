@@ -1,24 +1,24 @@
-"""The seed's 47-parameter multibody description of the Whipple-Carvallo bicycle.
+"""Pappalardo et al.'s 47-parameter multibody description of the Whipple-Carvallo bicycle.
 
-Axes (seed Section 2): global X forward, Y to the left, Z up, origin at the rear contact
+Axes (Pappalardo et al. 2021, Section 2): global X forward, Y to the left, Z up, origin at the rear contact
 point in the upright reference configuration. This is Meijaard's frame rotated by pi about
 X (x_M = X, y_M = -Y, z_M = -Z).
 
-Geometry (seed Eqs. 11-14): rear axle B = (0, 0, R_r); C = B + L_r (cos beta, 0, sin beta)
+Geometry (Pappalardo et al. 2021, Eqs. 11-14): rear axle B = (0, 0, R_r); C = B + L_r (cos beta, 0, sin beta)
 is the point of the steer axis reached from B along the "rear frame line" at angle beta;
 D = C + L_f s with s = (sin eps, 0, -cos eps) the steer axis pointing down; the front axle
-E = D + H_f (cos eps, 0, sin eps) = (W_b, 0, R_f) (the seed's Eq. 12 prints the last step
+E = D + H_f (cos eps, 0, sin eps) = (W_b, 0, R_f) (Pappalardo et al.'s Eq. 12 prints the last step
 as a Y offset, a typo). The trail is T_b = R_f tan(eps) - H_f / cos(eps) (Eq. 14), so
 H_f = R_f sin(eps) - T_b cos(eps) is the perpendicular fork offset.
 
-Body axes in the reference configuration (seed Table 1): `A0_i = Rx(pi/2) Rz(alpha_i)`
+Body axes in the reference configuration (Pappalardo et al. 2021, Table 1): `A0_i = Rx(pi/2) Rz(alpha_i)`
 with alpha = (0, beta, eps - pi/2, 0): x_i forward (body 2: along B->C; body 3: down the
 steer axis), y_i up in the body's plane, z_i to the right along the axles. Inertia tensors
-`I_..i` are about the mass centre in these axes, which is what the seed's Tables 3-4 list
+`I_..i` are about the mass centre in these axes, which is what Pappalardo et al.'s Tables 3-4 list
 (its Eq. 46 states only the rotation by 3 pi / 2 about X and omits the rotation by alpha_i
 about z_i, which its tables nevertheless contain).
 
-Choice of beta: `to_multibody` uses beta = eps as the seed does (Table 3: beta = eps =
+Choice of beta: `to_multibody` uses beta = eps as Pappalardo et al. (2021) does (Table 3: beta = eps =
 0.3142 rad). Then B->C is perpendicular to the steer axis (C is the foot of the
 perpendicular from the rear axle onto the steer axis), cos(beta - eps) = 1 in Eq. 13 and the
 steer axis is the body-2 y axis. Any beta with cos(beta - eps) > 0 describes the same
@@ -55,7 +55,7 @@ _FIELDS: dict[str, tuple[str, str]] = {
     "R_f": ("m", "front wheel radius"),
     "W_b": ("m", "wheelbase"),
     "H_f": ("m", "fork offset: distance from the steer axis to the front axle, positive forward"),
-    "beta": ("rad", "rear frame angle: B->C above horizontal (seed Fig. 2)"),
+    "beta": ("rad", "rear frame angle: B->C above horizontal (Pappalardo et al. 2021, Fig. 2)"),
     "epsilon": ("rad", "caster angle: steer axis from vertical (Meijaard's lam)"),
 }
 for _i, _body in _BODIES.items():
@@ -73,7 +73,7 @@ for _i, _body in _BODIES.items():
     }
 _FIELDS["g"] = ("m/s^2", "gravitational acceleration (along -Z)")
 
-# Meijaard axes from the seed's global axes and back (a rotation by pi about X).
+# Meijaard axes from Pappalardo et al.'s global axes and back (a rotation by pi about X).
 _FLIP = np.diag([1.0, -1.0, -1.0])
 # Rx(pi/2) without rounding: body y up, body z to the right (global -Y).
 _UPRIGHT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
@@ -81,12 +81,12 @@ _UPRIGHT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 @parameter_set
 class Multibody(ParameterSet):
-    """The 47 parameters of the seed's multibody bicycle (Eqs. 11, 29-30 and g).
+    """The 47 parameters of Pappalardo et al.'s multibody bicycle (Eqs. 11, 29-30 and g).
 
     Six geometric parameters `R_r R_f W_b H_f beta epsilon`, then for each body i = 1..4
     (rear wheel, rear frame with rider, front frame, front wheel) the mass-centre position
     `x_Gi y_Gi z_Gi` in the reference configuration (global axes X forward, Y left, Z up;
-    the seed's Table 3 rows R_i), the mass `m_i` and the inertia tensor entries
+    Pappalardo et al.'s Table 3 rows R_i), the mass `m_i` and the inertia tensor entries
     `I_xxi ... I_yzi` about the mass centre in body axes (see the module docstring), then
     `g`. Every field is a float or an array (a batch); construct by keyword or with
     `to_multibody(benchmark)`.
@@ -180,7 +180,7 @@ assert Multibody.names() == tuple(_FIELDS), "field order must match the document
 
 
 def frame_lengths(R_r, R_f, W_b, H_f, beta, epsilon) -> tuple[Array, Array]:
-    """L_r and L_f of seed Eq. 13 [m]."""
+    """L_r and L_f of Pappalardo et al. 2021, Eq. 13 [m]."""
     dx = W_b - H_f * jnp.cos(epsilon)
     dz = R_f - R_r - H_f * jnp.sin(epsilon)
     den = jnp.cos(beta - epsilon)
@@ -217,7 +217,7 @@ def mass_centres(mb: Multibody) -> Array:
 
 def joint_points(mb: Multibody) -> tuple[Array, Array, Array]:
     """Reference positions [m] of the rear axle B, the head point C (where the steer axis
-    meets the rear frame's B-C line) and the front axle E (seed Table 1)."""
+    meets the rear frame's B-C line) and the front axle E (Pappalardo et al. 2021, Table 1)."""
     axes = reference_orientations(mb.beta, mb.epsilon)
     L_r, _ = frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
     b = jnp.stack([0.0, 0.0, jnp.asarray(mb.R_r, jnp.float64)])
@@ -225,16 +225,16 @@ def joint_points(mb: Multibody) -> tuple[Array, Array, Array]:
 
 
 def _trail(mb: Multibody) -> Array:
-    """The trail T_b = R_f tan(eps) - H_f / cos(eps) [m] (seed Eq. 14)."""
+    """The trail T_b = R_f tan(eps) - H_f / cos(eps) [m] (Pappalardo et al. 2021, Eq. 14)."""
     return mb.R_f * jnp.tan(mb.epsilon) - mb.H_f / jnp.cos(mb.epsilon)
 
 
 def multibody_geometry(mb: Multibody) -> dict[str, Array]:
-    """Derived geometry [m] (seed Eqs. 13-18): T_b, L_r, a_r, b_r, c_r, L_f, a_f, b_f, c_f, H_f.
+    """Derived geometry [m] (Pappalardo et al. 2021, Eqs. 13-18): T_b, L_r, a_r, b_r, c_r, L_f, a_f, b_f, c_f, H_f.
 
     a_r, b_r: distances along B->C from B to the projection of the rear frame mass centre
     and from there to C; c_r: its signed distance from the line B-C, positive along body-2
-    y (up; the seed's Eq. 16 gives the unsigned norm). a_f, b_f, c_f likewise for the front
+    y (up; Pappalardo et al.'s Eq. 16 gives the unsigned norm). a_f, b_f, c_f likewise for the front
     frame along C->D (down the steer axis), c_f positive forward (body-3 y).
     """
     L_r, L_f = frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
@@ -272,9 +272,9 @@ def benchmark_inertias(bench: Benchmark) -> Array:
 
 
 def to_multibody(bench: Benchmark, *, beta: ArrayLike | None = None) -> Multibody:
-    """The multibody parameters of a benchmark bicycle (seed Section 3.1, Eqs. 12-18, 46-47).
+    """The multibody parameters of a benchmark bicycle (Pappalardo et al. 2021, Section 3.1, Eqs. 12-18, 46-47).
 
-    `beta` defaults to `bench.lam` (the seed's choice, beta = epsilon). Mass centres are
+    `beta` defaults to `bench.lam` (Pappalardo et al.'s choice, beta = epsilon). Mass centres are
     flipped to Z up; inertia tensors are rotated from Meijaard's axes into the body axes,
     I_i = F_i^T I_M,i F_i with F_i = diag(1, -1, -1) A0_i (Eqs. 46-47 plus the reference
     rotation alpha_i about z_i). Exact to rounding; works on batched and traced benchmarks.

@@ -1,8 +1,8 @@
-"""Nonlinear runs of the multibody bicycle (seed Section 3.3, Figures 5-8).
+"""Nonlinear runs of the multibody bicycle (Pappalardo et al. 2021, Section 3.3, Figures 5-8).
 
 A jitted, fixed-step integrator for the constrained equations of motion of `_bicycle`
 (24 absolute coordinates, 22 constraints driven / 21 coasting) by robust generalized
-coordinate partitioning, in the spirit of the seed:
+coordinate partitioning, in the spirit of Pappalardo et al. (2021):
 
 * **Index-1 accelerations by the null-space method** (`_reduced`): the augmented system
   `[[M, A^T], [A, 0]] [q''; nu] = [Q_b + Q_tau; gamma]` projected on a basis N of the
@@ -315,13 +315,13 @@ def simulate(
     fall_angle: ArrayLike = math.pi / 3,
     unroll: int = 1,
 ) -> Trajectory:
-    """Run the nonlinear multibody bicycle from a perturbed straight run (seed Section 3.3).
+    """Run the nonlinear multibody bicycle from a perturbed straight run (Pappalardo et al. 2021, Section 3.3).
 
     **Arguments:**
 
     - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`).
     - `speed` [m/s]: sets the initial rear-wheel spin rate relative to the rear frame to
-      `speed / R_r` (the seed's v = R_r omega); held constant in mode "driven".
+      `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
     - `t_final`, `dt` [s]: `t_final` a multiple of `dt`; fixed-step RK4 with projection.
     - `roll`, `steer` [rad], `roll_rate`, `steer_rate` [rad/s]: initial perturbation in
       Meijaard's convention; yaw, positions and wheel angles start at zero, the pitch and

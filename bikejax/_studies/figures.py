@@ -25,7 +25,7 @@ def simulate_sweep(
     dt: float = 1e-3,
 ) -> Any:
     """Nonlinear runs of variants of `mb` with `name` set to each of `values` [SI], as one
-    vmapped `bikejax.simulate` (seed Figures 10-15: forward speed 5.5 m/s, initial roll
+    vmapped `bikejax.simulate` (Pappalardo et al. 2021, Figures 10-15: forward speed 5.5 m/s, initial roll
     rate 0.5 rad/s, Meijaard's signs). Returns the batched trajectory (leading axis: the
     variants); compiles once per number of variants, `t_final` [s] and `dt` [s]."""
     rows, _ = variant_rows(mb, {name: values})

@@ -23,12 +23,12 @@ from .variants import Bike, base_row, check_names, unchecked
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class InfluenceIndex:
-    """The stability influence index (seed Eq. 55) of each parameter, with its curves.
+    """The stability influence index (Pappalardo et al. 2021, Eq. 55) of each parameter, with its curves.
 
     `names` (the swept fields), `kappa` (n_kappa,), `base` (n_names,) the benchmark
     values, `index` (n_names,), and per (name, kappa): `weave`, `capsize` [m/s], `valid`,
     `stable`. `values` = kappa b_h; `width` the band width (0 where none, NaN if invalid);
-    `classes` the seed's qualitative class of each index.
+    `classes` Pappalardo et al.'s qualitative class of each index.
     """
 
     names: tuple[str, ...] = dataclasses.field(metadata={"static": True})
@@ -53,15 +53,15 @@ class InfluenceIndex:
         return classify(self.index)
 
     def rows(self) -> list[dict[str, Any]]:
-        """One record per parameter: index and class, ours and the seed's Table 7."""
+        """One record per parameter: index and class, ours and Pappalardo et al.'s Table 7."""
         return [
             {
                 "name": n,
                 "base": float(self.base[h]),
                 "index": float(self.index[h]),
                 "class": self.classes[h],
-                "seed_index": TABLE7.get(n),
-                "seed_class": TABLE7_CLASSES.get(n),
+                "paper_index": TABLE7.get(n),
+                "paper_class": TABLE7_CLASSES.get(n),
                 "invalid_variants": int(np.sum(~self.valid[h])),
                 "unstable_variants": int(np.sum(self.valid[h] & ~self.stable[h])),
             }
@@ -82,13 +82,13 @@ def influence_index(
     chunk_size: int | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> InfluenceIndex:
-    """The stability influence index s_e of seed Eq. 55 for each parameter in `names`.
+    """The stability influence index s_e of Pappalardo et al. 2021, Eq. 55 for each parameter in `names`.
 
     Each parameter b_h is scaled by every kappa (the others at their base values), all
     len(names) x len(kappa) variants in one batched call (see `sweep` for `sharding`,
     `chunk_size`, `progress`), and s_e^h = 1 - min(v_c - v_w) / max(v_c - v_w) over kappa.
-    Default: the seed's 28 parameters of Table 7 and kappa = 0.5 ... 1.5 (101 values),
-    i.e. +-50% about the benchmark (the seed does not state its ranges). A variant
+    Default: Pappalardo et al.'s 28 parameters of Table 7 and kappa = 0.5 ... 1.5 (101 values),
+    i.e. +-50% about the benchmark (Pappalardo et al. (2021) does not state its ranges). A variant
     without a self-stable band has width 0; invalid variants are ignored. Parameters that
     do not enter the linear model give exactly 0.
     """

@@ -1,4 +1,4 @@
-"""Plots with matplotlib: the stability map of seed Figures 3 and 4.
+"""Plots with matplotlib: the stability map of Pappalardo et al. 2021, Figures 3 and 4.
 
 fig, ax = bikejax.plot.stability_map(bikejax.benchmark())
 fig.savefig("map.png")
@@ -49,7 +49,7 @@ def stability_map(
     Modes are coloured (weave blue, capsize red, castor green), the self-stable band
     between the weave and capsize speeds is shaded and both speeds are marked. A second
     bicycle or model `compare` (e.g. the multibody linearization) is overlaid with square
-    markers, as in the seed's Figures 3 and 4. Accepts whatever `bikejax.eigenvalues`
+    markers, as in Pappalardo et al.'s Figures 3 and 4. Accepts whatever `bikejax.eigenvalues`
     accepts. Returns `(figure, axes)`.
     """
     import matplotlib.pyplot as plt

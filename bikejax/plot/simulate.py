@@ -1,5 +1,5 @@
-"""Plots of simulated runs: roll and steer against time, nonlinear against linear (seed
-Figures 5-8), and the ground track of the contact points."""
+"""Plots of simulated runs: roll and steer against time, nonlinear against linear
+(Pappalardo et al. 2021, Figures 5-8), and the ground track of the contact points."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def roll_steer_history(
     title: str | None = None,
 ) -> tuple[Any, Any]:
     """Roll and steer angles [rad] against time [s] of a `Trajectory` `run`, and of a second
-    one `linear` (e.g. `simulate_linear`) overlaid dashed with square markers, as in seed
+    one `linear` (e.g. `simulate_linear`) overlaid dashed with square markers, as in Pappalardo et al. 2021,
     Figures 5-8 (solid with circles: the nonlinear model). Returns `(figure, (ax_roll,
     ax_steer))`."""
     import matplotlib.pyplot as plt

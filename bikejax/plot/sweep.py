@@ -1,4 +1,4 @@
-"""Plots of parametric studies: Table 7 as bars, seed Figure 9 and Figures 10-15."""
+"""Plots of parametric studies: Table 7 as bars, Pappalardo et al. 2021, Figure 9 and Figures 10-15."""
 
 from __future__ import annotations
 
@@ -30,9 +30,9 @@ def _label(name: str) -> str:
 
 
 def influence_bars(
-    result: InfluenceIndex, *, seed: Mapping[str, float] | None = TABLE7, ax: Any | None = None
+    result: InfluenceIndex, *, published: Mapping[str, float] | None = TABLE7, ax: Any | None = None
 ) -> tuple[Any, Any]:
-    """Stability influence index per parameter (bars), the seed's Table 7 beside it, and
+    """Stability influence index per parameter (bars), Pappalardo et al.'s Table 7 beside it, and
     the class thresholds 0.3 and 0.5 (dotted). Returns `(figure, axes)`."""
     import matplotlib.pyplot as plt
 
@@ -41,10 +41,16 @@ def influence_bars(
     else:
         fig = ax.figure
     x = np.arange(len(result.names))
-    width = 0.4 if seed else 0.8
-    ax.bar(x - (width / 2 if seed else 0), result.index, width, color="tab:blue", label="bikejax")
-    if seed:
-        ax.bar(x + width / 2, [seed.get(n, np.nan) for n in result.names], width, color="0.6", label="seed Table 7")
+    width = 0.4 if published else 0.8
+    ax.bar(x - (width / 2 if published else 0), result.index, width, color="tab:blue", label="bikejax")
+    if published:
+        ax.bar(
+            x + width / 2,
+            [published.get(n, np.nan) for n in result.names],
+            width,
+            color="0.6",
+            label="Pappalardo et al. 2021, Table 7",
+        )
     for level in (0.3, 0.5):
         ax.axhline(level, color="0.3", ls=":", lw=1)
     ax.set_xticks(x, [_label(n) for n in result.names], rotation=90)
@@ -58,7 +64,7 @@ def influence_bars(
 def critical_speed_curves(
     result: InfluenceIndex, names: Sequence[str] = tuple(FIGURE_STUDIES), *, axes: Any | None = None
 ) -> tuple[Any, Any]:
-    """Seed Figure 9: weave (solid) and capsize (dashed) speeds against kappa, one panel per
+    """Pappalardo et al. 2021, Figure 9: weave (solid) and capsize (dashed) speeds against kappa, one panel per
     parameter, with the base bicycle's speeds marked (circle, square) at kappa = 1.
     Returns `(figure, axes)`."""
     import matplotlib.pyplot as plt
@@ -86,7 +92,7 @@ def critical_speed_curves(
 def trajectory_panels(
     trajectory: Any, values: Sequence[float], name: str, *, axes: Any | None = None
 ) -> tuple[Any, Any]:
-    """Seed Figures 10-15: roll (left) and steer (right) [rad] against time [s] for each
+    """Pappalardo et al. 2021, Figures 10-15: roll (left) and steer (right) [rad] against time [s] for each
     value of `name`, from a batched trajectory with fields `t`, `roll`, `steer` (leading
     axis: the values, as `simulate_sweep` returns). The middle value is drawn solid with
     squares (the benchmark), the first dotted with circles, the last dashed with diamonds.
