@@ -86,7 +86,7 @@ def test_speed_dependence_is_exactly_polynomial():
     """The reduction at single (v, g) equals M, v C1, g K0 + v^2 K2 (an independent check of
     the separation, which uses (1, 0) and (0, 1))."""
     mb = bikejax.to_multibody(bikejax.riderless())
-    m, c1, k0, k2 = bikejax.linearize(mb)
+    m, c1, k0, k2 = bikejax.linearize(mb)[:4]
     reduce = jax.jit(lambda mb, v, g: _linearize._reduced(bicycle.parts(mb), mb, _linearize._static(
         bicycle.parts(mb), mb, bicycle.reference_state(mb, 0.0)[0]), v, g))  # fmt: skip
     for v, g in ((0.5, 9.81), (3.0, 1.62), (7.0, 0.0), (12.0, 20.0)):
@@ -108,7 +108,7 @@ def test_full_linearized_dae_reduces_to_the_same_matrices():
     basis = np.linalg.solve(b, np.vstack([np.zeros((22, 2)), np.eye(2)]))
     w = -np.linalg.solve(b, np.vstack([ap, np.zeros((2, 24))]))  # rho' = 0: roll, steer do not drift
     operator = dae.mass @ w @ w + dae.damping @ w + dae.stiffness
-    m, c1, k0, k2 = (np.asarray(x) for x in bikejax.linearize(mb))
+    m, c1, k0, k2 = (np.asarray(x) for x in bikejax.linearize(mb)[:4])
     np.testing.assert_allclose(basis.T @ dae.mass @ basis, m, rtol=1e-12)
     np.testing.assert_allclose(basis.T @ (dae.mass @ w + dae.damping) @ basis, v * c1, rtol=1e-11, atol=1e-11)
     np.testing.assert_allclose(basis.T @ operator @ basis, 9.81 * k0 + v**2 * k2, rtol=1e-11, atol=1e-10)
@@ -125,7 +125,7 @@ def test_full_linearized_dae_reduces_to_the_same_matrices():
 
 def test_eigenvalues_match_meijaard_table_2():
     ref = reference("meijaard2007")
-    m, c1, k0, k2 = (np.asarray(x) for x in bikejax.linearize(bikejax.to_multibody(bikejax.benchmark())))
+    m, c1, k0, k2 = (np.asarray(x) for x in bikejax.linearize(bikejax.to_multibody(bikejax.benchmark()))[:4])
     for row in ref["eigenvalues"][1:]:
         v = row["v"]
         a = np.block(

@@ -68,7 +68,7 @@ def test_the_fast_path_equals_the_multibody_linearization(mb):
     def multibody_speeds(rows):
         def one(row):
             bike = variants.unchecked(Multibody, list(row))
-            model = bikejax.LinearModel(*linearize(bike), jnp.asarray(bike.g))
+            model = linearize(bike)
             return jnp.stack(bikejax.critical_speeds(model))
 
         return jax.vmap(one)(rows)
