@@ -66,6 +66,9 @@ from ._studies.influence import Elasticities as Elasticities  # noqa: E402
 from ._studies.influence import InfluenceIndex as InfluenceIndex  # noqa: E402
 from ._studies.influence import elasticities as elasticities  # noqa: E402
 from ._studies.influence import influence_index as influence_index  # noqa: E402
+from ._studies.recovery import Recovery as Recovery  # noqa: E402
+from ._studies.recovery import recovered as recovered  # noqa: E402
+from ._studies.recovery import recovery_boundary as recovery_boundary  # noqa: E402
 from ._studies.runner import batch_sharding as batch_sharding  # noqa: E402
 from ._studies.sweep import Sweep as Sweep  # noqa: E402
 from ._studies.sweep import sweep as sweep  # noqa: E402
@@ -105,6 +108,7 @@ __all__ = [
     "Multibody",
     "Objective",
     "OptimizeResult",
+    "Recovery",
     "Sweep",
     "Trajectory",
     "band_width",
@@ -129,6 +133,8 @@ __all__ = [
     "peak_roll",
     "physical_range",
     "plot",
+    "recovered",
+    "recovery_boundary",
     "riderless",
     "roll_steer_gain",
     "save",

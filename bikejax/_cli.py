@@ -271,6 +271,36 @@ def _simulate_plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
     return fig
 
 
+def _recovery(args: argparse.Namespace) -> None:
+    """`bikejax recovery`: the largest roll-rate kick that recovers, per speed."""
+    from tqdm import tqdm
+
+    from ._studies.recovery import recovery_boundary
+    from ._studies.tables import write_csv, write_json
+
+    bike = bike_from_argument(args.bike)
+    with tqdm(total=args.rounds, desc="bisection rounds", unit="round", file=sys.stderr) as bar:
+        result = recovery_boundary(
+            bike, speed_grid(args.speeds), kick_range=(args.kick_min, args.kick_max), rounds=args.rounds,
+            members=args.members, mode=args.mode, t_final=args.t_final, dt=args.dt,
+            progress=lambda done, _: bar.update(done - bar.n),
+        )  # fmt: skip
+    print(f"bicycle  {args.bike}   mode {args.mode}   roll-rate kicks {args.kick_min:g} ... {args.kick_max:g} rad/s")
+    print(f"{'speed':>7} {'boundary':>10} {'lower':>10} {'upper':>10}  note")
+    for row in result.rows():
+        note = "smallest kick fell" if row["none_recover"] else "largest kick recovered" if row["all_recover"] else ""
+        print(f"{row['speed']:7.3f} {row['boundary']:10.4g} {row['lower']:10.4g} {row['upper']:10.4g}  {note}")
+    for path, write in ((args.json, write_json), (args.csv, write_csv)):
+        if path:
+            write(result, path)
+            print(f"wrote {path}")
+    if args.plot:
+        from .plot.recovery import recovery_map
+
+        title = f"Basin of recovery: {args.bike}, {args.mode}"
+        _save_plot(lambda: recovery_map(bike, result, title=title)[0], args.plot)
+
+
 def _add_bike_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
 
@@ -368,6 +398,26 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--plot", metavar="FILE", help="write roll, steer and the ground track (PNG, PDF, SVG)")
     simulate.add_argument("--csv", metavar="FILE", help="write the saved samples as CSV")
     simulate.set_defaults(run=_simulate)
+    recovery = commands.add_parser(
+        "recovery",
+        help="the largest roll-rate kick from which the nonlinear bicycle recovers, per speed",
+        description="Find, at every speed, the largest initial roll rate from which the nonlinear multibody "
+        "bicycle returns to upright straight running (batched bisection; see docs/recovery.md).",
+    )
+    _add_bike_argument(recovery)
+    recovery.add_argument("--speeds", default="1:10:19", help="speed grid start:stop:count in m/s (default: 1:10:19)")
+    recovery.add_argument("--mode", choices=("driven", "coast"), default="driven", help="(default: driven)")
+    recovery.add_argument("--kick-min", type=float, default=0.01, help="smallest kick in rad/s (default: 0.01)")
+    recovery.add_argument("--kick-max", type=float, default=5.0, help="largest kick in rad/s (default: 5)")
+    recovery.add_argument("--rounds", type=int, default=6, help="bisection rounds (default: 6)")
+    recovery.add_argument("--members", type=int, default=3, help="trial kicks per speed and round (default: 3)")
+    recovery.add_argument("--t-final", type=float, default=10.0, help="duration of each run in s (default: 10)")
+    recovery.add_argument("--dt", type=float, default=0.01, help="time step in s (default: 0.01)")
+    recovery.add_argument("--plot", metavar="FILE", help="write the boundary beside the stable band (PNG, PDF, SVG)")
+    output = recovery.add_mutually_exclusive_group()
+    output.add_argument("--json", metavar="FILE", help="write the boundary and brackets as JSON")
+    output.add_argument("--csv", metavar="FILE", help="write the boundary and brackets as CSV, one row per speed")
+    recovery.set_defaults(run=_recovery)
     return parser
 
 

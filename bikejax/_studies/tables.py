@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from .influence import Elasticities, InfluenceIndex
+from .recovery import Recovery
 from .sweep import Sweep
 
 
@@ -19,8 +20,8 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def write_csv(result: Sweep | InfluenceIndex | Elasticities, path: str | Path) -> None:
-    """Write `result.rows()` as CSV (one row per variant or parameter; NaN as "nan")."""
+def write_csv(result: Sweep | InfluenceIndex | Elasticities | Recovery, path: str | Path) -> None:
+    """Write `result.rows()` as CSV (one row per variant, parameter or speed; NaN as "nan")."""
     records = result.rows()
     with open(path, "w", newline="") as handle:
         writer = csv.DictWriter(handle, fieldnames=list(records[0]))
@@ -28,7 +29,7 @@ def write_csv(result: Sweep | InfluenceIndex | Elasticities, path: str | Path) -
         writer.writerows(records)
 
 
-def write_json(result: Sweep | InfluenceIndex | Elasticities, path: str | Path) -> None:
+def write_json(result: Sweep | InfluenceIndex | Elasticities | Recovery, path: str | Path) -> None:
     """Write `result.rows()` as JSON (NaN as null); an InfluenceIndex also writes its
     curves: {"kappa": [...], "curves": {name: {"weave": [...], "capsize": [...]}}}."""
     payload: dict[str, Any] = {"rows": [{k: _plain(v) for k, v in r.items()} for r in result.rows()]}

@@ -12,12 +12,13 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .._linear.stability import critical_speeds, eigenvalues
+from .recovery import recovery_map
 from .simulate import ground_track, roll_steer_history
 from .sweep import critical_speed_curves, influence_bars, trajectory_panels
 
 __all__ = [
-    "MODE_COLORS", "critical_speed_curves", "ground_track", "influence_bars", "roll_steer_history",
-    "stability_map", "trajectory_panels",
+    "MODE_COLORS", "critical_speed_curves", "ground_track", "influence_bars", "recovery_map",
+    "roll_steer_history", "stability_map", "trajectory_panels",
 ]  # fmt: skip
 
 MODE_COLORS = {"weave": "tab:blue", "capsize": "tab:red", "castor": "tab:green"}
