@@ -288,7 +288,8 @@ def _recovery(args: argparse.Namespace) -> None:
     print(f"bicycle  {args.bike}   mode {args.mode}   roll-rate kicks {args.kick_min:g} ... {args.kick_max:g} rad/s")
     print(f"{'speed':>7} {'boundary':>10} {'lower':>10} {'upper':>10}  note")
     for row in result.rows():
-        note = "smallest kick fell" if row["none_recover"] else "largest kick recovered" if row["all_recover"] else ""
+        note = "largest kick recovered" if row["all_recover"] else ""
+        note = "smallest kick did not recover" if row["none_recover"] else note
         print(f"{row['speed']:7.3f} {row['boundary']:10.4g} {row['lower']:10.4g} {row['upper']:10.4g}  {note}")
     for path, write in ((args.json, write_json), (args.csv, write_csv)):
         if path:

@@ -45,10 +45,12 @@ def recovery_map(bike: Any, result: Any, *, ax: Any | None = None, title: str | 
     top = np.where(np.isfinite(upper), upper, lower)
     ax.fill_between(speed, lower, top, color="tab:blue", alpha=0.25, lw=0, label="bracket [lower, upper]")
     ax.plot(speed, boundary, "-o", color="tab:blue", ms=4, label="recovery boundary")
-    if none.any():
-        ax.plot(speed[none], boundary[none], "v", color="tab:red", ms=7, label="smallest kick did not recover")
-    if full.any():
-        ax.plot(speed[full], boundary[full], "^", color="tab:green", ms=7, label="largest kick recovered")
+    for flags, marker, color, label in (
+        (none, "v", "tab:red", "smallest kick did not recover"),
+        (full, "^", "tab:green", "largest kick recovered"),
+    ):
+        if flags.any():
+            ax.plot(speed[flags], boundary[flags], marker, color=color, ms=7, clip_on=False, label=label)
     ax.set_xlim(lo, hi)
     ax.set_ylim(bottom=0.0)
     ax.set_xlabel("speed $v$ [m/s]")
