@@ -4,9 +4,10 @@
 
 `bikejax.recovery_boundary` at N speeds (every round one vmapped `simulate` call over
 speeds x members) against the baseline run in the same process: for each speed in turn, a
-plain bisection of single `simulate` runs judged by the same `bikejax.recovered`, to the
-same final bracket width. Figures are after compilation (compile times printed too);
-`runs/s` counts simulated runs (t_final / dt steps each).
+plain bisection of single runs (`simulate` and `bikejax.recovered` under one `jax.jit`,
+so that unused outputs are not computed), to the same final bracket width. Figures are
+after compilation (compile times printed too); `runs/s` counts simulated runs
+(t_final / dt steps each).
 """
 
 from __future__ import annotations
@@ -20,12 +21,11 @@ from _timing import compile_time, parser, report
 import bikejax
 
 
-def scalar_bisection(mb, speed, kick_range, width, *, t_final, dt, save_every) -> tuple[float, float, int]:
+def scalar_bisection(single, speed, kick_range, width) -> tuple[float, float, int]:
     """(lower, upper, runs) of a bisection of single runs down to a bracket `width`."""
 
     def recovers(kick):
-        run = bikejax.simulate(mb, speed, t_final, dt, roll_rate=kick, save_every=save_every)
-        return bool(bikejax.recovered(run))
+        return bool(single(speed, kick))
 
     lo, hi = kick_range
     runs = 2
@@ -68,12 +68,15 @@ def main() -> None:
     figures["batched: runs/s"] = runs / batched
 
     width = float(np.max(result.upper - result.lower))
-    jax.block_until_ready(bikejax.simulate(mb, 5.0, t_final, dt, roll_rate=0.1, save_every=save_every))  # compile
+    single = jax.jit(
+        lambda v, k: bikejax.recovered(bikejax.simulate(mb, v, t_final, dt, roll_rate=k, save_every=save_every))
+    )
+    figures["baseline: compile [s]"] = compile_time(lambda: single(5.0, 0.1))
     loop_speeds = speeds[:: max(1, n // (2 if args.quick else 4))]  # a sample of the speeds, extrapolated
     start = time.perf_counter()
     loop_runs, agree = 0, True
     for v in loop_speeds:
-        lo, hi, k = scalar_bisection(mb, v, kick_range, width, t_final=t_final, dt=dt, save_every=save_every)
+        lo, hi, k = scalar_bisection(single, v, kick_range, width)
         loop_runs += k
         i = int(np.argmin(np.abs(speeds - v)))
         agree &= bool(max(lo, result.lower[i]) <= min(hi, result.upper[i]))  # the brackets overlap
