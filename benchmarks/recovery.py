@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 from _timing import compile_time, parser, report
 
@@ -25,7 +26,7 @@ def scalar_bisection(single, speed, kick_range, width) -> tuple[float, float, in
     """(lower, upper, runs) of a bisection of single runs down to a bracket `width`."""
 
     def recovers(kick):
-        return bool(single(speed, kick))
+        return bool(single(jnp.float64(speed), jnp.float64(kick)))  # one signature: no retrace
 
     lo, hi = kick_range
     runs = 2
@@ -71,7 +72,7 @@ def main() -> None:
     single = jax.jit(
         lambda v, k: bikejax.recovered(bikejax.simulate(mb, v, t_final, dt, roll_rate=k, save_every=save_every))
     )
-    figures["baseline: compile [s]"] = compile_time(lambda: single(5.0, 0.1))
+    figures["baseline: compile [s]"] = compile_time(lambda: single(jnp.float64(5.0), jnp.float64(0.1)))
     loop_speeds = speeds[:: max(1, n // (2 if args.quick else 4))]  # a sample of the speeds, extrapolated
     start = time.perf_counter()
     loop_runs, agree = 0, True

@@ -68,7 +68,7 @@ def recovered(run: Trajectory, *, decay: ArrayLike = 0.95) -> Array:
     With the amplitude A(t) = max(|roll|, |steer|) of the samples, T = `run.t[-1]`, A_1
     its peak over t in [T/2, 3T/4) and A_2 over [3T/4, T]: recovered when the run neither
     fell nor failed (`run.status` ok) and A_2 <= `decay` * A_1 (still dying out at its
-    end). Make T / 4 longer than the weave period (1.8 s at most in the benchmark's
+    end). Make T / 4 longer than half the weave period (0.9 s at most in the benchmark's
     self-stable band) and the samples dense (`recovery_boundary` keeps them <= 0.05 s
     apart). docs/recovery.md explains the choice.
     """

@@ -52,7 +52,7 @@ def recovery_map(bike: Any, result: Any, *, ax: Any | None = None, title: str | 
         if flags.any():
             ax.plot(speed[flags], boundary[flags], marker, color=color, ms=7, clip_on=False, label=label)
     ax.set_xlim(lo, hi)
-    ax.set_ylim(bottom=0.0)
+    ax.set_ylim(0.0, 1.35 * max(float(np.max(top)), 1e-12))  # room for the legend
     ax.set_xlabel("speed $v$ [m/s]")
     ax.set_ylabel(_kick_label(np.asarray(result.direction, dtype=float)))
     ax.grid(alpha=0.3)
