@@ -22,7 +22,7 @@ from bikejax._simulate import integrate
 BENCH = bikejax.benchmark()
 MB = to_multibody(BENCH)
 RIG = reduced.rig(MB)
-PARTS = bicycle._parts(MB)
+PARTS = bicycle.parts(MB)
 SPEED = 5.0
 SPIN = SPEED / MB.R_r
 
