@@ -27,9 +27,7 @@ from _timing import best_time, compile_time, parser, report
 
 import bikejax
 from bikejax import Multibody, to_benchmark, to_multibody
-from bikejax._parameters.parameter_set import lenient_triangle_inequality
-
-_TIES = {"R_r": ("z_G1",), "R_f": ("z_G4",), "W_b": ("x_G4",)}
+from bikejax._parameters.validity import lenient_triangle_inequality
 
 
 def loop_study(mb: Multibody, kappa: np.ndarray, n: int) -> tuple[float, np.ndarray]:
@@ -44,7 +42,8 @@ def loop_study(mb: Multibody, kappa: np.ndarray, n: int) -> tuple[float, np.ndar
         warnings.simplefilter("ignore")  # the seed's ranges break the triangle inequality of inertia
         for name, k in pairs:
             value = float(getattr(mb, name)) * k
-            variant = mb.replace(**{name: value}, **{tie: value for tie in _TIES.get(name, ())})
+            changes = {name: value}
+            variant = mb.replace(**changes | Multibody.validity.tie(mb.to_dict() | changes))
             weave, capsize = single(variant)
             widths.append(float(capsize) - float(weave))
     return (time.perf_counter() - start) / len(pairs), np.array(widths)

@@ -58,7 +58,7 @@ def test_is_immutable_and_replace_validates():
         ({"mB": -1.0}, "mB"),
         ({"mF": 0.0}, "mF"),
         ({"rR": -0.3}, "rR"),
-        ({"lam": 0.0}, "lam"),
+        ({"lam": -math.pi / 2}, "lam"),  # any tilt short of horizontal is valid (issue 11); lam = 0 was rejected
         ({"lam": math.pi / 2}, "lam"),
         ({"c": float("nan")}, "c"),
         ({"IBxz": 6.0}, "rear frame"),  # IBxx IBzz < IBxz^2: not positive definite
@@ -70,6 +70,34 @@ def test_is_immutable_and_replace_validates():
 def test_invalid_bicycles_raise_naming_the_parameter(changes, named):
     with pytest.raises(InvalidParameterError, match=named):
         bikejax.benchmark().replace(**changes)
+
+
+@pytest.mark.parametrize(
+    ("changes", "named"),
+    [
+        ({"mB": [-85.0, 85.0]}, r"mB must be a real number .*got list.*np\.array"),
+        ({"mB": (85.0,)}, "mB .*got tuple"),
+        ({"c": "0.08"}, "c .*got str"),
+        ({"w": True}, "w .*got bool"),
+        ({"w": np.bool_(True)}, "w .*got bool"),
+        ({"IBxz": None}, "IBxz .*got NoneType"),
+        ({"c": 0.08 + 0.01j}, "c .*got complex"),
+        ({"c": np.array([0.08 + 0j])}, "c .*array of complex128"),
+        ({"c": np.array(["0.08"])}, "c .*array of <U4"),
+        ({"c": np.array([True])}, "c .*array of bool"),
+    ],
+)
+def test_values_that_are_not_real_numbers_raise_naming_the_parameter(changes, named):
+    with pytest.raises(InvalidParameterError, match=named):
+        bikejax.benchmark().replace(**changes)
+
+
+def test_validity_accepts_forward_tilted_steer_axes_and_integer_values():
+    """The linear model holds for -pi/2 < lam < pi/2: lam = 0 (vertical) and lam < 0 (the
+    top of the steer axis forward, as BicycleParameters' optimized designs) are bicycles."""
+    for lam in (0.0, -0.899, -1.5):
+        assert bikejax.benchmark().replace(lam=lam).lam == lam
+    assert bikejax.benchmark().replace(mB=85, mR=np.array([2, 3])).mB == 85  # integers are real numbers
 
 
 def test_batched_validation_names_the_parameter():

@@ -9,17 +9,17 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 from jaxtyping import ArrayLike
 
-from .parameter_set import InvalidParameterError, ParameterSet, check_inertia, check_positive, parameter_set
+from .parameter_set import ParameterSet, parameter_set
+from .validity import Validity
 
 __all__ = ["Benchmark", "benchmark", "riderless"]
 
 _FIELDS: dict[str, tuple[str, str]] = {
     "w": ("m", "wheelbase: distance between the wheel contact points"),
     "c": ("m", "trail: distance from the front contact point back to the steer axis"),
-    "lam": ("rad", "steer axis tilt from vertical (pi/2 - head angle), 0 < lam < pi/2"),
+    "lam": ("rad", "steer axis tilt from vertical (pi/2 - head angle), -pi/2 < lam < pi/2, > 0 leaning back"),
     "g": ("m/s^2", "gravitational acceleration"),
     "rR": ("m", "rear wheel radius"),
     "mR": ("kg", "rear wheel mass"),
@@ -46,6 +46,21 @@ _FIELDS: dict[str, tuple[str, str]] = {
 }
 
 
+VALIDITY = Validity(
+    positive=("w", "g", "rR", "rF", "mR", "mB", "mH", "mF"),
+    # The linear model holds for any tilt short of a horizontal steer axis: BicycleParameters'
+    # optimized designs lean it forward (benchmark-extendedoptc.yml: lam = -0.899).
+    intervals={"lam": (-math.pi / 2, math.pi / 2, "steer axis tilt")},
+    inertias={
+        "rear wheel (IRxx, IRyy)": ("IRxx", "IRyy", "IRxx", 0.0, 0.0, 0.0),
+        "rear frame (IBxx, IByy, IBzz, IBxz)": ("IBxx", "IByy", "IBzz", 0.0, "IBxz", 0.0),
+        "front frame (IHxx, IHyy, IHzz, IHxz)": ("IHxx", "IHyy", "IHzz", 0.0, "IHxz", 0.0),
+        "front wheel (IFxx, IFyy)": ("IFxx", "IFyy", "IFxx", 0.0, 0.0, 0.0),
+    },
+)
+"""The benchmark bicycle's validity rules (`validity.py`); axisymmetric wheels (I_zz = I_xx)."""
+
+
 @parameter_set
 class Benchmark(ParameterSet):
     """The 26 independent parameters of the Meijaard et al. (2007) benchmark bicycle.
@@ -56,9 +71,10 @@ class Benchmark(ParameterSet):
 
         bike = Benchmark(w=1.02, c=0.08, lam=math.pi / 10, ...)
 
-    Concrete values are validated (finite; masses, radii, w, g > 0; 0 < lam < pi/2;
-    each body's inertia tensor positive definite and obeying the triangle inequality);
-    traced values inside jit/vmap/grad are not. `Benchmark.units[name]` and
+    Concrete values are validated by `VALIDITY` (finite; masses, radii, w, g > 0;
+    -pi/2 < lam < pi/2; each body's inertia tensor positive definite and obeying the
+    triangle inequality); traced values inside jit/vmap/grad are not, and `valid()` flags
+    them. `Benchmark.units[name]` and
     `Benchmark.descriptions[name]` document each field.
 
     Reference: Meijaard, Papadopoulos, Ruina, Schwab (2007), Proc. R. Soc. A 463:1955.
@@ -93,29 +109,7 @@ class Benchmark(ParameterSet):
 
     units = {name: unit for name, (unit, _) in _FIELDS.items()}
     descriptions = {name: text for name, (_, text) in _FIELDS.items()}
-
-    def _check(self, v: dict[str, np.ndarray]) -> None:
-        owner = "Benchmark"
-        check_positive(v, ("w", "g", "rR", "rF", "mR", "mB", "mH", "mF"), owner)
-        if not np.all((v["lam"] > 0) & (v["lam"] < math.pi / 2)):
-            raise InvalidParameterError(f"{owner}: lam must satisfy 0 < lam < pi/2 (steer axis tilt)")
-        zero = np.zeros_like(v["w"])
-        for label, (xx, yy, zz, xz) in {
-            "rear wheel (IRxx, IRyy)": ("IRxx", "IRyy", "IRxx", None),
-            "rear frame (IBxx, IByy, IBzz, IBxz)": ("IBxx", "IByy", "IBzz", "IBxz"),
-            "front frame (IHxx, IHyy, IHzz, IHxz)": ("IHxx", "IHyy", "IHzz", "IHxz"),
-            "front wheel (IFxx, IFyy)": ("IFxx", "IFyy", "IFxx", None),
-        }.items():
-            pxz = zero if xz is None else v[xz]
-            tensor = np.stack(
-                [
-                    np.stack([v[xx], zero, pxz], -1),
-                    np.stack([zero, v[yy], zero], -1),
-                    np.stack([pxz, zero, v[zz]], -1),
-                ],
-                -2,
-            )
-            check_inertia(tensor, label, owner)
+    validity = VALIDITY
 
 
 assert Benchmark.names() == tuple(_FIELDS), "field order must match the documentation table"

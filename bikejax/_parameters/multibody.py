@@ -37,14 +37,8 @@ from jaxtyping import Array, ArrayLike
 
 from .._core.rotations import rot_z
 from .benchmark import Benchmark
-from .parameter_set import (
-    InvalidParameterError,
-    ParameterSet,
-    check_inertia,
-    check_positive,
-    lenient_triangle_inequality,
-    parameter_set,
-)
+from .parameter_set import ParameterSet, parameter_set
+from .validity import Condition, InvalidParameterError, Validity, lenient_triangle_inequality
 
 __all__ = ["Multibody", "as_benchmark", "as_multibody", "multibody_geometry", "to_benchmark", "to_multibody"]
 
@@ -79,6 +73,39 @@ _FLIP = np.diag([1.0, -1.0, -1.0])
 _UPRIGHT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
+VALIDITY = Validity(
+    positive=("R_r", "R_f", "W_b", "m_1", "m_2", "m_3", "m_4", "g"),
+    intervals={"epsilon": (-math.pi / 2, math.pi / 2, "caster angle: the steer axis short of horizontal")},
+    # Eq. 13 solves for L_r, L_f with determinant cos(beta - epsilon): the geometry closes
+    # for any lengths. Neither sign is required: L_f's sign depends on the choice of beta
+    # (C slides along the steer axis), and L_r <= 0 (the steer axis passing behind the rear
+    # axle) is still a rigid frame; the model uses the points, never the lengths.
+    joint=(
+        Condition(
+            ("beta", "epsilon"),
+            "must satisfy cos(beta - epsilon) > 0 (the rear frame line crosses the steer axis)",
+            lambda v, xp: xp.cos(v["beta"] - v["epsilon"]) > 0,
+        ),
+    ),
+    tied={
+        "x_G1": (0.0, "put the rear wheel mass centre at its axle (0, 0, R_r)"),
+        "y_G1": (0.0, "put the rear wheel mass centre at its axle (0, 0, R_r)"),
+        "z_G1": ("R_r", "put the rear wheel mass centre at its axle (0, 0, R_r)"),
+        "x_G4": ("W_b", "put the front wheel mass centre at its axle (W_b, 0, R_f)"),
+        "y_G4": (0.0, "put the front wheel mass centre at its axle (W_b, 0, R_f)"),
+        "z_G4": ("R_f", "put the front wheel mass centre at its axle (W_b, 0, R_f)"),
+    },
+    tie_scale=("R_r", "W_b"),
+    inertias={
+        f"the {body} (I_xx{i}, I_xy{i}, I_xz{i}, I_yy{i}, I_yz{i}, I_zz{i})": tuple(
+            f"I_{a}{i}" for a in ("xx", "yy", "zz", "xy", "xz", "yz")
+        )
+        for i, body in _BODIES.items()
+    },
+)
+"""The multibody bicycle's validity rules (`validity.py`)."""
+
+
 @parameter_set
 class Multibody(ParameterSet):
     """The 47 parameters of the seed's multibody bicycle (Eqs. 11, 29-30 and g).
@@ -91,12 +118,11 @@ class Multibody(ParameterSet):
     `g`. Every field is a float or an array (a batch); construct by keyword or with
     `to_multibody(benchmark)`.
 
-    Validation (concrete values only): finite; radii, W_b, masses and g > 0;
-    |epsilon| < pi/2; cos(beta - epsilon) > 0; the geometry closes with L_r > 0 (L_f may have
-    either sign: it is negative when the front axle's foot on the steer axis lies above C,
-    a valid bicycle, e.g. a near-vertical steer axis with a large front wheel);
-    the wheel mass centres at their axles (0, 0, R_r) and (W_b, 0, R_f); each inertia
-    tensor positive definite and obeying the triangle inequality.
+    Validation (`VALIDITY`; concrete values only, `valid()` flags traced ones): finite;
+    radii, W_b, masses and g > 0; |epsilon| < pi/2; cos(beta - epsilon) > 0 (then the
+    geometry closes, with L_r and L_f of either sign: see `VALIDITY`); the wheel mass
+    centres at their axles (0, 0, R_r) and (W_b, 0, R_f); each inertia tensor positive
+    definite and obeying the triangle inequality. Every valid `Benchmark` converts.
     """
 
     R_r: ArrayLike
@@ -149,31 +175,7 @@ class Multibody(ParameterSet):
 
     units = {name: unit for name, (unit, _) in _FIELDS.items()}
     descriptions = {name: text for name, (_, text) in _FIELDS.items()}
-
-    def _check(self, v: dict[str, np.ndarray]) -> None:
-        owner = "Multibody"
-        check_positive(v, ("R_r", "R_f", "W_b", "m_1", "m_2", "m_3", "m_4", "g"), owner)
-        if not np.all(np.abs(v["epsilon"]) < math.pi / 2):
-            raise InvalidParameterError(f"{owner}: epsilon must satisfy |epsilon| < pi/2")
-        if not np.all(np.cos(v["beta"] - v["epsilon"]) > 0):
-            raise InvalidParameterError(f"{owner}: beta, epsilon must satisfy cos(beta - epsilon) > 0")
-        rear_length, _ = frame_lengths(*(v[n] for n in ("R_r", "R_f", "W_b", "H_f", "beta", "epsilon")))
-        if not np.all(np.asarray(rear_length) > 0):
-            raise InvalidParameterError(
-                f"{owner}: geometry does not close: L_r <= 0, the steer axis is not ahead of the rear "
-                "axle along the rear frame line (check R_r, R_f, W_b, H_f, beta, epsilon)"
-            )
-        scale = np.maximum(v["R_r"], v["W_b"])
-        for name, target in {
-            "x_G1": 0.0, "y_G1": 0.0, "z_G1": v["R_r"], "x_G4": v["W_b"], "y_G4": 0.0, "z_G4": v["R_f"],
-        }.items():  # fmt: skip
-            if not np.all(np.abs(v[name] - target) <= 1e-12 * scale):
-                wheel = "rear" if name.endswith("1") else "front"
-                raise InvalidParameterError(f"{owner}: {name} must put the {wheel} wheel mass centre at its axle")
-        for i, body in _BODIES.items():
-            names = tuple(f"I_{a}{i}" for a in ("xx", "xy", "xz", "xy", "yy", "yz", "xz", "yz", "zz"))
-            tensor = np.stack([v[n] for n in names], -1).reshape(*v[names[0]].shape, 3, 3)
-            check_inertia(tensor, f"the {body} ({', '.join(dict.fromkeys(names))})", owner)
+    validity = VALIDITY
 
 
 assert Multibody.names() == tuple(_FIELDS), "field order must match the documentation table"

@@ -1,52 +1,54 @@
 """A flat, immutable pytree of named physical parameters, validated at the boundary.
 
-Every leaf is a number or an array (so `jax.jit`, `jax.vmap`, `jax.grad` and optax work
-on it directly). Checks run when a user constructs one (keywords, `replace`, `from_dict`,
-a file) from concrete values, and are skipped for traced values inside `jit`/`vmap`/
-`grad`, where Python cannot branch on them. Pytree operations (`jax.tree.map`, the
-gradient that `jax.grad` returns, optimizer updates) rebuild instances without checks,
-since their leaves need not be a bicycle (a gradient may be zero or negative); call
-`validate()` on such a result to check it.
+Every leaf is a real number or an array of real numbers (so `jax.jit`, `jax.vmap`,
+`jax.grad` and optax work on it directly; an array is a batch of bicycles). Checks run
+when a user constructs one (keywords, `replace`, `from_dict`, a file) from concrete
+values: a value of any other type (bool, complex, str, None, a list or tuple: use
+`np.array([...])` for a batch, since a list would be a pytree node rather than a leaf)
+raises `InvalidParameterError` naming the parameter, and so does a value that breaks the
+class's `validity` rules (`validity.py`). Checks are skipped for traced values inside
+`jit`/`vmap`/`grad`, where Python cannot branch on them; there `valid()` gives the rules
+as a traceable flag. Pytree operations (`jax.tree.map`, the gradient that `jax.grad`
+returns, optimizer updates) rebuild instances without checks, since their leaves need not
+be a bicycle (a gradient may be zero or negative); call `validate()` on such a result to
+check it, or `valid()` to flag its members.
 """
 
 from __future__ import annotations
 
-import contextlib
-import contextvars
 import dataclasses
-import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from typing import Any, ClassVar, TypeVar
 
 import jax
 import numpy as np
+from jaxtyping import Array
+
+from .validity import InvalidParameterError, Validity, lenient_triangle_inequality
 
 __all__ = ["InvalidParameterError", "ParameterSet", "lenient_triangle_inequality", "parameter_set"]
-
-_STRICT_TRIANGLE = contextvars.ContextVar("strict_triangle_inequality", default=True)
 
 P = TypeVar("P", bound="ParameterSet")
 
 
-class InvalidParameterError(ValueError):
-    """A parameter value is missing, unknown, non-finite or physically invalid.
-
-    The message always names the offending parameter(s).
-    """
-
-
-def _concrete(value: Any) -> np.ndarray | None:
-    """`value` as a float64 NumPy array, or None if it is traced or not numeric."""
+def _real_array(name: str, value: Any, owner: str) -> np.ndarray | None:
+    """`value` as a float64 NumPy array; None if it is traced; raises if it is not a real
+    number or an array of real numbers."""
     if isinstance(value, jax.core.Tracer):
         return None
-    if isinstance(value, (bool, np.bool_)):
-        return None
-    if isinstance(value, (int, float, np.number, np.ndarray, jax.Array)):
-        try:
-            return np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            return None
-    return None
+    if isinstance(value, (int, float, np.integer, np.floating, np.ndarray, jax.Array)) and not isinstance(
+        value, (bool, np.bool_)
+    ):
+        array = np.asarray(value)
+        if array.dtype.kind in "iuf":
+            return array.astype(np.float64)
+        kind = f"an array of {array.dtype}"
+    else:
+        kind = type(value).__name__
+    hint = "; use np.array([...]) for a batch" if isinstance(value, (list, tuple)) else ""
+    raise InvalidParameterError(
+        f"{owner}: {name} must be a real number or an array of real numbers, got {kind} {value!r:.60}{hint}"
+    )
 
 
 def parameter_set(cls: type[P]) -> type[P]:
@@ -73,13 +75,13 @@ def parameter_set(cls: type[P]) -> type[P]:
 class ParameterSet:
     """Base of the parameter pytrees (`Benchmark`, `Multibody`).
 
-    Subclasses are decorated with `parameter_set` and implement `_check(values)`, which
-    receives every field as a float64 NumPy array (broadcast to a common batch shape)
-    and raises `InvalidParameterError`.
+    Subclasses are decorated with `parameter_set` and set `validity`, the table of their
+    rules (`validity.Validity`), which both `validate()` and `valid()` read.
     """
 
     units: ClassVar[Mapping[str, str]] = {}
     descriptions: ClassVar[Mapping[str, str]] = {}
+    validity: ClassVar[Validity]
 
     def __post_init__(self) -> None:
         self.validate()
@@ -87,27 +89,28 @@ class ParameterSet:
     def validate(self: P) -> P:
         """Check concrete values (skipped if any is traced); return `self` or raise
         `InvalidParameterError` naming the offending parameter."""
+        owner = type(self).__name__
         values = {}
         for name in self.names():
-            array = _concrete(getattr(self, name))
+            array = _real_array(name, getattr(self, name), owner)
             if array is None:
-                return self  # traced or placeholder leaves: checks happen at the boundary only
+                return self  # traced leaves: checks happen at the boundary only
             values[name] = array
         bad = [name for name, a in values.items() if not np.all(np.isfinite(a))]
         if bad:
-            raise InvalidParameterError(f"{type(self).__name__}: non-finite value for {', '.join(bad)}")
+            raise InvalidParameterError(f"{owner}: non-finite value for {', '.join(bad)}")
         try:
             arrays = np.broadcast_arrays(*values.values())
         except ValueError as error:
             shapes = {n: a.shape for n, a in values.items() if a.shape}
-            raise InvalidParameterError(
-                f"{type(self).__name__}: parameter shapes do not broadcast: {shapes}"
-            ) from error
-        self._check(dict(zip(values, arrays)))
+            raise InvalidParameterError(f"{owner}: parameter shapes do not broadcast: {shapes}") from error
+        self.validity.check(dict(zip(values, arrays)), owner)
         return self
 
-    def _check(self, values: dict[str, np.ndarray]) -> None:
-        raise NotImplementedError
+    def valid(self) -> Array:
+        """Whether each member is a physical bicycle (`validity.py`: every rule but the
+        inertia tolerances), as a boolean array of the batch shape; traceable."""
+        return self.validity.holds(self.to_dict())
 
     # --- names and dictionaries -------------------------------------------------------
 
@@ -145,50 +148,11 @@ class ParameterSet:
 
 
 def _short(value: Any) -> str:
-    array = _concrete(value)
-    if array is None:
+    if isinstance(value, jax.core.Tracer):
+        return type(value).__name__
+    array = np.asarray(value) if isinstance(value, (int, float, np.ndarray, np.generic, jax.Array)) else None
+    if array is None or array.dtype.kind not in "biuf":
         return type(value).__name__
     if array.ndim == 0:
         return f"{float(array):.12g}"
     return f"array{array.shape}"
-
-
-def check_positive(values: dict[str, np.ndarray], names: tuple[str, ...], owner: str) -> None:
-    """Raise naming every parameter in `names` that is not > 0 (anywhere in a batch)."""
-    bad = [n for n in names if not np.all(values[n] > 0)]
-    if bad:
-        raise InvalidParameterError(f"{owner}: {', '.join(bad)} must be > 0")
-
-
-def check_inertia(tensor: np.ndarray, label: str, owner: str) -> None:
-    """Raise if a (..., 3, 3) inertia tensor is not positive definite or breaks the
-    triangle inequality of principal moments (each <= the sum of the other two)."""
-    tensor = np.asarray(tensor, dtype=np.float64)
-    principal = np.linalg.eigvalsh(tensor)
-    scale = np.max(np.abs(principal), axis=-1, keepdims=True)
-    if not np.all(principal > 0):
-        raise InvalidParameterError(f"{owner}: inertia tensor of {label} is not positive definite")
-    total = np.sum(principal, axis=-1, keepdims=True)
-    excess = np.max((2 * principal - total) / scale)
-    if excess > 1e-12:
-        message = (
-            f"{owner}: inertia tensor of {label} breaks the triangle inequality "
-            f"(a principal moment exceeds the sum of the other two by {excess:.2%} of the largest)"
-        )
-        if _STRICT_TRIANGLE.get():
-            raise InvalidParameterError(message + "; measured data may be loaded with load(path, strict=False)")
-        warnings.warn(message, stacklevel=2)
-
-
-@contextlib.contextmanager
-def lenient_triangle_inequality() -> Iterator[None]:
-    """Within this block a broken inertia triangle inequality warns instead of raising.
-
-    Measured bicycles (BicycleParameters' Browser, Yellow, Yellowrev) break it by 1-3%,
-    within measurement error; a non positive-definite tensor still raises.
-    """
-    token = _STRICT_TRIANGLE.set(False)
-    try:
-        yield
-    finally:
-        _STRICT_TRIANGLE.reset(token)

@@ -190,16 +190,6 @@ def named_objective(
 
 # --- bounds and the reparameterization ------------------------------------------------
 
-_POSITIVE = {
-    Benchmark: (
-        "w", "g", "rR", "rF", "mR", "mB", "mH", "mF",
-        "IRxx", "IRyy", "IBxx", "IByy", "IBzz", "IHxx", "IHyy", "IHzz", "IFxx", "IFyy",
-    ),
-    Multibody: ("R_r", "R_f", "W_b", "g", *(f"{p}{i}" for i in range(1, 5) for p in ("m_", "I_xx", "I_yy", "I_zz"))),
-}  # fmt: skip
-_ANGLES = {Benchmark: {"lam": (0.0, math.pi / 2)}, Multibody: {"epsilon": (-math.pi / 2, math.pi / 2)}}
-# Multibody wheel mass centres sit at the axles: set from the geometry, never free.
-_AXLES = {"z_G1": "R_r", "x_G4": "W_b", "z_G4": "R_f", "x_G1": None, "y_G1": None, "y_G4": None}
 _CARRIER = {Benchmark: "mB", Multibody: "m_2"}  # absorbs mass changes under "total_mass"
 _MASSES = {Benchmark: ("mR", "mB", "mH", "mF"), Multibody: ("m_1", "m_2", "m_3", "m_4")}
 
@@ -212,14 +202,13 @@ CONSTRAINTS: dict[str, str] = {
 
 def physical_range(kind: type[Bike], name: str) -> tuple[float, float]:
     """The open interval of values of parameter `name` of `kind` (Benchmark or Multibody)
-    that validity allows on its own (masses, radii, diagonal inertias > 0; lam in
-    (0, pi/2); epsilon in (-pi/2, pi/2)); (-inf, inf) for the others. Joint conditions
-    (triangle inequality, closing geometry) are checked on every iterate instead."""
+    that its validity rules allow on its own (`kind.validity.range`: masses, radii,
+    diagonal inertias > 0; lam and epsilon in (-pi/2, pi/2)); (-inf, inf) for the others.
+    Joint conditions (inertia tensors, cos(beta - epsilon) > 0) are checked on every
+    iterate instead."""
     if name not in kind.names():
         raise InvalidParameterError(f"{kind.__name__}: unknown parameter {name!r}")
-    if name in _POSITIVE[kind]:
-        return 0.0, math.inf
-    return _ANGLES[kind].get(name, (-math.inf, math.inf))
+    return kind.validity.range(name)
 
 
 class _Transform(NamedTuple):
@@ -275,7 +264,7 @@ def _transform(
     for name in free:
         if name not in kind.names():
             raise InvalidParameterError(f"optimize: unknown free parameter {name!r} of {kind.__name__}")
-        if kind is Multibody and name in _AXLES:
+        if name in kind.validity.tied:
             raise InvalidParameterError(f"optimize: {name} puts a wheel mass centre at its axle and cannot be free")
     if len(set(free)) != len(free):
         raise ValueError(f"optimize: free parameters repeat: {list(free)}")
@@ -314,9 +303,7 @@ class _Assembly(NamedTuple):
             carrier = _CARRIER[self.kind]
             total = sum(getattr(bike, m) for m in _MASSES[self.kind])
             full[carrier] = total - sum(full[m] for m in _MASSES[self.kind] if m != carrier)
-        if self.kind is Multibody:
-            full |= {name: full[source] for name, source in _AXLES.items() if source is not None}
-        return self.kind(**full)
+        return self.kind(**full | self.kind.validity.tie(full))
 
 
 def _assembly(bike: Bike, free: Sequence[str], constraints: Sequence[str]) -> _Assembly:

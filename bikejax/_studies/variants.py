@@ -1,23 +1,22 @@
 """Variants of one bicycle: rows of parameter values, their names and their validity.
 
-Conventions and validity rules: `docs/studies.md`."""
+Conventions: the `sweep` module docstring. Validity: each class's `validity` table
+(`bikejax/_parameters/validity.py`), read here, never restated."""
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from .._parameters.benchmark import Benchmark
-from .._parameters.multibody import Multibody, benchmark_inertias, frame_lengths, inertia_tensors
+from .._parameters.multibody import Multibody
 
 Bike = Multibody | Benchmark
 
-TIED = ("x_G1", "y_G1", "z_G1", "x_G4", "y_G4", "z_G4")
+TIED = tuple(Multibody.validity.tied)  # the wheel mass centres, set from R_r, R_f, W_b
 ASYMMETRIC = tuple(f"y_G{i}" for i in (2, 3)) + tuple(
     f"I_{a}{i}" for i in range(1, 5) for a in ("xz", "yz")
 ) + ("I_xy1", "I_xy4")  # fmt: skip
@@ -74,32 +73,10 @@ def grid(axes: Mapping[str, ArrayLike]) -> dict[str, np.ndarray]:
 def unchecked(kind: type, values: Sequence[Array]) -> Bike:
     """A parameter set from traced values (inside jit no validation runs)."""
     fields = dict(zip(kind.names(), values))
-    if kind is Multibody:
-        fields |= {"x_G1": 0.0 * fields["R_r"], "y_G1": 0.0 * fields["R_r"], "z_G1": fields["R_r"]}
-        fields |= {"x_G4": fields["W_b"], "y_G4": 0.0 * fields["W_b"], "z_G4": fields["R_f"]}
-    return kind(**fields)
-
-
-def positive_definite(tensors: Array) -> Array:
-    """Sylvester's criterion on (..., 3, 3) symmetric tensors."""
-    t = tensors
-    minor2 = t[..., 0, 0] * t[..., 1, 1] - t[..., 0, 1] * t[..., 1, 0]
-    return jnp.all((t[..., 0, 0] > 0) & (minor2 > 0) & (jnp.linalg.det(t) > 0), axis=-1)
+    return kind(**fields | kind.validity.tie(fields))
 
 
 def is_valid(bike: Bike) -> Array:
-    """Whether a (traced) variant is a physical bicycle (module docstring)."""
-    finite = jnp.all(jnp.isfinite(jnp.stack(jax.tree.leaves(bike))))
-    if isinstance(bike, Multibody):
-        b = bike
-        positive = jnp.stack([b.R_r, b.R_f, b.W_b, b.g, b.m_1, b.m_2, b.m_3, b.m_4])
-        lengths = jnp.stack(frame_lengths(b.R_r, b.R_f, b.W_b, b.H_f, b.beta, b.epsilon))
-        angles = (jnp.abs(b.epsilon) < math.pi / 2) & (jnp.cos(b.beta - b.epsilon) > 0)
-        shape = angles & jnp.all(lengths > 0)
-        tensors = inertia_tensors(b)
-    else:
-        b = bike
-        positive = jnp.stack([b.w, b.g, b.rR, b.rF, b.mR, b.mB, b.mH, b.mF])
-        shape = (b.lam > 0) & (b.lam < math.pi / 2)
-        tensors = benchmark_inertias(b)
-    return finite & jnp.all(positive > 0) & shape & positive_definite(tensors)
+    """Whether a (traced) variant is a physical bicycle: `bike.valid()`, the class's
+    validity rules without the inertia tolerances (triangle inequality, zero moments)."""
+    return bike.valid()
