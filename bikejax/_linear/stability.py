@@ -344,7 +344,10 @@ def _critical_speeds(bike: Bicycle) -> CriticalSpeeds:
     c = _speed_polynomials(bike)
     h = _hurwitz_quadratic(c)
     w_weave, w_capsize = _critical_roots(h, (c.a0_2, c.a0_1, c.a0_0), c.a1_0, c.a1_1, c.a3_0)
-    return CriticalSpeeds(_safe_sqrt_nan(w_weave), _safe_sqrt_nan(w_capsize))
+    speeds = (_safe_sqrt_nan(w_weave), _safe_sqrt_nan(w_capsize))
+    if not isinstance(bike, LinearModel):  # members a batch rebuilt unchecked holds outside the validity rules
+        speeds = tuple(jnp.where(bike.valid(), s, jnp.nan) for s in speeds)
+    return CriticalSpeeds(*speeds)
 
 
 @jax.custom_jvp
@@ -398,7 +401,9 @@ def critical_speeds(bike: Bicycle) -> CriticalSpeeds:
 
     `weave`: the lowest speed at which the weave pair turns stable; `capsize`: the lowest
     speed above it (above 0 if there is no weave speed) at which the capsize root turns
-    unstable. NaN where a bicycle has no such speed. Differentiable with `jax.grad`
+    unstable. NaN where a bicycle has no such speed, and both NaN for a member that is not
+    a physical bicycle (`bike.valid()` False: a batch rebuilt without checks, e.g. by
+    `jax.tree.map`). Differentiable with `jax.grad`
     wherever the speeds are finite (implicit derivatives of the roots; a NaN speed has a
     zero derivative); works on batched bicycles. For a batch, one `jax.grad` of a summed
     scalar objective is the cheapest derivative, and per-bicycle Jacobians cost half as
