@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import warnings
 
 import jax
 import jax.numpy as jnp
@@ -16,11 +17,14 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 import scipy.stats
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import bikejax
-from bikejax import Multibody, to_benchmark, to_multibody
+from bikejax import Benchmark, Multibody, to_benchmark, to_multibody
 from bikejax._cli import main
 from bikejax._multibody.linearize import linearize
+from bikejax._parameters.validity import lenient_triangle_inequality
 from bikejax._studies import runner, variants
 from bikejax._studies.influence import rank_correlation
 
@@ -117,7 +121,10 @@ def test_invalid_variants_finish_and_are_flagged(mb):
     assert np.all(np.isnan(result.weave[:3])) and np.all(np.isnan(result.eigenvalues[:3]))
     assert result.stable[3] and np.isfinite(result.width[3])
     # geometry that does not close, a steer axis past horizontal, a non positive-definite tensor
-    assert not bikejax.sweep(mb, "R_f", [1.5]).valid[0]  # L_f < 0: the fork axle above the head
+    # L_f < 0 (the front axle's foot on the steer axis above C) is a bicycle since issue 11,
+    # for the sweep as for the constructor: L_f's sign depends on the choice of beta
+    assert bikejax.sweep(mb, "R_f", [1.5]).valid[0]
+    assert float(bikejax.multibody_geometry(mb.replace(R_f=1.5, z_G4=1.5))["L_f"]) < 0
     assert not bikejax.sweep(mb, "epsilon", [2.0]).valid[0]
     assert not bikejax.sweep(mb, "I_xy2", [-6.0]).valid[0]  # I_xx2 I_yy2 < I_xy2^2
     # a physical bicycle without a self-stable band: valid, not stable, NaN width
@@ -132,6 +139,42 @@ def test_invalid_variants_finish_and_are_flagged(mb):
     eigs = bikejax.eigenvalues(heavy_bike, heavy.weave[0] + np.array([0.01, 10, 1000]))
     assert np.all(np.asarray(eigs).real < 0)
     assert heavy.capsize[1] == pytest.approx(6.02426201538837, rel=1e-13)
+
+
+SWEEPABLE = {
+    Benchmark: Benchmark.names(),
+    Multibody: tuple(n for n in Multibody.names() if n not in variants.TIED + variants.ASYMMETRIC),
+}
+ANGLES = ("lam", "epsilon", "beta")
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_constructor_accepts_a_variant_iff_sweep_marks_it_valid(mb, data):
+    """One definition of validity (`validity.py`): `sweep`'s flag and the constructor (its
+    physical conditions; the inertia tolerances only warn, as in sweeps) agree on random
+    variants: parameters scaled by -1.5 ... 2.5 (angles drawn in -2.7 ... 2.7 rad)."""
+    kind = data.draw(st.sampled_from([Benchmark, Multibody]))
+    base = bikejax.benchmark() if kind is Benchmark else mb
+    names = data.draw(st.lists(st.sampled_from(SWEEPABLE[kind]), min_size=1, max_size=3, unique=True))
+    # no subnormal values: XLA on CPU flushes them to zero (w = 1e-313 is 0 in a sweep)
+    normal = st.floats(-1.5, 2.5).filter(lambda k: k == 0 or abs(k) > 1e-200)
+    factor = st.one_of(normal, st.sampled_from([0.0, -1.0, 0.5]))
+    draws = {
+        n: st.floats(-2.0, 2.0) if n in ANGLES else factor.map(lambda k, n=n: k * float(getattr(base, n)))
+        for n in names
+    }
+    rows = data.draw(st.lists(st.fixed_dictionaries(draws), min_size=16, max_size=16))
+    flags = bikejax.sweep(base, {n: [r[n] for r in rows] for n in names}).valid
+    for row, flag in zip(rows, flags):
+        with warnings.catch_warnings(), lenient_triangle_inequality():
+            warnings.simplefilter("ignore")
+            try:
+                base.replace(**row | kind.validity.tie(base.to_dict() | row))
+                accepted = True
+            except bikejax.InvalidParameterError:
+                accepted = False
+        assert accepted == flag, row
 
 
 def test_names_that_cannot_be_swept_raise(mb):

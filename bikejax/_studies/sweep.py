@@ -17,13 +17,15 @@ Conventions for `Multibody` variants:
   wheel's diametral inertia is I_xx1 (I_xx4); varying I_yy1 (I_yy4) alone has no effect
   on the constant-coefficient linear model (`to_benchmark` reads I_xx, as Meijaard's
   axisymmetric wheel has I_zz = I_xx in his axes).
-* The triangle inequality of inertia is not required (the seed's sweeps break it, e.g.
-  I_zz4 = 0.42 kg m^2 in Figure 14).
+* The inertia tolerances (the triangle inequality, a zero principal moment) are not
+  required (the seed's sweeps break the triangle inequality, e.g. I_zz4 = 0.42 kg m^2 in
+  Figure 14).
 
-Validity (`valid`): finite values; R_r, R_f, W_b, g and the masses > 0; |epsilon| < pi/2
-and cos(beta - epsilon) > 0; the geometry closes (L_r > 0, L_f > 0, seed Eq. 13); every
-inertia tensor positive definite (Sylvester's leading minors). For `Benchmark` variants:
-finite; w, g, rR, rF and the masses > 0; 0 < lam < pi/2; inertia positive definite.
+Validity (`valid`): the class's validity rules (`Multibody.validity`, `Benchmark.validity`,
+`bikejax/_parameters/validity.py`), the same the constructors check, as a traced flag:
+finite values; radii, wheelbase, g and the masses > 0; the steer axis tilt in
+(-pi/2, pi/2), and for a `Multibody` cos(beta - epsilon) > 0 (then the geometry closes,
+seed Eq. 13, with L_r and L_f of either sign); no negative principal moment of inertia.
 `stable`: valid with a self-stable band, weave speed < v < capsize speed; the capsize
 speed is +inf where the bicycle stays stable above its weave speed (no real root turns
 unstable). Invalid variants, and speeds that do not exist, are NaN with a False flag,
