@@ -1,8 +1,10 @@
 """Multibody parameters: conversion to and from the benchmark, seed Tables 3-4, validation."""
 
 import math
+import pathlib
 import warnings
 
+import bicycleparameters
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -10,6 +12,7 @@ import pytest
 
 import bikejax
 from bikejax import InvalidParameterError, Multibody, multibody_geometry, to_benchmark, to_multibody
+from bikejax._parameters.validity import lenient_triangle_inequality
 
 
 def _relative_error(a: bikejax.Benchmark, b: bikejax.Benchmark) -> float:
@@ -183,3 +186,46 @@ def test_to_benchmark_rejects_non_benchmark_bicycles():
 def test_traced_conversion_skips_checks():
     lam = jax.grad(lambda b: to_multibody(b).H_f)(bikejax.benchmark()).lam
     assert float(lam) == pytest.approx(0.35 * math.cos(math.pi / 10) + 0.08 * math.sin(math.pi / 10))
+
+
+FORWARD_TILTED = ("benchmark-extendedoptc.yml", "benchmark-pistarideroptimized3ms.yml", "benchmark-realizedopttwo.yml")
+
+
+def _shipped(name: str) -> bikejax.Benchmark:
+    path = pathlib.Path(bicycleparameters.__file__).parent / "tests" / "parameter_sets" / name
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # extra entries; extendedoptc's IHyy = 0 (a zero principal moment)
+        return bikejax.load(path, strict=False)
+
+
+def test_forward_tilted_and_reversed_geometries_convert_and_linearize():
+    """Steer axes tilted forward (lam < 0: BicycleParameters' optimized designs), a front
+    axle whose foot on the steer axis lies above C (L_f < 0: extendedoptc's 1 m rear
+    wheel) and a steer axis passing behind the rear axle (L_r < 0) are bicycles: the
+    conversion is exact and the independent multibody linearization equals the closed form."""
+    bikes = {name: _shipped(name) for name in FORWARD_TILTED}
+    bikes["L_r < 0"] = bikejax.benchmark().replace(lam=1.45)
+    for name, bike in bikes.items():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            mb = to_multibody(bike)
+            assert _relative_error(bike, to_benchmark(mb)) < 1e-14, name
+        for label, a, b in zip(("M", "C1", "K0", "K2"), bikejax.linearize(mb), bikejax.canonical(bike)):
+            assert float(np.max(np.abs(a - b)) / np.max(np.abs(b))) < 1e-11, (name, label)
+    assert all(float(bikes[n].lam) < 0 for n in FORWARD_TILTED)
+    assert float(multibody_geometry(to_multibody(bikes["L_r < 0"]))["L_r"]) < 0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert float(multibody_geometry(to_multibody(bikes[FORWARD_TILTED[0]]))["L_f"]) < 0
+
+
+def test_a_zero_principal_moment_needs_strict_false():
+    """extendedoptc gives IHyy = 0: positive semi-definite only (the linear model does not
+    see IHyy), an error by default and a warning with strict=False; negative still raises."""
+    bike = _shipped(FORWARD_TILTED[0])
+    assert float(bike.IHyy) == 0.0
+    with pytest.raises(InvalidParameterError, match="front frame .*zero principal moment.*strict=False"):
+        bike.replace(IHyy=0.0)
+    with pytest.raises(InvalidParameterError, match="front frame .*not positive definite"):
+        with lenient_triangle_inequality():
+            bike.replace(IHyy=-1e-3)

@@ -198,12 +198,12 @@ class Validity:
         failed = [c for c in conditions if not c.tolerance and not np.all(c.holds(values, np))]
         if failed:
             raise InvalidParameterError(f"{owner}: {_sentences(failed, values)}")
-        for c in conditions:
-            if c.tolerance and not np.all(c.holds(values, np)):
-                message = f"{owner}: {_sentences([c], values)}"
-                if _STRICT.get():
-                    raise InvalidParameterError(message + "; measured data may be loaded with load(path, strict=False)")
-                warnings.warn(message, stacklevel=2)
+        broken = [c for c in conditions if c.tolerance and not np.all(c.holds(values, np))]
+        if broken:
+            message = f"{owner}: {_sentences(broken, values)}"
+            if _STRICT.get():
+                raise InvalidParameterError(message + "; measured data may be loaded with load(path, strict=False)")
+            warnings.warn(message, stacklevel=2)
 
 
 def _sentences(conditions: list[Condition], values: Mapping[str, np.ndarray]) -> str:
