@@ -121,3 +121,18 @@ def test_traced_values_skip_validation():
     # inside jit a negative mass cannot be detected; the check happens at the boundary
     out = jax.jit(lambda m: bikejax.benchmark().replace(mB=m).mB * 2)(-1.0)
     assert out == -2.0
+
+
+def test_a_batch_rebuilt_unchecked_flags_bad_members_and_gives_nan_speeds():
+    """`jax.tree.map`/`unflatten` rebuild a batch without checks (module docstring of
+    parameter_set): a member with IBxx < 0 is flagged by `valid()` and both its critical
+    speeds are NaN (the capsize speed, which IBxx does not enter, was finite)."""
+    bike = bikejax.benchmark()
+    leaves = [np.array([v, -v]) if n == "IBxx" else np.array([v, v]) for n, v in bike.to_dict().items()]
+    batch = jax.tree.unflatten(jax.tree.structure(bike), leaves)
+    np.testing.assert_array_equal(batch.valid(), [True, False])
+    weave, capsize = bikejax.critical_speeds(batch)
+    assert weave[0] == pytest.approx(4.29238253634111, rel=1e-12) and np.isnan(weave[1])
+    assert capsize[0] == pytest.approx(6.02426201538837, rel=1e-12) and np.isnan(capsize[1])
+    with pytest.raises(InvalidParameterError, match="rear frame"):
+        batch.validate()
