@@ -66,7 +66,8 @@ class Condition(NamedTuple):
     measure: Callable[[Values, Any], Any] | None = None
 
 
-def _value(values: Values, entry: Entry, like: str, xp) -> Any:
+def _value(values: Values, entry: Entry, like: str) -> Any:
+    """A field's value, or a constant broadcast like the field `like`."""
     return values[entry] if isinstance(entry, str) else entry + 0.0 * values[like]
 
 
@@ -84,7 +85,7 @@ def principal_minors(entries: tuple[Any, ...], xp) -> tuple[Any, ...]:
 
 def _triangle_excess(entries: tuple[Any, ...], xp) -> Any:
     """max_i (2 p_i - sum p) / max |p| over the principal moments p (> 0: broken)."""
-    xx, yy, zz, xy, xz, yz = entries
+    xx, yy, zz, xy, xz, yz = xp.broadcast_arrays(*entries)
     rows = [xp.stack([a, b, c], -1) for a, b, c in ((xx, xy, xz), (xy, yy, yz), (xz, yz, zz))]
     principal = xp.linalg.eigvalsh(xp.stack(rows, -2))
     scale = xp.max(xp.abs(principal), axis=-1)
@@ -119,6 +120,7 @@ class Validity:
     tie_scale: tuple[str, ...] = ()
     joint: tuple[Condition, ...] = ()
 
+    @functools.cached_property
     def conditions(self) -> tuple[Condition, ...]:
         """Every condition, in the order errors report them."""
         out = [Condition((n,), "must be > 0", lambda v, xp, n=n: v[n] > 0) for n in self.positive]
@@ -129,10 +131,9 @@ class Validity:
         for n, (entry, meaning) in self.tied.items():
             out.append(Condition((n,), f"must {meaning}", functools.partial(self._tie_holds, n, entry)))
         for label, entries in self.inertias.items():
-            like = next(e for e in entries if isinstance(e, str))
 
-            def tensor(v, xp, entries=entries, like=like):
-                return tuple(_value(v, e, like, xp) for e in entries)
+            def tensor(v, xp, entries=entries):
+                return tuple(v[e] if isinstance(e, str) else e for e in entries)
 
             def minimum(v, xp, tensor=tensor):
                 return functools.reduce(xp.minimum, principal_minors(tensor(v, xp), xp))
@@ -167,11 +168,11 @@ class Validity:
 
     def _tie_holds(self, name: str, entry: Entry, v: Values, xp) -> Any:
         scale = functools.reduce(xp.maximum, [xp.abs(v[s]) for s in self.tie_scale])
-        return xp.abs(v[name] - _value(v, entry, self.tie_scale[0], xp)) <= 1e-12 * scale
+        return xp.abs(v[name] - _value(v, entry, self.tie_scale[0])) <= 1e-12 * scale
 
     def tie(self, values: Values) -> dict[str, Any]:
         """The tied fields' values from the others (traceable): `values | tie(values)`."""
-        return {n: _value(values, entry, self.tie_scale[0], jnp) for n, (entry, _) in self.tied.items()}
+        return {n: _value(values, entry, self.tie_scale[0]) for n, (entry, _) in self.tied.items()}
 
     def range(self, name: str) -> tuple[float, float]:
         """The open interval a single field may take on its own: (0, inf) for `positive`
@@ -187,18 +188,17 @@ class Validity:
         condition but the tolerances (jax.numpy; no Python branch on values)."""
         v = {n: jnp.asarray(x, jnp.float64) for n, x in values.items()}
         flags = [jnp.isfinite(x) for x in v.values()]
-        flags += [c.holds(v, jnp) for c in self.conditions() if not c.tolerance]
+        flags += [c.holds(v, jnp) for c in self.conditions if not c.tolerance]
         return functools.reduce(operator.and_, flags)
 
     def check(self, values: Mapping[str, np.ndarray], owner: str) -> None:
         """Raise `InvalidParameterError` naming every parameter that breaks a physical
         condition (NumPy arrays of one batch shape), then the tolerances (an error, or a
         warning within `lenient_triangle_inequality()`)."""
-        conditions = self.conditions()
-        failed = [c for c in conditions if not c.tolerance and not np.all(c.holds(values, np))]
+        failed = [c for c in self.conditions if not c.tolerance and not c.holds(values, np).all()]
         if failed:
             raise InvalidParameterError(f"{owner}: {_sentences(failed, values)}")
-        broken = [c for c in conditions if c.tolerance and not np.all(c.holds(values, np))]
+        broken = [c for c in self.conditions if c.tolerance and not c.holds(values, np).all()]
         if broken:
             message = f"{owner}: {_sentences(broken, values)}"
             if _STRICT.get():

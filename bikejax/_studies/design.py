@@ -18,7 +18,7 @@ so `jax.grad` works on them:
 runs optax on an unconstrained reparameterization of the free parameters (module
 `_Transform`: a sigmoid onto finite bounds, an exponential onto half-open ones), rejects
 (by halving) any step that leaves the physically valid set (`validate()` on every
-iterate: PD inertias, triangle inequality, closing geometry), and returns an
+iterate: the class's `validity` rules, with the triangle inequality), and returns an
 `OptimizeResult` with the bicycle, the path and the final gradient.
 """
 
