@@ -1,0 +1,172 @@
+"""Handling quality of a bicycle under the compensatory rider model (Moore, Hubbard, Hess 2016).
+
+With the rider's delta, phi' and phi loops closed (gains `rider_gains`) and phi_c the input,
+
+    HQM(omega) = |400 / ((j w)^2 + 40 j w + 400)| |(phi' + delta / k_phidot) / phi_c (j w)| / |k_phi|,
+
+the form of the published code (reference file `moore2016_handling.md`). Below 5 the handling is
+level 1 (good), 5 to 8 level 2, above 8 level 3.
+
+* `handling_quality(bike, speed, omega)`: the curve, its peak, the level, the gains, the closed
+  loop's eigenvalues and whether it is stable.
+* `peak_hqm(bike, speed)`: max over omega >= 0 of HQM, by continuous maximization (grid seeds and
+  safeguarded Newton, `_rider`); its derivative holds the maximizing frequency fixed (envelope
+  theorem: dHQM/domega = 0 there), and the gains' derivatives come from the implicit function
+  theorem, so `jax.grad` of it is exact.
+* `worst_peak_hqm(bike, speeds)`: a smooth maximum of the peaks over several speeds, for design.
+* `handling_cost(bike, speed)`: `peak_hqm` made finite for an optimizer where no gain set is
+  admissible.
+
+Method and departures from the reference: docs/handling.md.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike
+
+from ._benchmark import Benchmark
+from ._multibody_parameters import Multibody
+from ._rider import (
+    RiderGains,
+    broadcast,
+    check_speed,
+    closed_loop_matrix,
+    gains_of,
+    hqm_response,
+    no_gains_message,
+    rider_candidates,
+    select,
+)
+
+__all__ = [
+    "LEVELS",
+    "HandlingQuality",
+    "handling_cost",
+    "handling_level",
+    "handling_quality",
+    "peak_hqm",
+    "worst_peak_hqm",
+]
+
+Bike = Benchmark | Multibody
+LEVELS = (5.0, 8.0)  # HQM below the first: level 1; up to the second: level 2; above: level 3
+PENALTY = 10.0  # handling_cost where no gain set is admissible (the published code's floor for unstable loops)
+
+
+class HandlingQuality(NamedTuple):
+    """What `handling_quality` returns (leading batch axes of bicycles and speeds).
+
+    `omega` (n,) [rad/s]; `hqm` (..., n) |HQM(j omega)| [-]; `peak` [-] and `peak_frequency`
+    [rad/s] of the continuous maximum; `level` 1, 2 or 3 (`handling_level`); `gains`
+    (`RiderGains`); `eigenvalues` (..., 8) [1/s] of the whole closed loop (state phi, delta,
+    phi', delta', steer torque and its rate, heading, lateral position); `stable` all of them in
+    the open left half-plane. Where no gain set is admissible (`gains.admissible` False) the
+    numbers are NaN, `peak` is inf, `level` 3 and `stable` False.
+    """
+
+    omega: Array
+    hqm: Array
+    peak: Array
+    peak_frequency: Array
+    level: Array
+    gains: RiderGains
+    eigenvalues: Array
+    stable: Array
+
+
+def handling_level(hqm: ArrayLike) -> Array:
+    """The handling level of an HQM value: 1 below 5, 2 from 5 to 8, 3 above 8 (0 for NaN)."""
+    h = jnp.asarray(hqm, jnp.float64)
+    return jnp.where(jnp.isnan(h), 0, 1 + (h >= LEVELS[0]).astype(jnp.int32) + (h > LEVELS[1]).astype(jnp.int32))
+
+
+@jax.jit
+def _quality(bike: Benchmark, speed: Array, omega: Array):
+    def one(b, v):
+        candidates = rider_candidates(b, v)
+        _, slot = select(candidates)
+        gains = gains_of(slot, jnp.sum(candidates.valid))
+        safe = jax.tree.map(lambda x: jnp.where(slot.valid, x, 0.0), gains)
+        eigenvalues = jnp.linalg.eigvals(closed_loop_matrix(b, v, safe))
+        eigenvalues = jnp.where(slot.valid, eigenvalues, jnp.nan)
+        hqm = jnp.where(slot.valid, hqm_response(slot.k_delta, slot.U, slot.P, omega), jnp.nan)
+        stable = slot.valid & jnp.all(jnp.real(eigenvalues) < 0)
+        return hqm, slot.peak, jnp.where(slot.valid, slot.peak_frequency, jnp.nan), gains, eigenvalues, stable
+
+    return jax.vmap(one)(bike, speed)
+
+
+def handling_quality(bike: Bike, speed: ArrayLike, omega: ArrayLike | None = None) -> HandlingQuality:
+    """The handling quality metric of `bike` at `speed` [m/s] at the frequencies `omega` [rad/s]
+    (default: the published grid linspace(0.01, 40, 100)), with its peak, level, the rider's
+    gains and the closed loop's eigenvalues. Batched over bicycles and speeds like `rider_gains`;
+    a single bicycle at a single speed without admissible gains raises ValueError.
+    """
+    v = check_speed(speed, "handling_quality")
+    w = jnp.linspace(0.01, 40.0, 100) if omega is None else jnp.asarray(omega, jnp.float64).reshape(-1)
+    flat, v, shape = broadcast(bike, v)
+    hqm, peak, peak_frequency, gains, eigenvalues, stable = _quality(flat, v, w)
+    unflat = lambda x: x.reshape(*shape, *x.shape[1:])  # noqa: E731
+    gains = jax.tree.map(unflat, gains)
+    if shape == () and not isinstance(gains.admissible, jax.core.Tracer) and not bool(gains.admissible):
+        raise ValueError(no_gains_message("handling_quality", float(v[0])))
+    peak = unflat(peak)
+    return HandlingQuality(
+        omega=w, hqm=unflat(hqm), peak=peak, peak_frequency=unflat(peak_frequency), level=handling_level(peak),
+        gains=gains, eigenvalues=unflat(eigenvalues), stable=unflat(stable),
+    )  # fmt: skip
+
+
+def _peaks(bike: Benchmark, speed: Array) -> tuple[Array, Array]:
+    """(peak HQM, admissible) for flattened bicycles and speeds."""
+
+    def one(b, v):
+        _, slot = select(rider_candidates(b, v))
+        return slot.peak, slot.valid
+
+    return jax.vmap(one)(bike, speed)
+
+
+_peaks_jit = jax.jit(_peaks)
+
+
+def peak_hqm(bike: Bike, speed: ArrayLike) -> Array:
+    """The peak over frequency of the handling quality metric at `speed` [m/s] [-].
+
+    A continuous maximum over omega >= 0 (not a grid), differentiable: the maximizing frequency
+    is held fixed (envelope theorem) and the gains are differentiated through their roots.
+    Batched like `rider_gains`; where no gain set is admissible it is +inf (zero gradient), and a
+    single bicycle at a single concrete speed without one raises ValueError.
+    """
+    v = check_speed(speed, "peak_hqm")
+    flat, v, shape = broadcast(bike, v)
+    peak, valid = _peaks_jit(flat, v)
+    if shape == () and not isinstance(valid, jax.core.Tracer) and not bool(valid[0]):
+        raise ValueError(no_gains_message("peak_hqm", float(v[0])))
+    return peak.reshape(shape)
+
+
+def handling_cost(bike: Bike, speed: ArrayLike = 5.0) -> Array:
+    """`peak_hqm` at `speed` [m/s], or `PENALTY` (10, with a zero gradient) where no gain set
+    is admissible: a finite objective to minimize (a single bicycle, scalar speed)."""
+    v = check_speed(speed, "handling_cost")
+    flat, v, shape = broadcast(bike, jnp.reshape(v, ()))
+    peak, valid = _peaks_jit(flat, v)
+    return jnp.where(valid, peak, PENALTY).reshape(shape)
+
+
+def worst_peak_hqm(bike: Bike, speeds: ArrayLike = (3.0, 4.0, 5.0, 6.0, 7.0, 8.0), *, p: float = 40.0) -> Array:
+    """A smooth maximum of `handling_cost` over `speeds` [m/s]: the p-norm (sum h_i^p)^(1/p) of
+    the peaks h_i, between max h_i and n^(1/p) max h_i (at most 4.6 % above for 6 speeds and
+    p = 40). It is log-sum-exp of log h_i at temperature 1/p, so smooth where the largest peak
+    changes speed (the exact max has a kink there, on which gradient steps zigzag) and
+    independent of the scale of h. A single bicycle; speeds static."""
+    flat, v, _ = broadcast(bike, check_speed(jnp.asarray(speeds, jnp.float64), "worst_peak_hqm").reshape(-1))
+    peaks, valid = _peaks_jit(flat, v)
+    h = jnp.where(valid, peaks, PENALTY)
+    top = jax.lax.stop_gradient(jnp.max(h))
+    return top * jnp.sum((h / top) ** p) ** (1.0 / p)
