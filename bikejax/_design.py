@@ -18,7 +18,8 @@ so `jax.grad` works on them:
 runs optax on an unconstrained reparameterization of the free parameters (module
 `_Transform`: a sigmoid onto finite bounds, an exponential onto half-open ones), rejects
 (by halving) any step that leaves the physically valid set (`validate()` on every
-iterate: PD inertias, triangle inequality, closing geometry), and returns an
+iterate: PD inertias, triangle inequality, closing geometry) or the objective's domain
+(a non-finite value, e.g. no admissible rider gains for `peak_hqm`), and returns an
 `OptimizeResult` with the bicycle, the path and the final gradient.
 """
 
@@ -428,7 +429,7 @@ def optimize(
             break
         if k == steps:
             break
-        accepted = _valid_step(setup, bike, limits, u, proposal)
+        accepted = _valid_step(setup, bike, base, limits, u, proposal)
         if accepted is None:
             status = "stalled"
             break
@@ -478,8 +479,13 @@ def _to_physical(transform: _Transform, limits: Array, u: Array) -> dict[str, fl
     return {k: float(v) for k, v in _physical(transform, limits, u).items()}
 
 
-def _valid_step(setup: _Setup, bike: Bike, limits: Array, u: Array, proposal: Array, halvings: int = 30):
-    """(u, free parameter values) of the first valid bicycle among: the proposal; the
+@jax.jit(static_argnames=("setup",))
+def _finite(setup: _Setup, bike: Bike, limits: Array, u: Array) -> Array:
+    return jnp.isfinite(setup.objective(setup.assembly(bike, setup.transform.physical(limits, u))))
+
+
+def _valid_step(setup: _Setup, bike: Bike, base: Bike, limits: Array, u: Array, proposal: Array, halvings: int = 30):
+    """(u, free parameter values) of the first valid bicycle with a finite objective among: the proposal; the
     proposal with one coordinate kept at u (in order: a joint condition active on that
     parameter, as a triangle inequality IFyy <= 2 IFxx, stops only its move); the proposal
     halved toward u, up to `halvings` times. None if none is valid."""
@@ -490,7 +496,8 @@ def _valid_step(setup: _Setup, bike: Bike, limits: Array, u: Array, proposal: Ar
         physical = _to_physical(setup.transform, limits, candidate)
         try:
             setup.assembly(bike, physical)
-            return candidate, physical
+            if bool(_finite(setup, base, limits, candidate)):
+                return candidate, physical
         except InvalidParameterError:
             continue
     return None

@@ -14,8 +14,6 @@ level 1 (good), 5 to 8 level 2, above 8 level 3.
   theorem: dHQM/domega = 0 there), and the gains' derivatives come from the implicit function
   theorem, so `jax.grad` of it is exact.
 * `worst_peak_hqm(bike, speeds)`: a smooth maximum of the peaks over several speeds, for design.
-* `handling_cost(bike, speed)`: `peak_hqm` made finite for an optimizer where no gain set is
-  admissible.
 
 Method and departures from the reference: docs/handling.md.
 """
@@ -45,7 +43,6 @@ from ._rider import (
 __all__ = [
     "LEVELS",
     "HandlingQuality",
-    "handling_cost",
     "handling_level",
     "handling_quality",
     "peak_hqm",
@@ -54,7 +51,6 @@ __all__ = [
 
 Bike = Benchmark | Multibody
 LEVELS = (5.0, 8.0)  # HQM below the first: level 1; up to the second: level 2; above: level 3
-PENALTY = 10.0  # handling_cost where no gain set is admissible (the published code's floor for unstable loops)
 
 
 class HandlingQuality(NamedTuple):
@@ -150,23 +146,15 @@ def peak_hqm(bike: Bike, speed: ArrayLike) -> Array:
     return peak.reshape(shape)
 
 
-def handling_cost(bike: Bike, speed: ArrayLike = 5.0) -> Array:
-    """`peak_hqm` at `speed` [m/s], or `PENALTY` (10, with a zero gradient) where no gain set
-    is admissible: a finite objective to minimize (a single bicycle, scalar speed)."""
-    v = check_speed(speed, "handling_cost")
-    flat, v, shape = broadcast(bike, jnp.reshape(v, ()))
-    peak, valid = _peaks_jit(flat, v)
-    return jnp.where(valid, peak, PENALTY).reshape(shape)
-
-
 def worst_peak_hqm(bike: Bike, speeds: ArrayLike = (3.0, 4.0, 5.0, 6.0, 7.0, 8.0), *, p: float = 40.0) -> Array:
-    """A smooth maximum of `handling_cost` over `speeds` [m/s]: the p-norm (sum h_i^p)^(1/p) of
-    the peaks h_i, between max h_i and n^(1/p) max h_i (at most 4.6 % above for 6 speeds and
-    p = 40). It is log-sum-exp of log h_i at temperature 1/p, so smooth where the largest peak
-    changes speed (the exact max has a kink there, on which gradient steps zigzag) and
-    independent of the scale of h. A single bicycle; speeds static."""
+    """A smooth maximum over `speeds` [m/s] of the peaks h_i = `peak_hqm` of a single bicycle:
+    the p-norm (sum h_i^p)^(1/p), between max h_i and n^(1/p) max h_i (at most 4.6 % above for
+    6 speeds and p = 40). It is log-sum-exp of log h_i at temperature 1/p: smooth where the
+    largest peak changes speed (the exact max has a kink there, on which gradient steps
+    zigzag) and independent of the scale of h. +inf where some speed has no admissible gains."""
     flat, v, _ = broadcast(bike, check_speed(jnp.asarray(speeds, jnp.float64), "worst_peak_hqm").reshape(-1))
-    peaks, valid = _peaks_jit(flat, v)
-    h = jnp.where(valid, peaks, PENALTY)
+    h, _ = _peaks(flat, v)
     top = jax.lax.stop_gradient(jnp.max(h))
-    return top * jnp.sum((h / top) ** p) ** (1.0 / p)
+    finite = jnp.isfinite(top)
+    safe = jnp.where(jnp.isfinite(h) & finite, h, 1.0) / jnp.where(finite, top, 1.0)
+    return jnp.where(finite, top * jnp.sum(safe**p) ** (1.0 / p), jnp.inf)

@@ -206,7 +206,8 @@ def _hurwitz(p: Array) -> Array:
 class Candidates(NamedTuple):
     """Every gain set of one bicycle at one speed, (7 delta roots x 8 phi' roots) slots, flattened.
 
-    Fields as `RiderGains` (arrays of 56 slots), `valid` where the slot is an admissible set,
+    Fields as `RiderGains` (arrays of 56 slots), `exists` where the slot holds a root of both
+    pole placements with finite gains, `valid` where it is an admissible set (stable too),
     `peak` [-], `peak_frequency` [rad/s] of the HQM (inf where not admissible), and the
     polynomials of the roll loop: `U` (numerator of the metric before its gain) and `P` (its
     characteristic polynomial) and the whole closed loop's `Q` (the 8 closed-loop poles).
@@ -219,6 +220,7 @@ class Candidates(NamedTuple):
     k_y: Array
     w_delta: Array
     w_phidot: Array
+    exists: Array
     valid: Array
     peak: Array
     peak_frequency: Array
@@ -338,18 +340,17 @@ def rider_candidates(bike: Benchmark, speed: Array) -> Candidates:
     valid = valid_delta[:, None] & valid_phidot
     kp2 = jnp.where(valid, k_phidot, 1.0)
     k_phi, k_psi, k_y, U, P_phi, Q = jax.vmap(jax.vmap(outer, (None, None, 0)), (0, 0, 0))(P_delta, k_delta, kp2)
-    finite = jnp.isfinite(k_phi) & jnp.isfinite(k_psi) & jnp.isfinite(k_y)
+    exists = valid & jnp.isfinite(k_phi) & jnp.isfinite(k_psi) & jnp.isfinite(k_y) & (pl.v > 0)
     stable = jax.vmap(jax.vmap(_hurwitz))(P_phi) & jax.vmap(jax.vmap(_hurwitz))(Q)
-    valid &= finite & stable & (pl.v > 0)
     flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731
-    U, P_phi, Q, valid = flat(U), flat(P_phi), flat(Q), flat(valid)
+    U, P_phi, Q, exists, valid = flat(U), flat(P_phi), flat(Q), flat(exists), flat(exists & stable)
     w_peak = jax.vmap(_peak_frequency)(U, P_phi)
     kd_flat = flat(kd2)
     peak = jax.vmap(hqm_response)(kd_flat, U, P_phi, jax.lax.stop_gradient(w_peak))
     inf = jnp.inf
     return Candidates(
         k_delta=kd_flat, k_phidot=flat(kp2), k_phi=flat(k_phi), k_psi=flat(k_psi), k_y=flat(k_y),
-        w_delta=flat(jnp.broadcast_to(w_delta[:, None], w_phidot.shape)), w_phidot=flat(w_phidot), valid=valid,
+        w_delta=flat(jnp.broadcast_to(w_delta[:, None], w_phidot.shape)), w_phidot=flat(w_phidot), exists=exists, valid=valid,
         peak=jnp.where(valid, peak, inf), peak_frequency=jnp.where(valid, w_peak, inf), U=U, P=P_phi, Q=Q,
     )  # fmt: skip
 
