@@ -5,7 +5,8 @@ here is float64, and so is any JAX code you run after `import bikejax`.
 
 Data flows one way: parameters (`Benchmark`, `Multibody`) -> models (`canonical`, the
 multibody `bicycle` and its `linearize`) -> analysis (`eigenvalues`, `critical_speeds`,
-`simulate`, `sweep`, `influence_index`, `optimize`) -> `plot` and the `bikejax` command.
+`simulate`, `sweep`, `influence_index`, handling under a rider model (`rider_gains`,
+`handling_quality`, `peak_hqm`), `optimize`) -> `plot` and the `bikejax` command.
 """
 
 import importlib.metadata
@@ -34,6 +35,13 @@ from ._design import stability_margin as stability_margin  # noqa: E402
 from ._design import weave_damping as weave_damping  # noqa: E402
 from ._design import weave_speed as weave_speed  # noqa: E402
 from ._design import weave_speed_error as weave_speed_error  # noqa: E402
+from ._handling import LEVELS as LEVELS  # noqa: E402
+from ._handling import HandlingQuality as HandlingQuality  # noqa: E402
+from ._handling import handling_bounds as handling_bounds  # noqa: E402
+from ._handling import handling_level as handling_level  # noqa: E402
+from ._handling import handling_quality as handling_quality  # noqa: E402
+from ._handling import peak_hqm as peak_hqm  # noqa: E402
+from ._handling import worst_peak_hqm as worst_peak_hqm  # noqa: E402
 from ._integrate import RESULTS as RESULTS  # noqa: E402
 from ._integrate import Trajectory as Trajectory  # noqa: E402
 from ._integrate import simulate as simulate  # noqa: E402
@@ -49,6 +57,8 @@ from ._multibody_parameters import multibody_geometry as multibody_geometry  # n
 from ._multibody_parameters import to_benchmark as to_benchmark  # noqa: E402
 from ._multibody_parameters import to_multibody as to_multibody  # noqa: E402
 from ._parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
+from ._rider import RiderGains as RiderGains  # noqa: E402
+from ._rider import rider_gains as rider_gains  # noqa: E402
 from ._stability import MODES as MODES  # noqa: E402
 from ._stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
 from ._stability import LinearModel as LinearModel  # noqa: E402

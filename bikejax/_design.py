@@ -13,6 +13,9 @@ so `jax.grad` works on them:
   [rad/(N m)], the handling transfer of the linear model.
 * `peak_roll(bike, simulate)`: the largest |roll| [rad] of a run of any simulate-like
   callable (the nonlinear integrator, `bikejax.simulate`, adapted by a lambda).
+* handling under the rider model (`_handling`): `peak_hqm(bike, speed)` at one speed and
+  `worst_peak_hqm(bike)` over 3-8 m/s; `handling_bounds(bike, free)` gives their published
+  bounds (wheelbase lower bound of Moore et al. 2016).
 
 `optimize(bike, objective, free, bounds=..., constraints=..., steps=..., optimizer=...)`
 runs optax on an unconstrained reparameterization of the free parameters (module
@@ -38,6 +41,7 @@ import optax
 from jaxtyping import Array, ArrayLike, Float
 
 from ._benchmark import Benchmark
+from ._handling import peak_hqm, worst_peak_hqm
 from ._multibody_parameters import Multibody, as_benchmark
 from ._parameter_set import InvalidParameterError
 from ._stability import critical_speeds, eigenvalues, linear_model
@@ -168,6 +172,8 @@ OBJECTIVES: dict[str, str] = {
     "weave-speed": "minimize weave_speed_error, (v_w - target)^2 [m^2/s^2]",
     "weave-damping": "maximize weave_damping at speed, -Re(lambda_weave) [1/s]",
     "roll-gain": "maximize roll_steer_gain at speed and frequency, |roll / steer torque| [rad/(N m)]",
+    "handling": "minimize peak_hqm at speed, the peak handling quality metric of the rider model [-]",
+    "handling-range": "minimize worst_peak_hqm, a smooth max of peak_hqm over 3-8 m/s [-]",
 }
 """The objectives by name (command line), each with its default sense."""
 
@@ -177,12 +183,14 @@ def named_objective(
     name: str, *, speed: float = 5.0, frequency: float = 0.0, target: float = 3.0
 ) -> tuple[Objective, bool]:
     """(objective, maximize) for a name of `OBJECTIVES`; `speed` [m/s] and `frequency`
-    [rad/s] parameterize weave-damping and roll-gain, `target` [m/s] weave-speed."""
+    [rad/s] parameterize weave-damping, roll-gain and handling, `target` [m/s] weave-speed."""
     table: dict[str, tuple[Objective, bool]] = {
         "band-width": (band_width, True),
         "weave-speed": (lambda bike: weave_speed_error(bike, target), False),
         "weave-damping": (lambda bike: weave_damping(bike, speed), True),
         "roll-gain": (lambda bike: roll_steer_gain(bike, speed, frequency), True),
+        "handling": (lambda bike: peak_hqm(bike, speed), False),
+        "handling-range": (worst_peak_hqm, False),
     }
     if name not in table:
         raise ValueError(f"unknown objective {name!r}; known: {', '.join(OBJECTIVES)}")

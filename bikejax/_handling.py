@@ -22,8 +22,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import math
+
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from ._benchmark import Benchmark
@@ -42,6 +45,7 @@ from ._rider import (
 
 __all__ = [
     "LEVELS",
+    "handling_bounds",
     "HandlingQuality",
     "handling_level",
     "handling_quality",
@@ -158,3 +162,14 @@ def worst_peak_hqm(bike: Bike, speeds: ArrayLike = (3.0, 4.0, 5.0, 6.0, 7.0, 8.0
     finite = jnp.isfinite(top)
     safe = jnp.where(jnp.isfinite(h) & finite, h, 1.0) / jnp.where(finite, top, 1.0)
     return jnp.where(finite, top * jnp.sum(safe**p) ** (1.0 / p), jnp.inf)
+
+
+def handling_bounds(bike: Benchmark, free: tuple[str, ...] = ("c", "w", "lam", "rF")) -> dict[str, tuple[float, float]]:
+    """The bounds of the published optimal-handling design (Moore, Hubbard, Hess 2016) for the
+    free `Benchmark` parameters among c, w, lam, rF: the wheelbase at least the x of the mass
+    centre of the rear and front frames, w >= (mH xH + mB xB) / (mH + mB) [m] (the rider sits
+    ahead of the rear contact), lam in (0, pi/2) and rF > 0 (the physical ranges; the paper
+    allows |lam| <= pi/2, the benchmark parameterization needs lam > 0); trail c free."""
+    w_min = float((np.asarray(bike.mH) * bike.xH + np.asarray(bike.mB) * bike.xB) / (bike.mH + bike.mB))
+    table = {"w": (w_min, math.inf), "lam": (0.0, math.pi / 2), "rF": (0.0, math.inf), "c": (-math.inf, math.inf)}
+    return {name: table[name] for name in free if name in table}

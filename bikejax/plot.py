@@ -1,4 +1,5 @@
-"""Plots with matplotlib: the stability map of seed Figures 3 and 4.
+"""Plots with matplotlib: the stability map of seed Figures 3 and 4, and the handling plots
+(`hqm_curve`, `peak_hqm_curve`, `bicycle_side_view`).
 
 fig, ax = bikejax.plot.stability_map(bikejax.benchmark())
 fig.savefig("map.png")
@@ -11,13 +12,14 @@ from typing import Any
 import numpy as np
 from jaxtyping import ArrayLike
 
+from ._plot_handling import bicycle_side_view, hqm_curve, peak_hqm_curve
 from ._plot_simulate import ground_track, roll_steer_history
 from ._plot_sweep import critical_speed_curves, influence_bars, trajectory_panels
 from ._stability import critical_speeds, eigenvalues
 
 __all__ = [
-    "MODE_COLORS", "critical_speed_curves", "ground_track", "influence_bars", "roll_steer_history",
-    "stability_map", "trajectory_panels",
+    "MODE_COLORS", "bicycle_side_view", "critical_speed_curves", "ground_track", "hqm_curve", "influence_bars",
+    "peak_hqm_curve", "roll_steer_history", "stability_map", "trajectory_panels",
 ]  # fmt: skip
 
 MODE_COLORS = {"weave": "tab:blue", "capsize": "tab:red", "castor": "tab:green"}
