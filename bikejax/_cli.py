@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from ._benchmark import Benchmark, benchmark, riderless
+from ._cli_handling import add_handling_parser
 from ._io import load
 from ._stability import critical_speeds, eigenvalues
 
@@ -94,7 +95,7 @@ def _stability(args: argparse.Namespace) -> None:
                 writer.writerow([repr(float(v))] + [repr(float(x)) for z in row for x in (z.real, z.imag)])
         print(f"wrote {args.csv}")
     if args.plot:
-        _save_plot(lambda: _stability_plot(bike, speeds, args.bike), args.plot)
+        save_plot(lambda: _stability_plot(bike, speeds, args.bike), args.plot)
 
 
 def _json_number(x: float) -> float | None:
@@ -108,7 +109,7 @@ def _stability_plot(bike: Benchmark, speeds: np.ndarray, name: str) -> Any:
     return fig
 
 
-def _save_plot(make_figure: Callable[[], Any], path: str) -> None:
+def save_plot(make_figure: Callable[[], Any], path: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -124,6 +125,7 @@ def _optimize(args: argparse.Namespace) -> None:
     import optax
 
     from ._design import named_objective, optimize
+    from ._handling import handling_bounds
     from ._io import save
 
     bike = bike_from_argument(args.bike)
@@ -143,6 +145,8 @@ def _optimize(args: argparse.Namespace) -> None:
     )
     if args.sense:
         maximize = args.sense == "max"
+    if args.objective.startswith("handling"):  # the published bounds where none are given
+        bounds = handling_bounds(bike, tuple(free)) | bounds
     result = optimize(
         bike, objective, free, bounds=bounds, constraints=args.constraint, steps=args.steps,
         optimizer=optax.adam(args.learning_rate), maximize=maximize,
@@ -208,7 +212,7 @@ def _influence(args: argparse.Namespace) -> None:
     if args.plot:
         from .plot import influence_bars
 
-        _save_plot(lambda: influence_bars(result)[0], args.plot)
+        save_plot(lambda: influence_bars(result)[0], args.plot)
 
 
 def _simulate(args: argparse.Namespace) -> None:
@@ -252,7 +256,7 @@ def _simulate(args: argparse.Namespace) -> None:
                 writer.writerow([repr(float(x)) for x in row])
         print(f"wrote {args.csv}")
     if args.plot:
-        _save_plot(lambda: _simulate_plot(run, linear, args), args.plot)
+        save_plot(lambda: _simulate_plot(run, linear, args), args.plot)
 
 
 def _simulate_plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
@@ -316,7 +320,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     optimize.add_argument("--steps", type=int, default=200, help="optimizer steps (default: 200)")
     optimize.add_argument("--learning-rate", type=float, default=0.05, help="Adam learning rate (default: 0.05)")
-    optimize.add_argument("--speed", type=float, default=5.0, help="m/s, for weave-damping, roll-gain (default: 5)")
+    optimize.add_argument(
+        "--speed", type=float, default=5.0, help="m/s, for weave-damping, roll-gain, handling (default: 5)"
+    )
     optimize.add_argument("--frequency", type=float, default=0.0, help="rad/s, for roll-gain (default: 0, static)")
     optimize.add_argument("--target", type=float, default=3.0, help="m/s, for weave-speed (default: 3)")
     optimize.add_argument("--sense", choices=("min", "max"), help="override the objective's default sense")
@@ -366,6 +372,7 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--plot", metavar="FILE", help="write roll, steer and the ground track (PNG, PDF, SVG)")
     simulate.add_argument("--csv", metavar="FILE", help="write the saved samples as CSV")
     simulate.set_defaults(run=_simulate)
+    add_handling_parser(commands, _add_bike_argument)
     return parser
 
 

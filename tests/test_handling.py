@@ -1,0 +1,112 @@
+"""The rider model and handling quality metric against Moore, Hubbard and Hess (2016)."""
+
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import SHARED
+
+import bikejax
+from bikejax._cli import main
+
+PUBLISHED_OPTIMUM = {"c": -0.239348, "w": 1.507286, "lam": 0.678171, "rF": 0.187690}
+FREE = ("c", "w", "lam", "rF")
+
+
+@pytest.fixture(scope="module")
+def curve():
+    path = SHARED / "moore2016_hqm_benchmark_5ms.csv"
+    if not path.exists():
+        pytest.skip(f"reference data {path} not available")
+    return np.loadtxt(path, delimiter=",")
+
+
+@pytest.fixture(scope="module")
+def benchmark_quality(curve):
+    return bikejax.handling_quality(bikejax.benchmark(), 5.0, curve[:, 0])
+
+
+def test_benchmark_gains_at_5_m_per_s(benchmark_quality):
+    g = benchmark_quality.gains
+    # inner gains as printed to 10 digits in the reference file; outer ones to its 4 digits
+    assert float(g.k_delta) == pytest.approx(46.5520390577, rel=1e-8)
+    assert float(g.k_phidot) == pytest.approx(-0.0521602768, rel=1e-8)
+    assert float(g.w_delta) == pytest.approx(13.9479, rel=1e-5)
+    assert float(g.w_phidot) == pytest.approx(14.1767, rel=1e-5)
+    for name, value in {"k_phi": 12.672, "k_psi": 0.1849, "k_y": 0.0959}.items():
+        assert float(getattr(g, name)) == pytest.approx(value, rel=1e-3), name
+    assert int(g.count) == 1
+
+
+def test_benchmark_hqm_curve_matches_published(benchmark_quality, curve):
+    q = benchmark_quality
+    np.testing.assert_allclose(np.asarray(q.hqm), curve[:, 1], rtol=1e-3)
+    # the continuous maximum above the published grid's (4.6373 at 13.34 rad/s)
+    assert float(q.peak) == pytest.approx(4.686, rel=1e-3)
+    assert float(q.peak_frequency) == pytest.approx(13.48, rel=1e-3)
+    assert int(q.level) == 1 and float(q.peak) > np.max(curve[:, 1])
+
+
+def test_closed_loop_is_stable_at_the_returned_gains(benchmark_quality):
+    q = benchmark_quality
+    assert bool(q.stable) and float(jnp.max(jnp.real(q.eigenvalues))) < -0.3
+    # the 8 state-space eigenvalues are the roots of the closed-loop polynomial the rule tested
+    from bikejax._rider import rider_candidates, select
+
+    _, slot = select(rider_candidates(jax.tree.map(jnp.asarray, bikejax.benchmark()), jnp.asarray(5.0)))
+    roots = np.roots(np.asarray(slot.Q)[::-1])
+    np.testing.assert_allclose(np.sort_complex(roots), np.sort_complex(np.asarray(q.eigenvalues)), rtol=1e-8)
+
+
+def test_published_optimal_design():
+    bike = bikejax.benchmark().replace(**PUBLISHED_OPTIMUM)
+    q = bikejax.handling_quality(bike, 5.0)
+    assert float(q.peak) == pytest.approx(0.4100, rel=1e-3)
+    assert float(q.peak_frequency) == pytest.approx(10.16, rel=1e-2)
+    # its inner root is the sign-flipped one the reference states (k_delta < 0 < k_phidot)
+    assert float(q.gains.k_delta) == pytest.approx(-0.6062, rel=1e-3)
+    assert float(q.gains.k_phidot) == pytest.approx(3.0143, rel=1e-3)
+    assert bool(q.stable) and int(q.level) == 1
+
+
+def test_peak_gradient_matches_central_differences():
+    bike = bikejax.benchmark()
+    x0 = jnp.array([float(getattr(bike, n)) for n in FREE])
+    peak = lambda x: bikejax.peak_hqm(bike.replace(**dict(zip(FREE, x))), 5.0)  # noqa: E731
+    gradient = np.asarray(jax.grad(peak)(x0))
+    h = 1e-5 * np.abs(np.asarray(x0))
+    steps = np.concatenate([np.diag(h), -np.diag(h)])
+    batch = bike.replace(**{n: x0[i] + steps[:, i] for i, n in enumerate(FREE)})
+    values = np.asarray(bikejax.peak_hqm(batch, 5.0))
+    differences = (values[:4] - values[4:]) / (2 * h)
+    np.testing.assert_allclose(gradient, differences, rtol=1e-6)
+    assert np.all(np.abs(gradient) > 0.1)
+
+
+def test_bad_input_is_reported():
+    with pytest.raises(ValueError, match="speed must be finite and > 0"):
+        bikejax.rider_gains(bikejax.benchmark(), 0.0)
+    with pytest.raises(ValueError, match="no admissible rider gains at 1 m/s"):
+        bikejax.handling_quality(bikejax.benchmark(), 1.0)
+    # in a batch the member is flagged, not raised
+    q = bikejax.handling_quality(bikejax.benchmark(), jnp.array([1.0, 5.0]), jnp.array([1.0]))
+    assert q.gains.admissible.tolist() == [False, True] and q.level.tolist() == [3, 1]
+    assert np.isnan(float(q.gains.k_delta[0])) and np.isinf(float(q.peak[0])) and not bool(q.stable[0])
+
+
+def test_handling_level():
+    assert bikejax.handling_level(jnp.array([0.4, 4.99, 5.0, 8.0, 8.01, jnp.inf, jnp.nan])).tolist() == [
+        1, 1, 2, 2, 3, 3, 0,
+    ]  # fmt: skip
+
+
+def test_cli_handling_prints_gains_peak_and_level(tmp_path, capsys):
+    out = tmp_path / "h.json"
+    assert main(["handling", "--bike", "benchmark", "--speed", "5", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "k_delta 46.55203906" in printed and "peak HQM         4.6856" in printed and "level   1" in printed
+    data = json.loads(out.read_text())
+    assert data["gains"]["k_phi"] == pytest.approx(12.672, rel=1e-3) and data["stable"]
+    assert main(["handling", "--speed", "0"]) == 2
