@@ -20,9 +20,8 @@ Method and departures from the reference: docs/handling.md.
 
 from __future__ import annotations
 
-from typing import NamedTuple
-
 import math
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -45,8 +44,8 @@ from ._rider import (
 
 __all__ = [
     "LEVELS",
-    "handling_bounds",
     "HandlingQuality",
+    "handling_bounds",
     "handling_level",
     "handling_quality",
     "peak_hqm",

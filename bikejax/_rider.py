@@ -39,6 +39,7 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, ArrayLike
 
 from ._benchmark import Benchmark
@@ -350,7 +351,8 @@ def rider_candidates(bike: Benchmark, speed: Array) -> Candidates:
     inf = jnp.inf
     return Candidates(
         k_delta=kd_flat, k_phidot=flat(kp2), k_phi=flat(k_phi), k_psi=flat(k_psi), k_y=flat(k_y),
-        w_delta=flat(jnp.broadcast_to(w_delta[:, None], w_phidot.shape)), w_phidot=flat(w_phidot), exists=exists, valid=valid,
+        w_delta=flat(jnp.broadcast_to(w_delta[:, None], w_phidot.shape)), w_phidot=flat(w_phidot),
+        exists=exists, valid=valid,
         peak=jnp.where(valid, peak, inf), peak_frequency=jnp.where(valid, w_peak, inf), U=U, P=P_phi, Q=Q,
     )  # fmt: skip
 
@@ -373,9 +375,7 @@ def closed_loop_matrix(bike: Benchmark, speed: Array, gains: RiderGains) -> Arra
     g = gains
     # rider command u = k_delta (k_phidot (k_phi (k_psi (-k_y y - psi) - phi) - phi') - delta), as a row
     kpp = g.k_delta * g.k_phidot * g.k_phi
-    u = jnp.stack(
-        [-kpp, -g.k_delta, -g.k_delta * g.k_phidot, 0.0, 0.0, 0.0, -kpp * g.k_psi, -kpp * g.k_psi * g.k_y]
-    )
+    u = jnp.stack([-kpp, -g.k_delta, -g.k_delta * g.k_phidot, 0.0, 0.0, 0.0, -kpp * g.k_psi, -kpp * g.k_psi * g.k_y])
     A = jnp.zeros((8, 8))
     A = A.at[0:2, 2:4].set(jnp.eye(2))
     A = A.at[2:4, 0:2].set(-Minv @ K).at[2:4, 2:4].set(-v * Minv @ C1).at[2:4, 4].set(Minv[:, 1])
@@ -392,8 +392,6 @@ def closed_loop_matrix(bike: Benchmark, speed: Array, gains: RiderGains) -> Arra
 def check_speed(speed: ArrayLike, caller: str) -> Array:
     """`speed` [m/s] as float64; a concrete speed must be finite and > 0 (ValueError naming it)."""
     if not isinstance(speed, jax.core.Tracer):
-        import numpy as np
-
         values = np.asarray(speed, dtype=np.float64)
         if not np.all(np.isfinite(values) & (values > 0)):
             raise ValueError(
