@@ -219,8 +219,9 @@ def test_total_mass_constraint_and_no_recompilation(bikes):
             sum(float(getattr(bike, m)) for m in masses), rel=1e-14
         )
         assert result.bike.mB != bike.mB
-    # traced once: the compiled step is reused across calls, step counts and bicycles
-    assert len(calls) == 1
+    # traced once for the step and once for the domain check (a finite value at each accepted
+    # iterate): both compiled programs are reused across calls, step counts and bicycles
+    assert len(calls) == 2
 
 
 def test_multibody_trail_via_fork_offset_mirrors_the_benchmark(bikes):
