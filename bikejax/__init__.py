@@ -58,6 +58,7 @@ from ._multibody_parameters import to_benchmark as to_benchmark  # noqa: E402
 from ._multibody_parameters import to_multibody as to_multibody  # noqa: E402
 from ._parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
 from ._rider import RiderGains as RiderGains  # noqa: E402
+from ._rider import closed_loop_matrix as closed_loop_matrix  # noqa: E402
 from ._rider import rider_gains as rider_gains  # noqa: E402
 from ._stability import MODES as MODES  # noqa: E402
 from ._stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
