@@ -94,7 +94,7 @@ def _stability(args: argparse.Namespace) -> None:
                 writer.writerow([repr(float(v))] + [repr(float(x)) for z in row for x in (z.real, z.imag)])
         print(f"wrote {args.csv}")
     if args.plot:
-        _save_plot(lambda: _stability_plot(bike, speeds, args.bike), args.plot)
+        save_plot(lambda: _stability_plot(bike, speeds, args.bike), args.plot)
 
 
 def _json_number(x: float) -> float | None:
@@ -108,7 +108,7 @@ def _stability_plot(bike: Benchmark, speeds: np.ndarray, name: str) -> Any:
     return fig
 
 
-def _save_plot(make_figure: Callable[[], Any], path: str) -> None:
+def save_plot(make_figure: Callable[[], Any], path: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,6 +123,7 @@ def _save_plot(make_figure: Callable[[], Any], path: str) -> None:
 def _optimize(args: argparse.Namespace) -> None:
     import optax
 
+    from ._handling.quality import handling_bounds
     from ._parameters.io import save
     from ._studies.design import named_objective, optimize
 
@@ -143,6 +144,8 @@ def _optimize(args: argparse.Namespace) -> None:
     )
     if args.sense:
         maximize = args.sense == "max"
+    if args.objective.startswith("handling"):  # the published bounds where none are given
+        bounds = handling_bounds(bike, tuple(free)) | bounds
     result = optimize(
         bike, objective, free, bounds=bounds, constraints=args.constraint, steps=args.steps,
         optimizer=optax.adam(args.learning_rate), maximize=maximize,
@@ -210,7 +213,7 @@ def _influence(args: argparse.Namespace) -> None:
     if args.plot:
         from .plot import influence_bars
 
-        _save_plot(lambda: influence_bars(result)[0], args.plot)
+        save_plot(lambda: influence_bars(result)[0], args.plot)
 
 
 def _simulate(args: argparse.Namespace) -> None:
@@ -254,7 +257,7 @@ def _simulate(args: argparse.Namespace) -> None:
                 writer.writerow([repr(float(x)) for x in row])
         print(f"wrote {args.csv}")
     if args.plot:
-        _save_plot(lambda: _simulate_plot(run, linear, args), args.plot)
+        save_plot(lambda: _simulate_plot(run, linear, args), args.plot)
 
 
 def _simulate_plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
@@ -299,11 +302,68 @@ def _recovery(args: argparse.Namespace) -> None:
         from .plot.recovery import recovery_map
 
         title = f"Basin of recovery: {args.bike}, {args.mode}"
-        _save_plot(lambda: recovery_map(bike, result, title=title)[0], args.plot)
+        save_plot(lambda: recovery_map(bike, result, title=title)[0], args.plot)
 
 
 def _add_bike_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+
+
+def _handling(args: argparse.Namespace) -> None:
+    from ._handling.quality import handling_quality
+
+    bike = bike_from_argument(args.bike)
+    quality = handling_quality(bike, args.speed)
+    g = quality.gains
+    print(f"bicycle          {args.bike}")
+    print(f"speed            {args.speed:g} m/s")
+    print(
+        f"inner gains      k_delta {float(g.k_delta):.10g} N m/rad, k_phidot {float(g.k_phidot):.10g} s "
+        f"(poles placed at {float(g.w_delta):.6g}, {float(g.w_phidot):.6g} rad/s)"
+    )
+    print(f"outer gains      k_phi {float(g.k_phi):.6g} 1/s, k_psi {float(g.k_psi):.6g}, k_y {float(g.k_y):.6g} rad/m")
+    print(f"admissible sets  {int(g.count)} (the least peak is chosen)")
+    print(f"peak HQM         {float(quality.peak):.6g} at {float(quality.peak_frequency):.6g} rad/s")
+    print(f"handling level   {int(quality.level)}")
+    largest = float(np.max(np.real(np.asarray(quality.eigenvalues))))
+    print(f"closed loop      {'stable' if bool(quality.stable) else 'UNSTABLE'}, largest real part {largest:.4g} 1/s")
+    if args.json:
+        eig = np.asarray(quality.eigenvalues)
+        payload = {
+            "bike": args.bike,
+            "speed": args.speed,
+            "gains": {name: float(getattr(g, name)) for name in ("k_delta", "k_phidot", "k_phi", "k_psi", "k_y")},
+            "pole_frequencies": {"w_delta": float(g.w_delta), "w_phidot": float(g.w_phidot)},
+            "peak_hqm": float(quality.peak),
+            "peak_frequency": float(quality.peak_frequency),
+            "level": int(quality.level),
+            "stable": bool(quality.stable),
+            "eigenvalues": {"real": eig.real.tolist(), "imag": eig.imag.tolist()},
+            "omega": np.asarray(quality.omega).tolist(),
+            "hqm": np.asarray(quality.hqm).tolist(),
+        }
+        Path(args.json).write_text(json.dumps(payload, indent=1))
+        print(f"wrote {args.json}")
+    if args.plot:
+        from .plot.handling import hqm_curve
+
+        save_plot(lambda: hqm_curve({args.bike: bike}, args.speed)[0], args.plot)
+
+
+def _add_handling_parser(commands) -> None:
+    """Add the `handling` subcommand to the subparsers `commands`."""
+    parser = commands.add_parser(
+        "handling",
+        help="rider model gains, peak handling quality metric and handling level",
+        description="The gains of the compensatory rider model (Hess, Moore and Hubbard 2012; pole placement "
+        "and crossover rules of Moore, Hubbard and Hess 2016) at a speed, the peak of the handling quality "
+        "metric over frequency and its level (1 below 5, 2 to 8, 3 above), and the closed loop's stability.",
+    )
+    _add_bike_argument(parser)
+    parser.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
+    parser.add_argument("--plot", metavar="FILE", help="write the HQM against frequency (PNG, PDF, SVG)")
+    parser.add_argument("--json", metavar="FILE", help="write gains, peak, eigenvalues and the HQM curve as JSON")
+    parser.set_defaults(run=_handling)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -349,7 +409,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     optimize.add_argument("--steps", type=int, default=200, help="optimizer steps (default: 200)")
     optimize.add_argument("--learning-rate", type=float, default=0.05, help="Adam learning rate (default: 0.05)")
-    optimize.add_argument("--speed", type=float, default=5.0, help="m/s, for weave-damping, roll-gain (default: 5)")
+    optimize.add_argument(
+        "--speed", type=float, default=5.0, help="m/s, for weave-damping, roll-gain, handling (default: 5)"
+    )
     optimize.add_argument("--frequency", type=float, default=0.0, help="rad/s, for roll-gain (default: 0, static)")
     optimize.add_argument("--target", type=float, default=3.0, help="m/s, for weave-speed (default: 3)")
     optimize.add_argument("--sense", choices=("min", "max"), help="override the objective's default sense")
@@ -419,6 +481,7 @@ def build_parser() -> argparse.ArgumentParser:
     output.add_argument("--json", metavar="FILE", help="write the boundary and brackets as JSON")
     output.add_argument("--csv", metavar="FILE", help="write the boundary and brackets as CSV, one row per speed")
     recovery.set_defaults(run=_recovery)
+    _add_handling_parser(commands)
     return parser
 
 

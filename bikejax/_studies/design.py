@@ -13,12 +13,16 @@ so `jax.grad` works on them:
   [rad/(N m)], the handling transfer of the linear model.
 * `peak_roll(bike, simulate)`: the largest |roll| [rad] of a run of any simulate-like
   callable (the nonlinear integrator, `bikejax.simulate`, adapted by a lambda).
+* handling under the rider model (`_handling`): `peak_hqm(bike, speed)` at one speed and
+  `worst_peak_hqm(bike)` over 3-8 m/s; `handling_bounds(bike, free)` gives their published
+  bounds (wheelbase lower bound of Moore et al. 2016).
 
 `optimize(bike, objective, free, bounds=..., constraints=..., steps=..., optimizer=...)`
 runs optax on an unconstrained reparameterization of the free parameters (module
 `_Transform`: a sigmoid onto finite bounds, an exponential onto half-open ones), rejects
 (by halving) any step that leaves the physically valid set (`validate()` on every
-iterate: the class's `validity` rules, with the triangle inequality), and returns an
+iterate: the class's `validity` rules, with the triangle inequality) or the objective's domain
+(a non-finite value, e.g. no admissible rider gains for `peak_hqm`), and returns an
 `OptimizeResult` with the bicycle, the path and the final gradient.
 """
 
@@ -36,6 +40,7 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
+from .._handling.quality import peak_hqm, worst_peak_hqm
 from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_benchmark
@@ -167,6 +172,8 @@ OBJECTIVES: dict[str, str] = {
     "weave-speed": "minimize weave_speed_error, (v_w - target)^2 [m^2/s^2]",
     "weave-damping": "maximize weave_damping at speed, -Re(lambda_weave) [1/s]",
     "roll-gain": "maximize roll_steer_gain at speed and frequency, |roll / steer torque| [rad/(N m)]",
+    "handling": "minimize peak_hqm at speed, the peak handling quality metric of the rider model [-]",
+    "handling-range": "minimize worst_peak_hqm, a smooth max of peak_hqm over 3-8 m/s [-]",
 }
 """The objectives by name (command line), each with its default sense."""
 
@@ -176,12 +183,14 @@ def named_objective(
     name: str, *, speed: float = 5.0, frequency: float = 0.0, target: float = 3.0
 ) -> tuple[Objective, bool]:
     """(objective, maximize) for a name of `OBJECTIVES`; `speed` [m/s] and `frequency`
-    [rad/s] parameterize weave-damping and roll-gain, `target` [m/s] weave-speed."""
+    [rad/s] parameterize weave-damping, roll-gain and handling, `target` [m/s] weave-speed."""
     table: dict[str, tuple[Objective, bool]] = {
         "band-width": (band_width, True),
         "weave-speed": (lambda bike: weave_speed_error(bike, target), False),
         "weave-damping": (lambda bike: weave_damping(bike, speed), True),
         "roll-gain": (lambda bike: roll_steer_gain(bike, speed, frequency), True),
+        "handling": (lambda bike: peak_hqm(bike, speed), False),
+        "handling-range": (worst_peak_hqm, False),
     }
     if name not in table:
         raise ValueError(f"unknown objective {name!r}; known: {', '.join(OBJECTIVES)}")
@@ -415,7 +424,7 @@ def optimize(
             break
         if k == steps:
             break
-        accepted = _valid_step(setup, bike, limits, u, proposal)
+        accepted = _valid_step(setup, bike, base, limits, u, proposal)
         if accepted is None:
             status = "stalled"
             break
@@ -465,8 +474,13 @@ def _to_physical(transform: _Transform, limits: Array, u: Array) -> dict[str, fl
     return {k: float(v) for k, v in _physical(transform, limits, u).items()}
 
 
-def _valid_step(setup: _Setup, bike: Bike, limits: Array, u: Array, proposal: Array, halvings: int = 30):
-    """(u, free parameter values) of the first valid bicycle among: the proposal; the
+@jax.jit(static_argnames=("setup",))
+def _finite(setup: _Setup, bike: Bike, limits: Array, u: Array) -> Array:
+    return jnp.isfinite(setup.objective(setup.assembly(bike, setup.transform.physical(limits, u))))
+
+
+def _valid_step(setup: _Setup, bike: Bike, base: Bike, limits: Array, u: Array, proposal: Array, halvings: int = 30):
+    """(u, free parameter values) of the first valid bicycle with a finite objective among: the proposal; the
     proposal with one coordinate kept at u (in order: a joint condition active on that
     parameter, as a triangle inequality IFyy <= 2 IFxx, stops only its move); the proposal
     halved toward u, up to `halvings` times. None if none is valid."""
@@ -477,7 +491,8 @@ def _valid_step(setup: _Setup, bike: Bike, limits: Array, u: Array, proposal: Ar
         physical = _to_physical(setup.transform, limits, candidate)
         try:
             setup.assembly(bike, physical)
-            return candidate, physical
+            if bool(_finite(setup, base, limits, candidate)):
+                return candidate, physical
         except InvalidParameterError:
             continue
     return None
