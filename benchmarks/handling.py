@@ -26,7 +26,7 @@ from _timing import best_time, compile_time, parser, report
 from scipy.optimize import fsolve
 
 import bikejax
-from bikejax import _design
+from bikejax._studies import design as _design
 
 FREE = ("c", "w", "lam", "rF")
 WN, ZN = 30.0, 0.707
