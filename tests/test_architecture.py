@@ -114,6 +114,11 @@ PUBLIC = {
     "roll_steer_gain", "save", "simulate", "simulate_linear", "simulate_sweep", "stability_margin", "state_matrix",
     "sweep", "to_benchmark", "to_multibody", "weave_damping", "weave_speed", "weave_speed_error", "write_csv",
     "write_json",
+    # handling under a rider model (Moore et al. 2016)
+    "HandlingQuality", "LEVELS", "RiderGains", "closed_loop_matrix", "handling_bounds", "handling_level",
+    "handling_quality", "peak_hqm", "rider_gains", "worst_peak_hqm",
+    # the basin of recovery
+    "Recovery", "recovered", "recovery_boundary",
 }  # fmt: skip
 
 
