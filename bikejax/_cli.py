@@ -13,12 +13,14 @@ import csv
 import json
 import sys
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+import jax
 import numpy as np
 
+from ._core.precision import Float64Error, require_float64
 from ._linear.stability import critical_speeds, eigenvalues
 from ._parameters.benchmark import Benchmark, benchmark, riderless
 from ._parameters.io import load
@@ -40,26 +42,108 @@ def bike_from_argument(text: str) -> Benchmark:
     return load(path, strict=False)
 
 
-def speed_grid(text: str) -> np.ndarray:
-    """'start:stop:count' -> an evenly spaced grid of speeds [m/s]."""
+MAX_SPEED = 1e6  # [m/s] the closed-form roots are checked against numpy's eig to 1e-11 up to here
+MAX_SPEEDS = 10_000_000  # --speeds count: with --csv, streamed chunk by chunk
+MAX_HELD_SPEEDS = 100_000  # with --json or --plot, where every eigenvalue is held in memory
+SPEED_CHUNK = 65_536  # speeds per compiled eigenvalue call (one shape, bounded memory)
+MAX_KAPPA = 10_001  # --kappa count: 28 parameters x count variants, built in memory
+
+
+class Grid(NamedTuple):
+    """An evenly spaced grid `np.linspace(start, stop, count)`, made a chunk at a time."""
+
+    start: float
+    stop: float
+    count: int
+
+    def values(self, begin: int = 0, end: int | None = None) -> np.ndarray:
+        """`np.linspace(start, stop, count)[begin:end]`, bit for bit, without the rest."""
+        end = self.count if end is None else min(end, self.count)
+        step = (self.stop - self.start) / (self.count - 1)
+        values = np.arange(begin, end) * step + self.start
+        if end == self.count and end > begin:
+            values[-1] = self.stop
+        return values
+
+    def chunks(self, size: int) -> Iterator[np.ndarray]:
+        for begin in range(0, self.count, size):
+            yield self.values(begin, begin + size)
+
+
+def parse_grid(text: str, option: str, example: str, *, max_count: int) -> Grid:
+    """'start:stop:count' -> a `Grid` of at least 2 and at most `max_count` finite values."""
     try:
-        start, stop, count = text.split(":")
-        grid = np.linspace(float(start), float(stop), int(count))
-    except ValueError:
-        raise CommandError(f"--speeds: expected start:stop:count such as 0:10:201, got {text!r}") from None
-    if grid.size < 2 or not np.all(np.isfinite(grid)):
-        raise CommandError(f"--speeds: need at least 2 finite speeds, got {text!r}")
+        start, stop, count_text = text.split(":")
+        start, stop, count = float(start), float(stop), float(count_text)
+        if not count.is_integer():
+            raise ValueError
+        count = int(count)
+    except (ValueError, OverflowError):
+        raise CommandError(f"{option}: expected start:stop:count such as {example}, got {text!r}") from None
+    if not (np.isfinite(start) and np.isfinite(stop)):
+        raise CommandError(f"{option}: start and stop must be finite, got {text!r}")
+    if count < 2:
+        raise CommandError(f"{option}: need a count of at least 2, got {text!r}")
+    if count > max_count:
+        raise CommandError(f"{option}: at most {max_count} values, got a count of {count}")
+    return Grid(start, stop, count)
+
+
+def speed_grid(text: str) -> Grid:
+    """--speeds 'start:stop:count' [m/s]; |v| <= MAX_SPEED, negative speeds ride backwards."""
+    grid = parse_grid(text, "--speeds", "0:10:201", max_count=MAX_SPEEDS)
+    if max(abs(grid.start), abs(grid.stop)) > MAX_SPEED:
+        raise CommandError(
+            f"--speeds: speeds must lie within +-{MAX_SPEED:g} m/s (float64 loses the eigenvalues beyond), got {text!r}"
+        )
     return grid
+
+
+def kappa_grid(text: str) -> np.ndarray:
+    """--kappa 'start:stop:count': scale factors, finite and > 0."""
+    grid = parse_grid(text, "--kappa", "0.5:1.5:101", max_count=MAX_KAPPA)
+    if min(grid.start, grid.stop) <= 0:
+        raise CommandError(f"--kappa: scale factors must be > 0 (kappa multiplies each parameter), got {text!r}")
+    return grid.values()
+
+
+def positive_integer(option: str, value: int) -> int:
+    if value < 1:
+        raise CommandError(f"{option}: must be a positive integer, got {value}")
+    return value
+
+
+def finite(option: str, value: float, *, positive: bool = False) -> float:
+    if not np.isfinite(value) or (positive and value <= 0):
+        raise CommandError(f"{option}: must be a finite {'positive ' if positive else ''}number, got {value}")
+    return value
 
 
 MODE_COLUMNS = ["weave_1", "weave_2", "capsize", "castor"]  # the columns of `MODES`, weave numbered
 
 
+def grid_eigenvalues(bike: Benchmark, grid: Grid) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """(speeds, eigenvalues) chunk by chunk: one compiled shape, memory bounded by SPEED_CHUNK."""
+    size = min(grid.count, SPEED_CHUNK)
+    for speeds in grid.chunks(size):
+        padded = np.pad(speeds, (0, size - speeds.size), mode="edge")
+        eigs = np.asarray(eigenvalues(bike, padded))[: speeds.size]
+        if not np.all(np.isfinite(eigs)):
+            bad = speeds[~np.all(np.isfinite(eigs), axis=1)]
+            raise CommandError(f"--speeds: the eigenvalues are not finite at v = {bad[0]:g} m/s")
+        yield speeds, eigs
+
+
 def _stability(args: argparse.Namespace) -> None:
     bike = bike_from_argument(args.bike)
-    speeds = speed_grid(args.speeds)
+    grid = speed_grid(args.speeds)
+    if (args.json or args.plot) and grid.count > MAX_HELD_SPEEDS:
+        raise CommandError(
+            f"--speeds: {grid.count} speeds are too many for --json or --plot (held in memory); "
+            f"use at most {MAX_HELD_SPEEDS}, or --csv, which streams"
+        )
+    args.size = f"eigenvalues at {grid.count} speeds (--speeds)"
     weave, capsize = (float(x) for x in critical_speeds(bike))
-    eigs = np.asarray(eigenvalues(bike, speeds))
     print(f"bicycle        {args.bike}")
     print(
         f"weave speed    {weave:.12g} m/s"
@@ -74,6 +158,8 @@ def _stability(args: argparse.Namespace) -> None:
         print(f"self-stable    {weave:.4f} < v < {capsize:.4f} m/s")
     columns = MODE_COLUMNS
     if args.json:
+        parts = list(grid_eigenvalues(bike, grid))
+        speeds, eigs = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
         payload = {
             "bike": args.bike,
             "parameters": {k: float(v) for k, v in bike.to_dict().items()},
@@ -87,14 +173,20 @@ def _stability(args: argparse.Namespace) -> None:
         Path(args.json).write_text(json.dumps(payload, indent=1))
         print(f"wrote {args.json}")
     if args.csv:
-        with open(args.csv, "w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(["speed"] + [f"{c}_{part}" for c in columns for part in ("real", "imag")])
-            for v, row in zip(speeds, eigs):
-                writer.writerow([repr(float(v))] + [repr(float(x)) for z in row for x in (z.real, z.imag)])
+        try:
+            with open(args.csv, "w", newline="") as handle:
+                writer = csv.writer(handle)
+                writer.writerow(["speed"] + [f"{c}_{part}" for c in columns for part in ("real", "imag")])
+                for speeds, eigs in grid_eigenvalues(bike, grid):
+                    table = np.empty((speeds.size, 9))
+                    table[:, 0], table[:, 1::2], table[:, 2::2] = speeds, eigs.real, eigs.imag
+                    writer.writerows([repr(x) for x in row] for row in table.tolist())
+        except BaseException:
+            Path(args.csv).unlink(missing_ok=True)  # no partial file
+            raise
         print(f"wrote {args.csv}")
     if args.plot:
-        _save_plot(lambda: _stability_plot(bike, speeds, args.bike), args.plot)
+        _save_plot(lambda: _stability_plot(bike, grid.values(), args.bike), args.plot)
 
 
 def _json_number(x: float) -> float | None:
@@ -127,13 +219,18 @@ def _optimize(args: argparse.Namespace) -> None:
     from ._studies.design import named_objective, optimize
 
     bike = bike_from_argument(args.bike)
+    finite("--learning-rate", args.learning_rate, positive=True)
+    for option in ("--speed", "--frequency", "--target"):
+        finite(option, getattr(args, option[2:]))
+    if args.steps < 0 or args.every < 0:
+        raise CommandError(f"--steps, --every: must be >= 0, got {args.steps}, {args.every}")
     free = [name.strip() for name in args.free.split(",") if name.strip()]
     bounds: dict[str, tuple[float, float]] = {}
     for item in filter(None, (text.strip() for text in ",".join(args.bounds).split(","))):
         name, sep, interval = item.partition("=")
         lo, colon, hi = interval.partition(":")
         try:
-            if not (sep and colon):
+            if not (sep and colon) or np.isnan(float(lo)) or np.isnan(float(hi)):
                 raise ValueError
             bounds[name.strip()] = (float(lo), float(hi))
         except ValueError:
@@ -157,6 +254,10 @@ def _optimize(args: argparse.Namespace) -> None:
         row = "  ".join(f"{history.parameters[name][k]:12.6g}" for name in free)
         print(f"{k:6d}  {history.objective[k]:14.8g}  {row}")
     print(f"status     {result.status} after {result.steps} steps, gradient norm {result.grad_norm:.3g}")
+    if result.status == "non_finite":
+        raise CommandError(
+            f"--objective {args.objective}: turned {result.value} at step {result.steps}; {args.output} not written"
+        )
     for label, b in (("before", bike), ("after", result.bike)):
         weave, capsize = (float(x) for x in critical_speeds(b))
         print(f"{label:<6}     weave {weave:.6g} m/s, capsize {capsize:.6g} m/s")
@@ -170,22 +271,20 @@ def _influence(args: argparse.Namespace) -> None:
     from ._studies.tables import write_csv, write_json
     from .pappalardo2021 import TABLE7, TABLE7_CLASSES
 
-    try:
-        start, stop, count = args.kappa.split(":")
-        kappa = np.linspace(float(start), float(stop), int(count))
-    except ValueError:
-        raise CommandError(f"--kappa: expected start:stop:count such as 0.5:1.5:101, got {args.kappa!r}") from None
-    if kappa.size < 2 or not np.all(np.isfinite(kappa)):
-        raise CommandError(f"--kappa: need at least 2 finite scale factors, got {args.kappa!r}")
+    kappa = kappa_grid(args.kappa)
+    positive_integer("--chunk", args.chunk)
     mb = to_multibody(bike_from_argument(args.bike))
+    n_variants = len(TABLE7) * kappa.size
+    args.size = f"{n_variants} variants (--kappa count {kappa.size}) in chunks of {args.chunk} (--chunk)"
+    from tqdm import tqdm
+
+    bar = tqdm(total=n_variants, unit="variant", file=sys.stderr, disable=None, leave=False)
 
     def progress(done: int, total: int) -> None:
-        bar = "#" * (30 * done // total)
-        print(f"\r[{bar:<30}] {100 * done // total:3d}% {done}/{total} variants", end="", file=sys.stderr)
-        if done == total:
-            print(file=sys.stderr)
+        bar.update(done - bar.n)
 
-    result = influence_index(mb, kappa=kappa, chunk_size=args.chunk, progress=progress)
+    with bar:
+        result = influence_index(mb, kappa=kappa, chunk_size=args.chunk, progress=progress)
     local = elasticities(mb)
     print(f"bicycle  {args.bike}   kappa {kappa[0]:g} ... {kappa[-1]:g} ({kappa.size} values)")
     print(f"{'parameter':<10} {'s_e':>7} {'class':<7} {'paper':>7} {'paper class':<10} {'elasticity':>11}")
@@ -195,6 +294,9 @@ def _influence(args: argparse.Namespace) -> None:
             f"{row['name']:<10} {row['index']:7.4f} {row['class']:<7} {row['paper_index']:7.4f} "
             f"{row['paper_class']:<10} {e:11.4f}"
         )
+    for row in result.rows():
+        if row["reason"]:
+            print(f"{row['name']:<10} index NaN: {row['reason']}")
     ours = [n for _, n in sorted(zip(-result.index, result.names))[:6]]
     paper = sorted(TABLE7, key=lambda n: -TABLE7[n])[:6]
     print(f"top 6    {' '.join(ours)} (paper: {' '.join(paper)}; {len(set(ours) & set(paper))} shared)")
@@ -371,17 +473,69 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+OUTPUTS = {"plot": "--plot", "json": "--json", "csv": "--csv", "output": "--output"}  # attribute -> option
+
+
+def check_output(text: str, option: str, *, formats: Sequence[str] | None = None) -> None:
+    """Raise CommandError unless `text` names a file that can be written (in one of `formats`,
+    by extension): before any computation. Creates nothing that was not there."""
+    path = Path(text)
+    if formats is not None and path.suffix.lower().lstrip(".") not in formats:
+        raise CommandError(
+            f"{option}: unsupported format {path.suffix or '(no extension)'!r} of {text!r}; use one of "
+            + ", ".join(f".{f}" for f in formats)
+        )
+    if path.is_dir():
+        raise CommandError(f"{option}: {text!r} is a directory, give a file name")
+    existed = path.exists()
+    try:
+        with open(path, "a"):
+            pass
+    except OSError as error:
+        raise CommandError(f"{option}: cannot write {text!r}: {error.strerror or error}") from None
+    if not existed:
+        path.unlink(missing_ok=True)
+
+
+def plot_formats() -> list[str]:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(FigureCanvasBase.get_supported_filetypes())
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Every output file option of the parsed command, checked before it runs."""
+    for attribute, option in OUTPUTS.items():
+        text = getattr(args, attribute, None)
+        if text:
+            check_output(text, option, formats=plot_formats() if attribute == "plot" else None)
+
+
+def out_of_memory(error: BaseException) -> bool:
+    return isinstance(error, MemoryError) or (
+        isinstance(error, jax.errors.JaxRuntimeError) and "RESOURCE_EXHAUSTED" in str(error)
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        require_float64("bikejax")
+        check_outputs(args)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             args.run(args)
         for warning in caught:
             print(f"bikejax: warning: {warning.message}", file=sys.stderr)
-    except (CommandError, ValueError, OSError) as error:
+    except (CommandError, ValueError, OSError, Float64Error) as error:
         print(f"bikejax: error: {error}", file=sys.stderr)
+        return 2
+    except Exception as error:
+        if not out_of_memory(error):
+            raise
+        size = getattr(args, "size", None)
+        print(f"bikejax: error: out of memory{' computing ' + size if size else ''}; ask for less", file=sys.stderr)
         return 2
     return 0
 

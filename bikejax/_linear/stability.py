@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Complex, Float
 
+from .._core.precision import as_float64
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, to_benchmark
 from .canonical import Entries, canonical, canonical_entries
@@ -58,6 +59,7 @@ def linear_model(bike: Bicycle) -> LinearModel:
     matrices (tests compare the two to 1e-14); it is not taken here because it compiles for
     seconds where the conversion takes microseconds.
     """
+    bike = as_float64(bike, "linear_model: bike")
     if isinstance(bike, LinearModel):
         return bike
     if isinstance(bike, Benchmark):
@@ -123,6 +125,7 @@ def _speed_polynomials(bike: Bicycle) -> _SpeedPolynomials:
 
 def characteristic_polynomial(bike: Bicycle, speeds: ArrayLike) -> Float[Array, "*batch n 5"]:
     """Coefficients (a4, a3, a2, a1, a0) of det(M s^2 + v C1 s + g K0 + v^2 K2) at each speed."""
+    bike, speeds = as_float64((bike, speeds), "characteristic_polynomial: bike, speeds")
     c = _speed_polynomials(bike)
     v = jnp.asarray(speeds, dtype=jnp.float64)
     c = jax.tree.map(lambda x: x[..., None], c)  # broadcast bicycles against speeds
@@ -137,6 +140,7 @@ def characteristic_polynomial(bike: Bicycle, speeds: ArrayLike) -> Float[Array, 
 
 def state_matrix(bike: Bicycle, speed: ArrayLike) -> Float[Array, "*batch 4 4"]:
     """The 4x4 matrix A of x' = A x, x = (roll, steer, roll rate, steer rate), at `speed` [m/s]."""
+    bike, speed = as_float64((bike, speed), "state_matrix: bike, speed")
     M, C1, K0, K2, g = linear_model(bike)
     v = jnp.asarray(speed, dtype=jnp.float64)
     K = g[..., None, None] * K0 + (v * v)[..., None, None] * K2
@@ -253,16 +257,26 @@ def _quartic_mode_roots(a: Array) -> Complex[Array, "... 4"]:
 
 @jax.jit
 def _eigenvalues(bike: Bicycle, speeds: Array) -> Array:
-    return _quartic_mode_roots(characteristic_polynomial(bike, speeds))
+    # riding backwards: p(s; -v) = p(-s; v) (a3 and a1 are odd in v), so the roots at -v are
+    # minus those at |v|, each with the same mode shape q (time reversal of the same motion)
+    backward = speeds < 0
+    roots = _quartic_mode_roots(characteristic_polynomial(bike, jnp.where(backward, -speeds, speeds)))
+    # negated, a weave pair keeps its conventions (positive imaginary part, or larger real root, first) swapped
+    reversed_roots = -roots[..., jnp.array([1, 0, 2, 3])]
+    return jnp.where(backward[:, None], reversed_roots, roots)
 
 
 def eigenvalues(bike: Bicycle, speeds: ArrayLike) -> Complex[Array, "*batch n 4"]:
     """Eigenvalues [1/s] of the linear model at each speed [m/s], columns by mode.
 
     Returns complex128 of shape `(*batch, len(speeds), 4)`; columns follow `MODES`
-    (weave, weave, capsize, castor), see the module docstring. Jitted; compiles once per
-    shape of the bicycle batch and of `speeds`.
+    (weave, weave, capsize, castor), see the module docstring. A negative speed is riding
+    backwards: its eigenvalues are minus those at |v| (the characteristic polynomial has
+    p(s; -v) = p(-s; v)), in the column of the mode with the same shape, so that every
+    forward-stable mode is unstable backwards. Jitted; compiles once per shape of the
+    bicycle batch and of `speeds`.
     """
+    bike, speeds = as_float64((bike, speeds), "eigenvalues: bike, speeds")
     speeds = jnp.atleast_1d(jnp.asarray(speeds, dtype=jnp.float64))
     if speeds.ndim != 1:
         raise ValueError(f"speeds must be a 1-D array, got shape {speeds.shape}")
@@ -363,4 +377,4 @@ def critical_speeds(bike: Bicycle) -> CriticalSpeeds:
     scalar objective is the cheapest derivative, and per-bicycle Jacobians cost half as
     much by `jax.vmap(jax.jacfwd(...))` as by `jax.jacrev` (`benchmarks/gradients.py`).
     """
-    return _critical_speeds(bike)
+    return _critical_speeds(as_float64(bike, "critical_speeds: bike"))

@@ -36,6 +36,7 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
+from .._core.precision import as_float64
 from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_benchmark
@@ -350,8 +351,10 @@ class OptimizeResult(NamedTuple):
     objective; `history`: the path; `grad_norm`: |d objective / d u| at the end (u the
     dimensionless variables); `gradient`: d objective / d parameter at the end, by free
     parameter [objective units per parameter unit] (nonzero at an active bound);
-    `converged`: grad_norm <= gtol; `status`: "converged", "max_steps" or "stalled"
-    (no step of 2^-30 the proposed one stayed physically valid); `steps`: steps taken.
+    `converged`: grad_norm <= gtol; `status`: "converged", "max_steps", "stalled"
+    (no step of 2^-30 the proposed one stayed physically valid) or "non_finite" (the
+    objective or its gradient turned NaN or infinite at the last iterate, whose `value`
+    it is); `steps`: steps taken.
     """
 
     bike: Bike
@@ -399,7 +402,9 @@ def optimize(
     condition holds that parameter), or else halved until it is valid. The step is compiled
     once per objective, optimizer object, free names, bound sides and constraints, and
     reused for any bicycle and bound values (pass the same optimizer object to reuse it).
-    Returns an `OptimizeResult`.
+    Returns an `OptimizeResult`. Raises ValueError if the objective or its gradient is not
+    finite at the initial bicycle, or if the optimizer proposes a non-finite step (a NaN
+    or infinite learning rate).
     """
     if not callable(objective):
         raise TypeError(f"optimize: objective must be callable, got {type(objective).__name__}")
@@ -407,6 +412,7 @@ def optimize(
         raise TypeError(f"optimize: expected a Benchmark or Multibody, got {type(bike).__name__}")
     if steps < 0:
         raise ValueError(f"optimize: steps must be >= 0, got {steps}")
+    bike = as_float64(bike, "optimize: bike")
     transform, limits = _transform(bike, free, bounds or {})
     setup = _Setup(
         objective, _DEFAULT_OPTIMIZER if optimizer is None else optimizer, transform,
@@ -423,11 +429,22 @@ def optimize(
         value, gradient, norm, proposal, state = _step(setup, base, limits, u, state)
         values.append(float(value))
         norms.append(float(norm))
+        if not (math.isfinite(values[-1]) and math.isfinite(norms[-1])):
+            if k == 0:
+                raise ValueError(
+                    f"optimize: the objective is {values[-1]} with gradient norm {norms[-1]} at the initial "
+                    "bicycle; it must be finite there"
+                )
+            status = "non_finite"
+            break
         if norm <= gtol:
             status = "converged"
             break
         if k == steps:
             break
+        if not np.all(np.isfinite(np.asarray(proposal))):
+            raise ValueError(f"optimize: the optimizer proposed a non-finite step at step {k} (a NaN or infinite "
+                             "learning rate?)")  # fmt: skip
         accepted = _valid_step(setup, bike, limits, u, proposal)
         if accepted is None:
             status = "stalled"

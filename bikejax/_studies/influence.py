@@ -13,6 +13,7 @@ import numpy as np
 from jax.sharding import Mesh, Sharding
 from jaxtyping import Array, ArrayLike
 
+from .._core.precision import as_float64
 from .._linear.stability import critical_speeds
 from .._parameters.multibody import as_benchmark
 from ..pappalardo2021 import KAPPA, TABLE7, TABLE7_CLASSES, classify
@@ -28,7 +29,8 @@ class InfluenceIndex:
     `names` (the swept fields), `kappa` (n_kappa,), `base` (n_names,) the benchmark
     values, `index` (n_names,), and per (name, kappa): `weave`, `capsize` [m/s], `valid`,
     `stable`. `values` = kappa b_h; `width` the band width (0 where none, NaN if invalid);
-    `classes` Pappalardo et al.'s qualitative class of each index.
+    `classes` Pappalardo et al.'s qualitative class of each index; `reasons` why an index
+    is NaN ("" where it is not): fewer than two valid variants, or no self-stable band.
     """
 
     names: tuple[str, ...] = dataclasses.field(metadata={"static": True})
@@ -39,6 +41,7 @@ class InfluenceIndex:
     capsize: np.ndarray
     valid: np.ndarray
     stable: np.ndarray
+    reasons: tuple[str, ...] = dataclasses.field(default=(), metadata={"static": True})
 
     @property
     def values(self) -> np.ndarray:
@@ -64,6 +67,7 @@ class InfluenceIndex:
                 "paper_class": TABLE7_CLASSES.get(n),
                 "invalid_variants": int(np.sum(~self.valid[h])),
                 "unstable_variants": int(np.sum(self.valid[h] & ~self.stable[h])),
+                "reason": self.reasons[h] if self.reasons else "",
             }
             for h, n in enumerate(self.names)
         ]
@@ -89,13 +93,21 @@ def influence_index(
     `chunk_size`, `progress`), and s_e^h = 1 - min(v_c - v_w) / max(v_c - v_w) over kappa.
     Default: Pappalardo et al.'s 28 parameters of Table 7 and kappa = 0.5 ... 1.5 (101 values),
     i.e. +-50% about the benchmark (Pappalardo et al. (2021) does not state its ranges). A variant
-    without a self-stable band has width 0; invalid variants are ignored. Parameters that
-    do not enter the linear model give exactly 0.
+    without a self-stable band has width 0; invalid variants are ignored, and a parameter
+    with fewer than two valid variants, or none with a band, gets index NaN with its reason
+    in `reasons`. Parameters that do not enter the linear model give exactly 0. Raises
+    ValueError for scale factors that are not finite and > 0 (kappa b_h <= 0 flips or
+    removes the parameter rather than varying it).
     """
     names = tuple(names)
-    kappa = np.atleast_1d(np.asarray(kappa, dtype=np.float64))
+    mb = as_float64(mb, "influence_index: mb")
+    kappa = np.atleast_1d(np.asarray(as_float64(kappa, "influence_index: kappa"), dtype=np.float64))
     if kappa.ndim != 1 or kappa.size < 2:
         raise ValueError(f"kappa must be a 1-D array of at least 2 scale factors, got shape {kappa.shape}")
+    bad = kappa[~(np.isfinite(kappa) & (kappa > 0))]
+    if bad.size:
+        shown = ", ".join(f"{x:g}" for x in bad[:5]) + (", ..." if bad.size > 5 else "")
+        raise ValueError(f"kappa: scale factors must be finite and > 0, got {shown}")
     columns = check_names(type(mb), names)
     base = base_row(mb)
     rows = np.tile(base, (len(names), kappa.size, 1))
@@ -103,11 +115,21 @@ def influence_index(
     out = run_variants(type(mb), rows.reshape(-1, base.size), None, sharding, chunk_size, progress)
     shaped = {k: v.reshape(len(names), kappa.size) for k, v in out.items()}
     width = band_width(shaped["weave"], shaped["capsize"], shaped["valid"], shaped["stable"])
+    n_valid = np.sum(shaped["valid"], axis=1)
+    safe = np.where(shaped["valid"], width, 0.0)  # NaN-free, so that no reduction warns
+    widest, narrowest = np.max(safe, axis=1), np.min(np.where(shaped["valid"], width, np.inf), axis=1)
+    reasons = tuple(
+        f"only {k} of {kappa.size} variants are valid bicycles (need 2)" if k < 2
+        else "no valid variant has a self-stable band" if top <= 0
+        else ""
+        for k, top in zip(n_valid, widest)
+    )  # fmt: skip
     with np.errstate(invalid="ignore", divide="ignore"):
-        index = 1.0 - np.nanmin(width, axis=1) / np.nanmax(width, axis=1)
+        index = np.where([r == "" for r in reasons], 1.0 - narrowest / widest, np.nan)
     return InfluenceIndex(
-        names, kappa, base[columns], index, shaped["weave"], shaped["capsize"], shaped["valid"], shaped["stable"]
-    )
+        names, kappa, base[columns], index, shaped["weave"], shaped["capsize"], shaped["valid"], shaped["stable"],
+        reasons,
+    )  # fmt: skip
 
 
 def rank_correlation(a: ArrayLike, b: ArrayLike) -> float:
@@ -168,7 +190,7 @@ def elasticities(bike: Bike) -> Elasticities:
     have zero first derivative in any model (a mirrored bicycle has the same eigenvalues).
     NaN if the base bicycle has no self-stable band.
     """
-    row = base_row(bike)
+    row = base_row(as_float64(bike, "elasticities: bike"))
     width, gradient = (np.asarray(x) for x in _width_and_gradient(type(bike), jnp.asarray(row)))
     keep = [i for i, n in enumerate(type(bike).names()) if n != "g"]
     elasticity = gradient[keep] * row[keep] / width

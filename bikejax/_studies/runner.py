@@ -78,10 +78,12 @@ def run_variants(
     the first row to a multiple of the device count, placed with `sharding`."""
     sharding = as_sharding(sharding)
     n = rows.shape[0]
+    if n == 0:
+        raise ValueError("nothing to evaluate: no variants (empty values)")
+    if chunk_size is not None and (isinstance(chunk_size, bool) or int(chunk_size) != chunk_size or chunk_size < 1):
+        raise ValueError(f"chunk_size must be a positive integer or None, got {chunk_size!r}")
     multiple = 1 if sharding is None else sharding.num_devices
     size = n if chunk_size is None else min(n, int(chunk_size))
-    if size < 1:
-        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
     size = -(-size // multiple) * multiple
     n_chunks = -(-n // size)
     padded = np.concatenate([rows, np.repeat(rows[:1], n_chunks * size - n, axis=0)])

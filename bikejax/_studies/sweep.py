@@ -13,6 +13,7 @@ import numpy as np
 from jax.sharding import Mesh, Sharding
 from jaxtyping import ArrayLike
 
+from .._core.precision import as_float64
 from .runner import run_variants
 from .variants import Bike, variant_rows
 
@@ -79,10 +80,14 @@ def sweep(
       bounds memory and lets `progress(done, total)` report after each chunk).
 
     **Returns:** a `Sweep`. Never raises for bad variant values: they come back NaN and
-    flagged `valid=False`. Raises `ValueError` for unknown or unsweepable names.
+    flagged `valid=False`. Raises `ValueError` for unknown or unsweepable names and for
+    empty values.
     """
     changes = {name: values} if isinstance(name, str) else dict(name)
+    bike, changes, speeds = as_float64((bike, changes, speeds), "sweep: bike, values, speeds")
     rows, swept = variant_rows(bike, changes)
+    if rows.shape[0] == 0:
+        raise ValueError(f"sweep: nothing to evaluate, no values given for {', '.join(swept)}")
     out = run_variants(type(bike), rows, speeds, sharding, chunk_size, progress)
     grid_speeds = None if speeds is None else np.atleast_1d(np.asarray(speeds, dtype=np.float64))
     return Sweep(swept, out["weave"], out["capsize"], out["valid"], out["stable"], grid_speeds, out.get("eigenvalues"))
