@@ -52,13 +52,24 @@ class Probe:
 
 
 def first_line(outcome: Outcome) -> str:
+    """The error line if there is one, else the first line that is not a warning or progress."""
+    lines = [line.strip() for line in (outcome.err + "\n" + outcome.out).splitlines() if line.strip()]
+    for line in lines:
+        if line.startswith(("bikejax: error:", "ERROR ", "F1", "Fatal")) or re.match(r"\w+Error: ", line):
+            return line[:150]
     for text in (outcome.err, outcome.out):
-        lines = [line for line in text.splitlines() if line.strip() and not line.startswith("\r")]
-        lines = [line for line in lines if "%|" not in line]  # progress bars
-        if lines:
-            line = lines[-1] if lines[0].startswith("Traceback") or "warning" in lines[0] else lines[0]
-            return line.strip()[:150]
+        for line in text.splitlines():
+            line = line.strip()
+            if line and "Warning:" not in line and "%|" not in line and not line.startswith(("warnings.warn", "\r")):
+                return line[:150]
     return ""
+
+
+def names(line: str, word: str) -> bool:
+    """Whether `line` names `word` (whole word for short identifiers like `c`, else a substring)."""
+    if len(word) <= 3 and word.isidentifier():
+        return re.search(rf"(?<![\w.-]){re.escape(word)}(?!\w)", line) is not None
+    return word.lower() in line.lower()
 
 
 def generic(outcome: Outcome) -> str | None:
@@ -81,7 +92,7 @@ def clear_error(*words: str, rc: int = 2) -> Callable[[Outcome], str]:
         if o.rc == 0:
             return "BAD: exit 0"
         line = first_line(o)
-        missing = [w for w in words if w.lower() not in line.lower()]
+        missing = [w for w in words if not names(line, w)]
         if o.rc != rc:
             return f"BAD: exit {o.rc}, expected {rc}"
         return f"BAD: message lacks {missing}" if missing else "ok: clear error"
@@ -203,9 +214,9 @@ TXT = "".join(line.strip().replace(":", " =") + "\n" for line in YAML.splitlines
 LOAD_C = api("b = bikejax.load(sys.argv[1] if len(sys.argv) > 1 else 'bike.yaml'); print('c =', float(b.c))")
 
 
-def load_probe(name: str, text: str | bytes, expected_c: str = "0.08") -> Probe:
-    return Probe(5, name, LOAD_C, api_error_or(rf"c = {expected_c}\b", "read as PyYAML does", "bike"), 60,
-                 setup=write("bike.yaml", text))  # fmt: skip
+def load_probe(name: str, text: str | bytes) -> Probe:
+    """Valid YAML must be read as PyYAML reads it (c = 0.08): an error is no answer here."""
+    return Probe(5, name, LOAD_C, printed(r"c = 0\.08\b", "read as PyYAML does"), 60, setup=write("bike.yaml", text))
 
 
 SIM = (
@@ -231,7 +242,7 @@ BACKWARD = """
 import csv
 from bikejax._cli import main
 assert main(['stability', '--speeds=-10:-1:4', '--csv', 'back.csv']) == 0
-rows = [list(map(float, r)) for r in list(csv.reader(open('back.csv')))[1:]]
+rows = [list(map(float, r)) for r in list(csv.reader(open('back.csv').read().splitlines()))[1:]]
 back = np.array([[complex(r[1 + 2 * j], r[2 + 2 * j]) for j in range(4)] for r in rows])
 forward = np.asarray(bikejax.eigenvalues(bikejax.benchmark(), -np.array([r[0] for r in rows])))
 ok = all(np.allclose(np.sort_complex(back[i, :2]), np.sort_complex(-forward[i, :2])) for i in range(len(rows)))

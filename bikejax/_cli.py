@@ -393,7 +393,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_bike_argument(stability)
     stability.add_argument(
-        "--speeds", default="0:10:201", help="speed grid start:stop:count in m/s (default: 0:10:201)"
+        "--speeds",
+        default="0:10:201",
+        help="speed grid start:stop:count in m/s (default: 0:10:201); negative speeds ride backwards: "
+        "--speeds=-10:0:101",
     )
     stability.add_argument("--plot", metavar="FILE", help="write the stability map (PNG, PDF, SVG by extension)")
     output = stability.add_mutually_exclusive_group()
@@ -521,7 +524,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        require_float64("bikejax")
+        require_float64("bikejax command")
         check_outputs(args)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
