@@ -108,7 +108,7 @@ def printed(pattern: str, good: str) -> Callable[[Outcome], str]:
             return bad
         if re.search(pattern, o.out):
             return f"ok: {good}"
-        return "BAD: " + (o.out.strip().splitlines() or ["no output"])[-1][:100]
+        return "BAD: " + ((o.out.strip().splitlines() or [first_line(o)])[-1][:100] or "no output")
 
     return verdict
 
@@ -391,7 +391,7 @@ def probes() -> list[Probe]:
             10,
             "UTF-8 BOM .txt as --bike",
             ["stability", "--bike", "bom.txt"],
-            lambda o: "ok: read" if o.rc == 0 else clear_error("bom.txt")(o),
+            lambda o: "ok: read" if o.rc == 0 else clear_error("bom.txt", "BOM")(o),
             setup=write("bom.txt", "\ufeff" + TXT),
         ),
         Probe(
@@ -435,6 +435,18 @@ def probes() -> list[Probe]:
     ]
 
 
+def wait(process: subprocess.Popen, deadline: float) -> tuple[int, object]:
+    """(exit code, resource usage) of `process`; -999 once past `deadline` (then killed)."""
+    while True:
+        pid, status, usage = os.wait4(process.pid, os.WNOHANG)
+        if pid:
+            return os.waitstatus_to_exitcode(status), usage
+        if time.perf_counter() > deadline:
+            os.killpg(process.pid, signal.SIGKILL)
+            return -999, os.wait4(process.pid, 0)[2]
+        time.sleep(0.05)
+
+
 def run(probe: Probe, env: dict[str, str]) -> Outcome:
     with tempfile.TemporaryDirectory(prefix="probe12-") as tmp:
         workdir = Path(tmp)
@@ -445,16 +457,11 @@ def run(probe: Probe, env: dict[str, str]) -> Outcome:
             start = time.perf_counter()
             process = subprocess.Popen(argv, cwd=workdir, env=env, stdout=out, stderr=err, start_new_session=True)
             deadline, rc, usage = start + probe.timeout, None, None
-            while rc is None:
-                pid, status, usage = os.wait4(process.pid, os.WNOHANG)
-                if pid:
-                    rc = os.waitstatus_to_exitcode(status)
-                elif time.perf_counter() > deadline:
+            try:
+                rc, usage = wait(process, deadline)
+            finally:
+                if rc is None:  # interrupted: leave no probe running
                     os.killpg(process.pid, signal.SIGKILL)
-                    os.wait4(process.pid, 0)
-                    rc = -999
-                else:
-                    time.sleep(0.05)
             process.returncode = rc
             seconds = time.perf_counter() - start
             out.seek(0)
@@ -470,6 +477,7 @@ def main() -> None:
     parser.add_argument("--only", help="comma-separated item numbers, e.g. 3,4")
     parser.add_argument("--skip-slow", action="store_true", help="leave out the 600 s simulate")
     args = parser.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))  # run the cleanup that kills a running probe
     root = Path(args.pythonpath or Path(__file__).resolve().parents[1]).resolve()
     env = dict(os.environ, PYTHONPATH=str(root), JAX_PLATFORMS="cpu")
     items = {int(x) for x in args.only.split(",")} if args.only else None

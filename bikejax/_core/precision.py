@@ -18,10 +18,12 @@ so the check costs a few microseconds and nothing under `jit`.
 
 from __future__ import annotations
 
+import dataclasses
 import warnings
 from typing import Any, TypeVar
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 
 __all__ = ["Float32InputWarning", "Float64Error", "as_float64", "require_float64"]
@@ -48,9 +50,36 @@ def require_float64(what: str) -> None:
         )
 
 
+_NARROW = frozenset(np.dtype(t) for t in (np.float16, np.float32, jnp.bfloat16))  # floating, < 64 bits
+
+
 def _narrow(leaf: Any) -> bool:
-    dtype = getattr(leaf, "dtype", None)
-    return dtype is not None and np.issubdtype(dtype, np.floating) and np.dtype(dtype).itemsize < 8
+    return getattr(leaf, "dtype", None) in _NARROW
+
+
+def _any_narrow(tree: Any) -> bool:
+    """Whether a leaf of `tree` is narrow: a quick walk of numbers, arrays, containers and
+    dataclasses (the parameter sets), `jax.tree.leaves` for anything else."""
+    stack = [tree]
+    while stack:
+        x = stack.pop()
+        if type(x) in (float, int, bool) or x is None:
+            continue
+        dtype = getattr(x, "dtype", None)
+        if dtype is not None:
+            if dtype in _NARROW:
+                return True
+        elif isinstance(x, (tuple, list)):
+            stack.extend(x)
+        elif isinstance(x, dict):
+            stack.extend(x.values())
+        elif dataclasses.is_dataclass(x):
+            stack.extend(vars(x).values())
+        else:
+            leaves = jax.tree.leaves(x)
+            if leaves != [x]:
+                stack.extend(leaves)
+    return False
 
 
 def as_float64(tree: T, what: str, *, stacklevel: int = 3) -> T:
@@ -60,6 +89,8 @@ def as_float64(tree: T, what: str, *, stacklevel: int = 3) -> T:
     argument, e.g. "critical_speeds: bike") once per call if any leaf was promoted.
     """
     require_float64(what)
+    if not _any_narrow(tree):
+        return tree
     leaves, treedef = jax.tree.flatten(tree)
     narrow = [i for i, leaf in enumerate(leaves) if _narrow(leaf)]
     if not narrow:
