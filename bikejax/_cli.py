@@ -278,7 +278,7 @@ def _influence(args: argparse.Namespace) -> None:
     args.size = f"{n_variants} variants (--kappa count {kappa.size}) in chunks of {args.chunk} (--chunk)"
     from tqdm import tqdm
 
-    bar = tqdm(total=n_variants, unit="variant", file=sys.stderr, disable=None, leave=False)
+    bar = tqdm(total=n_variants, unit="variant", file=sys.stderr)
 
     def progress(done: int, total: int) -> None:
         bar.update(done - bar.n)
