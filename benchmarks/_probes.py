@@ -166,10 +166,15 @@ def bounded(limit_mb: float) -> Callable[[Outcome], str]:
     return verdict
 
 
-def early_error(*words: str, seconds: float = 6.0) -> Callable[[Outcome], str]:
+STARTUP = {"seconds": 0.0}  # of `import bikejax` in a fresh process, measured by `main`
+
+
+def early_error(*words: str, margin: float = 5.0) -> Callable[[Outcome], str]:
+    """ok for a clear error within `margin` seconds of what importing bikejax takes."""
+
     def verdict(o: Outcome) -> str:
         v = clear_error(*words)(o)
-        if v.startswith("ok") and o.seconds > seconds:
+        if v.startswith("ok") and o.seconds > STARTUP["seconds"] + margin:
             return f"BAD: error only after {o.seconds:.0f} s"
         return v + (f" after {o.seconds:.1f} s" if v.startswith("ok") else "")
 
@@ -410,7 +415,7 @@ def probes() -> list[Probe]:
             300,
             setup=lambda w: (w / "adir").mkdir(),
         ),
-        Probe(10, "influence --plot out.xyz", ["influence", "--plot", "out.xyz"], early_error("--plot", "xyz"), 300),
+        Probe(10, "influence --plot out.xyz", ["influence", "--plot", "out.xyz"], early_error("--plot", ".xyz"), 300),
         Probe(10, "stability --csv /proc/x.csv", ["stability", "--csv", "/proc/x.csv"], early_error("--csv")),
         Probe(
             10,
@@ -481,7 +486,8 @@ def main() -> None:
     root = Path(args.pythonpath or Path(__file__).resolve().parents[1]).resolve()
     env = dict(os.environ, PYTHONPATH=str(root), JAX_PLATFORMS="cpu")
     items = {int(x) for x in args.only.split(",")} if args.only else None
-    print(f"probes of issue 12 on {root}\n")
+    STARTUP["seconds"] = run(Probe(0, "import", "import bikejax", generic), env).seconds
+    print(f"probes of issue 12 on {root} (import bikejax: {STARTUP['seconds']:.1f} s)\n")
     print("| # | probe | exit | first line of stderr (else stdout) | verdict |")
     print("|---|---|---|---|---|")
     for probe in probes():
