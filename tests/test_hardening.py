@@ -260,8 +260,8 @@ def test_influence_rejects_scale_factors_that_are_not_positive(kappa):
 
 
 def test_influence_index_of_fewer_than_two_valid_variants_is_nan_with_the_reason():
-    result = bikejax.influence_index(_mb(), ["R_f", "m_2"], kappa=[1.0, 3.0, 10.0])
-    assert result.valid[0].tolist() == [True, False, False]  # R_f x 3 puts the front axle above the head tube
+    result = bikejax.influence_index(_mb(), ["epsilon", "m_2"], kappa=[1.0, 6.0, 7.0])
+    assert result.valid[0].tolist() == [True, False, False]  # epsilon x 6 tilts the steer axis past 90 degrees
     assert (
         np.isnan(result.index[0]) and result.rows()[0]["reason"] == "only 1 of 3 variants are valid bicycles (need 2)"
     )
@@ -288,8 +288,9 @@ def test_sweep_and_optimize_errors(call, message):
         call()
 
 
-def test_optimize_reports_an_objective_that_turns_nan():
-    # sqrt(c - 0.0795) is NaN once a step takes c below 0.0795: stops there, and says so
+def test_optimize_stops_at_the_edge_of_the_objective_domain():
+    # sqrt(c - 0.0795) is NaN below c = 0.0795: steps there are rejected (halved), so the
+    # optimizer stalls at the edge with a finite value, never returning a NaN design
     result = bikejax.optimize(bikejax.benchmark(), lambda b: jnp.sqrt(b.c - 0.0795), ["c"], steps=50)
-    assert result.status == "non_finite" and np.isnan(result.value) and not result.converged
-    assert result.bike.c < 0.0795 and np.all(np.isfinite(result.history.objective[:-1]))
+    assert result.status == "stalled" and np.isfinite(result.value) and not result.converged
+    assert result.bike.c >= 0.0795 and np.all(np.isfinite(result.history.objective))
