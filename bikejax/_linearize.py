@@ -27,8 +27,9 @@ for C1, K2 and at (0, 1) for K0; the tests check the polynomial structure at oth
 Cost: only N^T (.) N is needed, so the Jacobians of the constraint forces and of the
 velocity constraints are applied to the two columns of N (and of W N) by `jax.jvp`
 instead of being formed (24 x 24 by `jax.jacfwd`, as `linearized_dae` does); the force
-Jacobians are block diagonal (one 6 x 12 block per body) and one LU factorization of B
-serves every solve.
+Jacobians are block diagonal (one 6 x 12 block per body) and one inverse of B serves every
+solve, by Gauss-Jordan elimination in plain XLA operations (`_small_linalg`: LAPACK's
+batched solves deadlocked a large batch on CPU, docs/xla_notes.md).
 """
 
 from __future__ import annotations
@@ -37,11 +38,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 from jaxtyping import Array, ArrayLike, Float
 
 from . import _bicycle as bicycle
 from . import _multibody as mbd
+from . import _small_linalg as small_linalg
 from ._multibody_parameters import Multibody
 
 __all__ = ["LinearizedDAE", "linearize", "linearized_dae"]
@@ -74,7 +75,7 @@ class _Static(NamedTuple):
     mass: Array
     a: Array
     rho_q: Array
-    lu: tuple[Array, Array]  # LU factors of B = [A; rho_q]
+    inverse: Array  # B^-1, B = [A; rho_q]
 
 
 def _static(p: bicycle._Parts, mb: Multibody, q: Array) -> _Static:
@@ -82,7 +83,7 @@ def _static(p: bicycle._Parts, mb: Multibody, q: Array) -> _Static:
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     rho_q = jax.jacfwd(lambda x: bicycle.roll_steer(mb, x))(q)
     mass = mbd.block_diagonal(bicycle._mass_blocks(p, q))
-    return _Static(mass, a, rho_q, jsl.lu_factor(jnp.concatenate([a, rho_q])))
+    return _Static(mass, a, rho_q, small_linalg.inverse(jnp.concatenate([a, rho_q])))
 
 
 class _Forces(NamedTuple):
@@ -154,12 +155,12 @@ def _reduced(p: bicycle._Parts, mb: Multibody, s: _Static, speed: ArrayLike, g: 
     q, qdot = bicycle.reference_state(mb, speed)
     f = _forces(p, q, qdot)
     n = s.a.shape[0]
-    nu = jsl.lu_solve(s.lu, f.quadratic + g * f.gravity, trans=1)[:n]
-    basis = jsl.lu_solve(s.lu, jnp.eye(n + 2)[:, n:])
+    nu = ((f.quadratic + g * f.gravity) @ s.inverse)[:n]  # B^T nu = Q_b
+    basis = s.inverse[:, n:]
     rates = _rates(p, mb, qdot)
 
     def apply_w(x, _):  # x -> W x, traced once for both powers of W
-        wx = -jsl.lu_solve(s.lu, _directional(rates, q, x))
+        wx = -s.inverse @ _directional(rates, q, x)
         return wx, wx
 
     _, (w_basis, ww_basis) = jax.lax.scan(apply_w, basis, length=2)
@@ -181,7 +182,7 @@ def linearized_dae(mb: Multibody, speed: ArrayLike) -> LinearizedDAE:
     s = _static(p, mb, q)
     f = _forces(p, q, qdot)
     n = s.a.shape[0]
-    nu = jsl.lu_solve(s.lu, f.quadratic + mb.g * f.gravity, trans=1)[:n]
+    nu = ((f.quadratic + mb.g * f.gravity) @ s.inverse)[:n]
     return LinearizedDAE(
         q=q,
         qdot=qdot,

@@ -56,6 +56,13 @@ def test_measured_bicycles_equal_canonical(measured_bikes):
     assert bikejax.linearize._cache_size() == before
 
 
+def test_batched_linearize_calls_no_lapack(measured_bikes):
+    """jaxlib 0.10.2's batched LAPACK calls deadlock XLA's CPU thread pool when as many run at
+    once as it has threads (docs/xla_notes.md): the batched linearization must have none."""
+    batch = jax.tree.map(lambda *x: jnp.stack([jnp.asarray(v, jnp.float64) for v in x]), *measured_bikes.values())
+    assert "lapack" not in batched_linearize.lower(_to_multibody(batch)).as_text()
+
+
 @st.composite
 def bicycles(draw):
     """Random valid benchmark bicycles around the benchmark one."""

@@ -1,0 +1,133 @@
+"""Compiled batched derivatives equal the derivative taken element by element without jit.
+
+Guards against the fault recorded in docs/xla_notes.md: under `jit(vmap(...))` the
+derivative of `jnp.hypot` inside the kinematics once came out wrong on XLA CPU, while the
+same derivative evaluated primitive by primitive was right. Every package function that
+calls hypot, sqrt, rsqrt, cbrt, arctan2 or a norm (found by parsing the package, so a new
+one cannot slip through) is either checked here, through a function that reaches it, in
+forward and reverse mode, or listed in EXEMPT with the reason.
+"""
+
+import ast
+import pathlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import bikejax
+from bikejax import _bicycle as bicycle
+from bikejax import _multibody as mbd
+from bikejax import _reduced as reduced
+
+MB = bikejax.to_multibody(bikejax.benchmark())
+RIG = reduced.rig(MB)
+Q0, _ = bicycle.reference_state(MB, 0.0)
+BENCH = bikejax.benchmark()
+DESIGN = ("c", "lam", "mB", "xB", "zB", "IFyy")  # benchmark parameters varied below
+
+
+def _around_zero(d, half_width):
+    """Sampler: uniform in +-half_width, the first point exactly zero (the reference
+    configuration, where entries of the rotation matrices vanish exactly)."""
+
+    def sample(rng, n):
+        x = rng.uniform(-half_width, half_width, (n, d))
+        x[0] = 0.0
+        return x
+
+    return sample
+
+
+def _designs(rng, n):
+    return np.array([getattr(BENCH, k) for k in DESIGN]) * rng.uniform(0.9, 1.1, (n, len(DESIGN)))
+
+
+def _benchmark(x):
+    return BENCH.replace(**{name: x[k] for k, name in enumerate(DESIGN)})
+
+
+def _eigenvalues(x):
+    roots = bikejax.eigenvalues(_benchmark(x), jnp.array([5.0]))
+    return jnp.concatenate([roots.real.ravel(), roots.imag.ravel()])
+
+
+def _critical_speeds(x):
+    return jnp.stack(bikejax.critical_speeds(_benchmark(x)))
+
+
+def _disc(x):  # the rear wheel at attitude x[:3] (its axle is the body z axis), centre x[3:6]
+    wheel = jax.tree.map(lambda a: a[0], bicycle._parts(MB).bodies)
+    axle, up = jnp.array([0.0, 0.0, 1.0]), jnp.array([0.0, 0.0, 1.0])
+    q = jnp.concatenate([x[3:6], x[:3]])
+    contact = mbd.disc_contact_point(x[3:6], mbd.attitude(wheel, x[:3]) @ axle, 0.3, up)
+    return jnp.concatenate([contact, mbd.disc_height(wheel, q, axle, 0.3, up)[None]])
+
+
+# name: (function of a flat vector, the functions it reaches, sampler (rng, n) -> (n, d))
+CASES = {
+    "rotation_angles": (
+        lambda x: mbd.rotation_angles(mbd.rotation(x)),
+        {"rotation_angles"},
+        _around_zero(3, 1.2),
+    ),
+    "coordinates": (
+        lambda x: reduced.coordinates(RIG, x),
+        {"coordinates", "_pose"},
+        _around_zero(8, 0.6),
+    ),
+    "front_height_arrays": (
+        lambda x: reduced._front_height_arrays(RIG, x[0], x[1], x[2]),
+        {"_pose_arrays"},
+        _around_zero(3, 0.6),
+    ),
+    "roll_steer": (
+        lambda x: bicycle.roll_steer(MB, Q0 + x),
+        {"roll_steer"},
+        _around_zero(24, 0.3),
+    ),
+    "disc": (_disc, {"disc_height", "disc_contact_point"}, _around_zero(6, 0.8)),
+    "eigenvalues": (
+        _eigenvalues,
+        {"_quartic_mode_roots", "_largest_cubic_root", "_safe_sqrt"},
+        _designs,
+    ),
+    "critical_speeds": (
+        _critical_speeds,
+        {"_safe_sqrt_nan", "_safe_sqrt"},
+        _designs,
+    ),
+}
+EXEMPT = {"_step": "the optimizer's gradient norm for its stopping test; never differentiated"}
+SUSPECT = {"hypot", "sqrt", "rsqrt", "cbrt", "arctan2", "norm"}
+
+
+def _users_of_suspect_functions() -> set[str]:
+    """Names of the package's functions (outermost def) that call a SUSPECT function."""
+    names = set()
+    for path in pathlib.Path(bikejax.__file__).parent.rglob("*.py"):
+        for node in ast.parse(path.read_text()).body:
+            if isinstance(node, ast.FunctionDef | ast.ClassDef):
+                calls = [c for c in ast.walk(node) if isinstance(c, ast.Call) and isinstance(c.func, ast.Attribute)]
+                if any(c.func.attr in SUSPECT for c in calls):
+                    names.add(node.name)
+    return names
+
+
+def test_every_user_of_hypot_like_functions_is_checked():
+    covered = set().union(*(reached for _, reached, _ in CASES.values())) | set(EXEMPT)
+    assert _users_of_suspect_functions() <= covered
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_jit_vmap_derivatives_equal_unjitted_single_derivatives(name):
+    f, _, sample = CASES[name]
+    x = sample(np.random.default_rng(7), 4)
+    for mode in (jax.jacfwd, jax.jacrev):
+        batched = np.asarray(jax.jit(jax.vmap(mode(f)))(jnp.asarray(x)))
+        with jax.disable_jit():  # one primitive at a time, nothing fused; two points (slow)
+            single = np.stack([np.asarray(mode(f)(jnp.asarray(row))) for row in x[:2]])
+        scale = np.max(np.abs(single))
+        np.testing.assert_allclose(batched[:2], single, rtol=0, atol=1e-10 * scale, err_msg=f"{name} {mode.__name__}")
+        assert np.all(np.isfinite(batched)), name
