@@ -1,12 +1,16 @@
 """The bicycle's equations of motion in partitioned coordinates, for the integrator.
 
-This is the constrained four-body system of `_bicycle` (24 coordinates, 22 constraints
+This is the constrained four-body system of `bicycle` (24 coordinates, 22 constraints
 driven, 21 coasting), reduced by generalized coordinate partitioning and the null-space
-method, and written in scalar form (`_vectors`) so that XLA fuses it into a few kernels.
+method. The kinematics and Kane's equations are written once, against a vector-ops
+namespace `ops`, and instantiated in two forms: with `_core.tuple_ops` (scalars, which XLA
+fuses into a few kernels: the fast primal) and with `_core.array_ops` (small arrays, whose
+reverse pass XLA compiles in seconds: the tangents). `docs/equations_of_motion.md` gives
+the method and the measured reasons.
 
 **Coordinates.** `y = (x, y, yaw, lean, steer, pitch, rear_spin, front_spin, lean_rate,
 steer_rate[, rear_spin_rate])`: the rear contact point (x, y) [m] in the global axes of
-`_bicycle` (X forward, Y left, Z up); the rear frame's Z-X-Y angles (yaw, lean, pitch)
+`bicycle` (X forward, Y left, Z up); the rear frame's Z-X-Y angles (yaw, lean, pitch)
 [rad]; the steer angle about the downward steer axis; the wheels' rotations relative to
 their frames; then the independent rates [rad/s]. `coordinates` maps them to
 the 24 coordinates q, satisfying every holonomic constraint but the front contact height
@@ -33,31 +37,30 @@ equations `[[M, A^T], [A, 0]] [q''; nu] = [Q; gamma]` projected on N are Kane's 
 
 with `a_b`, `alpha_b` the accelerations at u' = 0 (a forward-mode derivative of the
 velocities along the rates), `J_b` the inertia tensors in global axes. The reduced mass
-matrix is 2x2 driven, 3x3 coasting. `tests/test_integrate.py` checks the resulting q''
-against the augmented solve of `_bicycle.accelerations`.
+matrix is 2x2 driven, 3x3 coasting (`mass_matrix_and_forces`). `tests/test_integrate.py`
+checks the resulting q'' against the augmented solve of `bicycle.accelerations`.
 
-**Derivatives.** `derivative` and `rates` carry custom JVPs computed by an array form of
-the same equations (end of the module), because XLA compiles the reverse pass of the
-scalar graphs pathologically slowly; `solve_pitch` is differentiated implicitly. The two
-forms are tested equal.
+**Derivatives.** `derivative` and `rates` are the tuple form with custom JVPs computed by
+the array form of the same source, because XLA compiles the reverse pass of the scalar
+graphs pathologically slowly; `solve_pitch` is differentiated implicitly (array form).
 """
 
 from __future__ import annotations
 
 import functools
+from types import ModuleType
 from typing import Any, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jaxtyping import Array
 
-from .._core.rotations import axis_rotation, rot_x, rot_y, rot_z
+from .._core import array_ops, tuple_ops
 from .._parameters.multibody import Multibody, inertia_tensors, joint_points, mass_centres, reference_orientations
-from . import vectors as v3
 
 Mode = Literal["driven", "coast"]
-State = tuple[Any, ...]  # scalars, see the module docstring
+State = tuple[Any, ...]  # scalars (or a 1-d array), see the module docstring
+Ops = ModuleType  # `tuple_ops` or `array_ops`: vectors and matrices of one backend
 
 X, Y, YAW, LEAN, STEER, PITCH, REAR_SPIN, FRONT_SPIN, LEAN_RATE, STEER_RATE, REAR_SPIN_RATE = range(11)
 _DEPENDENT = (0, 3, 5)  # yaw, pitch, front spin among the six angle rates (yaw, lean, steer, pitch, rear, front)
@@ -104,71 +107,215 @@ def rig(mb: Multibody) -> Rig:
     )
 
 
+# --------------------------------------------------------------------------- one source
+#
+# Every function below takes the backend `ops` first; vectors and matrices are that
+# backend's, scalars are JAX scalars in both.
+
+
 class _Pose(NamedTuple):
-    """Points relative to the rear contact, axes and attitudes (all `_vectors` tuples)."""
+    """Points relative to the rear contact, axes and attitudes (vectors of one backend)."""
 
-    centres: tuple[v3.Vec, ...]  # mass centres of the 4 bodies (the wheels' are their centres)
-    front_contact: v3.Vec
-    head: v3.Vec
-    lean_axis: v3.Vec
-    rear_axle: v3.Vec
-    steer_axis: v3.Vec
-    front_axle: v3.Vec
-    rear_frame: v3.Mat  # rotation from the reference configuration
-    front_frame: v3.Mat
+    centres: tuple[Any, ...]  # mass centres of the 4 bodies (the wheels' are their centres)
+    front_contact: Any
+    head: Any
+    lean_axis: Any
+    rear_axle: Any
+    steer_axis: Any
+    front_axle: Any
+    rear_frame: Any  # rotation from the reference configuration
+    front_frame: Any
 
 
-def _pose(r: Rig, yaw, lean, steer, pitch) -> _Pose:
-    yawed = v3.rot_z(jnp.cos(yaw), jnp.sin(yaw))
-    leaned = v3.matmul(yawed, v3.rot_x(jnp.cos(lean), jnp.sin(lean)))
-    rear = v3.matmul(leaned, v3.rot_y(jnp.cos(pitch), jnp.sin(pitch)))
-    rear_centre = v3.scale(r.radii[0], v3.column(leaned, 2))  # the lift of a disc on the ground
-    g2 = v3.add(rear_centre, v3.matvec(rear, v3.vec(r.rear_axle_to_g2)))
-    head = v3.add(g2, v3.matvec(rear, v3.vec(r.g2_to_head)))
-    front = v3.matmul(rear, v3.axis_rotation(v3.vec(r.steer_axis), steer))
-    g3 = v3.add(head, v3.matvec(front, v3.vec(r.head_to_g3)))
-    front_centre = v3.add(g3, v3.matvec(front, v3.vec(r.g3_to_front_axle)))
-    front_axle = v3.column(front, 1)
-    lift = v3.sub(v3.EZ, v3.scale(front_axle[2], front_axle))
-    contact = v3.sub(front_centre, v3.scale(r.radii[1] * jax.lax.rsqrt(v3.dot(lift, lift)), lift))
+def _pose(ops: Ops, r: Rig, yaw, lean, steer, pitch) -> _Pose:
+    yawed = ops.rot_z(yaw)
+    leaned = ops.matmul(yawed, ops.rot_x(lean))
+    rear = ops.matmul(leaned, ops.rot_y(pitch))
+    rear_centre = ops.scale(r.radii[0], ops.column(leaned, 2))  # the lift of a disc on the ground
+    g2 = ops.add(rear_centre, ops.matvec(rear, ops.vec(r.rear_axle_to_g2)))
+    head = ops.add(g2, ops.matvec(rear, ops.vec(r.g2_to_head)))
+    front = ops.matmul(rear, ops.axis_rotation(ops.vec(r.steer_axis), steer))
+    g3 = ops.add(head, ops.matvec(front, ops.vec(r.head_to_g3)))
+    front_centre = ops.add(g3, ops.matvec(front, ops.vec(r.g3_to_front_axle)))
+    front_axle = ops.column(front, 1)
+    lift = ops.sub(ops.EZ, ops.scale(front_axle[2], front_axle))
+    contact = ops.sub(front_centre, ops.scale(r.radii[1] * jax.lax.rsqrt(ops.dot(lift, lift)), lift))
     return _Pose(
         centres=(rear_centre, g2, g3, front_centre),
         front_contact=contact,
         head=head,
-        lean_axis=v3.column(yawed, 0),
-        rear_axle=v3.column(leaned, 1),
-        steer_axis=v3.matvec(rear, v3.vec(r.steer_axis)),
+        lean_axis=ops.column(yawed, 0),
+        rear_axle=ops.column(leaned, 1),
+        steer_axis=ops.matvec(rear, ops.vec(r.steer_axis)),
         front_axle=front_axle,
         rear_frame=rear,
         front_frame=front,
     )
 
 
-def coordinates(r: Rig, p: Array) -> Array:
-    """The 24 coordinates q of `_bicycle` from `p = (x, y, yaw, lean, steer, pitch,
-    rear_spin, front_spin)`: every holonomic constraint holds but the front contact height
-    (`front_height`), which the pitch must make zero. The front frame's Z-X-Y angles are
-    those of its rotation relative to the yawed axes, plus the yaw (regular at any heading)."""
-    x, y, yaw, lean, steer, pitch, rear_spin, front_spin = (p[i] for i in range(8))
-    pose = _pose(r, 0.0, lean, steer, pitch)  # at zero yaw, then turned by the yaw
-    yawed = v3.rot_z(jnp.cos(yaw), jnp.sin(yaw))
-    m = pose.front_frame
-    # sqrt, not jnp.hypot: jit(vmap) of hypot's derivative in this fusion gave wrong values (XLA CPU)
-    front = (jnp.arctan2(-m[0][1], m[1][1]) + yaw, jnp.arctan2(m[2][1], jnp.sqrt(m[0][1] ** 2 + m[1][1] ** 2)))
-    front_pitch = jnp.arctan2(-m[2][0], m[2][2])
-    angles = (
-        (yaw, lean, pitch + rear_spin),
-        (yaw, lean, pitch),
-        (*front, front_pitch),
-        (*front, front_pitch + front_spin),
+def _front_height(ops: Ops, r: Rig, lean, steer, pitch):
+    return _pose(ops, r, 0.0, lean, steer, pitch).front_contact[2]
+
+
+def _partial_velocities(ops: Ops, pose: _Pose) -> tuple[tuple[tuple[Any, ...], tuple[Any, ...]], ...]:
+    """For each of the six angle rates: (velocities of the 4 mass centres and of the front
+    wheel's material point at its contact, angular velocities of the 4 bodies) per unit rate."""
+    points = (*pose.centres, pose.front_contact)
+
+    def turn(axis, pivot, bodies):  # rotation of `bodies` about `axis` through `pivot`
+        vel = tuple(ops.cross(axis, ops.sub(p, pivot)) if i in bodies else ops.ZERO for i, p in enumerate(points))
+        return vel, tuple(axis if i in bodies else ops.ZERO for i in range(4))
+
+    everything = (0, 1, 2, 3, 4)  # point 4, the front contact, moves with the front wheel
+    rolling = ops.cross(pose.rear_axle, pose.centres[0])  # rear wheel rolling: the rest translates
+    rear_spin = ((rolling,) * 5, (pose.rear_axle, ops.ZERO, ops.ZERO, ops.ZERO))
+    return (
+        turn(ops.EZ, ops.ZERO, everything),  # yaw
+        turn(pose.lean_axis, ops.ZERO, everything),  # lean
+        turn(pose.steer_axis, pose.head, (2, 3, 4)),  # steer
+        turn(pose.rear_axle, ops.ZERO, everything),  # pitch
+        rear_spin,
+        turn(pose.front_axle, pose.centres[3], (3, 4)),  # front spin: the front wheel about its centre
     )
-    blocks = [v3.add((x, y, 0.0), v3.matvec(yawed, centre)) + a for centre, a in zip(pose.centres, angles)]
-    return jnp.stack(jnp.broadcast_arrays(*(c for block in blocks for c in block)))
+
+
+def _combine(ops: Ops, partials, weights) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """Body velocities (4 mass centres) and angular velocities for the six angle rates."""
+    vel = tuple(ops.add(*(ops.scale(w, p[0][b]) for w, p in zip(weights, partials))) for b in range(4))
+    omega = tuple(ops.add(*(ops.scale(w, p[1][b]) for w, p in zip(weights, partials))) for b in range(4))
+    return vel, omega
+
+
+def _rate_solver(ops: Ops, partials):
+    """f(b) = the dependent rates (yaw', pitch', front_spin') for which the front contact
+    velocity is -b (b the contribution of the other rates)."""
+    contact = [p[0][4] for p in partials]
+    c0, c1, c2 = (contact[i] for i in _DEPENDENT)
+    rows = (ops.cross(c1, c2), ops.cross(c2, c0), ops.cross(c0, c1))  # adjugate rows of [c0 c1 c2]
+    inverse_det = -1.0 / ops.dot(c0, rows[0])  # one division: the rest fuses (multiplications)
+    return contact, lambda b: tuple(ops.dot(row, b) * inverse_det for row in rows)
+
+
+def _with_dependent(independent_rates: dict[int, Any], dependent: tuple) -> tuple:
+    rates = [0.0] * 6
+    for i, value in independent_rates.items():
+        rates[i] = value
+    for i, value in zip(_DEPENDENT, dependent):
+        rates[i] = value
+    return tuple(rates)
+
+
+def _angle_rates(ops: Ops, partials, u: tuple, spin, mode: Mode) -> tuple:
+    """The six angle rates from the independent rates u (and the drive's spin rate)."""
+    contact, solve = _rate_solver(ops, partials)
+    given = dict(zip(_independent(mode), u))
+    if mode == "driven":
+        given[4] = spin
+    b = ops.add(*(ops.scale(value, contact[i]) for i, value in given.items()))
+    return _with_dependent(given, solve(b))
+
+
+def _split(y: State) -> tuple[tuple, tuple]:
+    """(the six angles, the independent rates) of a state (a tuple or a 1-d array)."""
+    return tuple(y[i] for i in range(YAW, FRONT_SPIN + 1)), tuple(y[i] for i in range(LEAN_RATE, len(y)))
+
+
+def _motion(ops: Ops, r: Rig, angles: tuple, u: tuple, spin, mode: Mode):
+    pose = _pose(ops, r, *angles[:4])
+    partials = _partial_velocities(ops, pose)
+    rates = _angle_rates(ops, partials, u, spin, mode)
+    return _combine(ops, partials, rates), (rates, pose, partials)
+
+
+def _contact_rates(r: Rig, yaw, angle_rates) -> tuple:
+    """(x', y') of the rear contact point: rolling along the heading."""
+    speed = r.radii[0] * (angle_rates[3] + angle_rates[4])
+    return (speed * jnp.cos(yaw), speed * jnp.sin(yaw))
+
+
+def _stack(scalars: tuple) -> Array:
+    """One array (a single output keeps the custom JVPs' batching consistent)."""
+    return jnp.stack(jnp.broadcast_arrays(*scalars))
+
+
+def _rates(ops: Ops, r: Rig, y: State, spin, mode: Mode) -> Array:
+    angles, u = _split(y)
+    angle_rates = _angle_rates(ops, _partial_velocities(ops, _pose(ops, r, *angles[:4])), u, spin, mode)
+    return _stack(_contact_rates(r, angles[0], angle_rates) + angle_rates)
+
+
+def _accelerations(ops: Ops, r: Rig, angles, u, spin, mode):
+    """(motion, (mass-centre accelerations, angular accelerations)) at u' = 0: the
+    derivative of the body velocities along the angle rates."""
+    motion = _motion(ops, r, angles, u, spin, mode)
+    tangent = tuple(jnp.asarray(rate, jnp.float64) for rate in motion[1][0][:4])
+    velocities = lambda pose_angles: _motion(ops, r, pose_angles + angles[4:], u, spin, mode)[0]  # noqa: E731
+    _, accelerations = jax.jvp(velocities, (angles[:4],), (tangent,))
+    return motion, accelerations
+
+
+def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
+    """(the six angle rates, the reduced mass matrix (rows of scalars), the generalized
+    forces without the applied torques) of Kane's equations at the state y."""
+    angles, u = _split(y)
+    ((_, omega), (angle_rates, pose, partials)), (acc, alpha) = _accelerations(ops, r, angles, u, spin, mode)
+    contact, solve = _rate_solver(ops, partials)
+    # null-space columns: body velocities per unit independent rate (drive excluded)
+    columns = [_combine(ops, partials, _with_dependent({k: 1.0}, solve(contact[k]))) for k in _independent(mode)]
+    rotations = (
+        ops.matmul(pose.rear_frame, ops.rot_y(angles[4])),
+        pose.rear_frame,
+        pose.front_frame,
+        ops.matmul(pose.front_frame, ops.rot_y(angles[5])),
+    )
+    inertia = [ops.congruence(rot, ops.mat(r.inertia[b])) for b, rot in enumerate(rotations)]
+    mass = [r.mass[b] for b in range(4)]
+    gravity = ops.scale(-r.g, ops.EZ)
+    force = [ops.scale(mass[b], ops.sub(gravity, acc[b])) for b in range(4)]
+    torque = [
+        ops.scale(
+            -1.0, ops.add(ops.matvec(inertia[b], alpha[b]), ops.cross(omega[b], ops.matvec(inertia[b], omega[b])))
+        )
+        for b in range(4)
+    ]
+    spin_w = [[ops.matvec(inertia[b], col[1][b]) for b in range(4)] for col in columns]
+    reduced_mass = tuple(
+        tuple(
+            sum(mass[b] * ops.dot(ck[0][b], cl[0][b]) + ops.dot(ck[1][b], jw[b]) for b in range(4))
+            for cl, jw in zip(columns, spin_w)
+        )
+        for ck in columns
+    )
+    generalized = tuple(
+        sum(ops.dot(ck[0][b], force[b]) + ops.dot(ck[1][b], torque[b]) for b in range(4)) for ck in columns
+    )
+    return angle_rates, reduced_mass, generalized
+
+
+def _derivative(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
+    angle_rates, reduced_mass, generalized = _kane(ops, r, y, spin, mode)
+    generalized = (generalized[0] + tau[0], generalized[1] + tau[1], *generalized[2:])
+    u_rates = ops.solve(reduced_mass, generalized)
+    return _stack(_contact_rates(r, y[YAW], angle_rates) + angle_rates + u_rates)
+
+
+# --------------------------------------------------------------------------- the two forms
+
+
+def _array_jvp(generic):
+    """The JVP rule of a tuple-form function `f(*args, mode)`: its value, and the tangent
+    of the array form of the same source."""
+
+    def rule(mode, primals, tangents):
+        _, out_tangent = jax.jvp(lambda *a: generic(array_ops, *a, mode), primals, tangents)
+        return generic(tuple_ops, *primals, mode), out_tangent
+
+    return rule
 
 
 def front_height(r: Rig, lean, steer, pitch):
     """Height [m] of the front wheel's lowest point: the holonomic condition on the pitch."""
-    return _pose(r, 0.0, lean, steer, pitch).front_contact[2]
+    return _front_height(tuple_ops, r, lean, steer, pitch)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
@@ -187,7 +334,7 @@ def solve_pitch(r: Rig, lean, steer, pitch, iterations: int):
 def _solve_pitch_jvp(iterations, primals, tangents):
     r, lean, steer, _ = primals
     pitch, gap = solve_pitch(*primals, iterations)
-    height = lambda *args: _front_height_arrays(*args)  # noqa: E731
+    height = functools.partial(_front_height, array_ops)
     zero_r = jax.tree.map(jnp.zeros_like, r)
     _, change = jax.jvp(height, (r, lean, steer, pitch), (*tangents[:3], jnp.zeros_like(pitch)))
     _, slope = jax.jvp(
@@ -196,248 +343,54 @@ def _solve_pitch_jvp(iterations, primals, tangents):
     return (pitch, gap), (-change / slope, jnp.zeros_like(gap))
 
 
-def _partial_velocities(pose: _Pose) -> tuple[tuple[tuple[v3.Vec, ...], tuple[v3.Vec, ...]], ...]:
-    """For each of the six angle rates: (velocities of the 4 mass centres and of the front
-    wheel's material point at its contact, angular velocities of the 4 bodies) per unit rate."""
-    points = (*pose.centres, pose.front_contact)
-
-    def turn(axis, pivot, bodies):  # rotation of `bodies` about `axis` through `pivot`
-        vel = tuple(v3.cross(axis, v3.sub(p, pivot)) if i in bodies else v3.ZERO for i, p in enumerate(points))
-        return vel, tuple(axis if i in bodies else v3.ZERO for i in range(4))
-
-    everything = (0, 1, 2, 3, 4)  # point 4, the front contact, moves with the front wheel
-    rolling = v3.cross(pose.rear_axle, pose.centres[0])  # rear wheel rolling: the rest translates
-    rear_spin = ((rolling,) * 5, (pose.rear_axle, v3.ZERO, v3.ZERO, v3.ZERO))
-    return (
-        turn(v3.EZ, v3.ZERO, everything),  # yaw
-        turn(pose.lean_axis, v3.ZERO, everything),  # lean
-        turn(pose.steer_axis, pose.head, (2, 3, 4)),  # steer
-        turn(pose.rear_axle, v3.ZERO, everything),  # pitch
-        rear_spin,
-        turn(pose.front_axle, pose.centres[3], (3, 4)),  # front spin: the front wheel about its centre
-    )
-
-
-def _combine(partials, weights) -> tuple[tuple[v3.Vec, ...], tuple[v3.Vec, ...]]:
-    """Body velocities (4 mass centres) and angular velocities for the six angle rates."""
-    vel = tuple(v3.add(*(v3.scale(w, p[0][b]) for w, p in zip(weights, partials))) for b in range(4))
-    omega = tuple(v3.add(*(v3.scale(w, p[1][b]) for w, p in zip(weights, partials))) for b in range(4))
-    return vel, omega
-
-
-def _rate_solver(partials):
-    """f(b) = the dependent rates (yaw', pitch', front_spin') for which the front contact
-    velocity is -b (b the contribution of the other rates)."""
-    contact = [p[0][4] for p in partials]
-    c0, c1, c2 = (contact[i] for i in _DEPENDENT)
-    rows = (v3.cross(c1, c2), v3.cross(c2, c0), v3.cross(c0, c1))  # adjugate rows of [c0 c1 c2]
-    inverse_det = -1.0 / v3.dot(c0, rows[0])  # one division: the rest fuses (multiplications)
-    return contact, lambda b: tuple(v3.dot(row, b) * inverse_det for row in rows)
-
-
-def _with_dependent(independent_rates: dict[int, Any], dependent: tuple) -> tuple:
-    rates = [0.0] * 6
-    for i, value in independent_rates.items():
-        rates[i] = value
-    for i, value in zip(_DEPENDENT, dependent):
-        rates[i] = value
-    return tuple(rates)
-
-
-def _angle_rates(partials, u: tuple, spin, mode: Mode) -> tuple:
-    """The six angle rates from the independent rates u (and the drive's spin rate)."""
-    contact, solve = _rate_solver(partials)
-    given = dict(zip(_independent(mode), u))
-    if mode == "driven":
-        given[4] = spin
-    b = v3.add(*(v3.scale(value, contact[i]) for i, value in given.items()))
-    return _with_dependent(given, solve(b))
-
-
-def _motion(r: Rig, angles: tuple, u: tuple, spin, mode: Mode):
-    pose = _pose(r, *angles[:4])
-    partials = _partial_velocities(pose)
-    rates = _angle_rates(partials, u, spin, mode)
-    return _combine(partials, rates), (rates, pose, partials)
-
-
 @functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
 def rates(r: Rig, y: State, spin, mode: Mode) -> Array:
     """(x', y', yaw', lean', steer', pitch', rear_spin', front_spin') at the state y."""
-    angles, u = y[YAW : FRONT_SPIN + 1], y[LEAN_RATE:]
-    partials = _partial_velocities(_pose(r, *angles[:4]))
-    angle_rates = _angle_rates(partials, u, spin, mode)
-    return _stack(_contact_rates(r, angles[0], angle_rates) + angle_rates)
-
-
-def _stack(scalars: tuple) -> Array:
-    """One array (a single output keeps the custom JVPs' batching consistent)."""
-    return jnp.stack(jnp.broadcast_arrays(*scalars))
-
-
-def _contact_rates(r: Rig, yaw, angle_rates) -> tuple:
-    """(x', y') of the rear contact point: rolling along the heading."""
-    speed = r.radii[0] * (angle_rates[3] + angle_rates[4])
-    return (speed * jnp.cos(yaw), speed * jnp.sin(yaw))
+    return _rates(tuple_ops, r, y, spin, mode)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
 def derivative(r: Rig, y: State, spin, tau: tuple, mode: Mode) -> Array:
     """y' of the equations of motion; `tau` the roll and steer torques [N m] (generalized
     forces of the lean and steer rates), `spin` the driven rear-wheel spin rate [rad/s]."""
-    angles, u = y[YAW : FRONT_SPIN + 1], y[LEAN_RATE:]
-    ((_, omega), (angle_rates, pose, partials)), (acc, alpha) = _accelerations(r, angles, u, spin, mode)
-    contact, solve = _rate_solver(partials)
-    # null-space columns: body velocities per unit independent rate (drive excluded)
-    columns = []
-    for k in _independent(mode):
-        column_rates = _with_dependent({k: 1.0}, solve(contact[k]))
-        columns.append(_combine(partials, column_rates))
-    rotations = (
-        v3.matmul(pose.rear_frame, v3.rot_y(jnp.cos(angles[4]), jnp.sin(angles[4]))),
-        pose.rear_frame,
-        pose.front_frame,
-        v3.matmul(pose.front_frame, v3.rot_y(jnp.cos(angles[5]), jnp.sin(angles[5]))),
+    return _derivative(tuple_ops, r, y, spin, tau, mode)
+
+
+rates.defjvp(_array_jvp(_rates))
+derivative.defjvp(_array_jvp(_derivative))
+_rates_arrays = functools.partial(_rates, array_ops)  # the array forms alone: tests and benchmarks
+_derivative_arrays = functools.partial(_derivative, array_ops)
+
+
+def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, Array]:
+    """(M (n, n) [kg m^2], f (n,) [N m]) of Kane's equations `M u' = f + tau` in the n = 2
+    (driven) or 3 (coasting) independent rates u at the state y, with `tau` the generalized
+    forces of the lean and steer rates (the roll and steer torques, zero for the spin):
+    `derivative`'s last n entries are `M^-1 (f + tau)`. The array form (it compiles fast
+    under any differentiation; `derivative` is the faster primal)."""
+    _, reduced_mass, generalized = _kane(array_ops, r, y, spin, mode)
+    return jnp.stack([_stack(row) for row in reduced_mass]), _stack(generalized)
+
+
+def coordinates(r: Rig, p: Array) -> Array:
+    """The 24 coordinates q of `bicycle` from `p = (x, y, yaw, lean, steer, pitch,
+    rear_spin, front_spin)`: every holonomic constraint holds but the front contact height
+    (`front_height`), which the pitch must make zero. The front frame's Z-X-Y angles are
+    those of its rotation relative to the yawed axes, plus the yaw (regular at any heading)."""
+    x, y, yaw, lean, steer, pitch, rear_spin, front_spin = (p[i] for i in range(8))
+    pose = _pose(tuple_ops, r, 0.0, lean, steer, pitch)  # at zero yaw, then turned by the yaw
+    yawed = tuple_ops.rot_z(yaw)
+    m = pose.front_frame
+    # sqrt, not jnp.hypot: jit(vmap) of hypot's derivative in this fusion gave wrong values (XLA CPU)
+    front = (jnp.arctan2(-m[0][1], m[1][1]) + yaw, jnp.arctan2(m[2][1], jnp.sqrt(m[0][1] ** 2 + m[1][1] ** 2)))
+    front_pitch = jnp.arctan2(-m[2][0], m[2][2])
+    angles = (
+        (yaw, lean, pitch + rear_spin),
+        (yaw, lean, pitch),
+        (*front, front_pitch),
+        (*front, front_pitch + front_spin),
     )
-    inertia = [v3.congruence(rot, v3.mat(r.inertia[b])) for b, rot in enumerate(rotations)]
-    mass = [r.mass[b] for b in range(4)]
-    gravity = (0.0, 0.0, -r.g)
-    force = [v3.scale(mass[b], v3.sub(gravity, acc[b])) for b in range(4)]
-    torque = [
-        v3.scale(-1.0, v3.add(v3.matvec(inertia[b], alpha[b]), v3.cross(omega[b], v3.matvec(inertia[b], omega[b]))))
-        for b in range(4)
+    blocks = [
+        tuple_ops.add((x, y, 0.0), tuple_ops.matvec(yawed, centre)) + a for centre, a in zip(pose.centres, angles)
     ]
-    spin_w = [[v3.matvec(inertia[b], col[1][b]) for b in range(4)] for col in columns]
-    reduced_mass = tuple(
-        tuple(
-            sum(mass[b] * v3.dot(ck[0][b], cl[0][b]) + v3.dot(ck[1][b], jw[b]) for b in range(4))
-            for cl, jw in zip(columns, spin_w)
-        )
-        for ck in columns
-    )
-    generalized = tuple(
-        sum(v3.dot(ck[0][b], force[b]) + v3.dot(ck[1][b], torque[b]) for b in range(4)) for ck in columns
-    )
-    generalized = (generalized[0] + tau[0], generalized[1] + tau[1], *generalized[2:])
-    u_rates = v3.solve(reduced_mass, generalized)
-    return _stack(_contact_rates(r, angles[0], angle_rates) + angle_rates + u_rates)
-
-
-def _accelerations(r: Rig, angles, u, spin, mode):
-    """(motion, (mass-centre accelerations, angular accelerations)) at u' = 0: the
-    derivative of the body velocities along the angle rates."""
-    motion = _motion(r, angles, u, spin, mode)
-    tangent = tuple(jnp.asarray(rate, jnp.float64) for rate in motion[1][0][:4])
-    velocities = lambda pose_angles: _motion(r, pose_angles + angles[4:], u, spin, mode)[0]  # noqa: E731
-    _, accelerations = jax.jvp(velocities, (tuple(angles[:4]),), (tangent,))
-    return motion, accelerations
-
-
-# --------------------------------------------------------------------------- array form
-#
-# The same equations with (..., 3) arrays: the derivatives of `derivative` and `rates`.
-# XLA compiles the reverse pass of the scalar graphs above pathologically slowly (the
-# gradient of one `derivative` call took 139 s and 4 GB to compile, against 1.3 s for the
-# call), and these arrays' in seconds; the scalar form stays the primal (it runs 7-9x
-# faster: `benchmarks/simulate.py`). `tests/test_integrate.py` checks that the two forms agree.
-
-
-def _front_height_arrays(r: Rig, lean, steer, pitch):
-    zero = jnp.zeros_like(pitch)
-    return _pose_arrays(r, jnp.stack([zero, lean, steer, pitch, zero, zero]))[0][4, 2]
-
-
-def _pose_arrays(r: Rig, angles: Array):
-    """(points (5, 3): mass centres and front contact, their velocities (6, 5, 3) and the
-    angular velocities (6, 4, 3) per unit angle rate, attitudes (4, 3, 3))."""
-    yaw, lean, steer, pitch, rear_spin, front_spin = (angles[i] for i in range(6))
-    yawed = rot_z(yaw)
-    leaned = yawed @ rot_x(lean)
-    rear = leaned @ rot_y(pitch)
-    rear_centre = r.radii[0] * leaned[:, 2]
-    g2 = rear_centre + rear @ r.rear_axle_to_g2
-    head = g2 + rear @ r.g2_to_head
-    front = rear @ axis_rotation(r.steer_axis, steer)
-    g3 = head + front @ r.head_to_g3
-    front_centre = g3 + front @ r.g3_to_front_axle
-    front_axle = front[:, 1]
-    lift = jnp.array([0.0, 0.0, 1.0]) - front_axle[2] * front_axle
-    contact = front_centre - r.radii[1] * lift / jnp.sqrt(lift @ lift)
-    centres = jnp.stack([rear_centre, g2, g3, front_centre])
-    points = jnp.concatenate([centres, contact[None]])
-    # per rate (yaw, lean, steer, pitch, rear spin, front spin): axis, pivot, moving points / bodies
-    axes = jnp.stack(
-        [jnp.array([0.0, 0.0, 1.0]), yawed[:, 0], rear @ r.steer_axis, leaned[:, 1], leaned[:, 1], front_axle]
-    )
-    pivots = jnp.stack([jnp.zeros(3), jnp.zeros(3), head, jnp.zeros(3), jnp.zeros(3), front_centre])
-    moving = jnp.array(
-        [[1, 1, 1, 1, 1], [1, 1, 1, 1, 1], [0, 0, 1, 1, 1], [1, 1, 1, 1, 1], [1, 0, 0, 0, 0], [0, 0, 0, 1, 1]]
-    )
-    velocities = jnp.cross(axes[:, None], points[None] - pivots[:, None]) * moving[..., None]  # (6, 5, 3)
-    rolling = jnp.cross(leaned[:, 1], rear_centre)  # the rear spin rolls the rest along
-    velocities = velocities.at[4].set(jnp.broadcast_to(rolling, (5, 3)))
-    omegas = axes[:, None] * moving[:, :4, None]  # (6, 4, 3)
-    rotations = jnp.stack([rear @ rot_y(rear_spin), rear, front, front @ rot_y(front_spin)])
-    return points, velocities, omegas, rotations
-
-
-def _rate_map_arrays(velocities: Array, mode: Mode) -> tuple[Array, Array]:
-    """(basis (6, nu), drive (6,)): angle rates = basis u + drive spin."""
-    contact = velocities[:, 4]
-    dependent = jnp.stack([contact[i] for i in _DEPENDENT], 1)  # (3, 3) columns
-    independent = _independent(mode) + ((4,) if mode == "driven" else ())
-    solved = -jnp.linalg.solve(dependent, contact[np.array(independent)].T)  # (3, n)
-    full = jnp.zeros((6, len(independent))).at[np.array(_DEPENDENT)].set(solved)
-    full = full.at[np.array(independent), np.arange(len(independent))].set(1.0)
-    nu = len(_independent(mode))
-    return full[:, :nu], full[:, nu] if mode == "driven" else jnp.zeros(6)
-
-
-def _motion_arrays(r: Rig, angles: Array, u: Array, spin, mode: Mode):
-    _, velocities, omegas, rotations = _pose_arrays(r, angles)
-    basis, drive = _rate_map_arrays(velocities, mode)
-    angle_rates = basis @ u + drive * spin
-    body = (
-        jnp.einsum("j,jbi->bi", angle_rates, velocities[:, :4]),
-        jnp.einsum("j,jbi->bi", angle_rates, omegas),
-    )
-    return body, (angle_rates, velocities, omegas, rotations, basis)
-
-
-def _rates_arrays(r: Rig, y: Array, spin, mode: Mode) -> Array:
-    _, (angle_rates, *_) = _motion_arrays(r, y[YAW : FRONT_SPIN + 1], y[LEAN_RATE:], spin, mode)
-    speed = r.radii[0] * (angle_rates[3] + angle_rates[4])
-    return jnp.concatenate([speed * jnp.stack([jnp.cos(y[YAW]), jnp.sin(y[YAW])]), angle_rates])
-
-
-def _derivative_arrays(r: Rig, y: Array, spin, tau: Array, mode: Mode) -> Array:
-    angles, u = y[YAW : FRONT_SPIN + 1], y[LEAN_RATE:]
-    ((_, omega), (angle_rates, velocities, omegas, rotations, basis)) = _motion_arrays(r, angles, u, spin, mode)
-    tangent = angle_rates.at[4:].set(0.0)  # the velocities do not depend on the wheel angles
-    _, (acc, alpha) = jax.jvp(lambda a: _motion_arrays(r, a, u, spin, mode)[0], (angles,), (tangent,))
-    v_k = jnp.einsum("jbi,jk->kbi", velocities[:, :4], basis)  # (nu, 4, 3)
-    w_k = jnp.einsum("jbi,jk->kbi", omegas, basis)
-    inertia = rotations @ r.inertia @ jnp.swapaxes(rotations, 1, 2)
-    reduced_mass = jnp.einsum("b,kbi,lbi->kl", r.mass, v_k, v_k) + jnp.einsum("kbi,bij,lbj->kl", w_k, inertia, w_k)
-    force = r.mass[:, None] * (jnp.array([0.0, 0.0, -1.0]) * r.g - acc)
-    torque = -(jnp.einsum("bij,bj->bi", inertia, alpha) + jnp.cross(omega, jnp.einsum("bij,bj->bi", inertia, omega)))
-    generalized = jnp.einsum("kbi,bi->k", v_k, force) + jnp.einsum("kbi,bi->k", w_k, torque)
-    generalized = generalized.at[:2].add(tau)
-    speed = r.radii[0] * (angle_rates[3] + angle_rates[4])
-    contact = speed * jnp.stack([jnp.cos(y[YAW]), jnp.sin(y[YAW])])
-    return jnp.concatenate([contact, angle_rates, jnp.linalg.solve(reduced_mass, generalized)])
-
-
-def _array_jvp(scalar_form, array_form):
-    """The JVP rule of a scalar-form function: its value, and the array form's tangent."""
-
-    def rule(mode, primals, tangents):
-        arrays = lambda args: [jnp.stack(a) if type(a) is tuple else a for a in args]  # noqa: E731  (not the Rig)
-        _, out_tangent = jax.jvp(lambda *a: array_form(*a, mode), arrays(primals), arrays(tangents))
-        return scalar_form(*primals, mode), out_tangent
-
-    return rule
-
-
-rates.defjvp(_array_jvp(rates, _rates_arrays))
-derivative.defjvp(_array_jvp(derivative, _derivative_arrays))
+    return jnp.stack(jnp.broadcast_arrays(*(c for block in blocks for c in block)))

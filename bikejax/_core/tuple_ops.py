@@ -1,17 +1,18 @@
-"""3-vectors and 3x3 matrices as tuples of scalars, for the integrator's hot path.
+"""The tuple backend of the vector ops: 3-vectors and 3x3 matrices as tuples of scalars.
 
-Why tuples: XLA fuses a graph of scalar element-wise operations into a few kernels, but
-every small `stack`, `concatenate` or `dot` on (3,) and (3, 3) arrays that has several
-users becomes a kernel of its own. On this project's 2-core CPU the right-hand side of
-`_reduced` compiles to 64 kernels written with these tuples and to 155 in its array form
-(3x3 products, `jnp.linalg.solve`); 5000 RK4 steps run 7-9x faster with the tuples
-(`benchmarks/simulate.py`: 0.05 s against 0.36-0.45 s). Under
-`jax.vmap` every scalar becomes a batch vector, so the same code is batch-friendly with
-no change. The price: XLA compiles the reverse pass of such graphs very slowly, which
-`_reduced` avoids.
+One of two modules with the same names and signatures (the other is `array_ops`), so
+that code written against `ops` (a module passed as an argument) runs in either form;
+`docs/equations_of_motion.md` explains why the bicycle's equations of motion need both.
+
+Why tuples: XLA fuses a graph of scalar element-wise operations into a few kernels, where
+every small `stack`, `concatenate` or `dot` on (3,) and (3, 3) arrays with several users
+becomes a kernel of its own, so the right-hand side written with these tuples runs several
+times faster than with arrays (`benchmarks/simulate.py`). Under `jax.vmap` every scalar
+becomes a batch vector, so the same code is batch-friendly with no change. The price: XLA
+compiles the reverse pass of such graphs very slowly.
 
 A `Vec` is `(x, y, z)`; a `Mat` is a tuple of three row `Vec`s. Entries are JAX scalars
-(or Python floats for constants). Only what `_reduced` needs is here.
+(or Python floats for constants). Angles are in radians; rotations are right-handed.
 """
 
 from __future__ import annotations
@@ -80,21 +81,26 @@ def congruence(r: Mat, j: Mat) -> Mat:
     return matmul(matmul(r, j), transpose(r))
 
 
-def rot_x(c: Scalar, s: Scalar) -> Mat:
-    """Right-handed rotation about x from the angle's cosine and sine."""
+def rot_x(angle: Scalar) -> Mat:
+    """Rotation about x by `angle` (Pappalardo et al. 2021, Eq. 4)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
     return ((1.0, 0.0, 0.0), (0.0, c, -s), (0.0, s, c))
 
 
-def rot_y(c: Scalar, s: Scalar) -> Mat:
+def rot_y(angle: Scalar) -> Mat:
+    """Rotation about y by `angle` (Pappalardo et al. 2021, Eq. 4)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
     return ((c, 0.0, s), (0.0, 1.0, 0.0), (-s, 0.0, c))
 
 
-def rot_z(c: Scalar, s: Scalar) -> Mat:
+def rot_z(angle: Scalar) -> Mat:
+    """Rotation about z by `angle` (Pappalardo et al. 2021, Eq. 5)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
     return ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
 
 
 def axis_rotation(axis: Vec, angle: Scalar) -> Mat:
-    """Right-handed rotation by `angle` [rad] about the unit vector `axis` (Rodrigues)."""
+    """Rotation by `angle` about the unit vector `axis` (Rodrigues)."""
     c, s = jnp.cos(angle), jnp.sin(angle)
     x, y, z = axis
     k = 1.0 - c

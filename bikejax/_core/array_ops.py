@@ -1,0 +1,84 @@
+"""The array backend of the vector ops: 3-vectors and 3x3 matrices as (3,) and (3, 3) arrays.
+
+The same names and signatures as `tuple_ops` (see there and `docs/equations_of_motion.md`).
+Each op is one or two array operations (a cross product is a contraction with the
+Levi-Civita symbol, not six scalar products), so a graph written with these has a few
+times fewer operations than with tuples, and XLA compiles its reverse pass in seconds.
+Constants are NumPy arrays (no device allocation at import).
+"""
+
+from __future__ import annotations
+
+import functools
+import operator
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike
+
+from .rotations import axis_rotation as axis_rotation
+from .rotations import rot_x as rot_x
+from .rotations import rot_y as rot_y
+from .rotations import rot_z as rot_z
+
+ZERO = np.zeros(3)
+EZ = np.array([0.0, 0.0, 1.0])
+_LEVI_CIVITA = np.fromfunction(lambda i, j, k: (i - j) * (j - k) * (k - i) / 2, (3, 3, 3))  # eps_ijk
+
+
+def vec(array: ArrayLike) -> Array:
+    """A vector from a (3,) array (the identity, for the interface of `tuple_ops.vec`)."""
+    return jnp.asarray(array)
+
+
+def mat(array: ArrayLike) -> Array:
+    """A matrix from a (3, 3) array (the identity, for the interface of `tuple_ops.mat`)."""
+    return jnp.asarray(array)
+
+
+def add(*vectors: ArrayLike) -> Array:
+    return functools.reduce(operator.add, vectors)
+
+
+def sub(a: ArrayLike, b: ArrayLike) -> Array:
+    return a - b
+
+
+def scale(s: ArrayLike, a: ArrayLike) -> Array:
+    return s * a
+
+
+def dot(a: ArrayLike, b: ArrayLike) -> Array:
+    return jnp.dot(a, b)
+
+
+def cross(a: ArrayLike, b: ArrayLike) -> Array:
+    """`a x b` = eps_ijk a_j b_k."""
+    return jnp.dot(jnp.dot(_LEVI_CIVITA, b), a)
+
+
+def column(m: Array, j: int) -> Array:
+    return m[:, j]
+
+
+def transpose(m: Array) -> Array:
+    return m.T
+
+
+def matvec(m: ArrayLike, v: ArrayLike) -> Array:
+    return jnp.dot(m, v)
+
+
+def matmul(a: ArrayLike, b: ArrayLike) -> Array:
+    return jnp.dot(a, b)
+
+
+def congruence(r: Array, j: Array) -> Array:
+    """`r j r^T` (an inertia tensor rotated by r)."""
+    return r @ j @ r.T
+
+
+def solve(a: tuple[tuple[ArrayLike, ...], ...], b: tuple[ArrayLike, ...]) -> tuple[Array, ...]:
+    """Solve a 2x2 or 3x3 system (rows of scalars `a`, scalars `b`) by LU decomposition."""
+    x = jnp.linalg.solve(jnp.stack([jnp.stack(jnp.broadcast_arrays(*row)) for row in a]), jnp.stack(b))
+    return tuple(x[i] for i in range(len(b)))
