@@ -1,9 +1,10 @@
 """The array backend of the vector ops: 3-vectors and 3x3 matrices as (3,) and (3, 3) arrays.
 
 The same names and signatures as `tuple_ops` (see there and `docs/equations_of_motion.md`).
-Each op is one or two array operations (a cross product is a contraction with the
-Levi-Civita symbol, not six scalar products), so a graph written with these has a few
-times fewer operations than with tuples, and XLA compiles its reverse pass in seconds.
+Each op is one element-wise product and one sum (a cross product is a contraction with the
+Levi-Civita symbol, not six scalar products; no `dot_general`, which would stop XLA's
+fusion), so a graph written with these has a few times fewer operations than with tuples,
+and XLA compiles its reverse pass in seconds.
 Constants are NumPy arrays (no device allocation at import).
 """
 
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import operator
+from typing import Any
 
 import jax.numpy as jnp
 import numpy as np
@@ -45,37 +47,74 @@ def sub(a: ArrayLike, b: ArrayLike) -> Array:
 
 
 def scale(s: ArrayLike, a: ArrayLike) -> Array:
-    return s * a
+    return jnp.expand_dims(jnp.asarray(s), -1) * a
 
 
 def dot(a: ArrayLike, b: ArrayLike) -> Array:
-    return jnp.dot(a, b)
+    return jnp.sum(a * b, axis=-1)
 
 
 def cross(a: ArrayLike, b: ArrayLike) -> Array:
     """`a x b` = eps_ijk a_j b_k."""
-    return jnp.dot(jnp.dot(_LEVI_CIVITA, b), a)
+    return jnp.sum(_LEVI_CIVITA * a[..., None, :, None] * b[..., None, None, :], axis=(-2, -1))
 
 
 def column(m: Array, j: int) -> Array:
-    return m[:, j]
+    return m[..., :, j]
 
 
 def transpose(m: Array) -> Array:
-    return m.T
+    return jnp.swapaxes(m, -1, -2)
 
 
 def matvec(m: ArrayLike, v: ArrayLike) -> Array:
-    return jnp.dot(m, v)
+    return jnp.sum(m * v[..., None, :], axis=-1)
 
 
 def matmul(a: ArrayLike, b: ArrayLike) -> Array:
-    return jnp.dot(a, b)
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
 
 
 def congruence(r: Array, j: Array) -> Array:
     """`r j r^T` (an inertia tensor rotated by r)."""
-    return r @ j @ r.T
+    return matmul(matmul(r, j), transpose(r))
+
+
+def weighted_sum(weights: tuple[ArrayLike, ...], vectors: list[ArrayLike]) -> Array:
+    """sum w v over the weights and vectors (or collections of vectors), one contraction."""
+    stacked = jnp.stack(vectors)
+    w = jnp.stack(jnp.broadcast_arrays(*weights)).reshape((-1,) + (1,) * (stacked.ndim - 1))
+    return jnp.sum(w * stacked, axis=0)
+
+
+def collect(items: Any) -> Array:
+    """A collection (here an (n, 3) or (n, 3, 3) array) of vectors or matrices, indexed as
+    `collection[i]`."""
+    return jnp.stack(list(items))
+
+
+def scalars(array: ArrayLike) -> Array:
+    """A collection of scalars from a (n,) array (the identity)."""
+    return jnp.asarray(array)
+
+
+def mats(array: ArrayLike) -> Array:
+    """A collection of matrices from a (n, 3, 3) array (the identity)."""
+    return jnp.asarray(array)
+
+
+def each(f: Any, *collections: Array) -> Any:
+    """`f` item by item over collections of the same length: `f` itself, applied to the
+    stacked arrays once (every op here broadcasts over leading axes)."""
+    return f(*collections)
+
+
+def total(collection: Array) -> Array:
+    """The sum of a collection of scalars."""
+    return jnp.sum(collection, axis=0)
+
+
+combine = weighted_sum  # weighted sums of collections: the same contraction
 
 
 def solve(a: tuple[tuple[ArrayLike, ...], ...], b: tuple[ArrayLike, ...]) -> tuple[Array, ...]:

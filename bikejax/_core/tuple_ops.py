@@ -29,6 +29,10 @@ ZERO: Vec = (0.0, 0.0, 0.0)
 EZ: Vec = (0.0, 0.0, 1.0)
 
 
+def _is_constant(x: Scalar, value: float) -> bool:
+    return isinstance(x, float) and x == value
+
+
 def vec(array: Any) -> Vec:
     """A `Vec` from the last axis of a (..., 3) array."""
     return (array[..., 0], array[..., 1], array[..., 2])
@@ -44,10 +48,17 @@ def add(*vectors: Vec) -> Vec:
 
 
 def sub(a: Vec, b: Vec) -> Vec:
+    if b is ZERO:
+        return a
     return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
 
 
 def scale(s: Scalar, a: Vec) -> Vec:
+    """`s a`; `ZERO` for a Python weight 0.0 and `a` for 1.0 (structural: nothing computed)."""
+    if _is_constant(s, 0.0):
+        return ZERO
+    if _is_constant(s, 1.0):
+        return a
     return (s * a[0], s * a[1], s * a[2])
 
 
@@ -109,6 +120,44 @@ def axis_rotation(axis: Vec, angle: Scalar) -> Mat:
         (k * x * y + s * z, c + k * y * y, k * y * z - s * x),
         (k * x * z - s * y, k * y * z + s * x, c + k * z * z),
     )
+
+
+def weighted_sum(weights: tuple[Scalar, ...], vectors: list[Vec]) -> Vec:
+    """sum w v over the weights and vectors, skipping structural zeros (the Python weights
+    0.0 and the vectors `ZERO`) and unit weights, so that no operation computes them."""
+    kept = [scale(w, v) for w, v in zip(weights, vectors) if v is not ZERO]
+    kept = [v for v in kept if v is not ZERO]
+    return add(*kept) if kept else ZERO
+
+
+def collect(items: Any) -> tuple[Any, ...]:
+    """A collection (here a tuple) of vectors or matrices, indexed as `collection[i]`."""
+    return tuple(items)
+
+
+def scalars(array: Any) -> tuple[Scalar, ...]:
+    """A collection of scalars from a (n,) array."""
+    return tuple(array[i] for i in range(len(array)))
+
+
+def mats(array: Any) -> tuple[Mat, ...]:
+    """A collection of matrices from a (n, 3, 3) array."""
+    return tuple(mat(array[i]) for i in range(len(array)))
+
+
+def each(f: Any, *collections: tuple[Any, ...]) -> tuple[Any, ...]:
+    """`f` item by item over collections of the same length (a Python loop)."""
+    return tuple(f(*items) for items in zip(*collections))
+
+
+def total(collection: tuple[Scalar, ...]) -> Scalar:
+    """The sum of a collection of scalars."""
+    return sum(collection[1:], collection[0])
+
+
+def combine(weights: tuple[Scalar, ...], collections: list[tuple[Vec, ...]]) -> tuple[Vec, ...]:
+    """The weighted sum of collections of the same length, item by item."""
+    return tuple(weighted_sum(weights, items) for items in zip(*collections))
 
 
 def solve(a: tuple[tuple[Scalar, ...], ...], b: tuple[Scalar, ...]) -> tuple[Scalar, ...]:

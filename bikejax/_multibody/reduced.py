@@ -53,6 +53,7 @@ from typing import Any, Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
 from .._core import array_ops, tuple_ops
@@ -157,39 +158,39 @@ def _front_height(ops: Ops, r: Rig, lean, steer, pitch):
     return _pose(ops, r, 0.0, lean, steer, pitch).front_contact[2]
 
 
-def _partial_velocities(ops: Ops, pose: _Pose) -> tuple[tuple[tuple[Any, ...], tuple[Any, ...]], ...]:
-    """For each of the six angle rates: (velocities of the 4 mass centres and of the front
-    wheel's material point at its contact, angular velocities of the 4 bodies) per unit rate."""
-    points = (*pose.centres, pose.front_contact)
+def _partial_velocities(ops: Ops, pose: _Pose) -> tuple[tuple[Any, Any, Any], ...]:
+    """For each of the six angle rates, per unit rate: (velocities of the 4 mass centres,
+    velocity of the front wheel's material point at its contact, angular velocities of
+    the 4 bodies), the first and last as collections (`ops.collect`)."""
+    points = ops.collect((*pose.centres, pose.front_contact))
 
-    def turn(axis, pivot, bodies):  # rotation of `bodies` about `axis` through `pivot`
-        vel = tuple(ops.cross(axis, ops.sub(p, pivot)) if i in bodies else ops.ZERO for i, p in enumerate(points))
-        return vel, tuple(axis if i in bodies else ops.ZERO for i in range(4))
+    def turn(axis, pivot, moving):  # rotation about `axis` through `pivot` of the points flagged 1
+        flags = ops.scalars(np.array(moving, dtype=float))
+        vel = ops.each(lambda p, flag: ops.scale(flag, ops.cross(axis, ops.sub(p, pivot))), points, flags)
+        return vel[:4], vel[4], ops.each(lambda flag: ops.scale(flag, axis), flags[:4])
 
-    everything = (0, 1, 2, 3, 4)  # point 4, the front contact, moves with the front wheel
+    everything = (1, 1, 1, 1, 1)  # point 4, the front contact, moves with the front wheel
     rolling = ops.cross(pose.rear_axle, pose.centres[0])  # rear wheel rolling: the rest translates
-    rear_spin = ((rolling,) * 5, (pose.rear_axle, ops.ZERO, ops.ZERO, ops.ZERO))
+    rear_spin = (ops.collect((rolling,) * 4), rolling, ops.collect((pose.rear_axle, ops.ZERO, ops.ZERO, ops.ZERO)))
     return (
         turn(ops.EZ, ops.ZERO, everything),  # yaw
         turn(pose.lean_axis, ops.ZERO, everything),  # lean
-        turn(pose.steer_axis, pose.head, (2, 3, 4)),  # steer
+        turn(pose.steer_axis, pose.head, (0, 0, 1, 1, 1)),  # steer
         turn(pose.rear_axle, ops.ZERO, everything),  # pitch
         rear_spin,
-        turn(pose.front_axle, pose.centres[3], (3, 4)),  # front spin: the front wheel about its centre
+        turn(pose.front_axle, pose.centres[3], (0, 0, 0, 1, 1)),  # front spin: the front wheel about its centre
     )
 
 
-def _combine(ops: Ops, partials, weights) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+def _combine(ops: Ops, partials, weights) -> tuple[Any, Any]:
     """Body velocities (4 mass centres) and angular velocities for the six angle rates."""
-    vel = tuple(ops.add(*(ops.scale(w, p[0][b]) for w, p in zip(weights, partials))) for b in range(4))
-    omega = tuple(ops.add(*(ops.scale(w, p[1][b]) for w, p in zip(weights, partials))) for b in range(4))
-    return vel, omega
+    return ops.combine(weights, [p[0] for p in partials]), ops.combine(weights, [p[2] for p in partials])
 
 
 def _rate_solver(ops: Ops, partials):
     """f(b) = the dependent rates (yaw', pitch', front_spin') for which the front contact
     velocity is -b (b the contribution of the other rates)."""
-    contact = [p[0][4] for p in partials]
+    contact = [p[1] for p in partials]
     c0, c1, c2 = (contact[i] for i in _DEPENDENT)
     rows = (ops.cross(c1, c2), ops.cross(c2, c0), ops.cross(c0, c1))  # adjugate rows of [c0 c1 c2]
     inverse_det = -1.0 / ops.dot(c0, rows[0])  # one division: the rest fuses (multiplications)
@@ -211,7 +212,7 @@ def _angle_rates(ops: Ops, partials, u: tuple, spin, mode: Mode) -> tuple:
     given = dict(zip(_independent(mode), u))
     if mode == "driven":
         given[4] = spin
-    b = ops.add(*(ops.scale(value, contact[i]) for i, value in given.items()))
+    b = ops.weighted_sum(tuple(given.values()), [contact[i] for i in given])
     return _with_dependent(given, solve(b))
 
 
@@ -262,33 +263,33 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     contact, solve = _rate_solver(ops, partials)
     # null-space columns: body velocities per unit independent rate (drive excluded)
     columns = [_combine(ops, partials, _with_dependent({k: 1.0}, solve(contact[k]))) for k in _independent(mode)]
-    rotations = (
-        ops.matmul(pose.rear_frame, ops.rot_y(angles[4])),
-        pose.rear_frame,
-        pose.front_frame,
-        ops.matmul(pose.front_frame, ops.rot_y(angles[5])),
+    rotations = ops.collect(
+        (
+            ops.matmul(pose.rear_frame, ops.rot_y(angles[4])),
+            pose.rear_frame,
+            pose.front_frame,
+            ops.matmul(pose.front_frame, ops.rot_y(angles[5])),
+        )
     )
-    inertia = [ops.congruence(rot, ops.mat(r.inertia[b])) for b, rot in enumerate(rotations)]
-    mass = [r.mass[b] for b in range(4)]
+    inertia = ops.each(ops.congruence, rotations, ops.mats(r.inertia))
+    mass = ops.scalars(r.mass)
     gravity = ops.scale(-r.g, ops.EZ)
-    force = [ops.scale(mass[b], ops.sub(gravity, acc[b])) for b in range(4)]
-    torque = [
-        ops.scale(
-            -1.0, ops.add(ops.matvec(inertia[b], alpha[b]), ops.cross(omega[b], ops.matvec(inertia[b], omega[b])))
-        )
-        for b in range(4)
-    ]
-    spin_w = [[ops.matvec(inertia[b], col[1][b]) for b in range(4)] for col in columns]
-    reduced_mass = tuple(
-        tuple(
-            sum(mass[b] * ops.dot(ck[0][b], cl[0][b]) + ops.dot(ck[1][b], jw[b]) for b in range(4))
-            for cl, jw in zip(columns, spin_w)
-        )
-        for ck in columns
+    force = ops.each(lambda m, a: ops.scale(m, ops.sub(gravity, a)), mass, acc)
+    torque = ops.each(
+        lambda j, a, w: ops.scale(-1.0, ops.add(ops.matvec(j, a), ops.cross(w, ops.matvec(j, w)))),
+        inertia,
+        alpha,
+        omega,
     )
-    generalized = tuple(
-        sum(ops.dot(ck[0][b], force[b]) + ops.dot(ck[1][b], torque[b]) for b in range(4)) for ck in columns
-    )
+
+    def power(column, forces, torques):  # of a column's body velocities against forces and torques on the bodies
+        terms = ops.each(lambda v, w, f, t: ops.dot(v, f) + ops.dot(w, t), *column, forces, torques)
+        return ops.total(terms)
+
+    # M_kl: the power of column k against the momenta of column l
+    momenta = [(ops.each(ops.scale, mass, v), ops.each(ops.matvec, inertia, w)) for v, w in columns]
+    reduced_mass = tuple(tuple(power(ck, *momentum) for momentum in momenta) for ck in columns)
+    generalized = tuple(power(ck, force, torque) for ck in columns)
     return angle_rates, reduced_mass, generalized
 
 
