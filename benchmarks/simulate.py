@@ -7,7 +7,9 @@ linear model (NumPy right-hand side), SciPy `solve_ivp` (RK45, rtol 1e-8) on the
 nonlinear equations in minimal form (the jitted right-hand side called from Python, the way
 users drive JAX models from SciPy), a Python loop of single `simulate` calls for the
 batch, and plain RK4 steps with the array form of the right-hand side against its scalar
-form (`_reduced`). Figures are after compilation; compile times are printed too.
+form (both instances of the one source in `reduced`). Figures are after compilation;
+compile times are printed too, among them that of a reverse-mode gradient of one
+right-hand side call (its tangents come from the array form).
 """
 
 from __future__ import annotations
@@ -74,6 +76,20 @@ def rk4_forms(mb, speed, steps, dt):
     return times
 
 
+def reverse_compile(mb, speed):
+    """Seconds to trace, compile and run the gradient of one right-hand side call with
+    respect to the bicycle and the state (reverse mode, through the array-form JVP)."""
+    spin = speed / float(mb.R_r)
+
+    def loss(bike, y):
+        y = tuple(y[i] for i in range(10))
+        return jnp.sum(reduced.derivative(reduced.rig(bike), y, spin, (0.1, 0.2), "driven") ** 2)
+
+    y0 = jnp.stack(integrate._initial_state(reduced.rig(mb), 0.0, 0.0, 0.5, 0.0, spin, "driven"))
+    gradient = jax.jit(jax.grad(loss, argnums=(0, 1)))
+    return compile_time(lambda: gradient(mb, y0))
+
+
 def main() -> None:
     p = parser(__doc__.splitlines()[0])
     p.add_argument("--batch", type=int, default=None, help="batch size (default 1024, --quick 32)")
@@ -115,6 +131,7 @@ def main() -> None:
     figures["rk4 steps, scalar-form rhs [s]"] = scalar_s
     figures["rk4 steps, array-form rhs (baseline) [s]"] = array_s
     figures["ratio scalar vs array form"] = array_s / scalar_s
+    figures["reverse-mode gradient of one rhs call: compile [s]"] = reverse_compile(mb, speed)
 
     rates = jnp.linspace(0.05, 0.5, batch)
     batched = jax.jit(jax.vmap(lambda r: bikejax.simulate(mb, speed, t_final, dt, roll_rate=r, save_every=10)))
