@@ -1,0 +1,170 @@
+"""The tuple backend of the vector ops: 3-vectors and 3x3 matrices as tuples of scalars.
+
+One of two modules with the same names and signatures (the other is `array_ops`), so
+that code written against `ops` (a module passed as an argument) runs in either form;
+`docs/equations_of_motion.md` explains why the bicycle's equations of motion need both.
+
+Why tuples: XLA fuses a graph of scalar element-wise operations into a few kernels, where
+every small `stack`, `concatenate` or `dot` on (3,) and (3, 3) arrays with several users
+becomes a kernel of its own, so the right-hand side written with these tuples runs several
+times faster than with arrays (`benchmarks/simulate.py`). Under `jax.vmap` every scalar
+becomes a batch vector, so the same code is batch-friendly with no change. The price: XLA
+compiles the reverse pass of such graphs very slowly.
+
+A `Vec` is `(x, y, z)`; a `Mat` is a tuple of three row `Vec`s. Entries are JAX scalars
+(or Python floats for constants). Angles are in radians; rotations are right-handed.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax.numpy as jnp
+
+Scalar = Any  # a JAX scalar (a batch vector under vmap) or a Python float
+Vec = tuple[Scalar, Scalar, Scalar]
+Mat = tuple[Vec, Vec, Vec]
+
+ZERO: Vec = (0.0, 0.0, 0.0)
+EZ: Vec = (0.0, 0.0, 1.0)
+
+
+def _is_constant(x: Scalar, value: float) -> bool:
+    return isinstance(x, float) and x == value
+
+
+def vec(array: Any) -> Vec:
+    """A `Vec` from the last axis of a (..., 3) array."""
+    return (array[..., 0], array[..., 1], array[..., 2])
+
+
+def mat(array: Any) -> Mat:
+    """A `Mat` from the last two axes of a (..., 3, 3) array."""
+    return (vec(array[..., 0, :]), vec(array[..., 1, :]), vec(array[..., 2, :]))
+
+
+def add(*vectors: Vec) -> Vec:
+    return tuple(sum(components[1:], components[0]) for components in zip(*vectors))  # type: ignore[return-value]
+
+
+def sub(a: Vec, b: Vec) -> Vec:
+    if b is ZERO:
+        return a
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def scale(s: Scalar, a: Vec) -> Vec:
+    """`s a`; `ZERO` for a Python weight 0.0 and `a` for 1.0 (structural: nothing computed)."""
+    if _is_constant(s, 0.0):
+        return ZERO
+    if _is_constant(s, 1.0):
+        return a
+    return (s * a[0], s * a[1], s * a[2])
+
+
+def dot(a: Vec, b: Vec) -> Scalar:
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def column(m: Mat, j: int) -> Vec:
+    return (m[0][j], m[1][j], m[2][j])
+
+
+def transpose(m: Mat) -> Mat:
+    return (column(m, 0), column(m, 1), column(m, 2))
+
+
+def matvec(m: Mat, v: Vec) -> Vec:
+    return (dot(m[0], v), dot(m[1], v), dot(m[2], v))
+
+
+def matmul(a: Mat, b: Mat) -> Mat:
+    columns = transpose(b)
+    return tuple(tuple(dot(row, c) for c in columns) for row in a)  # type: ignore[return-value]
+
+
+def congruence(r: Mat, j: Mat) -> Mat:
+    """`r j r^T` (an inertia tensor rotated by r)."""
+    return matmul(matmul(r, j), transpose(r))
+
+
+def rot_x(angle: Scalar) -> Mat:
+    """Rotation about x by `angle` (Pappalardo et al. 2021, Eq. 4)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return ((1.0, 0.0, 0.0), (0.0, c, -s), (0.0, s, c))
+
+
+def rot_y(angle: Scalar) -> Mat:
+    """Rotation about y by `angle` (Pappalardo et al. 2021, Eq. 4)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return ((c, 0.0, s), (0.0, 1.0, 0.0), (-s, 0.0, c))
+
+
+def rot_z(angle: Scalar) -> Mat:
+    """Rotation about z by `angle` (Pappalardo et al. 2021, Eq. 5)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    return ((c, -s, 0.0), (s, c, 0.0), (0.0, 0.0, 1.0))
+
+
+def axis_rotation(axis: Vec, angle: Scalar) -> Mat:
+    """Rotation by `angle` about the unit vector `axis` (Rodrigues)."""
+    c, s = jnp.cos(angle), jnp.sin(angle)
+    x, y, z = axis
+    k = 1.0 - c
+    return (
+        (c + k * x * x, k * x * y - s * z, k * x * z + s * y),
+        (k * x * y + s * z, c + k * y * y, k * y * z - s * x),
+        (k * x * z - s * y, k * y * z + s * x, c + k * z * z),
+    )
+
+
+def weighted_sum(weights: tuple[Scalar, ...], vectors: list[Vec]) -> Vec:
+    """sum w v over the weights and vectors, skipping structural zeros (the Python weights
+    0.0 and the vectors `ZERO`) and unit weights, so that no operation computes them."""
+    kept = [scale(w, v) for w, v in zip(weights, vectors) if v is not ZERO]
+    kept = [v for v in kept if v is not ZERO]
+    return add(*kept) if kept else ZERO
+
+
+def collect(items: Any) -> tuple[Any, ...]:
+    """A collection (here a tuple) of vectors or matrices, indexed as `collection[i]`."""
+    return tuple(items)
+
+
+def scalars(array: Any) -> tuple[Scalar, ...]:
+    """A collection of scalars from a (n,) array."""
+    return tuple(array[i] for i in range(len(array)))
+
+
+def mats(array: Any) -> tuple[Mat, ...]:
+    """A collection of matrices from a (n, 3, 3) array."""
+    return tuple(mat(array[i]) for i in range(len(array)))
+
+
+def each(f: Any, *collections: tuple[Any, ...]) -> tuple[Any, ...]:
+    """`f` item by item over collections of the same length (a Python loop)."""
+    return tuple(f(*items) for items in zip(*collections))
+
+
+def total(collection: tuple[Scalar, ...]) -> Scalar:
+    """The sum of a collection of scalars."""
+    return sum(collection[1:], collection[0])
+
+
+def combine(weights: tuple[Scalar, ...], collections: list[tuple[Vec, ...]]) -> tuple[Vec, ...]:
+    """The weighted sum of collections of the same length, item by item."""
+    return tuple(weighted_sum(weights, items) for items in zip(*collections))
+
+
+def solve(a: tuple[tuple[Scalar, ...], ...], b: tuple[Scalar, ...]) -> tuple[Scalar, ...]:
+    """Solve a 2x2 or 3x3 system (rows of `a`) by Cramer's rule."""
+    if len(b) == 2:
+        det = a[0][0] * a[1][1] - a[0][1] * a[1][0]
+        return ((a[1][1] * b[0] - a[0][1] * b[1]) / det, (a[0][0] * b[1] - a[1][0] * b[0]) / det)
+    cofactors = (cross(a[1], a[2]), cross(a[2], a[0]), cross(a[0], a[1]))  # columns of a^-1 det
+    det = dot(a[0], cofactors[0])
+    return tuple(x / det for x in add(*(scale(bi, ci) for bi, ci in zip(b, cofactors))))
