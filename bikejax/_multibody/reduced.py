@@ -361,6 +361,7 @@ rates.defjvp(_array_jvp(_rates))
 derivative.defjvp(_array_jvp(_derivative))
 _rates_arrays = functools.partial(_rates, array_ops)  # the array forms alone: tests and benchmarks
 _derivative_arrays = functools.partial(_derivative, array_ops)
+front_height_arrays = functools.partial(_front_height, array_ops)  # the array form of `front_height`
 
 
 def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, Array]:

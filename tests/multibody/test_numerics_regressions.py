@@ -78,9 +78,9 @@ CASES = {
         {"coordinates", "_pose"},
         _around_zero(8, 0.6),
     ),
-    "front_height_arrays": (
-        lambda x: reduced._front_height_arrays(RIG, x[0], x[1], x[2]),
-        {"_pose_arrays"},
+    "front_height_arrays": (  # the array backend of the one source
+        lambda x: reduced.front_height_arrays(RIG, x[0], x[1], x[2]),
+        {"_pose", "_front_height"},
         _around_zero(3, 0.6),
     ),
     "roll_steer": (
