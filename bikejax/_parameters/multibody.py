@@ -273,19 +273,12 @@ def benchmark_inertias(bench: Benchmark) -> Array:
     return stacked.reshape(*stacked.shape[:-2], 4, 3, 3)
 
 
-def to_multibody(bench: Benchmark, *, beta: ArrayLike | None = None) -> Multibody:
-    """The multibody parameters of a benchmark bicycle (Pappalardo et al. 2021, Section 3.1, Eqs. 12-18, 46-47).
-
-    `beta` defaults to `bench.lam` (Pappalardo et al.'s choice, beta = epsilon). Mass centres are
-    flipped to Z up; inertia tensors are rotated from Meijaard's axes into the body axes,
-    I_i = F_i^T I_M,i F_i with F_i = diag(1, -1, -1) A0_i (Eqs. 46-47 plus the reference
-    rotation alpha_i about z_i). Exact to rounding; works on batched and traced benchmarks.
-    A broken inertia triangle inequality (accepted for measured data by `load(path,
-    strict=False)`) warns instead of raising, since rotations keep the principal moments.
-    """
+@jax.jit
+def _multibody_values(bench: Benchmark, beta: Array) -> list[Array]:
+    """The 47 values of `to_multibody` in `Multibody.names()` order (one compiled program,
+    not a hundred eager operations: a fresh process converts in one small compile)."""
     b = bench
     epsilon = jnp.asarray(b.lam, dtype=jnp.float64)
-    beta = epsilon if beta is None else jnp.asarray(beta, dtype=jnp.float64)
     frames = jnp.asarray(_FLIP) @ reference_orientations(beta, epsilon)
     tensors = jnp.swapaxes(frames, -1, -2) @ benchmark_inertias(b) @ frames
     values: dict[str, Any] = {
@@ -300,7 +293,21 @@ def to_multibody(bench: Benchmark, *, beta: ArrayLike | None = None) -> Multibod
         values[f"m_{i + 1}"] = masses[i]
         values |= {f"I_{name}{i + 1}": tensors[..., i, r, c] for name, (r, c) in entries.items()}
     values["g"] = b.g
-    arrays = jnp.broadcast_arrays(*(jnp.asarray(values[n], dtype=jnp.float64) for n in Multibody.names()))
+    return jnp.broadcast_arrays(*(jnp.asarray(values[n], dtype=jnp.float64) for n in Multibody.names()))
+
+
+def to_multibody(bench: Benchmark, *, beta: ArrayLike | None = None) -> Multibody:
+    """The multibody parameters of a benchmark bicycle (Pappalardo et al. 2021, Section 3.1, Eqs. 12-18, 46-47).
+
+    `beta` defaults to `bench.lam` (Pappalardo et al.'s choice, beta = epsilon). Mass centres are
+    flipped to Z up; inertia tensors are rotated from Meijaard's axes into the body axes,
+    I_i = F_i^T I_M,i F_i with F_i = diag(1, -1, -1) A0_i (Eqs. 46-47 plus the reference
+    rotation alpha_i about z_i). Exact to rounding; works on batched and traced benchmarks.
+    A broken inertia triangle inequality (accepted for measured data by `load(path,
+    strict=False)`) warns instead of raising, since rotations keep the principal moments.
+    """
+    epsilon = jnp.asarray(bench.lam, dtype=jnp.float64)
+    arrays = _multibody_values(bench, epsilon if beta is None else jnp.asarray(beta, dtype=jnp.float64))
     with lenient_triangle_inequality():  # rotations keep principal moments: bench was accepted
         return Multibody(**dict(zip(Multibody.names(), arrays)))
 
