@@ -277,7 +277,8 @@ def _peak_frequency(U: Array, P: Array) -> Array:
     Newton on the derivative of log|HQM|^2 inside the bracket of its grid neighbours (bisection
     where a Newton step leaves the bracket or the curvature is not negative); the best of them."""
     U, P = jax.lax.stop_gradient(U), jax.lax.stop_gradient(P)
-    values, _, _ = _hqm_log(U, P, _GRID)
+    seeds = jnp.asarray(_GRID)  # a NumPy constant at import (no backend started), indexed by traced values here
+    values, _, _ = _hqm_log(U, P, seeds)
     values = jnp.where(jnp.isfinite(values), values, -jnp.inf)
     padded = jnp.concatenate([values[1:2], values, jnp.full(1, -jnp.inf)])  # |HQM| is even in omega
     local = (values >= padded[:-2]) & (values >= padded[2:])
@@ -285,7 +286,7 @@ def _peak_frequency(U: Array, P: Array) -> Array:
     last = _GRID.shape[0] - 1
 
     def refine(i):
-        lo, hi = _GRID[jnp.maximum(i - 1, 0)], _GRID[jnp.minimum(i + 1, last)]
+        lo, hi = seeds[jnp.maximum(i - 1, 0)], seeds[jnp.minimum(i + 1, last)]
 
         def step(_, bracket):
             lo, hi, x = bracket
@@ -295,7 +296,7 @@ def _peak_frequency(U: Array, P: Array) -> Array:
             inside = (second < 0) & (newton > lo) & (newton < hi)
             return lo, hi, jnp.where(inside, newton, 0.5 * (lo + hi))
 
-        return jax.lax.fori_loop(0, _PEAK_STEPS, step, (lo, hi, _GRID[i]))[2]
+        return jax.lax.fori_loop(0, _PEAK_STEPS, step, (lo, hi, seeds[i]))[2]
 
     x = jax.vmap(refine)(index)
     refined, _, _ = _hqm_log(U, P, x)
