@@ -1,6 +1,6 @@
 """General rigid-body multibody core: bodies in absolute coordinates, forces, constraints.
 
-Nothing here is bicycle specific (the bicycle is `_bicycle.py`). Conventions:
+Nothing here is bicycle specific (the bicycle is `_multibody/bicycle.py`). Conventions:
 
 * Global axes: any right-handed inertial frame with `up` the unit vector opposite to
   gravity (the bicycle uses Pappalardo et al.'s X forward, Y left, Z up).

@@ -14,7 +14,7 @@ Reduction to q_r = (roll, steer) in Meijaard's convention: with rho(q) = roll_st
 the square matrix B = [A; rho_q], every admissible velocity is dq' = N dq_r' + W dq with
 N = B^-1 [0; I] and W = -B^-1 [A'; rho'], rho' = d(rho_q q0')/dq. The other coordinates
 (X, Y, heading, front wheel angle) are ignorable: the equations do not depend on them (by
-the symmetries of the bicycle; `tests/test_linearize.py` checks it), so dq = N dq_r and
+the symmetries of the bicycle; `tests/multibody/test_linearize.py` checks it), so dq = N dq_r and
 projecting onto the admissible directions N (N^T A^T = 0 eliminates dnu) gives
 
     M_r = N^T M N,   C_r = N^T (M W + R) N,   K_r = N^T (M W W + R W + K) N.

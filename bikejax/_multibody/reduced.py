@@ -37,7 +37,7 @@ equations `[[M, A^T], [A, 0]] [q''; nu] = [Q; gamma]` projected on N are Kane's 
 
 with `a_b`, `alpha_b` the accelerations at u' = 0 (a forward-mode derivative of the
 velocities along the rates), `J_b` the inertia tensors in global axes. The reduced mass
-matrix is 2x2 driven, 3x3 coasting (`mass_matrix_and_forces`). `tests/test_integrate.py`
+matrix is 2x2 driven, 3x3 coasting (`mass_matrix_and_forces`). `tests/simulate/test_integrate.py`
 checks the resulting q'' against the augmented solve of `bicycle.accelerations`.
 
 **Derivatives.** `derivative` and `rates` are the tuple form with custom JVPs computed by
