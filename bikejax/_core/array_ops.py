@@ -47,7 +47,8 @@ def sub(a: ArrayLike, b: ArrayLike) -> Array:
 
 
 def scale(s: ArrayLike, a: ArrayLike) -> Array:
-    return jnp.expand_dims(jnp.asarray(s), -1) * a
+    """`s a`; a collection of scalars scales a collection of vectors item by item."""
+    return s * a if np.ndim(s) == 0 else jnp.expand_dims(s, -1) * a
 
 
 def dot(a: ArrayLike, b: ArrayLike) -> Array:

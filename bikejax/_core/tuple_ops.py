@@ -12,7 +12,9 @@ becomes a batch vector, so the same code is batch-friendly with no change. The p
 compiles the reverse pass of such graphs very slowly.
 
 A `Vec` is `(x, y, z)`; a `Mat` is a tuple of three row `Vec`s. Entries are JAX scalars
-(or Python floats for constants). Angles are in radians; rotations are right-handed.
+(or Python floats for constants). `ZERO` is a structural zero: ops that it or a Python
+weight 0.0 makes zero return `ZERO` and compute nothing. Angles are in radians; rotations
+are right-handed.
 """
 
 from __future__ import annotations
@@ -67,6 +69,8 @@ def dot(a: Vec, b: Vec) -> Scalar:
 
 
 def cross(a: Vec, b: Vec) -> Vec:
+    if a is ZERO or b is ZERO:
+        return ZERO
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 

@@ -166,7 +166,7 @@ def _partial_velocities(ops: Ops, pose: _Pose) -> tuple[tuple[Any, Any, Any], ..
 
     def turn(axis, pivot, moving):  # rotation about `axis` through `pivot` of the points flagged 1
         flags = ops.scalars(np.array(moving, dtype=float))
-        vel = ops.each(lambda p, flag: ops.scale(flag, ops.cross(axis, ops.sub(p, pivot))), points, flags)
+        vel = ops.each(lambda p, flag: ops.cross(axis, ops.scale(flag, ops.sub(p, pivot))), points, flags)
         return vel[:4], vel[4], ops.each(lambda flag: ops.scale(flag, axis), flags[:4])
 
     everything = (1, 1, 1, 1, 1)  # point 4, the front contact, moves with the front wheel
@@ -192,9 +192,9 @@ def _rate_solver(ops: Ops, partials):
     velocity is -b (b the contribution of the other rates)."""
     contact = [p[1] for p in partials]
     c0, c1, c2 = (contact[i] for i in _DEPENDENT)
-    rows = (ops.cross(c1, c2), ops.cross(c2, c0), ops.cross(c0, c1))  # adjugate rows of [c0 c1 c2]
+    rows = ops.each(ops.cross, ops.collect((c1, c2, c0)), ops.collect((c2, c0, c1)))  # adjugate rows of [c0 c1 c2]
     inverse_det = -1.0 / ops.dot(c0, rows[0])  # one division: the rest fuses (multiplications)
-    return contact, lambda b: tuple(ops.dot(row, b) * inverse_det for row in rows)
+    return contact, lambda b: ops.each(lambda row: ops.dot(row, b) * inverse_det, rows)
 
 
 def _with_dependent(independent_rates: dict[int, Any], dependent: tuple) -> tuple:
