@@ -50,7 +50,7 @@ def nonlinear_baseline(mb, speed, t_final):
 
 def rk4_forms(mb, speed, steps, dt):
     """Seconds for `steps` plain RK4 steps (no projection, no output) with the right-hand
-    side in `_reduced`'s scalar form and in its array form: the reason for the former."""
+    side in the tuple (scalar) form of `reduced` and in its array form: the reason for the former."""
     rig = reduced.rig(mb)
     spin = speed / float(mb.R_r)
     forms = (

@@ -1,10 +1,11 @@
 """The array backend of the vector ops: 3-vectors and 3x3 matrices as (3,) and (3, 3) arrays.
 
 The same names and signatures as `tuple_ops` (see there and `docs/equations_of_motion.md`).
-Each op is one element-wise product and one sum (a cross product is a contraction with the
-Levi-Civita symbol, not six scalar products; no `dot_general`, which would stop XLA's
-fusion), so a graph written with these has a few times fewer operations than with tuples,
-and XLA compiles its reverse pass in seconds.
+Every op broadcasts over leading axes, so a collection is a stacked array and `each` applies
+its function once to the stacks (the four bodies are one operation). Each op is element-wise
+products and a sum (a cross product is a contraction with the Levi-Civita symbol; no
+`dot_general` on (3,) arrays, each a kernel of its own), so a graph written with these has a
+few times fewer operations than with tuples and XLA compiles its reverse pass in seconds.
 Constants are NumPy arrays (no device allocation at import).
 """
 
