@@ -26,7 +26,7 @@ coordinate partitioning, in the spirit of Pappalardo et al. (2021):
   `RESULTS.projection_failed`; a roll angle past `fall_angle` stops it with
   `RESULTS.fallen` (later samples repeat the last state).
 
-Speed: the right-hand side is written in scalar form (`_vectors`), which XLA fuses into a
+Speed: the right-hand side is written in scalar form (`bikejax/_core/tuple_ops.py`), which XLA fuses into a
 few kernels, and the four RK4 stages share one traced body (an inner `lax.scan`), so a
 step costs about 19 us on this project's 2-core CPU and a batch under `jax.vmap` is
 vectorized over the runs (`benchmarks/simulate.py`).
