@@ -386,7 +386,7 @@ def _recovery(args: argparse.Namespace) -> None:
     bike = bike_from_argument(args.bike)
     with tqdm(total=args.rounds, desc="bisection rounds", unit="round", file=sys.stderr) as bar:
         result = recovery_boundary(
-            bike, speed_grid(args.speeds), kick_range=(args.kick_min, args.kick_max), rounds=args.rounds,
+            bike, speed_grid(args.speeds).values(), kick_range=(args.kick_min, args.kick_max), rounds=args.rounds,
             members=args.members, mode=args.mode, t_final=args.t_final, dt=args.dt,
             progress=lambda done, _: bar.update(done - bar.n),
         )  # fmt: skip
