@@ -13,7 +13,9 @@ v = 5 m/s from a roll rate of 0.5 rad/s, driven, 501 samples:
 * 10 000 runs by `simulate_batch` (full mode only);
 * diffrax `Tsit5` and `Dopri8` under its `PIDController` and SciPy `DOP853` (the jitted
   right-hand side called from Python) on the same vector field, without projection;
-* the scalar form of the right-hand side against its array form (plain RK4 steps);
+* the scalar form of the right-hand side against its array form (plain RK4 steps; both
+  instances of the one source in `reduced`), and the compile time of a reverse-mode
+  gradient of one right-hand side call (its tangents come from the array form);
 * with --figure (full mode default docs/accuracy_cost.png): error against seconds for
   every method over a range of tolerances and steps.
 """
@@ -97,6 +99,20 @@ def rk4_forms(mb, steps, dt):
     return times
 
 
+def reverse_compile(mb):
+    """Seconds to trace, compile and run the gradient of one right-hand side call with
+    respect to the bicycle and the state (reverse mode, through the array-form JVP)."""
+    spin = SPEED / float(mb.R_r)
+
+    def loss(bike, y):
+        y = tuple(y[i] for i in range(10))
+        return jnp.sum(reduced.derivative(reduced.rig(bike), y, spin, (0.1, 0.2), "driven") ** 2)
+
+    y0 = field.initial_state(reduced.rig(mb), 0.0, 0.0, RATE, 0.0, spin, "driven")
+    gradient = jax.jit(jax.grad(loss, argnums=(0, 1)))
+    return compile_time(lambda: gradient(mb, y0))
+
+
 def final_angles(run) -> np.ndarray:
     return np.array([float(run.roll[-1]), float(run.steer[-1])])
 
@@ -177,6 +193,7 @@ def main() -> None:
     figures["rk4 steps, scalar-form rhs [s]"] = scalar_s
     figures["rk4 steps, array-form rhs (baseline) [s]"] = array_s
     figures["ratio scalar vs array form"] = array_s / scalar_s
+    figures["reverse-mode gradient of one rhs call: compile [s]"] = reverse_compile(mb)
 
     if figure:
         accuracy_cost(mb, reference, adaptive, rk4, figure, figures)

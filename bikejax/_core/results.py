@@ -21,7 +21,10 @@ _MESSAGES = {
     "fallen": "the bicycle fell: |roll| reached fall_angle",
     "max_steps": "the maximum number of steps was reached before the end (raise max_steps)",
     "event": "a user event occurred and ended the run",
-    "nonfinite": "the state or its derivative became NaN or infinite (e.g. a torque function returned NaN)",
+    "non_finite": (
+        "a value became NaN or infinite (a run: the state, its derivative or a torque; an optimization: the "
+        "objective or its gradient)"
+    ),
     "step_too_small": "the adaptive step size fell below its minimum (the motion is too violent or singular)",
     "converged": "the gradient norm fell below gtol",
     "stalled": "no step of 2^-30 the proposed one stayed physically valid",
@@ -32,8 +35,8 @@ class RESULTS(enum.IntEnum):
     """Status codes; `RESULTS.<name>.message` says what happened.
 
     Runs (`simulate`): `ok`, `projection_failed`, `fallen`, `max_steps`, `event`,
-    `nonfinite`, `step_too_small`. Optimizations (`optimize`): `converged`, `max_steps`,
-    `stalled`. `ok` and `converged` are the successful ends.
+    `non_finite`, `step_too_small`. Optimizations (`optimize`): `converged`, `max_steps`,
+    `stalled`, `non_finite`. `ok` and `converged` are the successful ends.
     """
 
     ok = 0
@@ -41,7 +44,7 @@ class RESULTS(enum.IntEnum):
     fallen = 2
     max_steps = 3
     event = 4
-    nonfinite = 5
+    non_finite = 5
     step_too_small = 6
     converged = 7
     stalled = 8

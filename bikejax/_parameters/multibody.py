@@ -1,24 +1,24 @@
-"""The seed's 47-parameter multibody description of the Whipple-Carvallo bicycle.
+"""Pappalardo et al.'s 47-parameter multibody description of the Whipple-Carvallo bicycle.
 
-Axes (seed Section 2): global X forward, Y to the left, Z up, origin at the rear contact
+Axes (Pappalardo et al. 2021, Section 2): global X forward, Y to the left, Z up, origin at the rear contact
 point in the upright reference configuration. This is Meijaard's frame rotated by pi about
 X (x_M = X, y_M = -Y, z_M = -Z).
 
-Geometry (seed Eqs. 11-14): rear axle B = (0, 0, R_r); C = B + L_r (cos beta, 0, sin beta)
+Geometry (Pappalardo et al. 2021, Eqs. 11-14): rear axle B = (0, 0, R_r); C = B + L_r (cos beta, 0, sin beta)
 is the point of the steer axis reached from B along the "rear frame line" at angle beta;
 D = C + L_f s with s = (sin eps, 0, -cos eps) the steer axis pointing down; the front axle
-E = D + H_f (cos eps, 0, sin eps) = (W_b, 0, R_f) (the seed's Eq. 12 prints the last step
+E = D + H_f (cos eps, 0, sin eps) = (W_b, 0, R_f) (Pappalardo et al.'s Eq. 12 prints the last step
 as a Y offset, a typo). The trail is T_b = R_f tan(eps) - H_f / cos(eps) (Eq. 14), so
 H_f = R_f sin(eps) - T_b cos(eps) is the perpendicular fork offset.
 
-Body axes in the reference configuration (seed Table 1): `A0_i = Rx(pi/2) Rz(alpha_i)`
+Body axes in the reference configuration (Pappalardo et al. 2021, Table 1): `A0_i = Rx(pi/2) Rz(alpha_i)`
 with alpha = (0, beta, eps - pi/2, 0): x_i forward (body 2: along B->C; body 3: down the
 steer axis), y_i up in the body's plane, z_i to the right along the axles. Inertia tensors
-`I_..i` are about the mass centre in these axes, which is what the seed's Tables 3-4 list
+`I_..i` are about the mass centre in these axes, which is what Pappalardo et al.'s Tables 3-4 list
 (its Eq. 46 states only the rotation by 3 pi / 2 about X and omits the rotation by alpha_i
 about z_i, which its tables nevertheless contain).
 
-Choice of beta: `to_multibody` uses beta = eps as the seed does (Table 3: beta = eps =
+Choice of beta: `to_multibody` uses beta = eps as Pappalardo et al. (2021) does (Table 3: beta = eps =
 0.3142 rad). Then B->C is perpendicular to the steer axis (C is the foot of the
 perpendicular from the rear axle onto the steer axis), cos(beta - eps) = 1 in Eq. 13 and the
 steer axis is the body-2 y axis. Any beta with cos(beta - eps) > 0 describes the same
@@ -37,14 +37,8 @@ from jaxtyping import Array, ArrayLike
 
 from .._core.rotations import rot_z
 from .benchmark import Benchmark
-from .parameter_set import (
-    InvalidParameterError,
-    ParameterSet,
-    check_inertia,
-    check_positive,
-    lenient_triangle_inequality,
-    parameter_set,
-)
+from .parameter_set import ParameterSet, parameter_set
+from .validity import Condition, InvalidParameterError, Validity, lenient_triangle_inequality
 
 __all__ = ["Multibody", "as_benchmark", "as_multibody", "multibody_geometry", "to_benchmark", "to_multibody"]
 
@@ -55,7 +49,7 @@ _FIELDS: dict[str, tuple[str, str]] = {
     "R_f": ("m", "front wheel radius"),
     "W_b": ("m", "wheelbase"),
     "H_f": ("m", "fork offset: distance from the steer axis to the front axle, positive forward"),
-    "beta": ("rad", "rear frame angle: B->C above horizontal (seed Fig. 2)"),
+    "beta": ("rad", "rear frame angle: B->C above horizontal (Pappalardo et al. 2021, Fig. 2)"),
     "epsilon": ("rad", "caster angle: steer axis from vertical (Meijaard's lam)"),
 }
 for _i, _body in _BODIES.items():
@@ -73,30 +67,62 @@ for _i, _body in _BODIES.items():
     }
 _FIELDS["g"] = ("m/s^2", "gravitational acceleration (along -Z)")
 
-# Meijaard axes from the seed's global axes and back (a rotation by pi about X).
+# Meijaard axes from Pappalardo et al.'s global axes and back (a rotation by pi about X).
 _FLIP = np.diag([1.0, -1.0, -1.0])
 # Rx(pi/2) without rounding: body y up, body z to the right (global -Y).
 _UPRIGHT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 
 
+VALIDITY = Validity(
+    positive=("R_r", "R_f", "W_b", "m_1", "m_2", "m_3", "m_4", "g"),
+    intervals={"epsilon": (-math.pi / 2, math.pi / 2, "caster angle: the steer axis short of horizontal")},
+    # Eq. 13 solves for L_r, L_f with determinant cos(beta - epsilon): the geometry closes
+    # for any lengths. Neither sign is required: L_f's sign depends on the choice of beta
+    # (C slides along the steer axis), and L_r <= 0 (the steer axis passing behind the rear
+    # axle) is still a rigid frame; the model uses the points, never the lengths.
+    joint=(
+        Condition(
+            ("beta", "epsilon"),
+            "must satisfy cos(beta - epsilon) > 0 (the rear frame line crosses the steer axis)",
+            lambda v, xp: xp.cos(v["beta"] - v["epsilon"]) > 0,
+        ),
+    ),
+    tied={
+        "x_G1": (0.0, "put the rear wheel mass centre at its axle (0, 0, R_r)"),
+        "y_G1": (0.0, "put the rear wheel mass centre at its axle (0, 0, R_r)"),
+        "z_G1": ("R_r", "put the rear wheel mass centre at its axle (0, 0, R_r)"),
+        "x_G4": ("W_b", "put the front wheel mass centre at its axle (W_b, 0, R_f)"),
+        "y_G4": (0.0, "put the front wheel mass centre at its axle (W_b, 0, R_f)"),
+        "z_G4": ("R_f", "put the front wheel mass centre at its axle (W_b, 0, R_f)"),
+    },
+    tie_scale=("R_r", "W_b"),
+    inertias={
+        f"the {body} (I_xx{i}, I_xy{i}, I_xz{i}, I_yy{i}, I_yz{i}, I_zz{i})": tuple(
+            f"I_{a}{i}" for a in ("xx", "yy", "zz", "xy", "xz", "yz")
+        )
+        for i, body in _BODIES.items()
+    },
+)
+"""The multibody bicycle's validity rules (`validity.py`)."""
+
+
 @parameter_set
 class Multibody(ParameterSet):
-    """The 47 parameters of the seed's multibody bicycle (Eqs. 11, 29-30 and g).
+    """The 47 parameters of Pappalardo et al.'s multibody bicycle (Eqs. 11, 29-30 and g).
 
     Six geometric parameters `R_r R_f W_b H_f beta epsilon`, then for each body i = 1..4
     (rear wheel, rear frame with rider, front frame, front wheel) the mass-centre position
     `x_Gi y_Gi z_Gi` in the reference configuration (global axes X forward, Y left, Z up;
-    the seed's Table 3 rows R_i), the mass `m_i` and the inertia tensor entries
+    Pappalardo et al.'s Table 3 rows R_i), the mass `m_i` and the inertia tensor entries
     `I_xxi ... I_yzi` about the mass centre in body axes (see the module docstring), then
     `g`. Every field is a float or an array (a batch); construct by keyword or with
     `to_multibody(benchmark)`.
 
-    Validation (concrete values only): finite; radii, W_b, masses and g > 0;
-    |epsilon| < pi/2; cos(beta - epsilon) > 0; the geometry closes with L_r > 0 (L_f may have
-    either sign: it is negative when the front axle's foot on the steer axis lies above C,
-    a valid bicycle, e.g. a near-vertical steer axis with a large front wheel);
-    the wheel mass centres at their axles (0, 0, R_r) and (W_b, 0, R_f); each inertia
-    tensor positive definite and obeying the triangle inequality.
+    Validation (`VALIDITY`; concrete values only, `valid()` flags traced ones): finite;
+    radii, W_b, masses and g > 0; |epsilon| < pi/2; cos(beta - epsilon) > 0 (then the
+    geometry closes, with L_r and L_f of either sign: see `VALIDITY`); the wheel mass
+    centres at their axles (0, 0, R_r) and (W_b, 0, R_f); each inertia tensor positive
+    definite and obeying the triangle inequality. Every valid `Benchmark` converts.
     """
 
     R_r: ArrayLike
@@ -149,38 +175,14 @@ class Multibody(ParameterSet):
 
     units = {name: unit for name, (unit, _) in _FIELDS.items()}
     descriptions = {name: text for name, (_, text) in _FIELDS.items()}
-
-    def _check(self, v: dict[str, np.ndarray]) -> None:
-        owner = "Multibody"
-        check_positive(v, ("R_r", "R_f", "W_b", "m_1", "m_2", "m_3", "m_4", "g"), owner)
-        if not np.all(np.abs(v["epsilon"]) < math.pi / 2):
-            raise InvalidParameterError(f"{owner}: epsilon must satisfy |epsilon| < pi/2")
-        if not np.all(np.cos(v["beta"] - v["epsilon"]) > 0):
-            raise InvalidParameterError(f"{owner}: beta, epsilon must satisfy cos(beta - epsilon) > 0")
-        rear_length, _ = frame_lengths(*(v[n] for n in ("R_r", "R_f", "W_b", "H_f", "beta", "epsilon")))
-        if not np.all(np.asarray(rear_length) > 0):
-            raise InvalidParameterError(
-                f"{owner}: geometry does not close: L_r <= 0, the steer axis is not ahead of the rear "
-                "axle along the rear frame line (check R_r, R_f, W_b, H_f, beta, epsilon)"
-            )
-        scale = np.maximum(v["R_r"], v["W_b"])
-        for name, target in {
-            "x_G1": 0.0, "y_G1": 0.0, "z_G1": v["R_r"], "x_G4": v["W_b"], "y_G4": 0.0, "z_G4": v["R_f"],
-        }.items():  # fmt: skip
-            if not np.all(np.abs(v[name] - target) <= 1e-12 * scale):
-                wheel = "rear" if name.endswith("1") else "front"
-                raise InvalidParameterError(f"{owner}: {name} must put the {wheel} wheel mass centre at its axle")
-        for i, body in _BODIES.items():
-            names = tuple(f"I_{a}{i}" for a in ("xx", "xy", "xz", "xy", "yy", "yz", "xz", "yz", "zz"))
-            tensor = np.stack([v[n] for n in names], -1).reshape(*v[names[0]].shape, 3, 3)
-            check_inertia(tensor, f"the {body} ({', '.join(dict.fromkeys(names))})", owner)
+    validity = VALIDITY
 
 
 assert Multibody.names() == tuple(_FIELDS), "field order must match the documentation table"
 
 
 def frame_lengths(R_r, R_f, W_b, H_f, beta, epsilon) -> tuple[Array, Array]:
-    """L_r and L_f of seed Eq. 13 [m]."""
+    """L_r and L_f of Pappalardo et al. 2021, Eq. 13 [m]."""
     dx = W_b - H_f * jnp.cos(epsilon)
     dz = R_f - R_r - H_f * jnp.sin(epsilon)
     den = jnp.cos(beta - epsilon)
@@ -217,7 +219,7 @@ def mass_centres(mb: Multibody) -> Array:
 
 def joint_points(mb: Multibody) -> tuple[Array, Array, Array]:
     """Reference positions [m] of the rear axle B, the head point C (where the steer axis
-    meets the rear frame's B-C line) and the front axle E (seed Table 1)."""
+    meets the rear frame's B-C line) and the front axle E (Pappalardo et al. 2021, Table 1)."""
     axes = reference_orientations(mb.beta, mb.epsilon)
     L_r, _ = frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
     b = jnp.stack([0.0, 0.0, jnp.asarray(mb.R_r, jnp.float64)])
@@ -225,16 +227,16 @@ def joint_points(mb: Multibody) -> tuple[Array, Array, Array]:
 
 
 def _trail(mb: Multibody) -> Array:
-    """The trail T_b = R_f tan(eps) - H_f / cos(eps) [m] (seed Eq. 14)."""
+    """The trail T_b = R_f tan(eps) - H_f / cos(eps) [m] (Pappalardo et al. 2021, Eq. 14)."""
     return mb.R_f * jnp.tan(mb.epsilon) - mb.H_f / jnp.cos(mb.epsilon)
 
 
 def multibody_geometry(mb: Multibody) -> dict[str, Array]:
-    """Derived geometry [m] (seed Eqs. 13-18): T_b, L_r, a_r, b_r, c_r, L_f, a_f, b_f, c_f, H_f.
+    """Derived geometry [m] (Pappalardo et al. 2021, Eqs. 13-18): T_b, L_r, a_r, b_r, c_r, L_f, a_f, b_f, c_f, H_f.
 
     a_r, b_r: distances along B->C from B to the projection of the rear frame mass centre
     and from there to C; c_r: its signed distance from the line B-C, positive along body-2
-    y (up; the seed's Eq. 16 gives the unsigned norm). a_f, b_f, c_f likewise for the front
+    y (up; Pappalardo et al.'s Eq. 16 gives the unsigned norm). a_f, b_f, c_f likewise for the front
     frame along C->D (down the steer axis), c_f positive forward (body-3 y).
     """
     L_r, L_f = frame_lengths(mb.R_r, mb.R_f, mb.W_b, mb.H_f, mb.beta, mb.epsilon)
@@ -271,19 +273,12 @@ def benchmark_inertias(bench: Benchmark) -> Array:
     return stacked.reshape(*stacked.shape[:-2], 4, 3, 3)
 
 
-def to_multibody(bench: Benchmark, *, beta: ArrayLike | None = None) -> Multibody:
-    """The multibody parameters of a benchmark bicycle (seed Section 3.1, Eqs. 12-18, 46-47).
-
-    `beta` defaults to `bench.lam` (the seed's choice, beta = epsilon). Mass centres are
-    flipped to Z up; inertia tensors are rotated from Meijaard's axes into the body axes,
-    I_i = F_i^T I_M,i F_i with F_i = diag(1, -1, -1) A0_i (Eqs. 46-47 plus the reference
-    rotation alpha_i about z_i). Exact to rounding; works on batched and traced benchmarks.
-    A broken inertia triangle inequality (accepted for measured data by `load(path,
-    strict=False)`) warns instead of raising, since rotations keep the principal moments.
-    """
+@jax.jit
+def _multibody_values(bench: Benchmark, beta: Array) -> list[Array]:
+    """The 47 values of `to_multibody` in `Multibody.names()` order (one compiled program,
+    not a hundred eager operations: a fresh process converts in one small compile)."""
     b = bench
     epsilon = jnp.asarray(b.lam, dtype=jnp.float64)
-    beta = epsilon if beta is None else jnp.asarray(beta, dtype=jnp.float64)
     frames = jnp.asarray(_FLIP) @ reference_orientations(beta, epsilon)
     tensors = jnp.swapaxes(frames, -1, -2) @ benchmark_inertias(b) @ frames
     values: dict[str, Any] = {
@@ -298,7 +293,21 @@ def to_multibody(bench: Benchmark, *, beta: ArrayLike | None = None) -> Multibod
         values[f"m_{i + 1}"] = masses[i]
         values |= {f"I_{name}{i + 1}": tensors[..., i, r, c] for name, (r, c) in entries.items()}
     values["g"] = b.g
-    arrays = jnp.broadcast_arrays(*(jnp.asarray(values[n], dtype=jnp.float64) for n in Multibody.names()))
+    return jnp.broadcast_arrays(*(jnp.asarray(values[n], dtype=jnp.float64) for n in Multibody.names()))
+
+
+def to_multibody(bench: Benchmark, *, beta: ArrayLike | None = None) -> Multibody:
+    """The multibody parameters of a benchmark bicycle (Pappalardo et al. 2021, Section 3.1, Eqs. 12-18, 46-47).
+
+    `beta` defaults to `bench.lam` (Pappalardo et al.'s choice, beta = epsilon). Mass centres are
+    flipped to Z up; inertia tensors are rotated from Meijaard's axes into the body axes,
+    I_i = F_i^T I_M,i F_i with F_i = diag(1, -1, -1) A0_i (Eqs. 46-47 plus the reference
+    rotation alpha_i about z_i). Exact to rounding; works on batched and traced benchmarks.
+    A broken inertia triangle inequality (accepted for measured data by `load(path,
+    strict=False)`) warns instead of raising, since rotations keep the principal moments.
+    """
+    epsilon = jnp.asarray(bench.lam, dtype=jnp.float64)
+    arrays = _multibody_values(bench, epsilon if beta is None else jnp.asarray(beta, dtype=jnp.float64))
     with lenient_triangle_inequality():  # rotations keep principal moments: bench was accepted
         return Multibody(**dict(zip(Multibody.names(), arrays)))
 

@@ -114,7 +114,7 @@ def integrate_adaptive(
         too_small = ~accept & (h_next < MIN_STEP * jnp.maximum(1.0, jnp.abs(c.t)))
         status = jnp.where(
             ~field_ok,
-            RESULTS.nonfinite,
+            RESULTS.non_finite,
             jnp.where(
                 accept & ~projected,
                 RESULTS.projection_failed,

@@ -68,7 +68,7 @@ def integrate_fixed(
         any_hit = any_hit & projected
         new_status = jnp.where(
             ~finite,
-            RESULTS.nonfinite,
+            RESULTS.non_finite,
             jnp.where(
                 ~projected,
                 RESULTS.projection_failed,

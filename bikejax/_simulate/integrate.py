@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import functools
 import math
-import warnings
 from collections.abc import Sequence
 from typing import Any, Literal, NamedTuple
 
@@ -35,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
+from .._core.precision import as_float64, require_float64
 from .._core.results import RESULTS
 from .._linear.canonical import canonical
 from .._multibody import bicycle as bicycle
@@ -57,7 +57,7 @@ Torque = float | Any | None
 DEFAULT_SAMPLES = 501  # saved samples of an adaptive run, evenly spaced over [0, t_final]
 DEFAULT_MAX_STEPS = 1_000_000
 _DIAGNOSTICS_CHUNK = 512  # samples per chunk of the per-sample outputs (bounded memory)
-_EZ = jnp.array([0.0, 0.0, 1.0])
+_EZ = np.array([0.0, 0.0, 1.0])
 
 
 class SimulationError(RuntimeError):
@@ -142,7 +142,7 @@ def _sample(mb: Multibody, parts, drive: Drive, y: Array, t: Array, diagnostics:
     )  # fmt: skip
     if diagnostics:
         q, qdot = _coordinates(r, y, spin_rate, mode)
-        front_wheel = bicycle._body(parts, 3)
+        front_wheel = bicycle.body(parts, 3)
         front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ _EZ, r.radii[1], _EZ)
         drive_args = dict(mode=mode, spin_rate=spin_rate)
         residual = jnp.maximum(
@@ -157,7 +157,7 @@ def _sample(mb: Multibody, parts, drive: Drive, y: Array, t: Array, diagnostics:
 
 
 def _trajectory(mb: Multibody, drive: Drive, run: Run, diagnostics: bool, user_events: int) -> Trajectory:
-    parts = bicycle._parts(mb) if diagnostics else None
+    parts = bicycle.parts(mb) if diagnostics else None
     n = run.t.shape[0]
     samples = jax.lax.map(
         lambda ty: _sample(mb, parts, drive, ty[1], ty[0], diagnostics),
@@ -246,17 +246,10 @@ def _is_traced(value: Any) -> bool:
     return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(value))
 
 
-def _check_x64() -> None:
-    if not jax.config.read("jax_enable_x64"):
-        raise ValueError(
-            "bikejax needs 64-bit floats, and jax_enable_x64 is off: "
-            'call jax.config.update("jax_enable_x64", True) before using JAX'
-        )
-
-
 def _real_scalar(name: str, value: Any, *, positive: bool = False) -> Array:
-    """A float64 scalar from a number or 0-d array (checked when concrete; float32 input
-    is promoted with a warning, since it was already rounded)."""
+    """A float64 scalar from a number or 0-d array (checked when concrete; narrower
+    floats are promoted with a `Float32InputWarning`, since they were already rounded)."""
+    value = as_float64(value, f"simulate: {name}", stacklevel=4)
     if isinstance(value, (str, bytes, bool, np.bool_)) or value is None or isinstance(value, complex):
         raise ValueError(f"{name} must be a real number, got {value!r}")
     if not _is_traced(value):
@@ -267,10 +260,6 @@ def _real_scalar(name: str, value: Any, *, positive: bool = False) -> Array:
             )
         if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
             raise ValueError(f"{name} must be a real number, got {value!r} (dtype {array.dtype})")
-        if array.dtype in (np.float32, np.float16):
-            warnings.warn(
-                f"{name}: {array.dtype} input promoted to float64 (already rounded to {array.dtype})", stacklevel=3
-            )
         if not np.isfinite(array):
             raise ValueError(f"{name} must be finite, got {value!r}")
         if positive and not array > 0:
@@ -450,7 +439,7 @@ def simulate(
         >>> run.roll.shape, bikejax.RESULTS(int(run.status)).name
         ((11,), 'ok')
     """
-    _check_x64()
+    require_float64("simulate")
     if mode not in ("driven", "coast"):
         raise ValueError(f"mode must be 'driven' or 'coast', got {mode!r}")
     if turn is not None:
@@ -459,7 +448,7 @@ def simulate(
         roll, steer, steer_torque = start["roll"], start["steer"], start["steer_torque"]
     elif speed is None:
         raise ValueError("speed must be a number [m/s] (None only with turn=)")
-    mb = as_multibody(mb)
+    mb = as_float64(as_multibody(mb), "simulate: mb")
     values = dict(
         roll=_real_scalar("roll", 0.0 if roll is None else roll),
         steer=_real_scalar("steer", 0.0 if steer is None else steer),
@@ -601,8 +590,8 @@ def simulate_linear(
     `w` ahead; `constraint_residual` 0, `energy` NaN, `status` ok). Accepts a `Benchmark`
     (a `Multibody` is converted by `to_benchmark`).
     """
-    _check_x64()
-    bike = as_benchmark(bike)
+    require_float64("simulate_linear")
+    bike = as_float64(as_benchmark(bike), "simulate_linear: bike")
     n_save, every = _fixed_steps(t_final, dt, save_every, max_steps)
     x0 = jnp.stack(
         [

@@ -1,4 +1,5 @@
-"""Plots with matplotlib: the stability map of seed Figures 3 and 4.
+"""Plots with matplotlib: the stability map of Pappalardo et al. 2021, Figures 3 and 4, and
+the handling plots (`hqm_curve`, `peak_hqm_curve`, `bicycle_side_view`).
 
 fig, ax = bikejax.plot.stability_map(bikejax.benchmark())
 fig.savefig("map.png")
@@ -12,12 +13,14 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .._linear.stability import critical_speeds, eigenvalues
+from .handling import bicycle_side_view, hqm_curve, peak_hqm_curve
+from .recovery import recovery_map
 from .simulate import ground_track, roll_steer_history
 from .sweep import critical_speed_curves, influence_bars, trajectory_panels
 
 __all__ = [
-    "MODE_COLORS", "critical_speed_curves", "ground_track", "influence_bars", "roll_steer_history",
-    "stability_map", "trajectory_panels",
+    "MODE_COLORS", "bicycle_side_view", "critical_speed_curves", "ground_track", "hqm_curve", "influence_bars",
+    "peak_hqm_curve", "recovery_map", "roll_steer_history", "stability_map", "trajectory_panels",
 ]  # fmt: skip
 
 MODE_COLORS = {"weave": "tab:blue", "capsize": "tab:red", "castor": "tab:green"}
@@ -49,7 +52,7 @@ def stability_map(
     Modes are coloured (weave blue, capsize red, castor green), the self-stable band
     between the weave and capsize speeds is shaded and both speeds are marked. A second
     bicycle or model `compare` (e.g. the multibody linearization) is overlaid with square
-    markers, as in the seed's Figures 3 and 4. Accepts whatever `bikejax.eigenvalues`
+    markers, as in Pappalardo et al.'s Figures 3 and 4. Accepts whatever `bikejax.eigenvalues`
     accepts. Returns `(figure, axes)`.
     """
     import matplotlib.pyplot as plt

@@ -19,6 +19,7 @@ from conftest import load_measured
 
 import bikejax
 from bikejax import RESULTS, to_multibody
+from bikejax._core.precision import Float32InputWarning, Float64Error
 from bikejax._simulate import integrate
 
 MB = to_multibody(bikejax.benchmark())
@@ -140,7 +141,7 @@ def test_batch_members_end_independently_with_user_events(fall):
         lambda v, r, p, tau: bikejax.simulate(MB, v, 5.0, roll=r, roll_rate=p, steer_torque=tau, events=[finish])
     )(speeds, rolls, rates, torques)
     statuses = [RESULTS(int(s)) for s in batch.status]
-    assert statuses == [RESULTS.fallen, RESULTS.ok, RESULTS.event, RESULTS.nonfinite]
+    assert statuses == [RESULTS.fallen, RESULTS.ok, RESULTS.event, RESULTS.non_finite]
     assert list(np.asarray(batch.event_index)) == [-1, -1, 0, -1]
     assert abs(float(batch.event_time[0]) - float(fall.event_time)) < 1e-6  # (other steps, same tolerance)
     assert abs(float(batch.rear_contact[2, -1, 0]) - 20.0) < 1e-9  # stopped at the line
@@ -179,11 +180,11 @@ def test_torque_functions_are_checked_when_traced(torque, error, message):
 def test_float64_is_enforced_and_float32_input_warns():
     jax.config.update("jax_enable_x64", False)
     try:
-        with pytest.raises(ValueError, match="jax_enable_x64"):
+        with pytest.raises(Float64Error, match=r'simulate: .*jax.config.update\("jax_enable_x64", True\)'):
             bikejax.simulate(MB, SPEED, 1.0)
     finally:
         jax.config.update("jax_enable_x64", True)
-    with pytest.warns(UserWarning, match="roll_rate: float32 input promoted"):
+    with pytest.warns(Float32InputWarning, match="simulate: roll_rate: 1 input.*float32 promoted"):
         bikejax.simulate(MB, 2.0, 5.0, roll=0.05, roll_rate=np.float32(0.1))
 
 

@@ -1,0 +1,125 @@
+"""The array backend of the vector ops: 3-vectors and 3x3 matrices as (3,) and (3, 3) arrays.
+
+The same names and signatures as `tuple_ops` (see there and `docs/equations_of_motion.md`).
+Every op broadcasts over leading axes, so a collection is a stacked array and `each` applies
+its function once to the stacks (the four bodies are one operation). Each op is element-wise
+products and a sum (a cross product is a contraction with the Levi-Civita symbol; no
+`dot_general` on (3,) arrays, each a kernel of its own), so a graph written with these has a
+few times fewer operations than with tuples and XLA compiles its reverse pass in seconds.
+Constants are NumPy arrays (no device allocation at import).
+"""
+
+from __future__ import annotations
+
+import functools
+import operator
+from typing import Any
+
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike
+
+from .rotations import axis_rotation as axis_rotation
+from .rotations import rot_x as rot_x
+from .rotations import rot_y as rot_y
+from .rotations import rot_z as rot_z
+
+ZERO = np.zeros(3)
+EZ = np.array([0.0, 0.0, 1.0])
+_LEVI_CIVITA = np.fromfunction(lambda i, j, k: (i - j) * (j - k) * (k - i) / 2, (3, 3, 3))  # eps_ijk
+
+
+def vec(array: ArrayLike) -> Array:
+    """A vector from a (3,) array (the identity, for the interface of `tuple_ops.vec`)."""
+    return jnp.asarray(array)
+
+
+def mat(array: ArrayLike) -> Array:
+    """A matrix from a (3, 3) array (the identity, for the interface of `tuple_ops.mat`)."""
+    return jnp.asarray(array)
+
+
+def add(*vectors: ArrayLike) -> Array:
+    return functools.reduce(operator.add, vectors)
+
+
+def sub(a: ArrayLike, b: ArrayLike) -> Array:
+    return a - b
+
+
+def scale(s: ArrayLike, a: ArrayLike) -> Array:
+    """`s a`; a collection of scalars scales a collection of vectors item by item."""
+    return s * a if np.ndim(s) == 0 else jnp.expand_dims(s, -1) * a
+
+
+def dot(a: ArrayLike, b: ArrayLike) -> Array:
+    return jnp.sum(a * b, axis=-1)
+
+
+def cross(a: ArrayLike, b: ArrayLike) -> Array:
+    """`a x b` = eps_ijk a_j b_k."""
+    return jnp.sum(_LEVI_CIVITA * a[..., None, :, None] * b[..., None, None, :], axis=(-2, -1))
+
+
+def column(m: Array, j: int) -> Array:
+    return m[..., :, j]
+
+
+def transpose(m: Array) -> Array:
+    return jnp.swapaxes(m, -1, -2)
+
+
+def matvec(m: ArrayLike, v: ArrayLike) -> Array:
+    return jnp.sum(m * v[..., None, :], axis=-1)
+
+
+def matmul(a: ArrayLike, b: ArrayLike) -> Array:
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
+
+
+def congruence(r: Array, j: Array) -> Array:
+    """`r j r^T` (an inertia tensor rotated by r)."""
+    return matmul(matmul(r, j), transpose(r))
+
+
+def weighted_sum(weights: tuple[ArrayLike, ...], vectors: list[ArrayLike]) -> Array:
+    """sum w v over the weights and vectors (or collections of vectors), one contraction."""
+    stacked = jnp.stack(vectors)
+    w = jnp.stack(jnp.broadcast_arrays(*weights)).reshape((-1,) + (1,) * (stacked.ndim - 1))
+    return jnp.sum(w * stacked, axis=0)
+
+
+def collect(items: Any) -> Array:
+    """A collection (here an (n, 3) or (n, 3, 3) array) of vectors or matrices, indexed as
+    `collection[i]`."""
+    return jnp.stack(list(items))
+
+
+def scalars(array: ArrayLike) -> Array:
+    """A collection of scalars from a (n,) array (the identity)."""
+    return jnp.asarray(array)
+
+
+def mats(array: ArrayLike) -> Array:
+    """A collection of matrices from a (n, 3, 3) array (the identity)."""
+    return jnp.asarray(array)
+
+
+def each(f: Any, *collections: Array) -> Any:
+    """`f` item by item over collections of the same length: `f` itself, applied to the
+    stacked arrays once (every op here broadcasts over leading axes)."""
+    return f(*collections)
+
+
+def total(collection: Array) -> Array:
+    """The sum of a collection of scalars."""
+    return jnp.sum(collection, axis=0)
+
+
+combine = weighted_sum  # weighted sums of collections: the same contraction
+
+
+def solve(a: tuple[tuple[ArrayLike, ...], ...], b: tuple[ArrayLike, ...]) -> tuple[Array, ...]:
+    """Solve a 2x2 or 3x3 system (rows of scalars `a`, scalars `b`) by LU decomposition."""
+    x = jnp.linalg.solve(jnp.stack([jnp.stack(jnp.broadcast_arrays(*row)) for row in a]), jnp.stack(b))
+    return tuple(x[i] for i in range(len(b)))
