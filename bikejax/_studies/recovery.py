@@ -87,8 +87,9 @@ def _recovered_batch(
     mode: Mode, t_final: float, dt: float, save_every: int,
 ) -> Array:  # fmt: skip
     """Recovered flags (bool, shape of `speeds`) of the runs from `kicks * direction`: the
-    one place that runs a batch. The adaptive integrator only changes the `simulate` line
-    (to `saveat=` times in [T/2, T]); `recovered` reads the samples by their times."""
+    one place that runs a batch. Fixed-step RK4: the adaptive integrator was measured
+    slower for these batches (docs/recovery.md); `recovered` reads the samples by their
+    times, so either fits."""
 
     def one(speed, kick):
         roll, steer, roll_rate, steer_rate = (kick * direction[i] for i in range(4))
