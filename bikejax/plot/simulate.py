@@ -59,8 +59,9 @@ def ground_track(
     *runs: Any, labels: tuple[str, ...] | None = None, ax: Any | None = None, title: str | None = None
 ) -> tuple[Any, Any]:
     """Top view of the rear (solid) and front (thin) contact paths [m] of one or more
-    `Trajectory`s, in the global X (forward), Y (left) axes, equal scales. Returns
-    `(figure, axes)`."""
+    `Trajectory`s, in the global X (forward), Y (left) axes, equal scales (the front path
+    only where the run has it: `simulate(..., diagnostics=True)`, the default with `dt=`).
+    Returns `(figure, axes)`."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -69,9 +70,11 @@ def ground_track(
         fig = ax.figure
     labels = labels or tuple(f"run {i + 1}" for i in range(len(runs)))
     for run, label in zip(runs, labels):
-        rear, front = np.asarray(run.rear_contact), np.asarray(run.front_contact)
+        rear = np.asarray(run.rear_contact)
         (line,) = ax.plot(rear[:, 0], rear[:, 1], "-", lw=1.8, label=f"{label}: rear contact")
-        ax.plot(front[:, 0], front[:, 1], "-", lw=0.8, color=line.get_color(), alpha=0.7, label=f"{label}: front")
+        if run.front_contact is not None:
+            front = np.asarray(run.front_contact)
+            ax.plot(front[:, 0], front[:, 1], "-", lw=0.8, color=line.get_color(), alpha=0.7, label=f"{label}: front")
         ax.plot(rear[0, 0], rear[0, 1], "o", color=line.get_color())
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("X (forward) [m]")
