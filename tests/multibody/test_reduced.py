@@ -3,7 +3,7 @@
 Independent truth: NumPy for the vector ops of both backends, each instantiation against
 the other, and the operation count of the reverse pass (the reason for the array form).
 The accelerations against the absolute-coordinate reference and the JVP against
-differences are in tests/test_integrate.py.
+differences are in tests/simulate/test_integrate.py.
 """
 
 import jax
