@@ -11,11 +11,12 @@ v = 5 m/s from a roll rate of 0.5 rad/s, driven, 501 samples:
   --quick RK4 at 1 ms);
 * a batch of N runs (1024; --quick 32) against a Python loop of single runs;
 * 10 000 runs by `simulate_batch` (full mode only);
-* diffrax `Tsit5` and `Dopri8` under its `PIDController` and SciPy `DOP853` (the jitted
-  right-hand side called from Python) on the same vector field, without projection;
-* the scalar form of the right-hand side against its array form (plain RK4 steps; both
-  instances of the one source in `reduced`), and the compile time of a reverse-mode
-  gradient of one right-hand side call (its tangents come from the array form);
+* diffrax `Tsit5` and `Dopri8` (full mode only) under its `PIDController` and SciPy
+  `DOP853` (the jitted right-hand side called from Python) on the same vector field,
+  without projection;
+* full mode only: the scalar form of the right-hand side against its array form (plain
+  RK4 steps; both instances of the one source in `reduced`), and the compile time of a
+  reverse-mode gradient of one right-hand side call (its tangents come from the array form);
 * with --figure (full mode default docs/accuracy_cost.png): error against seconds for
   every method over a range of tolerances and steps.
 """
@@ -189,11 +190,12 @@ def main() -> None:
     figures["scipy DOP853 rtol 1e-8: rhs calls"] = int(calls)
     figures["scipy DOP853 rtol 1e-8: error [rad]"] = float(np.max(np.abs(angles - reference)))
 
-    scalar_s, array_s = rk4_forms(mb, round(T_FINAL / 1e-3), 1e-3)
-    figures["rk4 steps, scalar-form rhs [s]"] = scalar_s
-    figures["rk4 steps, array-form rhs (baseline) [s]"] = array_s
-    figures["ratio scalar vs array form"] = array_s / scalar_s
-    figures["reverse-mode gradient of one rhs call: compile [s]"] = reverse_compile(mb)
+    if not args.quick:  # three more compiles: full mode only (--quick stays under a minute)
+        scalar_s, array_s = rk4_forms(mb, round(T_FINAL / 1e-3), 1e-3)
+        figures["rk4 steps, scalar-form rhs [s]"] = scalar_s
+        figures["rk4 steps, array-form rhs (baseline) [s]"] = array_s
+        figures["ratio scalar vs array form"] = array_s / scalar_s
+        figures["reverse-mode gradient of one rhs call: compile [s]"] = reverse_compile(mb)
 
     if figure:
         accuracy_cost(mb, reference, adaptive, rk4, figure, figures)
