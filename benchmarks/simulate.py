@@ -152,6 +152,13 @@ def main() -> None:
     figures["ratio adaptive vs rk4 (target >= 5)"] = (
         figures["rk4 dt=1ms (baseline): run [s]"] / figures["adaptive rtol 1e-8: run [s]"]
     )
+    if not args.quick:  # the eighth-order pair at the same tolerance (compiled above for the reference)
+        dop853 = lambda: adaptive(method="dop853")  # noqa: E731
+        figures["adaptive dop853 rtol 1e-8: run [s]"] = best_time(dop853, repeats=5)
+        figures["adaptive dop853 rtol 1e-8: error [rad]"] = float(np.max(np.abs(final_angles(dop853()) - reference)))
+        figures["ratio adaptive dop853 vs rk4 (target >= 5)"] = (
+            figures["rk4 dt=1ms (baseline): run [s]"] / figures["adaptive dop853 rtol 1e-8: run [s]"]
+        )
     figures["adaptive rtol 1e-10: error [rad]"] = float(np.max(np.abs(final_angles(adaptive(1e-10)) - reference)))
 
     rates = jnp.linspace(0.05, 0.5, batch)
