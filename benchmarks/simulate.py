@@ -6,7 +6,7 @@ SciPy, on the same equations of motion, in the same process.
 Figures (after compilation; compile times are printed too), for a 5 s benchmark run at
 v = 5 m/s from a roll rate of 0.5 rad/s, driven, 501 samples:
 
-* ours: Tsit5 at rtol 1e-8 (the default) against RK4 at dt = 1 ms (the baseline), errors
+* ours: DOP853 at rtol 1e-8 (the default; Tsit5 too in full mode) against RK4 at dt = 1 ms (the baseline), errors
   of the final roll and steer against a tight reference (our DOP853 at rtol 1e-13; with
   --quick RK4 at 1 ms);
 * a batch of N runs (1024; --quick 32) against a Python loop of single runs;
@@ -128,7 +128,7 @@ def main() -> None:
     mb = to_multibody(bikejax.benchmark())
     figures: dict[str, object] = {"batch": batch}
 
-    def adaptive(rtol=1e-8, rate=RATE, method="tsit5"):
+    def adaptive(rtol=1e-8, rate=RATE, method="dop853"):
         return bikejax.simulate(mb, SPEED, T_FINAL, roll_rate=rate, rtol=rtol, atol=rtol * 1e-2, method=method)
 
     def rk4(dt=1e-3):
@@ -139,8 +139,8 @@ def main() -> None:
     if args.quick:  # RK4 at 1 ms (error about 2e-13 rad here) as the reference: one compile less
         reference = final_angles(rk4())
     else:
-        figures["compile: adaptive dop853 single [s]"] = compile_time(lambda: adaptive(1e-13, method="dop853"))
-        reference = final_angles(adaptive(1e-13, method="dop853"))
+        figures["compile: adaptive tsit5 single [s]"] = compile_time(lambda: adaptive(method="tsit5"))
+        reference = final_angles(adaptive(1e-13))
 
     run = adaptive()
     figures["adaptive rtol 1e-8: steps (rejected)"] = f"{int(run.steps)} ({int(run.rejected)})"
@@ -152,12 +152,12 @@ def main() -> None:
     figures["ratio adaptive vs rk4 (target >= 5)"] = (
         figures["rk4 dt=1ms (baseline): run [s]"] / figures["adaptive rtol 1e-8: run [s]"]
     )
-    if not args.quick:  # the eighth-order pair at the same tolerance (compiled above for the reference)
-        dop853 = lambda: adaptive(method="dop853")  # noqa: E731
-        figures["adaptive dop853 rtol 1e-8: run [s]"] = best_time(dop853, repeats=5)
-        figures["adaptive dop853 rtol 1e-8: error [rad]"] = float(np.max(np.abs(final_angles(dop853()) - reference)))
-        figures["ratio adaptive dop853 vs rk4 (target >= 5)"] = (
-            figures["rk4 dt=1ms (baseline): run [s]"] / figures["adaptive dop853 rtol 1e-8: run [s]"]
+    if not args.quick:  # the fifth-order pair at the same tolerance (compiled above)
+        tsit5 = lambda: adaptive(method="tsit5")  # noqa: E731
+        figures["adaptive tsit5 rtol 1e-8: run [s]"] = best_time(tsit5, repeats=5)
+        figures["adaptive tsit5 rtol 1e-8: error [rad]"] = float(np.max(np.abs(final_angles(tsit5()) - reference)))
+        figures["ratio adaptive tsit5 vs rk4"] = (
+            figures["rk4 dt=1ms (baseline): run [s]"] / figures["adaptive tsit5 rtol 1e-8: run [s]"]
         )
     figures["adaptive rtol 1e-10: error [rad]"] = float(np.max(np.abs(final_angles(adaptive(1e-10)) - reference)))
 

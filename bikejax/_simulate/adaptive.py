@@ -1,17 +1,19 @@
 """The adaptive driver: error-controlled steps, the constraint projection after every
 accepted step, output at given times by dense output, events.
 
-The run is a `lax.scan` over the save times whose body steps (a `lax.while_loop`) until
-the last step covers the next save time, then evaluates that step's dense output there:
-the samples come out of the scan, so no output buffer is carried through the loop
-(under `vmap` a carried buffer is rewritten at every save, which made a batch of 1024
-runs 15x slower).
+The run is a `lax.scan` over chunks of `SAVE_CHUNK` save times whose body steps (a
+`lax.while_loop`) until the last step covers the chunk's last save time; each accepted
+step writes the chunk's save times it covers, by its dense output, into a chunk-sized
+buffer. So the samples come out of the scan, and the loop carries only that small buffer.
+Under `vmap` the loop body runs while any run of the batch is stepping, and every carried
+array is selected member by member at each iteration: a whole output buffer in the carry
+made a batch of 1024 runs 15x slower, and one loop per save time made every batched
+iteration wait for the union of all members' steps (`docs/integrator.md`).
 
 Every argument but the tableau, the vector field's static specs and the event functions
 is a traced value: `t_final`, the tolerances, `max_steps`, the initial state and the save
-times change without a new compile (`docs/integrator.md`). Under `jax.vmap` every run
-keeps its own step size, status and step count, and stops on its own (the loop runs while
-any run is running; a finished run's carry no longer changes).
+times change without a new compile. Under `jax.vmap` every run keeps its own step size,
+status and step count, and stops on its own (a finished run's carry no longer changes).
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ __all__ = ["Run", "integrate_adaptive"]
 
 _RUNNING = -1
 MIN_STEP = 1e-12  # [s] relative to max(1, |t|): smaller proposed steps end the run (step_too_small)
+SAVE_CHUNK = 16  # save times per scan iteration: the loop's output buffer
 
 
 class Run(NamedTuple):
@@ -146,13 +149,31 @@ def integrate_adaptive(
     def running(c: _Carry) -> Array:
         return (c.status == _RUNNING) & (c.t < t_final) & (c.steps + c.rejected < max_steps)
 
-    def sample(c: _Carry, t_save: Array) -> tuple[_Carry, tuple[Array, Array]]:
-        c = jax.lax.while_loop(lambda c: running(c) & (c.t < t_save), body, c)
-        covered = t_save <= c.t  # else the run stopped before t_save: its final state and time
-        theta = jnp.clip((t_save - c.step_t) / jnp.where(c.step_h > 0, c.step_h, 1.0), 0.0, 1.0)
-        dense = interpolate(tableau, c.step_y, c.step_h, c.step_k, theta)
-        y = jnp.where(covered & (c.step_h > 0) & (t_save < c.t), dense, c.y)
-        return c, (jnp.where(covered, t_save, c.t), y)
+    def dense(t_start: Array, h: Array, y_start: Array, k: Array, ts: Array, t_end: Array, y_end: Array) -> Array:
+        """The states at the times `ts` (m,) inside the step [t_start, t_end]: by dense
+        output, and at its end the projected `y_end`."""
+        theta = jnp.clip((ts - t_start) / jnp.where(h > 0, h, 1.0), 0.0, 1.0)
+        inside = jax.vmap(lambda th: interpolate(tableau, y_start, h, k, th))(theta)
+        return jnp.where(((h > 0) & (ts < t_end))[:, None], inside, y_end)
+
+    def stepping(state: tuple[_Carry, Array, Array, Array]) -> tuple[_Carry, Array, Array, Array]:
+        """One step; it writes the chunk's save times `ts` it covers into the buffer."""
+        c, ts, buffer, written = state
+        new = body(c)
+        moved = new.t > c.t  # an accepted, projected step (a stop leaves t unchanged)
+        write = moved & ~written & (ts <= new.t)
+        values = dense(c.t, new.step_h, c.y, new.step_k, ts, new.t, new.y)
+        return new, ts, jnp.where(write[:, None], values, buffer), written | write
+
+    def chunk(c: _Carry, ts: Array) -> tuple[_Carry, tuple[Array, Array]]:
+        """The samples at the save times `ts` (SAVE_CHUNK,), nondecreasing."""
+        written = ts <= c.t  # covered by the last step of the chunks before
+        buffer = dense(c.step_t, c.step_h, c.step_y, c.step_k, ts, c.t, c.y)
+        c, _, buffer, written = jax.lax.while_loop(
+            lambda state: running(state[0]) & (state[0].t < ts[-1]), stepping, (c, ts, buffer, written)
+        )
+        # save times after a stop: the final time and state
+        return c, (jnp.where(written, ts, c.t), jnp.where(written[:, None], buffer, c.y))
 
     n_stages = len(tableau.c)
     init = _Carry(
@@ -171,13 +192,18 @@ def integrate_adaptive(
         step_y=y0,
         step_k=jnp.zeros((n_stages, y0.shape[0])),
     )
-    # t_final last: the run goes to its end (events, status) whatever the save times
-    c, (ts, ys) = jax.lax.scan(sample, init, jnp.concatenate([save_t, t_final[None]]))
+    # t_final last: the run goes to its end (events, status) whatever the save times;
+    # padded to whole chunks by repeating it
+    times = jnp.concatenate([save_t, t_final[None]])
+    n_times = times.shape[0]
+    padded = jnp.pad(times, (0, -n_times % SAVE_CHUNK), mode="edge").reshape(-1, SAVE_CHUNK)
+    c, (ts, ys) = jax.lax.scan(chunk, init, padded)
+    ts, ys = ts.reshape(-1)[: n_times - 1], ys.reshape(-1, y0.shape[0])[: n_times - 1]
     status = jnp.where(c.status == _RUNNING, jnp.where(c.t >= t_final, RESULTS.ok, RESULTS.max_steps), c.status)
     event_time = jnp.where(status == RESULTS.max_steps, c.t, c.event_time)
     return Run(
-        t=ts[:-1],
-        y=ys[:-1],
+        t=ts,
+        y=ys,
         status=status.astype(jnp.int32),
         event_time=jnp.where(status == RESULTS.ok, jnp.nan, event_time),
         event_index=c.event_index,

@@ -372,7 +372,7 @@ def simulate(
     turn: Any = None,
     rtol: ArrayLike = 1e-8,
     atol: ArrayLike = 1e-10,
-    method: Literal["tsit5", "dop853"] = "tsit5",
+    method: Literal["tsit5", "dop853"] = "dop853",
     saveat: int | ArrayLike | None = None,
     dt0: ArrayLike = 1e-2,
     max_steps: int | ArrayLike = DEFAULT_MAX_STEPS,
@@ -406,8 +406,9 @@ def simulate(
       pitch follows by projection and the steer torque is held; pass `speed=None` and no
       roll, steer or steer torque (`roll_rate`, `steer_rate` kicks are allowed).
     - `rtol`, `atol`: the adaptive integrator's tolerances on every state component.
-    - `method`: "tsit5" (Tsitouras 5(4), default) or "dop853" (8th order, for rtol
-      below about 1e-10).
+    - `method`: "dop853" (Dormand-Prince 8(5,3), default: the cheapest of the pairs at
+      every rtol from 1e-6 down, `docs/integrator.md`) or "tsit5" (Tsitouras 5(4), for
+      loose tolerances).
     - `saveat`: the adaptive run's output: None (501 samples evenly spaced over
       [0, t_final]), a number of evenly spaced samples (1: the final state only) or an
       array of times in [0, t_final] (by dense output).
