@@ -72,6 +72,14 @@ from ._studies.sweep import sweep as sweep  # noqa: E402
 from ._studies.tables import write_csv as write_csv  # noqa: E402
 from ._studies.tables import write_json as write_json  # noqa: E402
 from ._studies.variants import grid as grid  # noqa: E402
+from ._turns.eigen import turn_eigenvalues as turn_eigenvalues  # noqa: E402
+from ._turns.region import TurnCurve as TurnCurve  # noqa: E402
+from ._turns.region import TurnRegion as TurnRegion  # noqa: E402
+from ._turns.region import turn_region as turn_region  # noqa: E402
+from ._turns.steady import SteadyTurn as SteadyTurn  # noqa: E402
+from ._turns.steady import hands_free_turns as hands_free_turns  # noqa: E402
+from ._turns.steady import steady_turn as steady_turn  # noqa: E402
+from ._turns.steady import steady_turn_at_speed as steady_turn_at_speed  # noqa: E402
 
 _MOVED = {name: "pappalardo2021" for name in ("FIGURE_STUDIES", "KAPPA", "TABLE7", "TABLE7_CLASSES", "classify")}
 
@@ -105,8 +113,11 @@ __all__ = [
     "Multibody",
     "Objective",
     "OptimizeResult",
+    "SteadyTurn",
     "Sweep",
     "Trajectory",
+    "TurnCurve",
+    "TurnRegion",
     "band_width",
     "batch_sharding",
     "benchmark",
@@ -117,6 +128,7 @@ __all__ = [
     "eigenvalues",
     "elasticities",
     "grid",
+    "hands_free_turns",
     "influence_index",
     "linear_model",
     "linearize",
@@ -137,9 +149,13 @@ __all__ = [
     "simulate_sweep",
     "stability_margin",
     "state_matrix",
+    "steady_turn",
+    "steady_turn_at_speed",
     "sweep",
     "to_benchmark",
     "to_multibody",
+    "turn_eigenvalues",
+    "turn_region",
     "weave_damping",
     "weave_speed",
     "weave_speed_error",

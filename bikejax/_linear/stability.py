@@ -292,6 +292,12 @@ def _quartic_mode_roots(a: Array) -> Complex[Array, "... 4"]:
     return jnp.stack(columns, axis=-1)
 
 
+def quartic_mode_roots(coefficients: Array) -> Complex[Array, "... 4"]:
+    """Roots of a4 s^4 + a3 s^3 + a2 s^2 + a1 s + a0 (the last axis of `coefficients`,
+    a4 first), in the columns of `eigenvalues` (module docstring)."""
+    return _quartic_mode_roots(coefficients)
+
+
 @jax.jit
 def _eigenvalues(bike: Bicycle, speeds: Array) -> Array:
     return _quartic_mode_roots(characteristic_polynomial(bike, speeds))

@@ -14,10 +14,11 @@ from jaxtyping import ArrayLike
 from .._linear.stability import critical_speeds, eigenvalues
 from .simulate import ground_track, roll_steer_history
 from .sweep import critical_speed_curves, influence_bars, trajectory_panels
+from .turns import turn_eigenvalue_curves, turn_region_map, turn_torque_map
 
 __all__ = [
     "MODE_COLORS", "critical_speed_curves", "ground_track", "influence_bars", "roll_steer_history",
-    "stability_map", "trajectory_panels",
+    "stability_map", "trajectory_panels", "turn_eigenvalue_curves", "turn_region_map", "turn_torque_map",
 ]  # fmt: skip
 
 MODE_COLORS = {"weave": "tab:blue", "capsize": "tab:red", "castor": "tab:green"}

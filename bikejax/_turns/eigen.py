@@ -1,0 +1,115 @@
+"""Eigenvalues of the nonlinear bicycle linearized about a steady turn (docs/steady_turns.md).
+
+The state is z = (roll, steer, roll rate, steer rate), plus the rear wheel's spin rate s
+relative to the rear frame when coasting; the pitch follows from the front contact
+condition (implicitly differentiated) and the yaw, the position and the wheel angles do
+not enter the equations (symmetry). The Jacobian J = dz'/dz of the reduced equations of
+motion (`_multibody.reduced.derivative`) at the turn, with the steer torque held, comes
+from `jax.jacfwd` (no finite differences).
+
+* "driven": the spin rate is held (a constraint), J is 4x4.
+* "coast": the rear wheel is free, J is 5x5 and singular: the turns at the same steer
+  torque form a one-parameter family (parameterized by s, say), whose tangent is a right
+  null vector of J; the left one is the gradient of the first integral E - T delta
+  (energy less the work of the constant torque). That zero eigenvalue, along the family,
+  is removed by deflating the characteristic polynomial, det(lambda - J) = lambda p(lambda)
+  (its constant term, -det J, is zero to rounding: about 1e-12 here).
+
+The four eigenvalues are the roots of the quartic p (Faddeev-LeVerrier coefficients of J)
+by the closed form of `eigenvalues`, columns by mode as `MODES` (weave, weave, capsize,
+castor): at roll = steer = 0 they are those of the linear model at the same speed, and
+in a turn the labels follow by continuity (far from upright, e.g. with the handlebar
+turned round, they only name the columns: the complex pair first).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Complex
+
+from .._linear.stability import quartic_mode_roots
+from .._multibody import reduced as reduced
+from .._parameters.benchmark import Benchmark
+from .._parameters.multibody import Multibody
+from .steady import SteadyTurn, batch_apply, check_inputs
+
+__all__ = ["turn_eigenvalues"]
+
+Mode = Literal["coast", "driven"]
+_STATES = {"driven": (reduced.LEAN, reduced.STEER, reduced.LEAN_RATE, reduced.STEER_RATE)}
+_STATES["coast"] = (*_STATES["driven"], reduced.REAR_SPIN_RATE)
+
+
+def check_mode(caller: str, mode: Any) -> None:
+    if mode not in _STATES:
+        raise ValueError(f"{caller}: mode must be 'coast' or 'driven', got {mode!r}")
+
+
+def state_jacobian(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode) -> Array:
+    """J = dz'/dz (4x4 driven, 5x5 coasting) at the steady turn with these angles, pitch
+    [rad] (a converged root of the front contact condition), spin rate [rad/s] and steer
+    torque [N m]."""
+    zero = jnp.zeros_like(roll)
+
+    def field(z):
+        lean, steer_ = z[0], z[1]
+        turned, _ = reduced.solve_pitch(r, lean, steer_, pitch, 1)  # the pitch's implicit tangent
+        rates = (z[2], z[3], z[4]) if mode == "coast" else (z[2], z[3])
+        y = (zero, zero, zero, lean, steer_, turned, zero, zero, *rates)
+        return reduced.derivative(r, y, spin, (zero, torque), mode)[jnp.array(_STATES[mode])]
+
+    z = jnp.stack([roll, steer, zero, zero, spin][: len(_STATES[mode])])
+    return jax.jacfwd(field)(z)
+
+
+def characteristic(jacobian: Array) -> Array:
+    """(1, c1, c2, c3, c4): the monic quartic whose roots are the four eigenvalues (of a
+    4x4 J; of a 5x5 coasting J with its zero eigenvalue deflated). Faddeev-LeVerrier."""
+    n = jacobian.shape[-1]
+    coefficients, m = [jnp.ones(())], jnp.zeros_like(jacobian)
+    for k in range(1, n + 1):
+        m = jacobian @ m + coefficients[-1] * jnp.eye(n)
+        coefficients.append(-jnp.trace(jacobian @ m) / k)
+    return jnp.stack(coefficients[:5])
+
+
+def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode) -> Array:
+    ok = jnp.isfinite(roll + steer + pitch + spin + torque)
+    safe = [jnp.where(ok, x, value) for x, value in ((roll, 0.1), (steer, 0.1), (pitch, 0.0), (spin, 1.0))]
+    values = quartic_mode_roots(characteristic(state_jacobian(r, *safe, jnp.where(ok, torque, 0.0), mode)))
+    return jnp.where(ok, values, jnp.nan)
+
+
+def _coast(r, *turn):
+    return _eigenvalues(r, *turn, "coast")
+
+
+def _driven(r, *turn):
+    return _eigenvalues(r, *turn, "driven")
+
+
+_KERNELS = {"coast": _coast, "driven": _driven}
+
+
+def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode = "coast") -> Complex[Array, "*batch 4"]:
+    """The four eigenvalues [1/s] of the nonlinear bicycle linearized about a steady turn.
+
+    `turn`: a `SteadyTurn` of this bicycle (its roll, steer, pitch, spin rate and steer
+    torque are used; the torque is held). `mode`: "coast" (rear wheel free: the zero
+    eigenvalue along the family of turns at the same torque is removed, see the module
+    docstring) or "driven" (the spin rate held). The Jacobian is exact (`jax.jacfwd` of
+    the reduced equations); columns follow `MODES` (weave, weave, capsize, castor), and at
+    roll = steer = 0 equal `eigenvalues(bike, speed)`. Batched over the turn's and the
+    bicycle's batch shapes by broadcasting; NaN where the turn does not exist.
+    Differentiable with respect to the bicycle and the turn.
+    """
+    check_mode("turn_eigenvalues", mode)
+    if not all(hasattr(turn, name) for name in ("roll", "steer", "pitch", "spin_rate", "steer_torque")):
+        raise TypeError(f"turn_eigenvalues: expected a SteadyTurn, got {type(turn).__name__}")
+    fields = (turn.roll, turn.steer, turn.pitch, turn.spin_rate, turn.steer_torque)
+    names = ("roll", "steer", "pitch", "spin_rate", "steer_torque")
+    mb = check_inputs("turn_eigenvalues", bike, scalars=False, **dict(zip(names, fields)))
+    return batch_apply(_KERNELS[mode], mb, *fields)
