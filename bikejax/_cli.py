@@ -271,6 +271,31 @@ def _simulate_plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
     return fig
 
 
+def _turns(args: argparse.Namespace) -> None:
+    """`bikejax turns`: the region of stable steady turns at constant steer torque."""
+    from ._turns.region import region_summary, turn_region
+
+    bike = bike_from_argument(args.bike)
+    summary, rows = region_summary(turn_region(bike, args.mode), None if args.roll is None else np.radians(args.roll))
+    print(f"bicycle  {args.bike} ({args.mode})")
+    for key, value in summary.items():
+        print(f"{key:<24} {value:.6g}")
+    if args.json:
+        payload = {"bike": args.bike, "mode": args.mode, **{k: _json_number(v) for k, v in summary.items()}}
+        Path(args.json).write_text(json.dumps(payload | {"curves": rows}, indent=1))
+        print(f"wrote {args.json}")
+    if args.csv:
+        with open(args.csv, "w", newline="") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+            writer.writeheader()
+            writer.writerows(rows)
+        print(f"wrote {args.csv}")
+    if args.plot:
+        from .plot.turns import turn_region_map
+
+        _save_plot(lambda: turn_region_map(bike, [args.bike], mode=args.mode)[0], args.plot)
+
+
 def _add_bike_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
 
@@ -368,6 +393,21 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--plot", metavar="FILE", help="write roll, steer and the ground track (PNG, PDF, SVG)")
     simulate.add_argument("--csv", metavar="FILE", help="write the saved samples as CSV")
     simulate.set_defaults(run=_simulate)
+    turns = commands.add_parser(
+        "turns",
+        help="the region of stable steady turns: weave Hopf and capsize fold curves, Bogdanov-Takens tip",
+        description="Trace the region of stable steady turns at constant steer torque of the nonlinear bicycle "
+        "(weave Hopf and capsize fold curves by continuation from the upright weave and capsize speeds to their "
+        "Bogdanov-Takens point), print its key numbers and write the curves.",
+    )
+    _add_bike_argument(turns)
+    turns.add_argument("--mode", choices=("coast", "driven"), default="coast", help="rear wheel free or driven")
+    turns.add_argument("--roll", type=float, metavar="DEG", help="also print the stable speeds at this roll [deg]")
+    turns.add_argument("--plot", metavar="FILE", help="write the region (PNG, PDF, SVG by extension)")
+    turns_output = turns.add_mutually_exclusive_group()
+    turns_output.add_argument("--json", metavar="FILE", help="write the curves, the tip and the largest roll as JSON")
+    turns_output.add_argument("--csv", metavar="FILE", help="write the curves as CSV, one row per point")
+    turns.set_defaults(run=_turns)
     return parser
 
 

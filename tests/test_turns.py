@@ -34,18 +34,18 @@ def _angles():
 @pytest.fixture(scope="module")
 def turns():
     data, roll, steer = _angles()
-    return data, bikejax.steady_turn(BENCH, roll, steer)
+    return data, jax.tree.map(np.asarray, bikejax.steady_turn(BENCH, roll, steer))
 
 
 @pytest.fixture(scope="module")
 def region():
-    return bikejax.turn_region(BENCH, "coast")
+    return jax.tree.map(np.asarray, bikejax.turn_region(BENCH, "coast"))
 
 
 @pytest.fixture(scope="module")
 def upright():
     """Straight running at SPEEDS, then turns just inside and outside the region."""
-    return bikejax.steady_turn_at_speed(BENCH, SPEEDS, np.zeros(3))
+    return jax.tree.map(np.asarray, bikejax.steady_turn_at_speed(BENCH, SPEEDS, np.zeros(3)))
 
 
 def _concat(*turns):
@@ -152,3 +152,44 @@ def test_region_meets_the_upright_speeds_and_closes_at_the_tip(region):
         last = np.flatnonzero(np.isfinite(np.asarray(curve.roll)))[-1]
         assert np.hypot(curve.speed[last] - region.tip.speed, 10 * (curve.roll[last] - region.tip.roll)) < 1.0
     assert 0 < float(region.largest_roll) <= math.pi / 2
+
+
+def test_simulation_stays_in_a_stable_turn_and_leaves_an_unstable_one_at_its_rate(turns, eigenvalues):
+    """Basu-Mandal's turn 6 (stable) and turn 2 (a real eigenvalue 1.99 1/s), coasting."""
+    _, turn = turns
+    rates = []
+    for i, kick in ((5, 0.0), (1, 1e-9)):
+        run = bikejax.simulate(
+            BENCH, float(turn.speed[i]), 5.0, 1e-3, roll=float(turn.roll[i]), steer=float(turn.steer[i]),
+            roll_rate=kick, steer_torque=float(turn.steer_torque[i]), mode="coast", save_every=100,
+        )  # fmt: skip
+        assert bikejax.RESULTS(int(run.status)) == bikejax.RESULTS.ok
+        if kick == 0.0:
+            drift = max(np.max(np.abs(np.asarray(run.roll) - turn.roll[i])), np.max(np.abs(run.steer - turn.steer[i])))
+            assert drift < 1e-8
+        else:  # the roll rate grows at the largest eigenvalue once the stable modes have decayed
+            roll_rate = np.abs(np.asarray(run.roll_rate))
+            rates.append(np.log(roll_rate[50] / roll_rate[30]) / 2.0)
+            largest = np.max(eigenvalues["coast"][i].real)
+            assert rates[-1] == pytest.approx(largest, rel=1e-2)
+
+
+def test_largest_stable_roll_gradient_matches_central_differences(region):
+    objective, maximize = bikejax.named_objective("largest-stable-roll")
+    assert maximize and float(objective(BENCH)) == pytest.approx(float(region.largest_roll), rel=1e-12)
+    h = 1e-4
+    gradient = jax.grad(lambda c: objective(BENCH.replace(c=c)))(BENCH.c)
+    difference = (objective(BENCH.replace(c=BENCH.c + h)) - objective(BENCH.replace(c=BENCH.c - h))) / (2 * h)
+    assert float(gradient) == pytest.approx(float(difference), rel=1e-4)
+
+
+def test_cli_prints_the_region_and_writes_the_curves(region, tmp_path, capsys):
+    from bikejax._cli import main
+
+    path = tmp_path / "region.json"
+    assert main(["turns", "--bike", "benchmark", "--roll", "5", "--json", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "largest roll [deg]" in out and "stable from [m/s]" in out
+    payload = __import__("json").loads(path.read_text())
+    assert payload["tip speed [m/s]"] == pytest.approx(float(region.tip.speed), rel=1e-12)
+    assert {row["curve"] for row in payload["curves"]} == {"hopf", "fold"}

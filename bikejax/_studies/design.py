@@ -40,6 +40,7 @@ from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_benchmark
 from .._parameters.parameter_set import InvalidParameterError
+from .._turns.region import turn_region
 
 __all__ = [
     "CONSTRAINTS",
@@ -167,6 +168,7 @@ OBJECTIVES: dict[str, str] = {
     "weave-speed": "minimize weave_speed_error, (v_w - target)^2 [m^2/s^2]",
     "weave-damping": "maximize weave_damping at speed, -Re(lambda_weave) [1/s]",
     "roll-gain": "maximize roll_steer_gain at speed and frequency, |roll / steer torque| [rad/(N m)]",
+    "largest-stable-roll": "maximize the largest roll of a stable steady turn, coasting (turn_region) [rad]",
 }
 """The objectives by name (command line), each with its default sense."""
 
@@ -182,6 +184,7 @@ def named_objective(
         "weave-speed": (lambda bike: weave_speed_error(bike, target), False),
         "weave-damping": (lambda bike: weave_damping(bike, speed), True),
         "roll-gain": (lambda bike: roll_steer_gain(bike, speed, frequency), True),
+        "largest-stable-roll": (lambda bike: turn_region(bike).largest_roll, True),
     }
     if name not in table:
         raise ValueError(f"unknown objective {name!r}; known: {', '.join(OBJECTIVES)}")

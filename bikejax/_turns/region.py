@@ -30,6 +30,7 @@ from typing import Literal, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
 from .._multibody import reduced as reduced
@@ -42,12 +43,13 @@ __all__ = ["TurnCurve", "TurnRegion", "turn_region"]
 
 Mode = Literal["coast", "driven"]
 
-STEPS = 72  # continuation steps per curve (bounded loop)
-NEWTON = 5  # Newton iterations per step
+STEPS = 48  # continuation steps per curve (bounded loop)
+NEWTON = 4  # Newton iterations per step
 SCALE = jnp.array([1.0, 0.1, 0.1])  # arclength units of (speed [m/s], roll, steer [rad])
-FIRST_STEP, LARGEST_STEP = 0.15, 0.6  # arclength steps, in the units of SCALE
-TOLERANCE = 1e-10  # on the last Newton step, in the units of SCALE
-_START, _TRACE, _TIP, _STOPPED = 0, 1, 2, 3
+FIRST_STEP, LARGEST_STEP = 0.1, 0.5  # arclength steps, in the units of SCALE
+DIFFERENCE = 1e-7  # the corrector's forward-difference step, in the units of SCALE
+TOLERANCE = 1e-9  # on the last Newton step, in the units of SCALE
+_START, _TRACE, _TIP, _PEAK, _STOPPED = 0, 1, 2, 3, 4
 
 
 class TurnCurve(NamedTuple):
@@ -77,57 +79,71 @@ class TurnRegion(NamedTuple):
 
 
 class _Point(NamedTuple):
-    """What a Newton iteration knows about x = (v, roll, steer)."""
+    """A turn at x = (v, roll, steer): the balance residual and what the region needs."""
 
-    coefficients: Array  # (1, c1, c2, c3, c4)
+    balance: Array  # G: zero where a steer torque holds the turn
+    coefficients: Array  # (1, c1, c2, c3, c4) of the four eigenvalues' quartic
     pitch: Array
     torque: Array
     yaw_rate_per_spin: Array
 
 
-def _turn(r: reduced.Rig, x: Array, mode: Mode) -> tuple[Array, _Point]:
-    """(G, the point's data) at x: G = 0 where a steer torque holds the turn."""
+def evaluate(r: reduced.Rig, x: Array, mode: Mode) -> _Point:
+    """The turn at x = (v, roll, steer) with the least-squares torque (exact where G = 0)."""
     spin = x[0] / r.radii[0]
     pitch, _ = pitch_of(r, x[1], x[2])
     a0, a1, b, yaw = affine_balance(r, x[1], x[2], pitch)
     a = a0 + spin * spin * a1
     torque = -(a @ b) / (b @ b)
     coefficients = characteristic(state_jacobian(r, x[1], x[2], pitch, spin, torque, mode))
-    return (a[0] * b[1] - a[1] * b[0]) / (b @ b), _Point(coefficients, pitch, torque, yaw)
+    return _Point((a[0] * b[1] - a[1] * b[0]) / (b @ b), coefficients, pitch, torque, yaw)
 
 
 def _hopf(c: Array) -> Array:
     return c[1] * c[2] * c[3] - c[3] ** 2 - c[1] ** 2 * c[4]
 
 
-def _residual(r, x, mode, curve, phase, anchor, tangent, step):
-    """(residual (3,), point): (G, the curve's boundary function, the phase's condition:
-    roll 0 at the start, the arclength while tracing, c3 at the tip)."""
-    g, point = _turn(r, x, mode)
+def _functions(point: _Point, curve) -> Array:
+    """(G, the curve's boundary function: H3 or c4, c3)."""
     c = point.coefficients
-    boundary = jnp.where(curve == 0, _hopf(c), c[4])
-    arc = tangent @ ((x - anchor) / SCALE) - step
-    third = jnp.where(phase == _START, x[1], jnp.where(phase == _TIP, c[3], arc))
-    return jnp.stack([g, boundary, third]), point
+    return jnp.stack([point.balance, jnp.where(curve == 0, _hopf(c), c[4]), c[3]])
 
 
 def _newton(r, x, mode, curve, phase, anchor, tangent, step):
-    """(x, converged, point, gradients of (G, F) (2, 3)) after `NEWTON` iterations."""
+    """(x, converged, point, gradients of (G, F) (2, 3)) after `NEWTON` iterations on (G, F,
+    the phase's condition: roll 0 at the start, the arclength while tracing, c3 at the
+    tip). The Jacobian of (G, F, c3) is a forward difference (values only, one vmapped
+    evaluation of 4 points: compiling the exact one, second derivatives of the equations
+    of motion, costs minutes); the root's accuracy is that of the residual regardless."""
+    offsets = jnp.concatenate([jnp.zeros((1, 3)), DIFFERENCE * jnp.diag(SCALE)])
 
     def iteration(state, _):
-        x, _, _, _ = state
-        jac, (value, point) = jax.jacfwd(
-            lambda z: (lambda out: (out[0], out))(_residual(r, z, mode, curve, phase, anchor, tangent, step)),
-            has_aux=True,
-        )(x)
-        change = jnp.linalg.solve(jac, value)
+        x = state[0]
+        points = jax.vmap(lambda dx: evaluate(r, x + dx, mode))(offsets)
+        values = jax.vmap(lambda p: _functions(p, curve))(points)  # (4, 3)
+        rows = (values[1:] - values[0]).T / (DIFFERENCE * SCALE)  # (3, 3): d(G, F, c3) / dx
+        arc = tangent / SCALE
+        third_row = jnp.where(phase == _START, jnp.array([0.0, 1.0, 0.0]), jnp.where(phase == _TIP, rows[2], arc))
+        third = jnp.where(phase == _START, x[1], jnp.where(phase == _TIP, values[0, 2], arc @ (x - anchor) - step))
+        jacobian = jnp.stack([rows[0], rows[1], third_row])
+        change = jnp.linalg.solve(jacobian, jnp.stack([values[0, 0], values[0, 1], third]))
         ok = jnp.all(jnp.isfinite(change))
-        return (jnp.where(ok, x - change, x), jnp.max(jnp.abs(change / SCALE)), point, jac[:2]), None
+        point = jax.tree.map(lambda a: a[0], points)
+        return (
+            jnp.where(ok, x - change, x),
+            jnp.where(ok, jnp.max(jnp.abs(change / SCALE)), jnp.inf),
+            point,
+            rows[:2],
+        ), None
 
-    zero = jnp.zeros(5)
-    init = (x, jnp.inf, _Point(zero, 0.0, 0.0, 0.0), jnp.zeros((2, 3)))
+    init = (x, jnp.inf, evaluate_zeros(), jnp.zeros((2, 3)))
     (x, last, point, rows), _ = jax.lax.scan(iteration, init, None, length=NEWTON)
     return x, last <= TOLERANCE, point, rows
+
+
+def evaluate_zeros() -> _Point:
+    zero = jnp.zeros(())
+    return _Point(zero, jnp.zeros(5), zero, zero, zero)
 
 
 def _tangent(rows: Array, previous: Array) -> Array:
@@ -148,50 +164,83 @@ class _State(NamedTuple):
     points: Array  # (STEPS, 4): speed, roll, steer, torque
     tip: Array  # (3,)
     tip_point: _Point
+    peak_anchor: Array  # (3,) the last point before the roll's maximum on the curve
+    peak_tangent: Array  # (3,) the tangent there
+    bracket: Array  # (4,) arclength and tangent roll component on either side of the maximum
+    peak: Array  # (3,) the maximum (NaN if the roll has none inside the curve)
 
 
 def _trace(r: reduced.Rig, start_speed, curve, mode: Mode):
-    """(points (STEPS, 4), tip x (3,), tip data) of one boundary curve."""
-    nan = jnp.full(4, jnp.nan)
-    zero_point = _Point(jnp.zeros(5), jnp.zeros(()), jnp.zeros(()), jnp.zeros(()))
+    """(points (STEPS, 4), tip x (3,), tip data, peak x (3,)) of one boundary curve.
+
+    Phases: START (Newton at roll 0), TRACE (predictor-corrector steps until c3 <= 0),
+    TIP (Newton on (G, F, c3) from the crossing), then PEAK where the curve's roll has an
+    interior maximum (bracketed while tracing by the tangent's roll component turning
+    negative): false position (Illinois) on that component along the arclength from the
+    last point before it, each trial point corrected onto the curve."""
 
     def body(s: _State, _):
-        tracing = s.phase == _TRACE
-        guess = jnp.where(tracing, s.x + s.step * s.tangent * SCALE, s.x)
-        x, ok, point, rows = _newton(r, guess, mode, curve, s.phase, s.x, s.tangent, s.step)
+        tracing, peaking = s.phase == _TRACE, s.phase == _PEAK
+        lo, f_lo, hi, f_hi = (s.bracket[i] for i in range(4))
+        sigma = jnp.where(f_lo != f_hi, lo - f_lo * (hi - lo) / jnp.where(f_lo != f_hi, f_hi - f_lo, 1.0), lo)
+        anchor = jnp.where(peaking, s.peak_anchor, s.x)
+        direction = jnp.where(peaking, s.peak_tangent, s.tangent)
+        length = jnp.where(peaking, sigma, s.step)
+        guess = jnp.where(tracing | peaking, anchor + length * direction * SCALE, s.x)
+        newton_phase = jnp.where(peaking, _TRACE, s.phase)
+        x, ok, point, rows = _newton(r, guess, mode, curve, newton_phase, anchor, direction, length)
+        tangent = _tangent(rows, direction)
         c3 = point.coefficients[3]
         ok = ok & (x[0] > 0) & (jnp.abs(x[1]) < 1.4)
-        crossed = tracing & ok & (c3 <= 0) & (s.count > 0)
-        keep = ok & ~crossed & (s.phase != _TIP)
-        record = jnp.where(keep, jnp.array([x[0], x[1], x[2], point.torque]), nan)
+        crossed = tracing & ok & (c3 <= 0)
+        keep = ok & ~crossed & ((s.phase == _START) | tracing)
+        record = jnp.array([x[0], x[1], x[2], point.torque])
         points = s.points.at[jnp.minimum(s.count, STEPS - 1)].set(jnp.where(keep, record, s.points[s.count]))
-        tangent = jnp.where(keep, _tangent(rows, s.tangent), s.tangent)
-        # on crossing: start the tip's Newton from the linear interpolation of c3 to zero
-        weight = s.monitor / jnp.where(s.monitor - c3 == 0, 1.0, s.monitor - c3)
         at_tip = s.phase == _TIP
+        # a maximum of the roll between the previous point and this one (the first only)
+        found_peak = keep & tracing & (s.tangent[1] > 0) & (tangent[1] <= 0) & jnp.isnan(s.bracket[0])
+        # false position with the Illinois halving of the retained side's value
+        side = tangent[1] > 0
+        illinois = jnp.where(
+            side, jnp.array([sigma, tangent[1], hi, 0.5 * f_hi]), jnp.array([lo, 0.5 * f_lo, sigma, tangent[1]])
+        )
+        bracket = jnp.where(
+            found_peak,
+            jnp.stack([0.0, s.tangent[1], s.step, tangent[1]]),
+            jnp.where(peaking & ok, illinois, s.bracket),
+        )
+        # on crossing: the tip's Newton starts from the linear interpolation of c3 to zero
+        weight = s.monitor / jnp.where(s.monitor - c3 == 0, 1.0, s.monitor - c3)
+        failed = ~ok & ((s.phase == _START) | tracing) & (s.step <= FIRST_STEP / 64)
+        after_tip = jnp.where(jnp.isnan(s.bracket[0]), _STOPPED, _PEAK)
         phase = jnp.where(
-            s.phase == _STOPPED,
-            _STOPPED,
+            crossed,
+            _TIP,
             jnp.where(
-                crossed,
-                _TIP,
-                jnp.where(keep, _TRACE, jnp.where(at_tip | (s.step > FIRST_STEP / 64), s.phase, _STOPPED)),
+                keep,
+                _TRACE,
+                jnp.where(failed | (peaking & ~ok), _STOPPED, jnp.where(at_tip & ok, after_tip, s.phase)),
             ),
         )
-        new_x = jnp.where(crossed, s.x + weight * (x - s.x), jnp.where(keep | (at_tip & ok), x, s.x))
-        step = jnp.where(keep, jnp.minimum(1.5 * s.step, LARGEST_STEP), jnp.where(ok, s.step, s.step / 2))
+        progress = jnp.all(jnp.isfinite(x))
+        new_x = jnp.where(crossed, s.x + weight * (x - s.x), jnp.where(keep | (at_tip & progress), x, s.x))
         return _State(
             x=new_x,
-            tangent=tangent,
-            step=step,
+            tangent=jnp.where(keep, tangent, s.tangent),
+            step=jnp.where(keep, jnp.minimum(1.5 * s.step, LARGEST_STEP), jnp.where(ok, s.step, s.step / 2)),
             phase=phase,
             count=s.count + keep,
             monitor=jnp.where(keep, c3, s.monitor),
             points=points,
             tip=jnp.where(at_tip & ok, x, s.tip),
             tip_point=jax.tree.map(lambda a, b: jnp.where(at_tip & ok, a, b), point, s.tip_point),
+            peak_anchor=jnp.where(found_peak, s.x, s.peak_anchor),
+            peak_tangent=jnp.where(found_peak, s.tangent, s.peak_tangent),
+            bracket=bracket,
+            peak=jnp.where(peaking & ok, x, s.peak),
         ), None
 
+    nan3 = jnp.full(3, jnp.nan)
     init = _State(
         x=jnp.stack([start_speed, 0.0, 0.0]),
         tangent=jnp.array([0.0, 1.0, 0.0]),
@@ -200,11 +249,15 @@ def _trace(r: reduced.Rig, start_speed, curve, mode: Mode):
         count=jnp.asarray(0),
         monitor=jnp.asarray(jnp.inf),
         points=jnp.full((STEPS, 4), jnp.nan),
-        tip=jnp.full(3, jnp.nan),
-        tip_point=zero_point,
+        tip=nan3,
+        tip_point=evaluate_zeros(),
+        peak_anchor=nan3,
+        peak_tangent=nan3,
+        bracket=jnp.full(4, jnp.nan),
+        peak=nan3,
     )
     final, _ = jax.lax.scan(body, init, None, length=STEPS)
-    return final.points, final.tip, final.tip_point
+    return final.points, final.tip, final.tip_point, final.peak
 
 
 # --------------------------------------------------------------------------- upright speeds
@@ -217,8 +270,9 @@ def upright_speeds(r: reduced.Rig, mode: Mode) -> tuple[Array, Array]:
     Newton solve makes them exact."""
     zero = jnp.zeros(())
     jacobians = jax.vmap(lambda s: state_jacobian(r, zero, zero, zero, s, zero, "driven"))(jnp.array([0.0, 1.0]))
-    a0, b1 = jacobians[0, 2:, :2], jacobians[1, 2:, 2:]
-    a2 = (jacobians[1, 2:, :2] - a0) * r.radii[0] ** 2  # per (m/s)^2
+    a0 = jacobians[0, 2:, :2]
+    a2 = (jacobians[1, 2:, :2] - a0) / r.radii[0] ** 2  # per (m/s)^2: v = R_r s
+    b1 = jacobians[1, 2:, 2:] / r.radii[0]  # per m/s
 
     def functions(v):
         top = jnp.concatenate([jnp.zeros((2, 2)), jnp.eye(2)], axis=1)
@@ -253,41 +307,64 @@ def upright_speeds(r: reduced.Rig, mode: Mode) -> tuple[Array, Array]:
 
 
 def _tip_residual(x, r, mode):
-    g, point = _turn(r, x, mode)
-    return jnp.stack([g, point.coefficients[4], point.coefficients[3]])
+    """(G, c4, c3): zero at the Bogdanov-Takens point."""
+    point = evaluate(r, x, mode)
+    return jnp.stack([point.balance, point.coefficients[4], point.coefficients[3]])
 
 
-def _largest_roll(r, mode, points, tip, tip_found):
-    """(largest roll, its speed): the tip's or an interior maximum's (envelope theorem)."""
+@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
+def _interior_roll(x, r, curve, mode):
+    """The roll x[1] at an interior maximum of the roll on the curve {G = 0, F = 0}, with
+    its derivative by the envelope theorem: d roll = -mu . dC_theta, mu C_x = e_roll."""
+    return x[1]
+
+
+@_interior_roll.defjvp
+def _interior_roll_jvp(mode, primals, tangents):
+    x, r, curve = primals
+    constraint = lambda z, rig: _functions(evaluate(rig, z, mode), curve)[:2]  # noqa: E731
+    c_x = jax.jacfwd(lambda z: constraint(z, r))(x)  # (2, 3)
+    mu = jnp.linalg.lstsq(c_x.T, jnp.array([0.0, 1.0, 0.0]))[0]
+    _, change = jax.jvp(lambda rig: constraint(x, rig), (r,), (tangents[1],))
+    return x[1], -mu @ change
+
+
+def _largest_roll(r, mode, points, tip, tip_found, peaks):
+    """(largest roll, its speed): the tip's, or an interior maximum of the roll on either
+    curve (the refined `peaks`, differentiated by the envelope theorem; the largest traced
+    point where a curve's maximum was not bracketed)."""
     rolls = jnp.where(jnp.isnan(points[..., 1]), -jnp.inf, points[..., 1])  # (2, STEPS)
-    best = jnp.unravel_index(jnp.argmax(rolls), rolls.shape)
-    interior = points[best[0], best[1], :3]
-    use_tip = tip_found & (tip[1] >= rolls[best])
-    return jnp.where(use_tip, tip[1], interior[1]), jnp.where(use_tip, tip[0], interior[0])
+    curve, k = jnp.unravel_index(jnp.argmax(rolls), rolls.shape)
+    discrete = points[curve, k, :3]
+    peak_rolls = jnp.where(jnp.isnan(peaks[:, 1]), -jnp.inf, peaks[:, 1])
+    peak_curve = jnp.argmax(peak_rolls)
+    use_peak = peak_rolls[peak_curve] >= rolls[curve, k]
+    best = jnp.where(use_peak, peaks[peak_curve], discrete)
+    best_curve = jnp.where(use_peak, peak_curve, curve)
+    interior = _interior_roll(best, r, best_curve.astype(jnp.float64), mode)
+    use_tip = tip_found & (tip[1] >= best[1])
+    return jnp.where(use_tip, tip[1], interior), jnp.where(use_tip, tip[0], best[0])
 
 
 def region(r: reduced.Rig, mode: Mode) -> TurnRegion:
     fixed = jax.lax.stop_gradient(r)  # nothing is differentiated through the continuation
     weave, capsize = upright_speeds(fixed, mode)
     starts = jnp.stack([jnp.where(jnp.isnan(weave), 1.0, weave), jnp.where(jnp.isnan(capsize), 1.0, capsize)])
-    points, tips, tip_points = jax.vmap(lambda v, curve: _trace(fixed, v, curve, mode))(starts, jnp.arange(2))
+    points, tips, tip_points, peaks = jax.vmap(lambda v, curve: _trace(fixed, v, curve, mode))(starts, jnp.arange(2))
     points = jnp.where(jnp.isnan(jnp.stack([weave, capsize]))[:, None, None], jnp.nan, points)
     # the tip: from the fold's end (the Hopf's where the fold has none)
     use_fold = jnp.all(jnp.isfinite(tips[1]))
-    guess = jax.lax.stop_gradient(jnp.where(use_fold, tips[1], tips[0]))
-    point = jax.tree.map(lambda a, b: jnp.where(use_fold, a[1], b[0]), tip_points, tip_points)
+    guess = jnp.where(use_fold, tips[1], tips[0])
+    point = jax.tree.map(lambda a: jnp.where(use_fold, a[1], a[0]), tip_points)
     found = jnp.all(jnp.isfinite(guess))
     tip = implicit_root(functools.partial(_tip_residual, mode=mode), jnp.where(found, guess, 1.0), r)
     tip = jnp.where(found, tip, jnp.nan)
-    spin = tip[0] / r.radii[0]
     tip_turn = describe(
-        r, tip[1], tip[2], point.pitch, spin, point.torque, point.yaw_rate_per_spin, found & jnp.isfinite(spin)
+        r, tip[1], tip[2], point.pitch, tip[0] / r.radii[0], point.torque, point.yaw_rate_per_spin, found
     )
-    largest, largest_speed = _largest_roll(r, mode, points, tip, found)
+    largest, largest_speed = _largest_roll(r, mode, points, tip, found, peaks)
     curves = [TurnCurve(*(points[i, :, k] for k in range(4))) for i in range(2)]
-    return TurnRegion(
-        hopf=curves[0], fold=curves[1], tip=tip_turn, largest_roll=largest, largest_roll_speed=largest_speed
-    )
+    return TurnRegion(curves[0], curves[1], tip_turn, largest, largest_speed)
 
 
 def _region_coast(r):
@@ -299,6 +376,39 @@ def _region_driven(r):
 
 
 _KERNELS = {"coast": _region_coast, "driven": _region_driven}
+
+
+def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[str, float], list[dict]]:
+    """(key numbers, curve rows) of one region, for the command line: the upright weave and
+    capsize speeds, the tip, the largest stable roll [deg] and, at `roll` [rad], the
+    stable speeds (the boundary's lowest and highest crossings of that roll, linear
+    between the curve points; NaN where it has none); rows of
+    (curve, speed, roll, steer, steer_torque)."""
+    curves = {name: np.stack([np.asarray(x) for x in getattr(region, name)], 1) for name in ("hopf", "fold")}
+    curves = {name: c[np.isfinite(c[:, 1])] for name, c in curves.items()}
+    tip = region.tip
+    summary = {
+        "weave speed [m/s]": curves["hopf"][0, 0] if len(curves["hopf"]) else np.nan,
+        "capsize speed [m/s]": curves["fold"][0, 0] if len(curves["fold"]) else np.nan,
+        "tip speed [m/s]": float(tip.speed),
+        "tip roll [deg]": float(np.degrees(tip.roll)),
+        "tip steer [deg]": float(np.degrees(tip.steer)),
+        "tip steer torque [N m]": float(tip.steer_torque),
+        "largest roll [deg]": float(np.degrees(region.largest_roll)),
+        "largest roll speed [m/s]": float(region.largest_roll_speed),
+    }
+    if roll is not None:  # the boundary's crossings of that roll, linear between the points
+        crossings = []
+        for c in curves.values():
+            a, b = c[:-1], c[1:]
+            hit = (a[:, 1] - roll) * (b[:, 1] - roll) <= 0
+            weight = (roll - a[hit, 1]) / np.where(b[hit, 1] == a[hit, 1], 1.0, b[hit, 1] - a[hit, 1])
+            crossings += list(a[hit, 0] + weight * (b[hit, 0] - a[hit, 0]))
+        edges = (min(crossings), max(crossings)) if len(crossings) >= 2 else (np.nan, np.nan)
+        summary |= {"stable from [m/s]": float(edges[0]), "stable to [m/s]": float(edges[1])}
+    names = ("speed", "roll", "steer", "steer_torque")
+    rows = [{"curve": name, **dict(zip(names, map(float, row)))} for name, c in curves.items() for row in c]
+    return summary, rows
 
 
 def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast") -> TurnRegion:

@@ -80,15 +80,21 @@ class SteadyTurn(NamedTuple):
 def affine_balance(r: reduced.Rig, roll, steer, pitch) -> tuple[Array, Array, Array, Array]:
     """(a0, a1, b, yaw_rate_per_spin): the roll and steer accelerations at zero roll and
     steer rates are a0 + s^2 a1 + T b [rad/s^2] exactly (each (2,)), s the held spin rate
-    and T the steer torque, from one batched evaluation of the reduced equations (driven
-    form) at (s, T) = (0, 0), (1, 0), (0, 1); the yaw rate is s times the last output
-    (Meijaard's sign, positive turning right)."""
+    and T the steer torque; the yaw rate is s times the last output (Meijaard's sign,
+    positive turning right). All four are forward-mode derivatives of the reduced
+    equations (driven form) at s = 1, T = 0: with respect to s (2 a1 and the yaw rate),
+    to T (b) and to gravity g (a0 / g: gravity is the only term without a velocity). Only
+    tangents are used, so only the equations' array form runs (their scalar form, the
+    primal, is dead code: under vmap it compiles and runs far slower)."""
     zero = jnp.zeros_like(roll)
     y = (zero, zero, zero, roll, steer, pitch, zero, zero, zero, zero)
-    spins, torques = jnp.array([0.0, 1.0, 0.0]), jnp.array([0.0, 0.0, 1.0])
-    rates = jax.vmap(lambda s, t: reduced.derivative(r, y, s, (zero, t), "driven"))(spins, torques)
-    acc = rates[:, reduced.LEAN_RATE : reduced.STEER_RATE + 1]
-    return acc[0], acc[1] - acc[0], acc[2] - acc[0], -rates[1, reduced.YAW]
+
+    def rates(p):
+        return reduced.derivative(r._replace(g=p[2]), y, p[0], (zero, p[1]), "driven")
+
+    jac = jax.jacfwd(rates)(jnp.stack([jnp.ones_like(roll), zero, zero + r.g]))  # (10, 3)
+    acc = jac[reduced.LEAN_RATE : reduced.STEER_RATE + 1]
+    return acc[:, 2] * r.g, acc[:, 0] / 2, acc[:, 1], -jac[reduced.YAW, 0]
 
 
 def pitch_of(r: reduced.Rig, roll, steer) -> tuple[Array, Array]:
@@ -164,7 +170,7 @@ def implicit_root(residual, x, *params):
 @implicit_root.defjvp
 def _implicit_root_jvp(residual, primals, tangents):
     x, *params = primals
-    _, change = jax.jvp(lambda *p: residual(x, *p), params, tangents[1:])
+    _, change = jax.jvp(lambda *p: residual(x, *p), tuple(params), tuple(tangents[1:]))
     if jnp.ndim(x) == 0:
         slope = jax.jvp(lambda z: residual(z, *params), (x,), (jnp.ones_like(x),))[1]
         return x, -change / slope
