@@ -147,7 +147,7 @@ def test_region_meets_the_upright_speeds_and_closes_at_the_tip(region):
     assert region.hopf.speed[0] == pytest.approx(float(speeds.weave), rel=1e-10)
     assert region.fold.speed[0] == pytest.approx(float(speeds.capsize), rel=1e-10)
     assert region.hopf.roll[0] == 0 and region.fold.roll[0] == 0
-    assert bool(region.tip.exists)
+    assert bool(region.tip.exists) and bool(region.closed)
     for curve in (region.hopf, region.fold):
         last = np.flatnonzero(np.isfinite(np.asarray(curve.roll)))[-1]
         assert np.hypot(curve.speed[last] - region.tip.speed, 10 * (curve.roll[last] - region.tip.roll)) < 1.0

@@ -12,15 +12,18 @@ is lost on
 Each is traced from its upright speed (roll 0: the weave and capsize speeds of the linear
 model, from the upright Jacobian and then Newton on the curve's own equations) by
 pseudo-arclength continuation: a predictor along the tangent, then Newton on (G, F, the
-arclength condition) with the exact Jacobian (`jax.jacfwd`), the step grown after a
-success and halved after a failure, in a bounded `lax.scan`. The curves end where c3
-turns zero: a second eigenvalue reaches zero there (on the Hopf curve the frequency
-vanishes), the Bogdanov-Takens point; Newton on (G, c4, c3) then converges to it from
-either curve. Both curves run in one vmapped scan, compiled once per mode.
+arclength condition) with a forward-difference Jacobian (values only: the exact one
+needs second derivatives of the equations and compiles for many minutes), the step grown
+after a success and halved after a failure, in a bounded `lax.scan`. The curves end where
+c3 turns zero: a second eigenvalue reaches zero there (on the Hopf curve the frequency
+vanishes), the Bogdanov-Takens point; Newton on (G, c4, c3) then converges to it. An
+interior maximum of a curve's roll is refined by false position on the tangent's roll
+component. Both curves run in one vmapped scan, compiled once per mode.
 
-The tip and the largest stable roll are implicitly differentiated (the tip as the root of
-(G, c4, c3); an interior maximum of the roll on a boundary by the envelope theorem), so
-`optimize` can use them as objectives; the other curve points carry no derivative.
+The tip and the largest stable roll are implicitly differentiated with exact AD
+Jacobians (the tip as the root of (G, c4, c3); an interior maximum of the roll on a
+boundary by the envelope theorem), so `optimize` can use them as objectives; the other
+curve points carry no derivative.
 """
 
 from __future__ import annotations
@@ -67,7 +70,9 @@ class TurnRegion(NamedTuple):
 
     `hopf`, `fold`: the weave Hopf and capsize fold curves (`TurnCurve`); `tip`: the
     `SteadyTurn` at the Bogdanov-Takens point where they meet; `largest_roll` [rad]: the
-    largest roll of a stable turn, at the speed `largest_roll_speed` [m/s]. Right turns
+    largest roll of a stable turn, at the speed `largest_roll_speed` [m/s]; `closed`:
+    both curves reached the tip within `STEPS` steps (otherwise a curve ends where the
+    budget ran out and `largest_roll` is only the largest roll traced). Right turns
     (roll > 0); left turns mirror them. NaN where a curve or the tip was not found.
     """
 
@@ -76,6 +81,7 @@ class TurnRegion(NamedTuple):
     tip: SteadyTurn
     largest_roll: Array
     largest_roll_speed: Array
+    closed: Array
 
 
 class _Point(NamedTuple):
@@ -364,7 +370,8 @@ def region(r: reduced.Rig, mode: Mode) -> TurnRegion:
     )
     largest, largest_speed = _largest_roll(r, mode, points, tip, found, peaks)
     curves = [TurnCurve(*(points[i, :, k] for k in range(4))) for i in range(2)]
-    return TurnRegion(curves[0], curves[1], tip_turn, largest, largest_speed)
+    closed = jnp.all(jnp.isfinite(tips))
+    return TurnRegion(curves[0], curves[1], tip_turn, largest, largest_speed, closed)
 
 
 def _region_coast(r):
@@ -396,6 +403,7 @@ def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[
         "tip steer torque [N m]": float(tip.steer_torque),
         "largest roll [deg]": float(np.degrees(region.largest_roll)),
         "largest roll speed [m/s]": float(region.largest_roll_speed),
+        "closed (both curves reach the tip)": float(region.closed),
     }
     if roll is not None:  # the boundary's crossings of that roll, linear between the points
         crossings = []

@@ -43,11 +43,13 @@ def turn_torque_map(
     turn = steady_turn_at_speed(bike, grid_v, grid_roll)
     torque, lateral = np.asarray(turn.steer_torque), np.asarray(turn.lateral_acceleration)
     fig, ax = _axes(ax)
-    limit = np.nanpercentile(np.abs(torque), 95) or 1.0
+    ok = np.isfinite(torque) & np.isfinite(lateral)  # scattered: the turns' lateral accelerations
+    v, lateral, torque = grid_v[ok], lateral[ok], torque[ok]
+    limit = np.percentile(np.abs(torque), 95) if torque.size else 1.0
     levels = np.linspace(-limit, limit, 21)
-    filled = ax.contourf(grid_v, lateral, np.clip(torque, -limit, limit), levels=levels, cmap="RdBu_r", extend="both")
+    filled = ax.tricontourf(v, lateral, np.clip(torque, -limit, limit), levels=levels, cmap="RdBu_r", extend="both")
     fig.colorbar(filled, ax=ax, label="steer torque [N m] (positive: handlebar turned right)")
-    ax.contour(grid_v, lateral, torque, levels=[0.0], colors="k", linewidths=1.8)
+    ax.tricontour(v, lateral, torque, levels=[0.0], colors="k", linewidths=1.8)
     ax.plot([], [], "k-", lw=1.8, label="hands-free (zero torque)")
     ax.set_xlabel("speed of the rear contact [m/s]")
     ax.set_ylabel("lateral acceleration [g]")
@@ -102,8 +104,8 @@ def turn_region_map(
 ) -> tuple[Any, Any]:
     """The region of stable steady turns at constant steer torque (`turn_region`) in the
     plane of speed [m/s] and roll [degrees]: the weave Hopf curve (solid), the capsize
-    fold curve (dashed), the stable region shaded, the Bogdanov-Takens point (star) and the
-    largest stable roll (circle). `bikes`: one bicycle or a sequence (one colour each),
+    fold curve (dashed), the stable region shaded (when closed), the Bogdanov-Takens point
+    (star) and the largest stable roll (circle). `bikes`: one bicycle or a sequence (one colour each),
     `labels` their names. Returns `(figure, axes)`."""
     import matplotlib.pyplot as plt
 
@@ -120,7 +122,8 @@ def turn_region_map(
         boundary_v = np.concatenate([hopf[0][ends[0]], [tip[0]], fold[0][ends[1]][::-1]])
         boundary_roll = np.concatenate([hopf[1][ends[0]], [tip[1]], fold[1][ends[1]][::-1]])
         ok = np.isfinite(boundary_v) & np.isfinite(boundary_roll)
-        ax.fill(boundary_v[ok], np.degrees(boundary_roll[ok]), color=color, alpha=0.15)
+        if bool(region.closed):  # an open region (a curve cut by the step budget) is not shaded
+            ax.fill(boundary_v[ok], np.degrees(boundary_roll[ok]), color=color, alpha=0.15)
         ax.plot(hopf[0], np.degrees(hopf[1]), "-", color=color, lw=1.8, label=f"{label}: weave Hopf")
         ax.plot(fold[0], np.degrees(fold[1]), "--", color=color, lw=1.8, label=f"{label}: capsize fold")
         ax.plot(tip[0], np.degrees(tip[1]), "*", color=color, ms=12, mec="k", label=f"{label}: Bogdanov-Takens")
