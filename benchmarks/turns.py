@@ -87,7 +87,7 @@ def main() -> None:
 
     solve = _baseline(bike)
     start = time.perf_counter()
-    baseline_values = [solve(a, d) for a, d in zip(roll[:n_baseline], steer[:n_baseline])]
+    baseline_values = [solve(float(a), float(d)) for a, d in zip(roll[:n_baseline], steer[:n_baseline])]
     baseline_rate = n_baseline / (time.perf_counter() - start)
     ours = np.sort_complex(np.asarray(eigen())[:n_baseline])
     difference = max(float(np.max(np.abs(np.sort_complex(b) - a))) for a, b in zip(ours, baseline_values))

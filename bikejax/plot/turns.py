@@ -36,9 +36,10 @@ def turn_torque_map(
     acceleration [g], filled contours, with the hands-free turns (zero torque) drawn black.
 
     The turns are `steady_turn_at_speed` on the grid `speeds` x `rolls` [rad] (defaults
-    0.5-10 m/s, 0-45 degrees). Returns `(figure, axes)`."""
-    speeds = np.linspace(0.5, 10.0, 40) if speeds is None else np.asarray(speeds, float)
-    rolls = np.linspace(0.0, np.pi / 4, 24) if rolls is None else np.asarray(rolls, float)
+    2-10 m/s, 0-25 degrees: at lower speeds and larger rolls the turns need large steer
+    angles and the branch through upright running folds). Returns `(figure, axes)`."""
+    speeds = np.linspace(2.0, 10.0, 40) if speeds is None else np.asarray(speeds, float)
+    rolls = np.linspace(0.0, np.radians(25.0), 24) if rolls is None else np.asarray(rolls, float)
     grid_v, grid_roll = np.meshgrid(speeds, rolls, indexing="ij")
     turn = steady_turn_at_speed(bike, grid_v, grid_roll)
     torque, lateral = np.asarray(turn.steer_torque), np.asarray(turn.lateral_acceleration)
@@ -61,7 +62,7 @@ def turn_torque_map(
 
 def turn_eigenvalue_curves(
     bike: Any,
-    rolls: Sequence[float] = (0.0, 0.1, 0.2, 0.3),
+    rolls: Sequence[float] = (0.0, 0.0873, 0.1745, 0.2618),
     speeds: ArrayLike | None = None,
     *,
     mode: str = "coast",
@@ -73,7 +74,7 @@ def turn_eigenvalue_curves(
     `steady_turn_at_speed`). Returns `(figure, axes)`."""
     import matplotlib.pyplot as plt
 
-    speeds = np.linspace(0.5, 10.0, 96) if speeds is None else np.asarray(speeds, float)
+    speeds = np.linspace(2.0, 10.0, 96) if speeds is None else np.asarray(speeds, float)
     rolls = np.asarray(rolls, float)
     grid_v, grid_roll = np.meshgrid(speeds, rolls, indexing="ij")
     values = np.asarray(turn_eigenvalues(bike, steady_turn_at_speed(bike, grid_v, grid_roll), mode))
