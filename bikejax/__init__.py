@@ -19,6 +19,16 @@ jax.config.update("jax_enable_x64", True)
 
 from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
+from ._handling.quality import LEVELS as LEVELS  # noqa: E402
+from ._handling.quality import HandlingQuality as HandlingQuality  # noqa: E402
+from ._handling.quality import handling_bounds as handling_bounds  # noqa: E402
+from ._handling.quality import handling_level as handling_level  # noqa: E402
+from ._handling.quality import handling_quality as handling_quality  # noqa: E402
+from ._handling.quality import peak_hqm as peak_hqm  # noqa: E402
+from ._handling.quality import worst_peak_hqm as worst_peak_hqm  # noqa: E402
+from ._handling.rider import RiderGains as RiderGains  # noqa: E402
+from ._handling.rider import closed_loop_matrix as closed_loop_matrix  # noqa: E402
+from ._handling.rider import rider_gains as rider_gains  # noqa: E402
 from ._linear.canonical import canonical as canonical  # noqa: E402
 from ._linear.stability import MODES as MODES  # noqa: E402
 from ._linear.stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
@@ -66,6 +76,9 @@ from ._studies.influence import Elasticities as Elasticities  # noqa: E402
 from ._studies.influence import InfluenceIndex as InfluenceIndex  # noqa: E402
 from ._studies.influence import elasticities as elasticities  # noqa: E402
 from ._studies.influence import influence_index as influence_index  # noqa: E402
+from ._studies.recovery import Recovery as Recovery  # noqa: E402
+from ._studies.recovery import recovered as recovered  # noqa: E402
+from ._studies.recovery import recovery_boundary as recovery_boundary  # noqa: E402
 from ._studies.runner import batch_sharding as batch_sharding  # noqa: E402
 from ._studies.sweep import Sweep as Sweep  # noqa: E402
 from ._studies.sweep import sweep as sweep  # noqa: E402
@@ -99,12 +112,14 @@ def __getattr__(name: str):
 
 __all__ = [
     "CONSTRAINTS",
+    "LEVELS",
     "MODES",
     "OBJECTIVES",
     "RESULTS",
     "Benchmark",
     "CriticalSpeeds",
     "Elasticities",
+    "HandlingQuality",
     "History",
     "InfluenceIndex",
     "InvalidParameterError",
@@ -113,6 +128,8 @@ __all__ = [
     "Multibody",
     "Objective",
     "OptimizeResult",
+    "Recovery",
+    "RiderGains",
     "SteadyTurn",
     "Sweep",
     "Trajectory",
@@ -124,10 +141,14 @@ __all__ = [
     "bicycle",
     "canonical",
     "characteristic_polynomial",
+    "closed_loop_matrix",
     "critical_speeds",
     "eigenvalues",
     "elasticities",
     "grid",
+    "handling_bounds",
+    "handling_level",
+    "handling_quality",
     "hands_free_turns",
     "influence_index",
     "linear_model",
@@ -138,9 +159,13 @@ __all__ = [
     "named_objective",
     "optimize",
     "pappalardo2021",
+    "peak_hqm",
     "peak_roll",
     "physical_range",
     "plot",
+    "recovered",
+    "recovery_boundary",
+    "rider_gains",
     "riderless",
     "roll_steer_gain",
     "save",
@@ -159,6 +184,7 @@ __all__ = [
     "weave_damping",
     "weave_speed",
     "weave_speed_error",
+    "worst_peak_hqm",
     "write_csv",
     "write_json",
 ]

@@ -13,12 +13,14 @@ import csv
 import json
 import sys
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
+import jax
 import numpy as np
 
+from ._core.precision import Float64Error, require_float64
 from ._linear.stability import critical_speeds, eigenvalues
 from ._parameters.benchmark import Benchmark, benchmark, riderless
 from ._parameters.io import load
@@ -40,26 +42,108 @@ def bike_from_argument(text: str) -> Benchmark:
     return load(path, strict=False)
 
 
-def speed_grid(text: str) -> np.ndarray:
-    """'start:stop:count' -> an evenly spaced grid of speeds [m/s]."""
+MAX_SPEED = 1e6  # [m/s] the closed-form roots are checked against numpy's eig to 1e-11 up to here
+MAX_SPEEDS = 10_000_000  # --speeds count: with --csv, streamed chunk by chunk
+MAX_HELD_SPEEDS = 100_000  # with --json or --plot, where every eigenvalue is held in memory
+SPEED_CHUNK = 65_536  # speeds per compiled eigenvalue call (one shape, bounded memory)
+MAX_KAPPA = 10_001  # --kappa count: 28 parameters x count variants, built in memory
+
+
+class Grid(NamedTuple):
+    """An evenly spaced grid `np.linspace(start, stop, count)`, made a chunk at a time."""
+
+    start: float
+    stop: float
+    count: int
+
+    def values(self, begin: int = 0, end: int | None = None) -> np.ndarray:
+        """`np.linspace(start, stop, count)[begin:end]`, bit for bit, without the rest."""
+        end = self.count if end is None else min(end, self.count)
+        step = (self.stop - self.start) / (self.count - 1)
+        values = np.arange(begin, end) * step + self.start
+        if end == self.count and end > begin:
+            values[-1] = self.stop
+        return values
+
+    def chunks(self, size: int) -> Iterator[np.ndarray]:
+        for begin in range(0, self.count, size):
+            yield self.values(begin, begin + size)
+
+
+def parse_grid(text: str, option: str, example: str, *, max_count: int) -> Grid:
+    """'start:stop:count' -> a `Grid` of at least 2 and at most `max_count` finite values."""
     try:
-        start, stop, count = text.split(":")
-        grid = np.linspace(float(start), float(stop), int(count))
-    except ValueError:
-        raise CommandError(f"--speeds: expected start:stop:count such as 0:10:201, got {text!r}") from None
-    if grid.size < 2 or not np.all(np.isfinite(grid)):
-        raise CommandError(f"--speeds: need at least 2 finite speeds, got {text!r}")
+        start, stop, count_text = text.split(":")
+        start, stop, count = float(start), float(stop), float(count_text)
+        if not count.is_integer():
+            raise ValueError
+        count = int(count)
+    except (ValueError, OverflowError):
+        raise CommandError(f"{option}: expected start:stop:count such as {example}, got {text!r}") from None
+    if not (np.isfinite(start) and np.isfinite(stop)):
+        raise CommandError(f"{option}: start and stop must be finite, got {text!r}")
+    if count < 2:
+        raise CommandError(f"{option}: need a count of at least 2, got {text!r}")
+    if count > max_count:
+        raise CommandError(f"{option}: at most {max_count} values, got a count of {count}")
+    return Grid(start, stop, count)
+
+
+def speed_grid(text: str) -> Grid:
+    """--speeds 'start:stop:count' [m/s]; |v| <= MAX_SPEED, negative speeds ride backwards."""
+    grid = parse_grid(text, "--speeds", "0:10:201", max_count=MAX_SPEEDS)
+    if max(abs(grid.start), abs(grid.stop)) > MAX_SPEED:
+        raise CommandError(
+            f"--speeds: speeds must lie within +-{MAX_SPEED:g} m/s (float64 loses the eigenvalues beyond), got {text!r}"
+        )
     return grid
+
+
+def kappa_grid(text: str) -> np.ndarray:
+    """--kappa 'start:stop:count': scale factors, finite and > 0."""
+    grid = parse_grid(text, "--kappa", "0.5:1.5:101", max_count=MAX_KAPPA)
+    if min(grid.start, grid.stop) <= 0:
+        raise CommandError(f"--kappa: scale factors must be > 0 (kappa multiplies each parameter), got {text!r}")
+    return grid.values()
+
+
+def positive_integer(option: str, value: int) -> int:
+    if value < 1:
+        raise CommandError(f"{option}: must be a positive integer, got {value}")
+    return value
+
+
+def finite(option: str, value: float, *, positive: bool = False) -> float:
+    if not np.isfinite(value) or (positive and value <= 0):
+        raise CommandError(f"{option}: must be a finite {'positive ' if positive else ''}number, got {value}")
+    return value
 
 
 MODE_COLUMNS = ["weave_1", "weave_2", "capsize", "castor"]  # the columns of `MODES`, weave numbered
 
 
+def grid_eigenvalues(bike: Benchmark, grid: Grid) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """(speeds, eigenvalues) chunk by chunk: one compiled shape, memory bounded by SPEED_CHUNK."""
+    size = min(grid.count, SPEED_CHUNK)
+    for speeds in grid.chunks(size):
+        padded = np.pad(speeds, (0, size - speeds.size), mode="edge")
+        eigs = np.asarray(eigenvalues(bike, padded))[: speeds.size]
+        if not np.all(np.isfinite(eigs)):
+            bad = speeds[~np.all(np.isfinite(eigs), axis=1)]
+            raise CommandError(f"--speeds: the eigenvalues are not finite at v = {bad[0]:g} m/s")
+        yield speeds, eigs
+
+
 def _stability(args: argparse.Namespace) -> None:
     bike = bike_from_argument(args.bike)
-    speeds = speed_grid(args.speeds)
+    grid = speed_grid(args.speeds)
+    if (args.json or args.plot) and grid.count > MAX_HELD_SPEEDS:
+        raise CommandError(
+            f"--speeds: {grid.count} speeds are too many for --json or --plot (held in memory); "
+            f"use at most {MAX_HELD_SPEEDS}, or --csv, which streams"
+        )
+    args.size = f"eigenvalues at {grid.count} speeds (--speeds)"
     weave, capsize = (float(x) for x in critical_speeds(bike))
-    eigs = np.asarray(eigenvalues(bike, speeds))
     print(f"bicycle        {args.bike}")
     print(
         f"weave speed    {weave:.12g} m/s"
@@ -74,6 +158,8 @@ def _stability(args: argparse.Namespace) -> None:
         print(f"self-stable    {weave:.4f} < v < {capsize:.4f} m/s")
     columns = MODE_COLUMNS
     if args.json:
+        parts = list(grid_eigenvalues(bike, grid))
+        speeds, eigs = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
         payload = {
             "bike": args.bike,
             "parameters": {k: float(v) for k, v in bike.to_dict().items()},
@@ -87,14 +173,20 @@ def _stability(args: argparse.Namespace) -> None:
         Path(args.json).write_text(json.dumps(payload, indent=1))
         print(f"wrote {args.json}")
     if args.csv:
-        with open(args.csv, "w", newline="") as handle:
-            writer = csv.writer(handle)
-            writer.writerow(["speed"] + [f"{c}_{part}" for c in columns for part in ("real", "imag")])
-            for v, row in zip(speeds, eigs):
-                writer.writerow([repr(float(v))] + [repr(float(x)) for z in row for x in (z.real, z.imag)])
+        try:
+            with open(args.csv, "w", newline="") as handle:
+                writer = csv.writer(handle)
+                writer.writerow(["speed"] + [f"{c}_{part}" for c in columns for part in ("real", "imag")])
+                for speeds, eigs in grid_eigenvalues(bike, grid):
+                    table = np.empty((speeds.size, 9))
+                    table[:, 0], table[:, 1::2], table[:, 2::2] = speeds, eigs.real, eigs.imag
+                    writer.writerows([repr(x) for x in row] for row in table.tolist())
+        except BaseException:
+            Path(args.csv).unlink(missing_ok=True)  # no partial file
+            raise
         print(f"wrote {args.csv}")
     if args.plot:
-        _save_plot(lambda: _stability_plot(bike, speeds, args.bike), args.plot)
+        save_plot(lambda: _stability_plot(bike, grid.values(), args.bike), args.plot)
 
 
 def _json_number(x: float) -> float | None:
@@ -108,7 +200,7 @@ def _stability_plot(bike: Benchmark, speeds: np.ndarray, name: str) -> Any:
     return fig
 
 
-def _save_plot(make_figure: Callable[[], Any], path: str) -> None:
+def save_plot(make_figure: Callable[[], Any], path: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -123,17 +215,23 @@ def _save_plot(make_figure: Callable[[], Any], path: str) -> None:
 def _optimize(args: argparse.Namespace) -> None:
     import optax
 
+    from ._handling.quality import handling_bounds
     from ._parameters.io import save
     from ._studies.design import named_objective, optimize
 
     bike = bike_from_argument(args.bike)
+    finite("--learning-rate", args.learning_rate, positive=True)
+    for option in ("--speed", "--frequency", "--target"):
+        finite(option, getattr(args, option[2:]))
+    if args.steps < 0 or args.every < 0:
+        raise CommandError(f"--steps, --every: must be >= 0, got {args.steps}, {args.every}")
     free = [name.strip() for name in args.free.split(",") if name.strip()]
     bounds: dict[str, tuple[float, float]] = {}
     for item in filter(None, (text.strip() for text in ",".join(args.bounds).split(","))):
         name, sep, interval = item.partition("=")
         lo, colon, hi = interval.partition(":")
         try:
-            if not (sep and colon):
+            if not (sep and colon) or np.isnan(float(lo)) or np.isnan(float(hi)):
                 raise ValueError
             bounds[name.strip()] = (float(lo), float(hi))
         except ValueError:
@@ -143,6 +241,8 @@ def _optimize(args: argparse.Namespace) -> None:
     )
     if args.sense:
         maximize = args.sense == "max"
+    if args.objective.startswith("handling"):  # the published bounds where none are given
+        bounds = handling_bounds(bike, tuple(free)) | bounds
     result = optimize(
         bike, objective, free, bounds=bounds, constraints=args.constraint, steps=args.steps,
         optimizer=optax.adam(args.learning_rate), maximize=maximize,
@@ -157,6 +257,10 @@ def _optimize(args: argparse.Namespace) -> None:
         row = "  ".join(f"{history.parameters[name][k]:12.6g}" for name in free)
         print(f"{k:6d}  {history.objective[k]:14.8g}  {row}")
     print(f"status     {result.status} after {result.steps} steps, gradient norm {result.grad_norm:.3g}")
+    if result.status == "non_finite":
+        raise CommandError(
+            f"--objective {args.objective}: turned {result.value} at step {result.steps}; {args.output} not written"
+        )
     for label, b in (("before", bike), ("after", result.bike)):
         weave, capsize = (float(x) for x in critical_speeds(b))
         print(f"{label:<6}     weave {weave:.6g} m/s, capsize {capsize:.6g} m/s")
@@ -170,37 +274,38 @@ def _influence(args: argparse.Namespace) -> None:
     from ._studies.tables import write_csv, write_json
     from .pappalardo2021 import TABLE7, TABLE7_CLASSES
 
-    try:
-        start, stop, count = args.kappa.split(":")
-        kappa = np.linspace(float(start), float(stop), int(count))
-    except ValueError:
-        raise CommandError(f"--kappa: expected start:stop:count such as 0.5:1.5:101, got {args.kappa!r}") from None
-    if kappa.size < 2 or not np.all(np.isfinite(kappa)):
-        raise CommandError(f"--kappa: need at least 2 finite scale factors, got {args.kappa!r}")
+    kappa = kappa_grid(args.kappa)
+    positive_integer("--chunk", args.chunk)
     mb = to_multibody(bike_from_argument(args.bike))
+    n_variants = len(TABLE7) * kappa.size
+    args.size = f"{n_variants} variants (--kappa count {kappa.size}) in chunks of {args.chunk} (--chunk)"
+    from tqdm import tqdm
+
+    bar = tqdm(total=n_variants, unit="variant", file=sys.stderr)
 
     def progress(done: int, total: int) -> None:
-        bar = "#" * (30 * done // total)
-        print(f"\r[{bar:<30}] {100 * done // total:3d}% {done}/{total} variants", end="", file=sys.stderr)
-        if done == total:
-            print(file=sys.stderr)
+        bar.update(done - bar.n)
 
-    result = influence_index(mb, kappa=kappa, chunk_size=args.chunk, progress=progress)
+    with bar:
+        result = influence_index(mb, kappa=kappa, chunk_size=args.chunk, progress=progress)
     local = elasticities(mb)
     print(f"bicycle  {args.bike}   kappa {kappa[0]:g} ... {kappa[-1]:g} ({kappa.size} values)")
-    print(f"{'parameter':<10} {'s_e':>7} {'class':<7} {'seed':>7} {'seed class':<10} {'elasticity':>11}")
+    print(f"{'parameter':<10} {'s_e':>7} {'class':<7} {'paper':>7} {'paper class':<10} {'elasticity':>11}")
     for row in result.rows():
         e = local.elasticity[local.names.index(row["name"])]
         print(
-            f"{row['name']:<10} {row['index']:7.4f} {row['class']:<7} {row['seed_index']:7.4f} "
-            f"{row['seed_class']:<10} {e:11.4f}"
+            f"{row['name']:<10} {row['index']:7.4f} {row['class']:<7} {row['paper_index']:7.4f} "
+            f"{row['paper_class']:<10} {e:11.4f}"
         )
+    for row in result.rows():
+        if row["reason"]:
+            print(f"{row['name']:<10} index NaN: {row['reason']}")
     ours = [n for _, n in sorted(zip(-result.index, result.names))[:6]]
-    seed = sorted(TABLE7, key=lambda n: -TABLE7[n])[:6]
-    print(f"top 6    {' '.join(ours)} (seed: {' '.join(seed)}; {len(set(ours) & set(seed))} shared)")
+    paper = sorted(TABLE7, key=lambda n: -TABLE7[n])[:6]
+    print(f"top 6    {' '.join(ours)} (paper: {' '.join(paper)}; {len(set(ours) & set(paper))} shared)")
     agree = sum(c == TABLE7_CLASSES[n] for n, c in zip(result.names, result.classes))
     rho = rank_correlation(result.index, [TABLE7[n] for n in result.names])
-    print(f"Spearman rank correlation with the seed's Table 7: {rho:.3f}; classes agree for {agree}/28")
+    print(f"Spearman rank correlation with Pappalardo et al.'s Table 7: {rho:.3f}; classes agree for {agree}/28")
     if args.json:
         write_json(result, args.json)
         print(f"wrote {args.json}")
@@ -210,7 +315,7 @@ def _influence(args: argparse.Namespace) -> None:
     if args.plot:
         from .plot import influence_bars
 
-        _save_plot(lambda: influence_bars(result)[0], args.plot)
+        save_plot(lambda: influence_bars(result)[0], args.plot)
 
 
 def _simulate(args: argparse.Namespace) -> None:
@@ -254,7 +359,7 @@ def _simulate(args: argparse.Namespace) -> None:
                 writer.writerow([repr(float(x)) for x in row])
         print(f"wrote {args.csv}")
     if args.plot:
-        _save_plot(lambda: _simulate_plot(run, linear, args), args.plot)
+        save_plot(lambda: _simulate_plot(run, linear, args), args.plot)
 
 
 def _simulate_plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
@@ -271,12 +376,49 @@ def _simulate_plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
     return fig
 
 
+def _recovery(args: argparse.Namespace) -> None:
+    """`bikejax recovery`: the largest roll-rate kick that recovers, per speed."""
+    from tqdm import tqdm
+
+    from ._studies.recovery import recovery_boundary
+    from ._studies.tables import write_csv, write_json
+
+    bike = bike_from_argument(args.bike)
+    with tqdm(total=args.rounds, desc="bisection rounds", unit="round", file=sys.stderr) as bar:
+        result = recovery_boundary(
+            bike, speed_grid(args.speeds).values(), kick_range=(args.kick_min, args.kick_max), rounds=args.rounds,
+            members=args.members, mode=args.mode, t_final=args.t_final, dt=args.dt,
+            progress=lambda done, _: bar.update(done - bar.n),
+        )  # fmt: skip
+    print(f"bicycle  {args.bike}   mode {args.mode}   roll-rate kicks {args.kick_min:g} ... {args.kick_max:g} rad/s")
+    print(f"{'speed':>7} {'boundary':>10} {'lower':>10} {'upper':>10}  note")
+    for row in result.rows():
+        note = "largest kick recovered" if row["all_recover"] else ""
+        note = "smallest kick did not recover" if row["none_recover"] else note
+        print(f"{row['speed']:7.3f} {row['boundary']:10.4g} {row['lower']:10.4g} {row['upper']:10.4g}  {note}")
+    for path, write in ((args.json, write_json), (args.csv, write_csv)):
+        if path:
+            write(result, path)
+            print(f"wrote {path}")
+    if args.plot:
+        from .plot.recovery import recovery_map
+
+        title = f"Basin of recovery: {args.bike}, {args.mode}"
+        save_plot(lambda: recovery_map(bike, result, title=title)[0], args.plot)
+
+
 def _turns(args: argparse.Namespace) -> None:
     """`bikejax turns`: the region of stable steady turns at constant steer torque."""
     from ._turns.region import region_summary, turn_region
 
     bike = bike_from_argument(args.bike)
-    summary, rows = region_summary(turn_region(bike, args.mode), None if args.roll is None else np.radians(args.roll))
+    roll = None
+    if args.roll is not None:
+        finite("--roll", args.roll)
+        if abs(args.roll) >= 90:
+            raise CommandError(f"--roll: must lie within +-90 degrees, got {args.roll:g}")
+        roll = np.radians(args.roll)
+    summary, rows = region_summary(turn_region(bike, args.mode), roll)
     print(f"bicycle  {args.bike} ({args.mode})")
     for key, value in summary.items():
         print(f"{key:<24} {value:.6g}")
@@ -293,11 +435,68 @@ def _turns(args: argparse.Namespace) -> None:
     if args.plot:
         from .plot.turns import turn_region_map
 
-        _save_plot(lambda: turn_region_map(bike, [args.bike], mode=args.mode)[0], args.plot)
+        save_plot(lambda: turn_region_map(bike, [args.bike], mode=args.mode)[0], args.plot)
 
 
 def _add_bike_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+
+
+def _handling(args: argparse.Namespace) -> None:
+    from ._handling.quality import handling_quality
+
+    bike = bike_from_argument(args.bike)
+    quality = handling_quality(bike, args.speed)
+    g = quality.gains
+    print(f"bicycle          {args.bike}")
+    print(f"speed            {args.speed:g} m/s")
+    print(
+        f"inner gains      k_delta {float(g.k_delta):.10g} N m/rad, k_phidot {float(g.k_phidot):.10g} s "
+        f"(poles placed at {float(g.w_delta):.6g}, {float(g.w_phidot):.6g} rad/s)"
+    )
+    print(f"outer gains      k_phi {float(g.k_phi):.6g} 1/s, k_psi {float(g.k_psi):.6g}, k_y {float(g.k_y):.6g} rad/m")
+    print(f"admissible sets  {int(g.count)} (the least peak is chosen)")
+    print(f"peak HQM         {float(quality.peak):.6g} at {float(quality.peak_frequency):.6g} rad/s")
+    print(f"handling level   {int(quality.level)}")
+    largest = float(np.max(np.real(np.asarray(quality.eigenvalues))))
+    print(f"closed loop      {'stable' if bool(quality.stable) else 'UNSTABLE'}, largest real part {largest:.4g} 1/s")
+    if args.json:
+        eig = np.asarray(quality.eigenvalues)
+        payload = {
+            "bike": args.bike,
+            "speed": args.speed,
+            "gains": {name: float(getattr(g, name)) for name in ("k_delta", "k_phidot", "k_phi", "k_psi", "k_y")},
+            "pole_frequencies": {"w_delta": float(g.w_delta), "w_phidot": float(g.w_phidot)},
+            "peak_hqm": float(quality.peak),
+            "peak_frequency": float(quality.peak_frequency),
+            "level": int(quality.level),
+            "stable": bool(quality.stable),
+            "eigenvalues": {"real": eig.real.tolist(), "imag": eig.imag.tolist()},
+            "omega": np.asarray(quality.omega).tolist(),
+            "hqm": np.asarray(quality.hqm).tolist(),
+        }
+        Path(args.json).write_text(json.dumps(payload, indent=1))
+        print(f"wrote {args.json}")
+    if args.plot:
+        from .plot.handling import hqm_curve
+
+        save_plot(lambda: hqm_curve({args.bike: bike}, args.speed)[0], args.plot)
+
+
+def _add_handling_parser(commands) -> None:
+    """Add the `handling` subcommand to the subparsers `commands`."""
+    parser = commands.add_parser(
+        "handling",
+        help="rider model gains, peak handling quality metric and handling level",
+        description="The gains of the compensatory rider model (Hess, Moore and Hubbard 2012; pole placement "
+        "and crossover rules of Moore, Hubbard and Hess 2016) at a speed, the peak of the handling quality "
+        "metric over frequency and its level (1 below 5, 2 to 8, 3 above), and the closed loop's stability.",
+    )
+    _add_bike_argument(parser)
+    parser.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
+    parser.add_argument("--plot", metavar="FILE", help="write the HQM against frequency (PNG, PDF, SVG)")
+    parser.add_argument("--json", metavar="FILE", help="write gains, peak, eigenvalues and the HQM curve as JSON")
+    parser.set_defaults(run=_handling)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -316,7 +515,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_bike_argument(stability)
     stability.add_argument(
-        "--speeds", default="0:10:201", help="speed grid start:stop:count in m/s (default: 0:10:201)"
+        "--speeds",
+        default="0:10:201",
+        help="speed grid start:stop:count in m/s (default: 0:10:201); negative speeds ride backwards: "
+        "--speeds=-10:0:101",
     )
     stability.add_argument("--plot", metavar="FILE", help="write the stability map (PNG, PDF, SVG by extension)")
     output = stability.add_mutually_exclusive_group()
@@ -343,7 +545,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     optimize.add_argument("--steps", type=int, default=200, help="optimizer steps (default: 200)")
     optimize.add_argument("--learning-rate", type=float, default=0.05, help="Adam learning rate (default: 0.05)")
-    optimize.add_argument("--speed", type=float, default=5.0, help="m/s, for weave-damping, roll-gain (default: 5)")
+    optimize.add_argument(
+        "--speed", type=float, default=5.0, help="m/s, for weave-damping, roll-gain, handling (default: 5)"
+    )
     optimize.add_argument("--frequency", type=float, default=0.0, help="rad/s, for roll-gain (default: 0, static)")
     optimize.add_argument("--target", type=float, default=3.0, help="m/s, for weave-speed (default: 3)")
     optimize.add_argument("--sense", choices=("min", "max"), help="override the objective's default sense")
@@ -354,10 +558,10 @@ def build_parser() -> argparse.ArgumentParser:
     optimize.set_defaults(run=_optimize)
     influence = commands.add_parser(
         "influence",
-        help="stability influence index of 28 parameters (seed Table 7)",
-        description="Scale each of the seed's 28 multibody parameters by every kappa, compute the weave and "
+        help="stability influence index of 28 parameters (Pappalardo et al. 2021, Table 7)",
+        description="Scale each of Pappalardo et al.'s 28 multibody parameters by every kappa, compute the weave and "
         "capsize speeds of all variants in batched calls, and print the stability influence index "
-        "s_e = 1 - min(v_c - v_w) / max(v_c - v_w) beside the seed's Table 7, with local elasticities.",
+        "s_e = 1 - min(v_c - v_w) / max(v_c - v_w) beside Pappalardo et al.'s Table 7, with local elasticities.",
     )
     _add_bike_argument(influence)
     influence.add_argument(
@@ -373,7 +577,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="nonlinear multibody run from a perturbed straight run, beside the linear model",
         description="Integrate the nonlinear multibody bicycle (RK4 with projection onto the constraints) from "
         "upright straight running at --speed with the given perturbation, and the linear benchmark model from "
-        "the same perturbation (seed Section 3.3, Figures 5-8).",
+        "the same perturbation (Pappalardo et al. 2021, Section 3.3, Figures 5-8).",
     )
     _add_bike_argument(simulate)
     simulate.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
@@ -393,6 +597,27 @@ def build_parser() -> argparse.ArgumentParser:
     simulate.add_argument("--plot", metavar="FILE", help="write roll, steer and the ground track (PNG, PDF, SVG)")
     simulate.add_argument("--csv", metavar="FILE", help="write the saved samples as CSV")
     simulate.set_defaults(run=_simulate)
+    recovery = commands.add_parser(
+        "recovery",
+        help="the largest roll-rate kick from which the nonlinear bicycle recovers, per speed",
+        description="Find, at every speed, the largest initial roll rate from which the nonlinear multibody "
+        "bicycle returns to upright straight running (batched bisection; see docs/recovery.md).",
+    )
+    _add_bike_argument(recovery)
+    recovery.add_argument("--speeds", default="1:10:19", help="speed grid start:stop:count in m/s (default: 1:10:19)")
+    recovery.add_argument("--mode", choices=("driven", "coast"), default="driven", help="(default: driven)")
+    recovery.add_argument("--kick-min", type=float, default=0.01, help="smallest kick in rad/s (default: 0.01)")
+    recovery.add_argument("--kick-max", type=float, default=5.0, help="largest kick in rad/s (default: 5)")
+    recovery.add_argument("--rounds", type=int, default=6, help="bisection rounds (default: 6)")
+    recovery.add_argument("--members", type=int, default=3, help="trial kicks per speed and round (default: 3)")
+    recovery.add_argument("--t-final", type=float, default=10.0, help="duration of each run in s (default: 10)")
+    recovery.add_argument("--dt", type=float, default=0.01, help="time step in s (default: 0.01)")
+    recovery.add_argument("--plot", metavar="FILE", help="write the boundary beside the stable band (PNG, PDF, SVG)")
+    output = recovery.add_mutually_exclusive_group()
+    output.add_argument("--json", metavar="FILE", help="write the boundary and brackets as JSON")
+    output.add_argument("--csv", metavar="FILE", help="write the boundary and brackets as CSV, one row per speed")
+    recovery.set_defaults(run=_recovery)
+    _add_handling_parser(commands)
     turns = commands.add_parser(
         "turns",
         help="the region of stable steady turns: weave Hopf and capsize fold curves, Bogdanov-Takens tip",
@@ -411,17 +636,69 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+OUTPUTS = {"plot": "--plot", "json": "--json", "csv": "--csv", "output": "--output"}  # attribute -> option
+
+
+def check_output(text: str, option: str, *, formats: Sequence[str] | None = None) -> None:
+    """Raise CommandError unless `text` names a file that can be written (in one of `formats`,
+    by extension): before any computation. Creates nothing that was not there."""
+    path = Path(text)
+    if formats is not None and path.suffix.lower().lstrip(".") not in formats:
+        raise CommandError(
+            f"{option}: unsupported format {path.suffix or '(no extension)'!r} of {text!r}; use one of "
+            + ", ".join(f".{f}" for f in formats)
+        )
+    if path.is_dir():
+        raise CommandError(f"{option}: {text!r} is a directory, give a file name")
+    existed = path.exists()
+    try:
+        with open(path, "a"):
+            pass
+    except OSError as error:
+        raise CommandError(f"{option}: cannot write {text!r}: {error.strerror or error}") from None
+    if not existed:
+        path.unlink(missing_ok=True)
+
+
+def plot_formats() -> list[str]:
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(FigureCanvasBase.get_supported_filetypes())
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Every output file option of the parsed command, checked before it runs."""
+    for attribute, option in OUTPUTS.items():
+        text = getattr(args, attribute, None)
+        if text:
+            check_output(text, option, formats=plot_formats() if attribute == "plot" else None)
+
+
+def out_of_memory(error: BaseException) -> bool:
+    return isinstance(error, MemoryError) or (
+        isinstance(error, jax.errors.JaxRuntimeError) and "RESOURCE_EXHAUSTED" in str(error)
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        require_float64("bikejax command")
+        check_outputs(args)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             args.run(args)
         for warning in caught:
             print(f"bikejax: warning: {warning.message}", file=sys.stderr)
-    except (CommandError, ValueError, OSError) as error:
+    except (CommandError, ValueError, OSError, Float64Error) as error:
         print(f"bikejax: error: {error}", file=sys.stderr)
+        return 2
+    except Exception as error:
+        if not out_of_memory(error):
+            raise
+        size = getattr(args, "size", None)
+        print(f"bikejax: error: out of memory{' computing ' + size if size else ''}; ask for less", file=sys.stderr)
         return 2
     return 0
 

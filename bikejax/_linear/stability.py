@@ -1,45 +1,6 @@
-"""Linear stability of steady straight running: state matrix, eigenvalues, modes and
-the weave and capsize speeds.
-
-Conventions (Meijaard 2007): q = (roll phi, steer delta), both positive to the right;
-state x = (phi, delta, phi', delta'); the linear model M q'' + v C1 q' + (g K0 + v^2 K2) q = 0.
-
-Eigenvalues come from the characteristic quartic
-    p(s) = det(M s^2 + v C1 s + g K0 + v^2 K2) = a4 s^4 + a3 s^3 + a2 s^2 + a1 s + a0,
-factored in closed form into two real quadratics (Ferrari, with the largest real root of
-the resolvent cubic), and each root polished by Newton steps on p. Conjugate pairs stay
-exactly conjugate. This is a fixed sequence of elementwise operations, so it vectorizes
-over bicycles and speeds far better than batched LAPACK `eig` (kept as the reference in
-the tests).
-
-Columns of `eigenvalues(...)` are assigned by mode, not by sorting on the real part.
-The factorization pairs the roots so that the two pairs' mean real parts are as far apart
-as possible (the largest resolvent root); the pair with the larger mean is the weave, the
-other the capsize and castor roots:
-
-    column 0, 1: weave. A complex pair (column 0 has the positive imaginary part), or,
-                 below the speed where the pair forms (v_d = 0.684 m/s for the benchmark),
-                 the two real roots it forms from, larger first. At zero speed these are
-                 the two positive (unstable) roots of the static inverted pendulum.
-    column 2:    capsize, the larger root of the other pair.
-    column 3:    castor, the smaller root of the other pair.
-
-On light riderless bicycles (Browser, Pista, Yellow, ...) the capsize and castor roots
-meet at low speed and travel as a stable complex pair before they separate again; the
-other pair then occupies columns 2 and 3 with the positive imaginary part first. Ordering
-by pairs rather than by "the complex pair is the weave" keeps every column continuous
-in speed there too, which a sort by real or imaginary part does not.
-
-Critical speeds are exact roots, not grid searches. With w = v^2,
-    a0(w)            = det(g K0 + w K2)                     (quadratic in w)
-    h(w) = H3 / v^2  = (a3 a2 a1 - a4 a1^2 - a3^2 a0) / v^2 (quadratic in w),
-H3 being the Hurwitz determinant of order 3. A pair of eigenvalues crosses the imaginary
-axis where h = 0 and a1 / a3 > 0 (the crossing frequency is sqrt(a1 / a3)); h also
-vanishes where two real roots are opposite (r, -r), which happens on measured bicycles at
-low speed, and those zeros are rejected. The weave speed is the lowest zero of h where
-h changes sign from - to + (the pair turns stable); the capsize speed is the lowest zero
-of a0 above it where a0 changes sign from + to - (a real root enters the right
-half-plane). Both are NaN where no such speed exists.
+"""Linear stability of steady straight running: state matrix, eigenvalues by mode, and the
+exact weave and capsize speeds (Meijaard 2007 conventions: q = (roll, steer), positive
+right). Method (closed-form quartic by mode, Hurwitz roots): `docs/linear_stability.md`.
 """
 
 from __future__ import annotations
@@ -50,9 +11,9 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, ArrayLike, Complex, Float
 
-from .._multibody.linearize import linearize
+from .._core.precision import as_float64
 from .._parameters.benchmark import Benchmark
-from .._parameters.multibody import Multibody
+from .._parameters.multibody import Multibody, to_benchmark
 from .canonical import Entries, canonical, canonical_entries
 
 __all__ = [
@@ -91,22 +52,20 @@ Bicycle = Benchmark | Multibody | LinearModel
 
 
 def linear_model(bike: Bicycle) -> LinearModel:
-    """The linear model of a bicycle: the closed form (`canonical`) of a `Benchmark`, the
-    exact multibody linearization (`linearize`) of a `Multibody`, or a `LinearModel` as is.
+    """The linear model of a bicycle: the closed form (`canonical`) of a `Benchmark` or of
+    a `Multibody` through its exact conversion `to_benchmark`, or a `LinearModel` as is.
 
-    A batched `Multibody` is linearized by one `jax.vmap` over its flattened batch axes.
+    The multibody linearization (`linearize`) is the explicit, independent route to the same
+    matrices (tests compare the two to 1e-14); it is not taken here because it compiles for
+    seconds where the conversion takes microseconds.
     """
+    bike = as_float64(bike, "linear_model: bike")
     if isinstance(bike, LinearModel):
         return bike
     if isinstance(bike, Benchmark):
         return LinearModel(*canonical(bike), jnp.asarray(bike.g, dtype=jnp.float64))
     if isinstance(bike, Multibody):
-        leaves = [jnp.asarray(x, jnp.float64) for x in jax.tree.leaves(bike)]
-        shape = jnp.broadcast_shapes(*(x.shape for x in leaves))
-        flat = jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float64), shape).reshape(-1), bike)
-        matrices = jax.vmap(linearize)(flat)
-        M, C1, K0, K2 = (m.reshape(*shape, 2, 2) for m in matrices)
-        return LinearModel(M, C1, K0, K2, jnp.broadcast_to(jnp.asarray(bike.g, jnp.float64), shape))
+        return linear_model(to_benchmark(bike))
     raise TypeError(f"expected a Benchmark, Multibody or LinearModel, got {type(bike).__name__}")
 
 
@@ -140,7 +99,9 @@ class _SpeedPolynomials(NamedTuple):
 
 def _speed_polynomials(bike: Bicycle) -> _SpeedPolynomials:
     """The coefficients of a bicycle, element-wise from `canonical_entries` for a
-    `Benchmark` (a cheaper gradient) and from the matrices of `linear_model` otherwise."""
+    `Benchmark` or `Multibody` (a cheaper gradient) and from a `LinearModel`'s matrices."""
+    if isinstance(bike, Multibody):
+        bike = to_benchmark(bike)
     if isinstance(bike, Benchmark):
         M, C1, K0, K2 = canonical_entries(bike)
         g = jnp.asarray(bike.g, jnp.float64)
@@ -164,6 +125,7 @@ def _speed_polynomials(bike: Bicycle) -> _SpeedPolynomials:
 
 def characteristic_polynomial(bike: Bicycle, speeds: ArrayLike) -> Float[Array, "*batch n 5"]:
     """Coefficients (a4, a3, a2, a1, a0) of det(M s^2 + v C1 s + g K0 + v^2 K2) at each speed."""
+    bike, speeds = as_float64((bike, speeds), "characteristic_polynomial: bike, speeds")
     c = _speed_polynomials(bike)
     v = jnp.asarray(speeds, dtype=jnp.float64)
     c = jax.tree.map(lambda x: x[..., None], c)  # broadcast bicycles against speeds
@@ -178,6 +140,7 @@ def characteristic_polynomial(bike: Bicycle, speeds: ArrayLike) -> Float[Array, 
 
 def state_matrix(bike: Bicycle, speed: ArrayLike) -> Float[Array, "*batch 4 4"]:
     """The 4x4 matrix A of x' = A x, x = (roll, steer, roll rate, steer rate), at `speed` [m/s]."""
+    bike, speed = as_float64((bike, speed), "state_matrix: bike, speed")
     M, C1, K0, K2, g = linear_model(bike)
     v = jnp.asarray(speed, dtype=jnp.float64)
     K = g[..., None, None] * K0 + (v * v)[..., None, None] * K2
@@ -300,16 +263,26 @@ def quartic_mode_roots(coefficients: Array) -> Complex[Array, "... 4"]:
 
 @jax.jit
 def _eigenvalues(bike: Bicycle, speeds: Array) -> Array:
-    return _quartic_mode_roots(characteristic_polynomial(bike, speeds))
+    # riding backwards: p(s; -v) = p(-s; v) (a3 and a1 are odd in v), so the roots at -v are
+    # minus those at |v|, each with the same mode shape q (time reversal of the same motion)
+    backward = speeds < 0
+    roots = _quartic_mode_roots(characteristic_polynomial(bike, jnp.where(backward, -speeds, speeds)))
+    # negated, a weave pair keeps its conventions (positive imaginary part, or larger real root, first) swapped
+    reversed_roots = -roots[..., jnp.array([1, 0, 2, 3])]
+    return jnp.where(backward[:, None], reversed_roots, roots)
 
 
 def eigenvalues(bike: Bicycle, speeds: ArrayLike) -> Complex[Array, "*batch n 4"]:
     """Eigenvalues [1/s] of the linear model at each speed [m/s], columns by mode.
 
     Returns complex128 of shape `(*batch, len(speeds), 4)`; columns follow `MODES`
-    (weave, weave, capsize, castor), see the module docstring. Jitted; compiles once per
-    shape of the bicycle batch and of `speeds`.
+    (weave, weave, capsize, castor), see the module docstring. A negative speed is riding
+    backwards: its eigenvalues are minus those at |v| (the characteristic polynomial has
+    p(s; -v) = p(-s; v)), in the column of the mode with the same shape, so that every
+    forward-stable mode is unstable backwards. Jitted; compiles once per shape of the
+    bicycle batch and of `speeds`.
     """
+    bike, speeds = as_float64((bike, speeds), "eigenvalues: bike, speeds")
     speeds = jnp.atleast_1d(jnp.asarray(speeds, dtype=jnp.float64))
     if speeds.ndim != 1:
         raise ValueError(f"speeds must be a 1-D array, got shape {speeds.shape}")
@@ -350,7 +323,10 @@ def _critical_speeds(bike: Bicycle) -> CriticalSpeeds:
     c = _speed_polynomials(bike)
     h = _hurwitz_quadratic(c)
     w_weave, w_capsize = _critical_roots(h, (c.a0_2, c.a0_1, c.a0_0), c.a1_0, c.a1_1, c.a3_0)
-    return CriticalSpeeds(_safe_sqrt_nan(w_weave), _safe_sqrt_nan(w_capsize))
+    speeds = (_safe_sqrt_nan(w_weave), _safe_sqrt_nan(w_capsize))
+    if not isinstance(bike, LinearModel):  # members a batch rebuilt unchecked holds outside the validity rules
+        speeds = tuple(jnp.where(bike.valid(), s, jnp.nan) for s in speeds)
+    return CriticalSpeeds(*speeds)
 
 
 @jax.custom_jvp
@@ -404,10 +380,12 @@ def critical_speeds(bike: Bicycle) -> CriticalSpeeds:
 
     `weave`: the lowest speed at which the weave pair turns stable; `capsize`: the lowest
     speed above it (above 0 if there is no weave speed) at which the capsize root turns
-    unstable. NaN where a bicycle has no such speed. Differentiable with `jax.grad`
+    unstable. NaN where a bicycle has no such speed, and both NaN for a member that is not
+    a physical bicycle (`bike.valid()` False: a batch rebuilt without checks, e.g. by
+    `jax.tree.map`). Differentiable with `jax.grad`
     wherever the speeds are finite (implicit derivatives of the roots; a NaN speed has a
     zero derivative); works on batched bicycles. For a batch, one `jax.grad` of a summed
     scalar objective is the cheapest derivative, and per-bicycle Jacobians cost half as
     much by `jax.vmap(jax.jacfwd(...))` as by `jax.jacrev` (`benchmarks/gradients.py`).
     """
-    return _critical_speeds(bike)
+    return _critical_speeds(as_float64(bike, "critical_speeds: bike"))

@@ -3,7 +3,7 @@
 The operating point is the driven bicycle (`_bicycle`, mode "driven") in its reference
 configuration at t = 0 moving along +X at speed v, with nominal multipliers nu0 from
 `A^T nu0 = Q_b` (q'' = 0). Perturbing `M q'' + A^T nu = Q_b`, `C(q, t) = 0`, `D(q) q' = 0`
-gives the linear DAE (seed Section 2.4, "composite" matrices; here by `jax.jacfwd`)
+gives the linear DAE (Pappalardo et al. 2021, Section 2.4, "composite" matrices; here by `jax.jacfwd`)
 
     M dq'' + R dq' + K dq + A^T dnu = 0,      A dq' + A' dq = 0,
 
@@ -14,7 +14,7 @@ Reduction to q_r = (roll, steer) in Meijaard's convention: with rho(q) = roll_st
 the square matrix B = [A; rho_q], every admissible velocity is dq' = N dq_r' + W dq with
 N = B^-1 [0; I] and W = -B^-1 [A'; rho'], rho' = d(rho_q q0')/dq. The other coordinates
 (X, Y, heading, front wheel angle) are ignorable: the equations do not depend on them (by
-the symmetries of the bicycle; `tests/test_linearize.py` checks it), so dq = N dq_r and
+the symmetries of the bicycle; `tests/multibody/test_linearize.py` checks it), so dq = N dq_r and
 projecting onto the admissible directions N (N^T A^T = 0 eliminates dnu) gives
 
     M_r = N^T M N,   C_r = N^T (M W + R) N,   K_r = N^T (M W W + R W + K) N.
@@ -27,8 +27,9 @@ for C1, K2 and at (0, 1) for K0; the tests check the polynomial structure at oth
 Cost: only N^T (.) N is needed, so the Jacobians of the constraint forces and of the
 velocity constraints are applied to the two columns of N (and of W N) by `jax.jvp`
 instead of being formed (24 x 24 by `jax.jacfwd`, as `linearized_dae` does); the force
-Jacobians are block diagonal (one 6 x 12 block per body) and one LU factorization of B
-serves every solve.
+Jacobians are block diagonal (one 6 x 12 block per body) and one inverse of B serves every
+solve, by Gauss-Jordan elimination in plain XLA operations (`_small_linalg`: LAPACK's
+batched solves deadlocked a large batch on CPU, docs/xla_notes.md).
 """
 
 from __future__ import annotations
@@ -37,9 +38,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import jax.scipy.linalg as jsl
 from jaxtyping import Array, ArrayLike, Float
 
+from .._core import small_linalg
+from .._linear.stability import LinearModel
 from .._parameters.multibody import Multibody
 from . import bicycle as bicycle
 from . import bodies as mbd
@@ -74,15 +76,15 @@ class _Static(NamedTuple):
     mass: Array
     a: Array
     rho_q: Array
-    lu: tuple[Array, Array]  # LU factors of B = [A; rho_q]
+    inverse: Array  # B^-1, B = [A; rho_q]
 
 
-def _static(p: bicycle._Parts, mb: Multibody, q: Array) -> _Static:
-    holonomic, nonholonomic = bicycle._constraint_functions(p, "driven")
+def _static(p: bicycle.Parts, mb: Multibody, q: Array) -> _Static:
+    holonomic, nonholonomic = bicycle.constraint_functions(p, "driven")
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     rho_q = jax.jacfwd(lambda x: bicycle.roll_steer(mb, x))(q)
-    mass = mbd.block_diagonal(bicycle._mass_blocks(p, q))
-    return _Static(mass, a, rho_q, jsl.lu_factor(jnp.concatenate([a, rho_q])))
+    mass = mbd.block_diagonal(bicycle.mass_blocks(p, q))
+    return _Static(mass, a, rho_q, small_linalg.inverse(jnp.concatenate([a, rho_q])))
 
 
 class _Forces(NamedTuple):
@@ -95,7 +97,7 @@ class _Forces(NamedTuple):
     gravity_q: Array  # dQ_e/dq for g = 1
 
 
-def _forces(p: bicycle._Parts, q: Array, qdot: Array) -> _Forces:
+def _forces(p: bicycle.Parts, q: Array, qdot: Array) -> _Forces:
     """Per-body forces and Jacobians (each body's forces depend on its own 12 numbers only:
     the Jacobians are block diagonal and computed block by block)."""
     unit_gravity = jnp.array([0.0, 0.0, -1.0])
@@ -118,10 +120,10 @@ def _forces(p: bicycle._Parts, q: Array, qdot: Array) -> _Forces:
     )
 
 
-def _reactions(p: bicycle._Parts, nu: Array):
+def _reactions(p: bicycle.Parts, nu: Array):
     """x -> A(x)^T nu: constraint forces at fixed multipliers (gradients of nu . C and of
     nu . D(x) qdot in qdot)."""
-    holonomic, nonholonomic = bicycle._constraint_functions(p, "driven")
+    holonomic, nonholonomic = bicycle.constraint_functions(p, "driven")
     n = nu.shape[0] - 4
 
     def reactions(x):
@@ -131,9 +133,9 @@ def _reactions(p: bicycle._Parts, nu: Array):
     return reactions
 
 
-def _rates(p: bicycle._Parts, mb: Multibody, qdot: Array):
+def _rates(p: bicycle.Parts, mb: Multibody, qdot: Array):
     """x -> [A(x) qdot; rho_q(x) qdot]: velocity constraints and (roll, steer) rates."""
-    holonomic, nonholonomic = bicycle._constraint_functions(p, "driven")
+    holonomic, nonholonomic = bicycle.constraint_functions(p, "driven")
 
     def rates(x):
         roll_steer_rate = jax.jvp(lambda y: bicycle.roll_steer(mb, y), (x,), (qdot,))[1]
@@ -148,18 +150,18 @@ def _directional(f, q: Array, directions: Array) -> Array:
     return jax.vmap(lambda d: jax.jvp(f, (q,), (d,))[1], in_axes=1, out_axes=1)(directions)
 
 
-def _reduced(p: bicycle._Parts, mb: Multibody, s: _Static, speed: ArrayLike, g: ArrayLike):
+def _reduced(p: bicycle.Parts, mb: Multibody, s: _Static, speed: ArrayLike, g: ArrayLike):
     """(M_r, C_r, K_r) in (roll, steer) at one (speed, g), matrix free: every Jacobian is
     applied to the 2 columns of N (or of W N) only (module docstring)."""
     q, qdot = bicycle.reference_state(mb, speed)
     f = _forces(p, q, qdot)
     n = s.a.shape[0]
-    nu = jsl.lu_solve(s.lu, f.quadratic + g * f.gravity, trans=1)[:n]
-    basis = jsl.lu_solve(s.lu, jnp.eye(n + 2)[:, n:])
+    nu = ((f.quadratic + g * f.gravity) @ s.inverse)[:n]  # B^T nu = Q_b
+    basis = s.inverse[:, n:]
     rates = _rates(p, mb, qdot)
 
     def apply_w(x, _):  # x -> W x, traced once for both powers of W
-        wx = -jsl.lu_solve(s.lu, _directional(rates, q, x))
+        wx = -s.inverse @ _directional(rates, q, x)
         return wx, wx
 
     _, (w_basis, ww_basis) = jax.lax.scan(apply_w, basis, length=2)
@@ -176,12 +178,12 @@ def _reduced(p: bicycle._Parts, mb: Multibody, s: _Static, speed: ArrayLike, g: 
 def linearized_dae(mb: Multibody, speed: ArrayLike) -> LinearizedDAE:
     """The full linearized DAE (24 coordinates, 22 constraints) at `speed` [m/s] with
     gravity mb.g; see `LinearizedDAE`. Dense Jacobians by `jax.jacfwd`."""
-    p = bicycle._parts(mb)
+    p = bicycle.parts(mb)
     q, qdot = bicycle.reference_state(mb, speed)
     s = _static(p, mb, q)
     f = _forces(p, q, qdot)
     n = s.a.shape[0]
-    nu = jsl.lu_solve(s.lu, f.quadratic + mb.g * f.gravity, trans=1)[:n]
+    nu = ((f.quadratic + mb.g * f.gravity) @ s.inverse)[:n]
     return LinearizedDAE(
         q=q,
         qdot=qdot,
@@ -195,16 +197,16 @@ def linearized_dae(mb: Multibody, speed: ArrayLike) -> LinearizedDAE:
 
 
 @jax.jit
-def linearize(mb: Multibody) -> tuple[Matrix2, Matrix2, Matrix2, Matrix2]:
-    """(M, C1, K0, K2) of the multibody bicycle in Meijaard's form (see `canonical`):
+def linearize(mb: Multibody) -> LinearModel:
+    """The `LinearModel` (M, C1, K0, K2, g) of the multibody bicycle in Meijaard's form (see `canonical`):
 
         M q'' + v C1 q' + (g K0 + v^2 K2) q = f,   q = (roll, steer), both positive right,
 
     by exact linearization of the DAE (`jax.jacfwd`/`jax.jvp` through the constraints,
     module docstring). Units as `canonical`. Batch with `jax.vmap(linearize)(batched_mb)`.
     """
-    p = bicycle._parts(mb)
+    p = bicycle.parts(mb)
     s = _static(p, mb, bicycle.reference_state(mb, 0.0)[0])
     points = jnp.array([[1.0, 0.0], [0.0, 1.0]])  # (v, g): speed terms, then gravity terms
     mass, c, k = jax.vmap(lambda vg: _reduced(p, mb, s, vg[0], vg[1]))(points)
-    return mass[0], c[0], k[1], k[0]
+    return LinearModel(mass[0], c[0], k[1], k[0], jnp.asarray(mb.g, jnp.float64))

@@ -1,8 +1,8 @@
-"""Nonlinear runs of the multibody bicycle (seed Section 3.3, Figures 5-8).
+"""Nonlinear runs of the multibody bicycle (Pappalardo et al. 2021, Section 3.3, Figures 5-8).
 
 A jitted, fixed-step integrator for the constrained equations of motion of `_bicycle`
 (24 absolute coordinates, 22 constraints driven / 21 coasting) by robust generalized
-coordinate partitioning, in the spirit of the seed:
+coordinate partitioning, in the spirit of Pappalardo et al. (2021):
 
 * **Index-1 accelerations by the null-space method** (`_reduced`): the augmented system
   `[[M, A^T], [A, 0]] [q''; nu] = [Q_b + Q_tau; gamma]` projected on a basis N of the
@@ -26,7 +26,7 @@ coordinate partitioning, in the spirit of the seed:
   `RESULTS.projection_failed`; a roll angle past `fall_angle` stops it with
   `RESULTS.fallen` (later samples repeat the last state).
 
-Speed: the right-hand side is written in scalar form (`_vectors`), which XLA fuses into a
+Speed: the right-hand side is written in scalar form (`bikejax/_core/tuple_ops.py`), which XLA fuses into a
 few kernels, and the four RK4 stages share one traced body (an inner `lax.scan`), so a
 step costs about 19 us on this project's 2-core CPU and a batch under `jax.vmap` is
 vectorized over the runs (`benchmarks/simulate.py`).
@@ -67,7 +67,7 @@ __all__ = ["RESULTS", "Trajectory", "simulate", "simulate_linear"]
 Mode = Literal["driven", "coast"]
 Torque = float | Callable[[Array, Array], Array] | None
 
-_EZ = jnp.array([0.0, 0.0, 1.0])
+_EZ = np.array([0.0, 0.0, 1.0])
 _NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
 _INITIAL_NEWTON = 12  # from pitch 0 for the initial conditions
 _PROJECTION_TOL = 1e-9  # [m] front contact height before the last Newton iteration
@@ -222,7 +222,7 @@ def _diagnostics(mb: Multibody, parts, r: reduced.Rig, y, t, mode, spin_rate):
     q, qdot = _coordinates(r, y, spin_rate, mode)
     yaw = q[9]
     speed = qdot[:2] @ jnp.stack([jnp.cos(yaw), jnp.sin(yaw)])
-    front_wheel = bicycle._body(parts, 3)
+    front_wheel = bicycle.body(parts, 3)
     front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ _EZ, r.radii[1], _EZ)
     drive = dict(mode=mode, spin_rate=spin_rate)
     residual = jnp.maximum(
@@ -243,7 +243,7 @@ def _simulate_jit(mb, roll, steer, roll_rate, steer_rate, speed, dt, fall_angle,
     spin_rate = jnp.asarray(speed, jnp.float64) / mb.R_r
     y0 = _initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, config.mode)
     ts, ys, status, event = _run(r, y0, dt, spin_rate, fall_angle, config, 0.0, torques)
-    parts = bicycle._parts(mb)
+    parts = bicycle.parts(mb)
     samples = jax.vmap(lambda y, t: _diagnostics(mb, parts, r, y, t, config.mode, spin_rate))(ys, ts)
     return samples._replace(status=status, event_time=event)
 
@@ -315,13 +315,13 @@ def simulate(
     fall_angle: ArrayLike = math.pi / 3,
     unroll: int = 1,
 ) -> Trajectory:
-    """Run the nonlinear multibody bicycle from a perturbed straight run (seed Section 3.3).
+    """Run the nonlinear multibody bicycle from a perturbed straight run (Pappalardo et al. 2021, Section 3.3).
 
     **Arguments:**
 
     - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`).
     - `speed` [m/s]: sets the initial rear-wheel spin rate relative to the rear frame to
-      `speed / R_r` (the seed's v = R_r omega); held constant in mode "driven".
+      `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
     - `t_final`, `dt` [s]: `t_final` a multiple of `dt`; fixed-step RK4 with projection.
     - `roll`, `steer` [rad], `roll_rate`, `steer_rate` [rad/s]: initial perturbation in
       Meijaard's convention; yaw, positions and wheel angles start at zero, the pitch and

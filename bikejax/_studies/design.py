@@ -13,12 +13,16 @@ so `jax.grad` works on them:
   [rad/(N m)], the handling transfer of the linear model.
 * `peak_roll(bike, simulate)`: the largest |roll| [rad] of a run of any simulate-like
   callable (the nonlinear integrator, `bikejax.simulate`, adapted by a lambda).
+* handling under the rider model (`_handling`): `peak_hqm(bike, speed)` at one speed and
+  `worst_peak_hqm(bike)` over 3-8 m/s; `handling_bounds(bike, free)` gives their published
+  bounds (wheelbase lower bound of Moore et al. 2016).
 
 `optimize(bike, objective, free, bounds=..., constraints=..., steps=..., optimizer=...)`
 runs optax on an unconstrained reparameterization of the free parameters (module
 `_Transform`: a sigmoid onto finite bounds, an exponential onto half-open ones), rejects
 (by halving) any step that leaves the physically valid set (`validate()` on every
-iterate: PD inertias, triangle inequality, closing geometry), and returns an
+iterate: the class's `validity` rules, with the triangle inequality) or the objective's domain
+(a non-finite value, e.g. no admissible rider gains for `peak_hqm`), and returns an
 `OptimizeResult` with the bicycle, the path and the final gradient.
 """
 
@@ -36,6 +40,8 @@ import numpy as np
 import optax
 from jaxtyping import Array, ArrayLike, Float
 
+from .._core.precision import as_float64
+from .._handling.quality import peak_hqm, worst_peak_hqm
 from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_benchmark
@@ -168,6 +174,8 @@ OBJECTIVES: dict[str, str] = {
     "weave-speed": "minimize weave_speed_error, (v_w - target)^2 [m^2/s^2]",
     "weave-damping": "maximize weave_damping at speed, -Re(lambda_weave) [1/s]",
     "roll-gain": "maximize roll_steer_gain at speed and frequency, |roll / steer torque| [rad/(N m)]",
+    "handling": "minimize peak_hqm at speed, the peak handling quality metric of the rider model [-]",
+    "handling-range": "minimize worst_peak_hqm, a smooth max of peak_hqm over 3-8 m/s [-]",
     "largest-stable-roll": "maximize the largest roll of a stable steady turn, coasting (turn_region) [rad]",
 }
 """The objectives by name (command line), each with its default sense."""
@@ -178,12 +186,14 @@ def named_objective(
     name: str, *, speed: float = 5.0, frequency: float = 0.0, target: float = 3.0
 ) -> tuple[Objective, bool]:
     """(objective, maximize) for a name of `OBJECTIVES`; `speed` [m/s] and `frequency`
-    [rad/s] parameterize weave-damping and roll-gain, `target` [m/s] weave-speed."""
+    [rad/s] parameterize weave-damping, roll-gain and handling, `target` [m/s] weave-speed."""
     table: dict[str, tuple[Objective, bool]] = {
         "band-width": (band_width, True),
         "weave-speed": (lambda bike: weave_speed_error(bike, target), False),
         "weave-damping": (lambda bike: weave_damping(bike, speed), True),
         "roll-gain": (lambda bike: roll_steer_gain(bike, speed, frequency), True),
+        "handling": (lambda bike: peak_hqm(bike, speed), False),
+        "handling-range": (worst_peak_hqm, False),
         "largest-stable-roll": (lambda bike: turn_region(bike).largest_roll, True),
     }
     if name not in table:
@@ -193,16 +203,6 @@ def named_objective(
 
 # --- bounds and the reparameterization ------------------------------------------------
 
-_POSITIVE = {
-    Benchmark: (
-        "w", "g", "rR", "rF", "mR", "mB", "mH", "mF",
-        "IRxx", "IRyy", "IBxx", "IByy", "IBzz", "IHxx", "IHyy", "IHzz", "IFxx", "IFyy",
-    ),
-    Multibody: ("R_r", "R_f", "W_b", "g", *(f"{p}{i}" for i in range(1, 5) for p in ("m_", "I_xx", "I_yy", "I_zz"))),
-}  # fmt: skip
-_ANGLES = {Benchmark: {"lam": (0.0, math.pi / 2)}, Multibody: {"epsilon": (-math.pi / 2, math.pi / 2)}}
-# Multibody wheel mass centres sit at the axles: set from the geometry, never free.
-_AXLES = {"z_G1": "R_r", "x_G4": "W_b", "z_G4": "R_f", "x_G1": None, "y_G1": None, "y_G4": None}
 _CARRIER = {Benchmark: "mB", Multibody: "m_2"}  # absorbs mass changes under "total_mass"
 _MASSES = {Benchmark: ("mR", "mB", "mH", "mF"), Multibody: ("m_1", "m_2", "m_3", "m_4")}
 
@@ -215,14 +215,13 @@ CONSTRAINTS: dict[str, str] = {
 
 def physical_range(kind: type[Bike], name: str) -> tuple[float, float]:
     """The open interval of values of parameter `name` of `kind` (Benchmark or Multibody)
-    that validity allows on its own (masses, radii, diagonal inertias > 0; lam in
-    (0, pi/2); epsilon in (-pi/2, pi/2)); (-inf, inf) for the others. Joint conditions
-    (triangle inequality, closing geometry) are checked on every iterate instead."""
+    that its validity rules allow on its own (`kind.validity.range`: masses, radii,
+    diagonal inertias > 0; lam and epsilon in (-pi/2, pi/2)); (-inf, inf) for the others.
+    Joint conditions (inertia tensors, cos(beta - epsilon) > 0) are checked on every
+    iterate instead."""
     if name not in kind.names():
         raise InvalidParameterError(f"{kind.__name__}: unknown parameter {name!r}")
-    if name in _POSITIVE[kind]:
-        return 0.0, math.inf
-    return _ANGLES[kind].get(name, (-math.inf, math.inf))
+    return kind.validity.range(name)
 
 
 class _Transform(NamedTuple):
@@ -278,7 +277,7 @@ def _transform(
     for name in free:
         if name not in kind.names():
             raise InvalidParameterError(f"optimize: unknown free parameter {name!r} of {kind.__name__}")
-        if kind is Multibody and name in _AXLES:
+        if name in kind.validity.tied:
             raise InvalidParameterError(f"optimize: {name} puts a wheel mass centre at its axle and cannot be free")
     if len(set(free)) != len(free):
         raise ValueError(f"optimize: free parameters repeat: {list(free)}")
@@ -317,9 +316,7 @@ class _Assembly(NamedTuple):
             carrier = _CARRIER[self.kind]
             total = sum(getattr(bike, m) for m in _MASSES[self.kind])
             full[carrier] = total - sum(full[m] for m in _MASSES[self.kind] if m != carrier)
-        if self.kind is Multibody:
-            full |= {name: full[source] for name, source in _AXLES.items() if source is not None}
-        return self.kind(**full)
+        return self.kind(**full | self.kind.validity.tie(full))
 
 
 def _assembly(bike: Bike, free: Sequence[str], constraints: Sequence[str]) -> _Assembly:
@@ -353,8 +350,10 @@ class OptimizeResult(NamedTuple):
     objective; `history`: the path; `grad_norm`: |d objective / d u| at the end (u the
     dimensionless variables); `gradient`: d objective / d parameter at the end, by free
     parameter [objective units per parameter unit] (nonzero at an active bound);
-    `converged`: grad_norm <= gtol; `status`: "converged", "max_steps" or "stalled"
-    (no step of 2^-30 the proposed one stayed physically valid); `steps`: steps taken.
+    `converged`: grad_norm <= gtol; `status`: "converged", "max_steps", "stalled"
+    (no step of 2^-30 the proposed one stayed physically valid) or "non_finite" (the
+    objective or its gradient turned NaN or infinite at the last iterate, whose `value`
+    it is); `steps`: steps taken.
     """
 
     bike: Bike
@@ -402,7 +401,9 @@ def optimize(
     condition holds that parameter), or else halved until it is valid. The step is compiled
     once per objective, optimizer object, free names, bound sides and constraints, and
     reused for any bicycle and bound values (pass the same optimizer object to reuse it).
-    Returns an `OptimizeResult`.
+    Returns an `OptimizeResult`. Raises ValueError if the objective or its gradient is not
+    finite at the initial bicycle, or if the optimizer proposes a non-finite step (a NaN
+    or infinite learning rate).
     """
     if not callable(objective):
         raise TypeError(f"optimize: objective must be callable, got {type(objective).__name__}")
@@ -410,6 +411,7 @@ def optimize(
         raise TypeError(f"optimize: expected a Benchmark or Multibody, got {type(bike).__name__}")
     if steps < 0:
         raise ValueError(f"optimize: steps must be >= 0, got {steps}")
+    bike = as_float64(bike, "optimize: bike")
     transform, limits = _transform(bike, free, bounds or {})
     setup = _Setup(
         objective, _DEFAULT_OPTIMIZER if optimizer is None else optimizer, transform,
@@ -426,12 +428,23 @@ def optimize(
         value, gradient, norm, proposal, state = _step(setup, base, limits, u, state)
         values.append(float(value))
         norms.append(float(norm))
+        if not (math.isfinite(values[-1]) and math.isfinite(norms[-1])):
+            if k == 0:
+                raise ValueError(
+                    f"optimize: the objective is {values[-1]} with gradient norm {norms[-1]} at the initial "
+                    "bicycle; it must be finite there"
+                )
+            status = "non_finite"
+            break
         if norm <= gtol:
             status = "converged"
             break
         if k == steps:
             break
-        accepted = _valid_step(setup, bike, limits, u, proposal)
+        if not np.all(np.isfinite(np.asarray(proposal))):
+            raise ValueError(f"optimize: the optimizer proposed a non-finite step at step {k} (a NaN or infinite "
+                             "learning rate?)")  # fmt: skip
+        accepted = _valid_step(setup, bike, base, limits, u, proposal)
         if accepted is None:
             status = "stalled"
             break
@@ -481,8 +494,13 @@ def _to_physical(transform: _Transform, limits: Array, u: Array) -> dict[str, fl
     return {k: float(v) for k, v in _physical(transform, limits, u).items()}
 
 
-def _valid_step(setup: _Setup, bike: Bike, limits: Array, u: Array, proposal: Array, halvings: int = 30):
-    """(u, free parameter values) of the first valid bicycle among: the proposal; the
+@jax.jit(static_argnames=("setup",))
+def _finite(setup: _Setup, bike: Bike, limits: Array, u: Array) -> Array:
+    return jnp.isfinite(setup.objective(setup.assembly(bike, setup.transform.physical(limits, u))))
+
+
+def _valid_step(setup: _Setup, bike: Bike, base: Bike, limits: Array, u: Array, proposal: Array, halvings: int = 30):
+    """(u, free parameter values) of the first valid bicycle with a finite objective among: the proposal; the
     proposal with one coordinate kept at u (in order: a joint condition active on that
     parameter, as a triangle inequality IFyy <= 2 IFxx, stops only its move); the proposal
     halved toward u, up to `halvings` times. None if none is valid."""
@@ -493,7 +511,8 @@ def _valid_step(setup: _Setup, bike: Bike, limits: Array, u: Array, proposal: Ar
         physical = _to_physical(setup.transform, limits, candidate)
         try:
             setup.assembly(bike, physical)
-            return candidate, physical
+            if bool(_finite(setup, base, limits, candidate)):
+                return candidate, physical
         except InvalidParameterError:
             continue
     return None

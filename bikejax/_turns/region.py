@@ -48,7 +48,7 @@ Mode = Literal["coast", "driven"]
 
 STEPS = 48  # continuation steps per curve (bounded loop)
 NEWTON = 4  # Newton iterations per step
-SCALE = jnp.array([1.0, 0.1, 0.1])  # arclength units of (speed [m/s], roll, steer [rad])
+SCALE = np.array([1.0, 0.1, 0.1])  # arclength units of (speed [m/s], roll, steer [rad])
 FIRST_STEP, LARGEST_STEP = 0.1, 0.5  # arclength steps, in the units of SCALE
 DIFFERENCE = 1e-7  # the corrector's forward-difference step, in the units of SCALE
 TOLERANCE = 1e-9  # on the last Newton step, in the units of SCALE
