@@ -41,6 +41,9 @@ def test_stability_csv_and_plot_for_a_file(tmp_path, capsys):
         (["stability", "--speeds", "0:10:1"], "at least 2"),
         (["stability", "--bike", str(DATA / "TmsBenchmark.txt")], "rR, rF, mR, mF must be > 0"),
         (["stability", "--bike", str(DATA / "JasonBrowserBenchmark.txt")], "missing benchmark parameter"),
+        (["turns", "--roll", "90"], "--roll: must lie within +-90 degrees"),
+        (["turns", "--roll", "nan"], "--roll: must be a finite number"),
+        (["turns", "--mode", "driven", "--bike", "nosuchbike"], "neither benchmark nor riderless"),
     ],
 )
 def test_errors_are_one_line_with_exit_code_2(argv, message, capsys):

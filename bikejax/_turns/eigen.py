@@ -109,7 +109,6 @@ def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode =
     check_mode("turn_eigenvalues", mode)
     if not all(hasattr(turn, name) for name in ("roll", "steer", "pitch", "spin_rate", "steer_torque")):
         raise TypeError(f"turn_eigenvalues: expected a SteadyTurn, got {type(turn).__name__}")
-    fields = (turn.roll, turn.steer, turn.pitch, turn.spin_rate, turn.steer_torque)
     names = ("roll", "steer", "pitch", "spin_rate", "steer_torque")
-    mb = check_inputs("turn_eigenvalues", bike, scalars=False, **dict(zip(names, fields)))
-    return batch_apply(_KERNELS[mode], mb, *fields)
+    fields = {name: getattr(turn, name) for name in names}
+    return batch_apply(_KERNELS[mode], *check_inputs("turn_eigenvalues", bike, scalars=False, **fields))

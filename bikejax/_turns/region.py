@@ -20,10 +20,11 @@ vanishes), the Bogdanov-Takens point; Newton on (G, c4, c3) then converges to it
 interior maximum of a curve's roll is refined by false position on the tangent's roll
 component. Both curves run in one vmapped scan, compiled once per mode.
 
-The tip and the largest stable roll are implicitly differentiated with exact AD
-Jacobians (the tip as the root of (G, c4, c3); an interior maximum of the roll on a
-boundary by the envelope theorem), so `optimize` can use them as objectives; the other
-curve points carry no derivative.
+The tip and the largest stable roll are implicitly differentiated (the tip as the root
+of (G, c4, c3), an interior maximum of the roll on a boundary by the envelope theorem) in
+a custom JVP of `turn_region`, with partials by central differences of the exact
+first-order quantities (second-order AD compiles for minutes), so `optimize` can use them
+as objectives; the other curve points carry no derivative.
 """
 
 from __future__ import annotations
@@ -34,13 +35,14 @@ from typing import Literal, NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 from jaxtyping import Array
 
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
 from .eigen import characteristic, check_mode, state_jacobian
-from .steady import SteadyTurn, affine_balance, batch_apply, check_inputs, describe, implicit_root, pitch_of
+from .steady import SteadyTurn, affine_balance, batch_apply, batch_shape, check_inputs, describe, pitch_of
 
 __all__ = ["TurnCurve", "TurnRegion", "turn_region"]
 
@@ -52,6 +54,9 @@ SCALE = np.array([1.0, 0.1, 0.1])  # arclength units of (speed [m/s], roll, stee
 FIRST_STEP, LARGEST_STEP = 0.1, 0.5  # arclength steps, in the units of SCALE
 DIFFERENCE = 1e-7  # the corrector's forward-difference step, in the units of SCALE
 TOLERANCE = 1e-9  # on the last Newton step, in the units of SCALE
+PARTIAL_STEP = (
+    1e-5  # central-difference step of the implicit derivatives' partials (units of SCALE; rig entries x max(|r|, 1))
+)
 _START, _TRACE, _TIP, _PEAK, _STOPPED = 0, 1, 2, 3, 4
 
 
@@ -312,33 +317,10 @@ def upright_speeds(r: reduced.Rig, mode: Mode) -> tuple[Array, Array]:
 # --------------------------------------------------------------------------- the region
 
 
-def _tip_residual(x, r, mode):
-    """(G, c4, c3): zero at the Bogdanov-Takens point."""
-    point = evaluate(r, x, mode)
-    return jnp.stack([point.balance, point.coefficients[4], point.coefficients[3]])
-
-
-@functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
-def _interior_roll(x, r, curve, mode):
-    """The roll x[1] at an interior maximum of the roll on the curve {G = 0, F = 0}, with
-    its derivative by the envelope theorem: d roll = -mu . dC_theta, mu C_x = e_roll."""
-    return x[1]
-
-
-@_interior_roll.defjvp
-def _interior_roll_jvp(mode, primals, tangents):
-    x, r, curve = primals
-    constraint = lambda z, rig: _functions(evaluate(rig, z, mode), curve)[:2]  # noqa: E731
-    c_x = jax.jacfwd(lambda z: constraint(z, r))(x)  # (2, 3)
-    mu = jnp.linalg.lstsq(c_x.T, jnp.array([0.0, 1.0, 0.0]))[0]
-    _, change = jax.jvp(lambda rig: constraint(x, rig), (r,), (tangents[1],))
-    return x[1], -mu @ change
-
-
-def _largest_roll(r, mode, points, tip, tip_found, peaks):
-    """(largest roll, its speed): the tip's, or an interior maximum of the roll on either
-    curve (the refined `peaks`, differentiated by the envelope theorem; the largest traced
-    point where a curve's maximum was not bracketed)."""
+def _largest_roll(points, tip, tip_found, peaks) -> tuple[Array, Array, Array, Array]:
+    """(largest roll, its speed, the maximum's x (3,), whether it is the tip): the tip's
+    roll, or an interior maximum of the roll on either curve (the refined `peaks`; the
+    largest traced point where a curve's maximum was not bracketed)."""
     rolls = jnp.where(jnp.isnan(points[..., 1]), -jnp.inf, points[..., 1])  # (2, STEPS)
     curve, k = jnp.unravel_index(jnp.argmax(rolls), rolls.shape)
     discrete = points[curve, k, :3]
@@ -347,31 +329,90 @@ def _largest_roll(r, mode, points, tip, tip_found, peaks):
     use_peak = peak_rolls[peak_curve] >= rolls[curve, k]
     best = jnp.where(use_peak, peaks[peak_curve], discrete)
     best_curve = jnp.where(use_peak, peak_curve, curve)
-    interior = _interior_roll(best, r, best_curve.astype(jnp.float64), mode)
     use_tip = tip_found & (tip[1] >= best[1])
-    return jnp.where(use_tip, tip[1], interior), jnp.where(use_tip, tip[0], best[0])
+    return jnp.where(use_tip, tip[1], best[1]), jnp.where(use_tip, tip[0], best[0]), best, use_tip, best_curve
 
 
-def region(r: reduced.Rig, mode: Mode) -> TurnRegion:
-    fixed = jax.lax.stop_gradient(r)  # nothing is differentiated through the continuation
-    weave, capsize = upright_speeds(fixed, mode)
+def region(r: reduced.Rig, mode: Mode) -> tuple[TurnRegion, Array]:
+    """(the region, aux (9,): tip x, the largest roll's x, whether that is the tip,
+    whether the tip was found, the curve of the maximum), for `region_tangent`."""
+    weave, capsize = upright_speeds(r, mode)
     starts = jnp.stack([jnp.where(jnp.isnan(weave), 1.0, weave), jnp.where(jnp.isnan(capsize), 1.0, capsize)])
-    points, tips, tip_points, peaks = jax.vmap(lambda v, curve: _trace(fixed, v, curve, mode))(starts, jnp.arange(2))
+    points, tips, tip_points, peaks = jax.vmap(lambda v, curve: _trace(r, v, curve, mode))(starts, jnp.arange(2))
     points = jnp.where(jnp.isnan(jnp.stack([weave, capsize]))[:, None, None], jnp.nan, points)
     # the tip: from the fold's end (the Hopf's where the fold has none)
     use_fold = jnp.all(jnp.isfinite(tips[1]))
-    guess = jnp.where(use_fold, tips[1], tips[0])
+    tip = jnp.where(use_fold, tips[1], tips[0])
     point = jax.tree.map(lambda a: jnp.where(use_fold, a[1], a[0]), tip_points)
-    found = jnp.all(jnp.isfinite(guess))
-    tip = implicit_root(functools.partial(_tip_residual, mode=mode), jnp.where(found, guess, 1.0), r)
+    found = jnp.all(jnp.isfinite(tip))
     tip = jnp.where(found, tip, jnp.nan)
     tip_turn = describe(
         r, tip[1], tip[2], point.pitch, tip[0] / r.radii[0], point.torque, point.yaw_rate_per_spin, found
     )
-    largest, largest_speed = _largest_roll(r, mode, points, tip, found, peaks)
+    largest, largest_speed, best, use_tip, best_curve = _largest_roll(points, tip, found, peaks)
     curves = [TurnCurve(*(points[i, :, k] for k in range(4))) for i in range(2)]
     closed = jnp.all(jnp.isfinite(tips))
-    return TurnRegion(curves[0], curves[1], tip_turn, largest, largest_speed, closed)
+    aux = jnp.concatenate([tip, best, jnp.stack([use_tip, found, best_curve]).astype(jnp.float64)])
+    return TurnRegion(curves[0], curves[1], tip_turn, largest, largest_speed, closed), aux
+
+
+# --------------------------------------------------------------------------- implicit derivatives
+
+
+def _outputs(r: reduced.Rig, x: Array, mode: Mode) -> Array:
+    """(G, H3, c4, c3, pitch, torque, yaw rate per spin) of the turn at x = (v, roll, steer)."""
+    point = evaluate(r, x, mode)
+    c = point.coefficients
+    return jnp.stack([point.balance, _hopf(c), c[4], c[3], point.pitch, point.torque, point.yaw_rate_per_spin])
+
+
+def _partials(r: reduced.Rig, x: Array, mode: Mode) -> tuple[Array, Array]:
+    """(d outputs / dx (7, 3), d outputs / d rig entries (7, n)) by central differences of
+    the exact first-order `_outputs` (one vmapped evaluation of 6 + 2n points)."""
+    flat, unravel = ravel_pytree(r)
+    n = flat.size
+    hx = PARTIAL_STEP * SCALE
+    hr = PARTIAL_STEP * jnp.maximum(jnp.abs(flat), 1.0)
+    dx = jnp.concatenate([jnp.diag(hx), -jnp.diag(hx), jnp.zeros((2 * n, 3))])
+    dr = jnp.concatenate([jnp.zeros((6, n)), jnp.diag(hr), -jnp.diag(hr)])
+    values = jax.vmap(lambda a, b: _outputs(unravel(flat + b), x + a, mode))(dx, dr)
+    return (values[:3] - values[3:6]).T / (2 * hx), (values[6 : 6 + n] - values[6 + n :]).T / (2 * hr)
+
+
+def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Array, mode: Mode) -> TurnRegion:
+    """The tangent of `region` along the rig tangent dr, by implicit differentiation: the
+    tip solves K = (G, c4, c3) = 0, so dx = -K_x^-1 K_r dr; an interior maximum of the
+    roll on a curve C = (G, F) = 0 moves by -mu . C_r dr with C_x^T mu = e_roll (the
+    envelope theorem). Linear in dr (the partials are evaluated at the primal only), so
+    reverse mode transposes it. The curve points carry no derivative (docs/steady_turns.md)."""
+    tip, best = aux[:3], aux[3:6]
+    use_tip, found, curve = aux[6] > 0, aux[7] > 0, aux[8]
+    safe = lambda x: jnp.where(jnp.all(jnp.isfinite(x)), x, jnp.array([3.0, 0.1, 0.03]))  # noqa: E731
+    jx, jr = jax.vmap(lambda x: _partials(r, x, mode))(jnp.stack([safe(tip), safe(best)]))
+    change = jr @ ravel_pytree(dr)[0]  # (2, 7): the outputs' change at fixed x
+    tip_rows = jnp.array([0, 2, 3])
+    dtip = -jnp.linalg.solve(jx[0][tip_rows], change[0][tip_rows])
+    dtip = jnp.where(found, dtip, 0.0)
+    dpitch, dtorque, dyaw = jx[0][4:] @ dtip + change[0][4:]
+    rows = jnp.where(curve == 0, jnp.array([0, 1]), jnp.array([0, 2]))
+    mu = jnp.linalg.lstsq(jx[1][rows].T, jnp.array([0.0, 1.0, 0.0]))[0]
+    dinterior = -mu @ change[1][rows]
+
+    def tip_turn(r, x, pitch, torque, yaw):
+        return describe(r, x[1], x[2], pitch, x[0] / r.radii[0], torque, yaw, found)
+
+    pitch, torque, yaw = _outputs(r, safe(tip), mode)[4:]
+    _, dturn = jax.jvp(tip_turn, (r, safe(tip), pitch, torque, yaw), (dr, dtip, dpitch, dtorque, dyaw))
+    dturn = jax.tree.map(lambda d: d if d.dtype == jax.dtypes.float0 else jnp.where(found, d, 0.0), dturn)
+    zero_curve = jax.tree.map(jnp.zeros_like, region_.hopf)
+    return TurnRegion(
+        hopf=zero_curve,
+        fold=zero_curve,
+        tip=dturn,
+        largest_roll=jnp.where(use_tip, dtip[1], dinterior),
+        largest_roll_speed=jnp.where(use_tip, dtip[0], 0.0),
+        closed=np.zeros((), jax.dtypes.float0),
+    )
 
 
 def _region_coast(r):
@@ -383,6 +424,33 @@ def _region_driven(r):
 
 
 _KERNELS = {"coast": _region_coast, "driven": _region_driven}
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _tangents(mode: Mode, mb: Multibody, dmb: Multibody, regions: TurnRegion, aux: Array) -> TurnRegion:
+    """`region_tangent` over the bicycle's batch (flattened like `batch_apply`)."""
+    shape = batch_shape(mb)
+    flat = lambda x: jnp.broadcast_to(x, shape + jnp.shape(x)[len(shape) :]).reshape(-1, *jnp.shape(x)[len(shape) :])  # noqa: E731
+
+    def one(m, dm, region_, aux_):
+        r, dr = jax.jvp(reduced.rig, (m,), (dm,))
+        return region_tangent(r, dr, region_, aux_, mode)
+
+    leaves = lambda tree: jax.tree.map(lambda x: jnp.broadcast_to(x, shape).reshape(-1), tree)  # noqa: E731
+    out = jax.vmap(one)(leaves(mb), leaves(dmb), jax.tree.map(flat, regions), flat(aux))
+    return jax.tree.map(lambda x: x.reshape(*shape, *x.shape[1:]), out)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _region_of(mode: Mode, mb: Multibody) -> TurnRegion:
+    return batch_apply(_KERNELS[mode], mb)[0]
+
+
+@_region_of.defjvp
+def _region_of_jvp(mode, primals, tangents):
+    (mb,), (dmb,) = primals, tangents
+    regions, aux = batch_apply(_KERNELS[mode], mb)  # the compiled primal, reused
+    return regions, _tangents(mode, mb, dmb, regions, aux)
 
 
 def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[str, float], list[dict]]:
@@ -430,5 +498,4 @@ def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast") -> TurnRegion
     differentiable with respect to the bicycle (implicit differentiation).
     """
     check_mode("turn_region", mode)
-    mb = check_inputs("turn_region", bike)
-    return batch_apply(_KERNELS[mode], mb)
+    return _region_of(mode, *check_inputs("turn_region", bike))

@@ -38,6 +38,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
+from .._core.precision import as_float64
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_multibody
@@ -297,11 +298,13 @@ def batch_apply(fn, mb: Multibody, *args) -> Any:
     return jax.tree.map(lambda x: x.reshape(*shape, *x.shape[1:]), out)
 
 
-def check_inputs(caller: str, bike: Benchmark | Multibody, *, scalars: bool = True, **values: Any) -> Multibody:
-    """The bicycle as a `Multibody`, after the boundary checks: a ValueError naming the
+def check_inputs(caller: str, bike: Benchmark | Multibody, *, scalars: bool = True, **values: Any) -> tuple:
+    """(the bicycle as a `Multibody`, *values) after the boundary checks: float64
+    (`as_float64`: narrower inputs promoted with a warning), a ValueError naming the
     argument for shapes that do not broadcast and (`scalars`), for a single (scalar,
     concrete) turn, for NaN or infinite values and |roll| >= 90 degrees. Members of a
     batch are not checked: they get `exists=False`."""
+    bike, values = as_float64((bike, values), caller)
     mb = as_multibody(bike)
     shapes = {"bike": batch_shape(mb)}
     for name, value in values.items():
@@ -323,7 +326,7 @@ def check_inputs(caller: str, bike: Benchmark | Multibody, *, scalars: bool = Tr
     except ValueError:
         described = ", ".join(f"{name} {shape}" for name, shape in shapes.items())
         raise ValueError(f"{caller}: the shapes do not broadcast: {described}") from None
-    return mb
+    return (mb, *values.values())
 
 
 # --------------------------------------------------------------------------- public API
@@ -348,8 +351,7 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
         >>> round(float(turn.speed), 3), bool(turn.exists)
         (3.628, True)
     """
-    mb = check_inputs("steady_turn", bike, roll=roll, steer=steer)
-    return batch_apply(turn_from_angles, mb, roll, steer)
+    return batch_apply(turn_from_angles, *check_inputs("steady_turn", bike, roll=roll, steer=steer))
 
 
 def steady_turn_at_speed(bike: Benchmark | Multibody, speed: ArrayLike, roll: ArrayLike) -> SteadyTurn:
@@ -362,8 +364,7 @@ def steady_turn_at_speed(bike: Benchmark | Multibody, speed: ArrayLike, roll: Ar
     torque 0). Differentiable (the steer implicitly). Batched and checked like
     `steady_turn`; `exists` is False where the Newton iteration did not converge.
     """
-    mb = check_inputs("steady_turn_at_speed", bike, speed=speed, roll=roll)
-    return batch_apply(turn_at_speed, mb, speed, roll)
+    return batch_apply(turn_at_speed, *check_inputs("steady_turn_at_speed", bike, speed=speed, roll=roll))
 
 
 def hands_free_turns(bike: Benchmark | Multibody, roll: ArrayLike) -> SteadyTurn:
@@ -376,5 +377,4 @@ def hands_free_turns(bike: Benchmark | Multibody, roll: ArrayLike) -> SteadyTurn
     the branch has no turn at that roll or the iteration did not converge. Batched and
     checked like `steady_turn`.
     """
-    mb = check_inputs("hands_free_turns", bike, roll=roll)
-    return batch_apply(hands_free_turn, mb, roll)
+    return batch_apply(hands_free_turn, *check_inputs("hands_free_turns", bike, roll=roll))

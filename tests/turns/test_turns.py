@@ -7,6 +7,7 @@ programs are shared: the turns of every test are evaluated in a few batched call
 fixed shapes.
 """
 
+import inspect
 import math
 
 import jax
@@ -106,19 +107,40 @@ def test_upright_limit_of_the_eigenvalues(turns, upright, eigenvalues):
         np.testing.assert_allclose(eigenvalues[mode][n:], linear, rtol=1e-9, atol=1e-9)
 
 
+def test_inverse_forms_find_the_turns_of_steady_turn(turns):
+    """At Peterson's speed and roll, `steady_turn_at_speed` finds his steer and torque; the
+    hands-free curve has zero torque, each point a turn of `steady_turn`, and leaves
+    upright running at the capsize speed."""
+    data, turn = turns
+    i = len(data["turns"])
+    at_speed = bikejax.steady_turn_at_speed(BENCH, np.full(3, turn.speed[i]), np.full(3, turn.roll[i]))  # 3: compiled
+    assert float(at_speed.steer[0]) == pytest.approx(turn.steer[i], rel=1e-9)
+    assert float(at_speed.steer_torque[0]) == pytest.approx(turn.steer_torque[i], rel=1e-9)
+    free = bikejax.hands_free_turns(BENCH, np.radians([0.01, 2.0, 5.0, 10.0]))
+    assert np.all(np.asarray(free.exists)) and np.all(np.abs(np.asarray(free.steer_torque)) < 1e-9)
+    again = bikejax.steady_turn(BENCH, free.roll, free.steer)
+    np.testing.assert_allclose(np.asarray(again.speed), np.asarray(free.speed), rtol=1e-10)
+    capsize = float(bikejax.critical_speeds(BENCH).capsize)
+    assert float(free.speed[0]) == pytest.approx(capsize, rel=1e-4)  # O(roll^2) from upright
+
+
 def test_gradients_of_the_torque_and_the_speed_match_central_differences(turns):
+    """Tangents along the roll, the steer and the trail (the bicycle) at every fixture turn."""
     _, roll, steer = _angles()
     h = 1e-6
 
     @jax.jit
-    def directional(droll, dsteer):
-        turn = lambda a, d: bikejax.steady_turn(BENCH, a, d)  # noqa: E731
-        return jax.jvp(turn, (jnp.asarray(roll), jnp.asarray(steer)), (droll, dsteer))[1]
+    def directional(droll, dsteer, dtrail):
+        turn = lambda a, d, c: bikejax.steady_turn(BENCH.replace(c=c), a, d)  # noqa: E731
+        return jax.jvp(turn, (jnp.asarray(roll), jnp.asarray(steer), BENCH.c), (droll, dsteer, dtrail))[1]
 
-    for droll, dsteer in ((np.ones_like(roll), 0 * roll), (0 * roll, np.ones_like(roll))):
-        tangent = directional(droll, dsteer)
-        plus = bikejax.steady_turn(BENCH, roll + h * droll, steer + h * dsteer)
-        minus = bikejax.steady_turn(BENCH, roll - h * droll, steer - h * dsteer)
+    ones, zeros = np.ones_like(roll), np.zeros_like(roll)
+    for droll, dsteer, dtrail in ((ones, zeros, 0.0), (zeros, ones, 0.0), (zeros, zeros, 1.0)):
+        tangent = directional(droll, dsteer, dtrail)
+        plus, minus = (
+            bikejax.steady_turn(BENCH.replace(c=BENCH.c + k * h * dtrail), roll + k * h * droll, steer + k * h * dsteer)
+            for k in (1, -1)
+        )
         for field in ("steer_torque", "speed"):
             difference = (getattr(plus, field) - getattr(minus, field)) / (2 * h)
             np.testing.assert_allclose(getattr(tangent, field), difference, rtol=1e-5, atol=1e-6)
@@ -154,33 +176,63 @@ def test_region_meets_the_upright_speeds_and_closes_at_the_tip(region):
     assert 0 < float(region.largest_roll) <= math.pi / 2
 
 
+def _simulate_turn(turn, i, kick, t_final, *, through_turn=False):
+    """A coasting run at dt = 1 ms started exactly at turn i, with a roll-rate kick [rad/s]:
+    by main's arguments (`speed = R_r s`, the pitch and the dependent rates solved by
+    `simulate`), or by `simulate(..., turn=)` where it exists."""
+    one = type(turn)(*(np.asarray(x)[i] for x in turn))
+    if through_turn:
+        return bikejax.simulate(BENCH, None, t_final, 1e-3, turn=one, roll_rate=kick, mode="coast", save_every=100)
+    return bikejax.simulate(
+        BENCH, float(one.speed), t_final, 1e-3, roll=float(one.roll), steer=float(one.steer),
+        roll_rate=kick, steer_torque=float(one.steer_torque), mode="coast", save_every=100,
+    )  # fmt: skip
+
+
 def test_simulation_stays_in_a_stable_turn_and_leaves_an_unstable_one_at_its_rate(turns, eigenvalues):
-    """Basu-Mandal's turn 6 (stable) and turn 2 (a real eigenvalue 1.99 1/s), coasting."""
+    """Basu-Mandal's turn 6 (stable) stays put over 5 s; turn 2 (a real eigenvalue 1.99
+    1/s), kicked by 1e-9 rad/s, leaves at that rate once the stable modes have decayed."""
     _, turn = turns
-    rates = []
-    for i, kick in ((5, 0.0), (1, 1e-9)):
-        run = bikejax.simulate(
-            BENCH, float(turn.speed[i]), 5.0, 1e-3, roll=float(turn.roll[i]), steer=float(turn.steer[i]),
-            roll_rate=kick, steer_torque=float(turn.steer_torque[i]), mode="coast", save_every=100,
-        )  # fmt: skip
-        assert bikejax.RESULTS(int(run.status)) == bikejax.RESULTS.ok
-        if kick == 0.0:
-            drift = max(np.max(np.abs(np.asarray(run.roll) - turn.roll[i])), np.max(np.abs(run.steer - turn.steer[i])))
-            assert drift < 1e-8
-        else:  # the roll rate grows at the largest eigenvalue once the stable modes have decayed
-            roll_rate = np.abs(np.asarray(run.roll_rate))
-            rates.append(np.log(roll_rate[50] / roll_rate[30]) / 2.0)
-            largest = np.max(eigenvalues["coast"][i].real)
-            assert rates[-1] == pytest.approx(largest, rel=1e-2)
+    stable = _simulate_turn(turn, 5, 0.0, 5.0)
+    assert bikejax.RESULTS(int(stable.status)) == bikejax.RESULTS.ok
+    drift = max(
+        np.max(np.abs(np.asarray(x) - x0)) for x, x0 in ((stable.roll, turn.roll[5]), (stable.steer, turn.steer[5]))
+    )
+    assert drift < 1e-8
+    unstable = _simulate_turn(turn, 1, 1e-9, 5.0)
+    roll_rate = np.abs(np.asarray(unstable.roll_rate))  # samples every 0.1 s
+    rate = np.log(roll_rate[50] / roll_rate[30]) / 2.0
+    assert rate == pytest.approx(np.max(eigenvalues["coast"][1].real), rel=1e-2)
 
 
-def test_largest_stable_roll_gradient_matches_central_differences(region):
+@pytest.mark.skipif(
+    "turn" not in inspect.signature(bikejax.simulate).parameters, reason="simulate(..., turn=) not merged yet"
+)
+def test_simulate_from_a_steady_turn_argument_equals_the_explicit_start(turns):
+    """`simulate(..., turn=)` (duck-typed: roll, steer, spin_rate, steer_torque) starts at
+    the same state as the explicit arguments: the same run to rounding, and still put."""
+    _, turn = turns
+    through, explicit = (_simulate_turn(turn, 5, 0.0, 0.5, through_turn=flag) for flag in (True, False))
+    for name in ("roll", "steer", "roll_rate", "steer_rate"):
+        np.testing.assert_allclose(np.asarray(getattr(through, name)), np.asarray(getattr(explicit, name)), atol=1e-12)
+    assert np.max(np.abs(np.asarray(through.roll) - turn.roll[5])) < 1e-8
+
+
+def test_largest_stable_roll_and_tip_speed_gradients_match_central_differences(region):
+    """Reverse mode (as `optimize` uses) through the implicit derivatives of an interior
+    maximum of the roll (the benchmark's, on the fold curve) and of the tip."""
     objective, maximize = bikejax.named_objective("largest-stable-roll")
     assert maximize and float(objective(BENCH)) == pytest.approx(float(region.largest_roll), rel=1e-12)
+
+    def boundary(c):
+        result = bikejax.turn_region(BENCH.replace(c=c))
+        return jnp.stack([result.largest_roll, result.tip.speed])
+
     h = 1e-4
-    gradient = jax.grad(lambda c: objective(BENCH.replace(c=c)))(BENCH.c)
-    difference = (objective(BENCH.replace(c=BENCH.c + h)) - objective(BENCH.replace(c=BENCH.c - h))) / (2 * h)
-    assert float(gradient) == pytest.approx(float(difference), rel=1e-4)
+    gradient = np.asarray(jax.jacrev(boundary)(BENCH.c))
+    difference = (np.asarray(boundary(BENCH.c + h)) - np.asarray(boundary(BENCH.c - h))) / (2 * h)
+    assert region.largest_roll > region.tip.roll  # the interior maximum, not the tip
+    np.testing.assert_allclose(gradient, difference, rtol=1e-5)
 
 
 def test_cli_prints_the_region_and_writes_the_curves(region, tmp_path, capsys):
