@@ -77,7 +77,9 @@ def test_basu_mandal_hands_free_turns(turns, eigenvalues):
         assert bool(np.all(values.real < 0)) == ref["stable"] == (ref["number"] in (6, 7))
 
 
-def test_peterson_turn_needs_a_right_hand_torque(turns):
+def test_peterson_turn_needs_a_right_hand_torque(turns, eigenvalues):
+    """His torque to 1e-9; the file calls the turn stable, but its speed lies above the
+    upright capsize speed and a small capsize eigenvalue is positive (docs/steady_turns.md)."""
     data, turn = turns
     peterson = data["peterson2011"]
     i = len(data["turns"])
@@ -86,6 +88,8 @@ def test_peterson_turn_needs_a_right_hand_torque(turns):
     assert turn.pitch[i] == pytest.approx(BENCH.lam - peterson["pitch_of_rear_frame_plus_lam"], abs=1e-12)
     assert turn.yaw_rate[i] > 0 and turn.lateral_acceleration[i] > 0  # a right turn
     assert turn.speed[i] == pytest.approx(BENCH.rR * turn.spin_rate[i], rel=1e-14)
+    assert turn.speed[i] > float(bikejax.critical_speeds(BENCH).capsize)
+    assert 0.01 < np.max(eigenvalues["coast"][i].real) < 0.03 and 0.01 < np.max(eigenvalues["driven"][i].real) < 0.03
 
 
 def test_mirror_symmetry(turns, eigenvalues):
