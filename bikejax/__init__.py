@@ -19,6 +19,7 @@ jax.config.update("jax_enable_x64", True)
 
 from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
+from ._core.results import RESULTS as RESULTS  # noqa: E402
 from ._handling.quality import LEVELS as LEVELS  # noqa: E402
 from ._handling.quality import HandlingQuality as HandlingQuality  # noqa: E402
 from ._handling.quality import handling_bounds as handling_bounds  # noqa: E402
@@ -52,7 +53,10 @@ from ._parameters.multibody import multibody_geometry as multibody_geometry  # n
 from ._parameters.multibody import to_benchmark as to_benchmark  # noqa: E402
 from ._parameters.multibody import to_multibody as to_multibody  # noqa: E402
 from ._parameters.parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
-from ._simulate.integrate import RESULTS as RESULTS  # noqa: E402
+from ._simulate.batch import simulate_batch as simulate_batch  # noqa: E402
+from ._simulate.events import Event as Event  # noqa: E402
+from ._simulate.events import EventState as EventState  # noqa: E402
+from ._simulate.integrate import SimulationError as SimulationError  # noqa: E402
 from ._simulate.integrate import Trajectory as Trajectory  # noqa: E402
 from ._simulate.integrate import simulate as simulate  # noqa: E402
 from ._simulate.integrate import simulate_linear as simulate_linear  # noqa: E402
@@ -119,6 +123,8 @@ __all__ = [
     "Benchmark",
     "CriticalSpeeds",
     "Elasticities",
+    "Event",
+    "EventState",
     "HandlingQuality",
     "History",
     "InfluenceIndex",
@@ -130,6 +136,7 @@ __all__ = [
     "OptimizeResult",
     "Recovery",
     "RiderGains",
+    "SimulationError",
     "SteadyTurn",
     "Sweep",
     "Trajectory",
@@ -170,6 +177,7 @@ __all__ = [
     "roll_steer_gain",
     "save",
     "simulate",
+    "simulate_batch",
     "simulate_linear",
     "simulate_sweep",
     "stability_margin",

@@ -41,6 +41,7 @@ import optax
 from jaxtyping import Array, ArrayLike, Float
 
 from .._core.precision import as_float64
+from .._core.results import RESULTS
 from .._handling.quality import peak_hqm, worst_peak_hqm
 from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
@@ -350,10 +351,11 @@ class OptimizeResult(NamedTuple):
     objective; `history`: the path; `grad_norm`: |d objective / d u| at the end (u the
     dimensionless variables); `gradient`: d objective / d parameter at the end, by free
     parameter [objective units per parameter unit] (nonzero at an active bound);
-    `converged`: grad_norm <= gtol; `status`: "converged", "max_steps", "stalled"
-    (no step of 2^-30 the proposed one stayed physically valid) or "non_finite" (the
-    objective or its gradient turned NaN or infinite at the last iterate, whose `value`
-    it is); `steps`: steps taken.
+    `converged`: grad_norm <= gtol; `status`: `RESULTS.converged`, `RESULTS.max_steps`,
+    `RESULTS.stalled` (no step of 2^-30 the proposed one stayed physically valid) or
+    `RESULTS.non_finite` (the objective or its gradient turned NaN or infinite at the last
+    iterate, whose `value` it is), which compare equal to their names and carry a
+    `.message`; `steps`: steps taken.
     """
 
     bike: Bike
@@ -362,7 +364,7 @@ class OptimizeResult(NamedTuple):
     grad_norm: float
     gradient: dict[str, float]
     converged: bool
-    status: str
+    status: RESULTS
     steps: int
 
 
@@ -423,7 +425,7 @@ def optimize(
     state = setup.optimizer.init(u)
     values, norms = [], []
     path = [_to_physical(transform, limits, u)]
-    status = "max_steps"
+    status = RESULTS.max_steps
     for k in range(steps + 1):  # the last pass only evaluates the final iterate
         value, gradient, norm, proposal, state = _step(setup, base, limits, u, state)
         values.append(float(value))
@@ -434,10 +436,10 @@ def optimize(
                     f"optimize: the objective is {values[-1]} with gradient norm {norms[-1]} at the initial "
                     "bicycle; it must be finite there"
                 )
-            status = "non_finite"
+            status = RESULTS.non_finite
             break
         if norm <= gtol:
-            status = "converged"
+            status = RESULTS.converged
             break
         if k == steps:
             break
@@ -446,7 +448,7 @@ def optimize(
                              "learning rate?)")  # fmt: skip
         accepted = _valid_step(setup, bike, base, limits, u, proposal)
         if accepted is None:
-            status = "stalled"
+            status = RESULTS.stalled
             break
         u, physical = accepted
         path.append(physical)
@@ -456,7 +458,7 @@ def optimize(
         history=History(np.asarray(values), {k: np.array([x[k] for x in path]) for k in free}, np.asarray(norms)),
         grad_norm=norms[-1],
         gradient={k: float(v) for k, v in gradient.items()},
-        converged=status == "converged",
+        converged=status == RESULTS.converged,
         status=status,
         steps=len(path) - 1,
     )

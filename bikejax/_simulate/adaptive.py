@@ -1,0 +1,212 @@
+"""The adaptive driver: error-controlled steps, the constraint projection after every
+accepted step, output at given times by dense output, events.
+
+The run is a `lax.scan` over chunks of `SAVE_CHUNK` save times whose body steps (a
+`lax.while_loop`) until the last step covers the chunk's last save time; each accepted
+step writes the chunk's save times it covers, by its dense output, into a chunk-sized
+buffer. So the samples come out of the scan, and the loop carries only that small buffer.
+Under `vmap` the loop body runs while any run of the batch is stepping, and every carried
+array is selected member by member at each iteration: a whole output buffer in the carry
+made a batch of 1024 runs 15x slower, and one loop per save time made every batched
+iteration wait for the union of all members' steps (`docs/integrator.md`).
+
+Every argument but the tableau, the vector field's static specs and the event functions
+is a traced value: `t_final`, the tolerances, `max_steps`, the initial state and the save
+times change without a new compile. Under `jax.vmap` every run keeps its own step size,
+status and step count, and stops on its own (a finished run's carry no longer changes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array
+
+from .._core.results import RESULTS
+from . import events as ev
+from .field import PROJECTION_TOL, Drive, project, vector_field
+from .solvers import PIController, error_norm, interpolate, propose_step, rk_stages, step_end
+from .tableaus import Tableau
+
+__all__ = ["Run", "integrate_adaptive"]
+
+_RUNNING = -1
+MIN_STEP = 1e-12  # [s] relative to max(1, |t|): smaller proposed steps end the run (step_too_small)
+SAVE_CHUNK = 16  # save times per scan iteration: the loop's output buffer
+
+
+class Run(NamedTuple):
+    """A driver's output: save times and states (n_save, n), status and event time (NaN
+    when none), the event's index (-1 none, 0 the fall, 1 + i user event i), accepted and
+    rejected step counts."""
+
+    t: Array
+    y: Array
+    status: Array
+    event_time: Array
+    event_index: Array
+    steps: Array
+    rejected: Array
+
+
+class _Carry(NamedTuple):
+    t: Array
+    y: Array
+    h: Array  # the next step to try
+    err_prev: Array
+    g: Array
+    status: Array
+    event_time: Array
+    event_index: Array
+    steps: Array
+    rejected: Array
+    step_t: Array  # the last accepted step: its start, size, start state and stages
+    step_h: Array
+    step_y: Array
+    step_k: Array
+
+
+def integrate_adaptive(
+    drive: Drive,
+    tableau: Tableau,
+    y0: Array,
+    t_final: Array,
+    controller: PIController,
+    max_steps: Array,
+    h0: Array,
+    conditions: Callable[[Array, Array], Array],
+    save_t: Array,
+) -> Run:
+    """Integrate from (0, y0) to t_final; `conditions(t, y)` the event functions
+    (`events.event_functions`), `save_t` (n_save,) nondecreasing save times."""
+    rhs = vector_field(drive)
+    t0 = jnp.zeros((), jnp.float64)
+
+    def body(c: _Carry) -> _Carry:
+        remaining = t_final - c.t
+        last = c.h >= remaining
+        h = jnp.where(last, remaining, c.h)
+        k = rk_stages(rhs, tableau, c.t, c.y, h)
+        y1 = step_end(tableau, c.y, h, k)
+        err = error_norm(tableau, c.y, y1, h, k, controller.rtol, controller.atol)
+        field_ok = jnp.all(jnp.isfinite(k[0]))  # f at the (finite) current state
+        accept = (err <= 1.0) & field_ok
+        t1 = jnp.where(last, t_final, c.t + h)
+        # events on the dense output before the projection (the pitch off by the local error)
+        g1 = conditions(t1, y1)
+        hit = accept & ev.triggered(c.g, g1)
+        any_hit = jnp.any(hit)
+
+        def g_at(theta):
+            return conditions(c.t + theta * h, interpolate(tableau, c.y, h, k, theta))
+
+        theta = ev.locate(g_at, c.g, g1, hit, h)
+        first = jnp.argmin(jnp.where(hit, theta, jnp.inf))
+        theta_e = jnp.where(any_hit, theta[first], 1.0)
+        t_end = jnp.where(any_hit, c.t + theta_e * h, t1)
+        y_end, gap = project(drive, t_end, jnp.where(any_hit, interpolate(tableau, c.y, h, k, theta_e), y1))
+        projected = gap <= PROJECTION_TOL
+        keep = accept & projected
+        any_hit = any_hit & projected
+
+        h_next = propose_step(controller, tableau, h, jnp.where(field_ok, err, jnp.inf), c.err_prev)
+        h_next = jnp.where(accept & last, c.h, h_next)  # the final, shortened step does not set the size
+        too_small = ~accept & (h_next < MIN_STEP * jnp.maximum(1.0, jnp.abs(c.t)))
+        status = jnp.where(
+            ~field_ok,
+            RESULTS.non_finite,
+            jnp.where(
+                accept & ~projected,
+                RESULTS.projection_failed,
+                jnp.where(
+                    any_hit,
+                    jnp.where(first == 0, RESULTS.fallen, RESULTS.event),
+                    jnp.where(too_small, RESULTS.step_too_small, _RUNNING),
+                ),
+            ),
+        )
+        stopped_at = jnp.where(accept, t_end, c.t)
+        return _Carry(
+            t=jnp.where(keep, t_end, c.t),
+            y=jnp.where(keep, y_end, c.y),
+            h=h_next,
+            err_prev=jnp.where(accept, jnp.maximum(err, 1e-4), c.err_prev),
+            g=jnp.where(keep, g1, c.g),
+            status=status.astype(jnp.int32),
+            event_time=jnp.where(status != _RUNNING, stopped_at, c.event_time),
+            event_index=jnp.where(any_hit, first, c.event_index).astype(jnp.int32),
+            steps=c.steps + accept,
+            rejected=c.rejected + ~accept,
+            step_t=jnp.where(keep, c.t, c.step_t),
+            step_h=jnp.where(keep, h, c.step_h),
+            step_y=jnp.where(keep, c.y, c.step_y),
+            step_k=jnp.where(keep, k, c.step_k),
+        )
+
+    def running(c: _Carry) -> Array:
+        return (c.status == _RUNNING) & (c.t < t_final) & (c.steps + c.rejected < max_steps)
+
+    def dense(t_start: Array, h: Array, y_start: Array, k: Array, ts: Array, t_end: Array, y_end: Array) -> Array:
+        """The states at the times `ts` (m,) inside the step [t_start, t_end]: by dense
+        output, and at its end the projected `y_end`."""
+        theta = jnp.clip((ts - t_start) / jnp.where(h > 0, h, 1.0), 0.0, 1.0)
+        inside = jax.vmap(lambda th: interpolate(tableau, y_start, h, k, th))(theta)
+        return jnp.where(((h > 0) & (ts < t_end))[:, None], inside, y_end)
+
+    def stepping(state: tuple[_Carry, Array, Array, Array]) -> tuple[_Carry, Array, Array, Array]:
+        """One step; it writes the chunk's save times `ts` it covers into the buffer."""
+        c, ts, buffer, written = state
+        new = body(c)
+        moved = new.t > c.t  # an accepted, projected step (a stop leaves t unchanged)
+        write = moved & ~written & (ts <= new.t)
+        values = dense(c.t, new.step_h, c.y, new.step_k, ts, new.t, new.y)
+        return new, ts, jnp.where(write[:, None], values, buffer), written | write
+
+    def chunk(c: _Carry, ts: Array) -> tuple[_Carry, tuple[Array, Array]]:
+        """The samples at the save times `ts` (SAVE_CHUNK,), nondecreasing."""
+        written = ts <= c.t  # covered by the last step of the chunks before
+        buffer = dense(c.step_t, c.step_h, c.step_y, c.step_k, ts, c.t, c.y)
+        c, _, buffer, written = jax.lax.while_loop(
+            lambda state: running(state[0]) & (state[0].t < ts[-1]), stepping, (c, ts, buffer, written)
+        )
+        # save times after a stop: the final time and state
+        return c, (jnp.where(written, ts, c.t), jnp.where(written[:, None], buffer, c.y))
+
+    n_stages = len(tableau.c)
+    init = _Carry(
+        t=t0,
+        y=y0,
+        h=jnp.minimum(h0, t_final),
+        err_prev=jnp.ones(()),
+        g=conditions(t0, y0),
+        status=jnp.asarray(_RUNNING, jnp.int32),
+        event_time=jnp.asarray(jnp.nan),
+        event_index=jnp.asarray(-1, jnp.int32),
+        steps=jnp.asarray(0, jnp.int32),
+        rejected=jnp.asarray(0, jnp.int32),
+        step_t=t0,
+        step_h=jnp.zeros(()),
+        step_y=y0,
+        step_k=jnp.zeros((n_stages, y0.shape[0])),
+    )
+    # t_final last: the run goes to its end (events, status) whatever the save times;
+    # padded to whole chunks by repeating it
+    times = jnp.concatenate([save_t, t_final[None]])
+    n_times = times.shape[0]
+    padded = jnp.pad(times, (0, -n_times % SAVE_CHUNK), mode="edge").reshape(-1, SAVE_CHUNK)
+    c, (ts, ys) = jax.lax.scan(chunk, init, padded)
+    ts, ys = ts.reshape(-1)[: n_times - 1], ys.reshape(-1, y0.shape[0])[: n_times - 1]
+    status = jnp.where(c.status == _RUNNING, jnp.where(c.t >= t_final, RESULTS.ok, RESULTS.max_steps), c.status)
+    event_time = jnp.where(status == RESULTS.max_steps, c.t, c.event_time)
+    return Run(
+        t=ts,
+        y=ys,
+        status=status.astype(jnp.int32),
+        event_time=jnp.where(status == RESULTS.ok, jnp.nan, event_time),
+        event_index=c.event_index,
+        steps=c.steps,
+        rejected=c.rejected,
+    )
