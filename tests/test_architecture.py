@@ -121,6 +121,9 @@ PUBLIC = {
     "Recovery", "recovered", "recovery_boundary",
     # the adaptive integrator: user events, batched runs, the throw=True error
     "Event", "EventState", "SimulationError", "simulate_batch",
+    # steady turns
+    "SteadyTurn", "TurnCurve", "TurnRegion", "hands_free_turns", "steady_turn", "steady_turn_at_speed",
+    "turn_eigenvalues", "turn_region",
 }  # fmt: skip
 
 

@@ -47,6 +47,7 @@ from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_benchmark
 from .._parameters.parameter_set import InvalidParameterError
+from .._turns.region import turn_region
 
 __all__ = [
     "CONSTRAINTS",
@@ -176,6 +177,7 @@ OBJECTIVES: dict[str, str] = {
     "roll-gain": "maximize roll_steer_gain at speed and frequency, |roll / steer torque| [rad/(N m)]",
     "handling": "minimize peak_hqm at speed, the peak handling quality metric of the rider model [-]",
     "handling-range": "minimize worst_peak_hqm, a smooth max of peak_hqm over 3-8 m/s [-]",
+    "largest-stable-roll": "maximize the largest roll of a stable steady turn, coasting (turn_region) [rad]",
 }
 """The objectives by name (command line), each with its default sense."""
 
@@ -193,6 +195,7 @@ def named_objective(
         "roll-gain": (lambda bike: roll_steer_gain(bike, speed, frequency), True),
         "handling": (lambda bike: peak_hqm(bike, speed), False),
         "handling-range": (worst_peak_hqm, False),
+        "largest-stable-roll": (lambda bike: turn_region(bike).largest_roll, True),
     }
     if name not in table:
         raise ValueError(f"unknown objective {name!r}; known: {', '.join(OBJECTIVES)}")

@@ -17,10 +17,12 @@ from .handling import bicycle_side_view, hqm_curve, peak_hqm_curve
 from .recovery import recovery_map
 from .simulate import ground_track, roll_steer_history
 from .sweep import critical_speed_curves, influence_bars, trajectory_panels
+from .turns import turn_eigenvalue_curves, turn_region_map, turn_torque_map
 
 __all__ = [
     "MODE_COLORS", "bicycle_side_view", "critical_speed_curves", "ground_track", "hqm_curve", "influence_bars",
     "peak_hqm_curve", "recovery_map", "roll_steer_history", "stability_map", "trajectory_panels",
+    "turn_eigenvalue_curves", "turn_region_map", "turn_torque_map",
 ]  # fmt: skip
 
 MODE_COLORS = {"weave": "tab:blue", "capsize": "tab:red", "castor": "tab:green"}

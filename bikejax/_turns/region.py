@@ -1,0 +1,501 @@
+"""The region of stable steady turns at constant steer torque (method: docs/steady_turns.md).
+
+A turn is parameterized by x = (speed v [m/s], roll, steer [rad]) with the condition
+G(x) = 0 that some steer torque holds it (`steady`); its four eigenvalues (`eigen`) are
+the roots of p(lambda) = lambda^4 + c1 lambda^3 + c2 lambda^2 + c3 lambda + c4. Stability
+is lost on
+
+* the weave Hopf curve, H3 = c1 c2 c3 - c3^2 - c1^2 c4 = 0 (the Hurwitz determinant: a
+  complex pair on the imaginary axis, at frequency sqrt(c3 / c1));
+* the capsize fold curve, c4 = 0 (a real eigenvalue at zero).
+
+Each is traced from its upright speed (roll 0: the weave and capsize speeds of the linear
+model, from the upright Jacobian and then Newton on the curve's own equations) by
+pseudo-arclength continuation: a predictor along the tangent, then Newton on (G, F, the
+arclength condition) with a forward-difference Jacobian (values only: the exact one
+needs second derivatives of the equations and compiles for many minutes), the step grown
+after a success and halved after a failure, in a bounded `lax.scan`. The curves end where
+c3 turns zero: a second eigenvalue reaches zero there (on the Hopf curve the frequency
+vanishes), the Bogdanov-Takens point; Newton on (G, c4, c3) then converges to it. An
+interior maximum of a curve's roll is refined by false position on the tangent's roll
+component. Both curves run in one vmapped scan, compiled once per mode.
+
+The tip and the largest stable roll are implicitly differentiated (the tip as the root
+of (G, c4, c3), an interior maximum of the roll on a boundary by the envelope theorem) in
+a custom JVP of `turn_region`, with partials by central differences of the exact
+first-order quantities (second-order AD compiles for minutes), so `optimize` can use them
+as objectives; the other curve points carry no derivative.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Literal, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+from jaxtyping import Array
+
+from .._multibody import reduced as reduced
+from .._parameters.benchmark import Benchmark
+from .._parameters.multibody import Multibody
+from .eigen import characteristic, check_mode, state_jacobian
+from .steady import SteadyTurn, affine_balance, batch_apply, batch_shape, check_inputs, describe, pitch_of
+
+__all__ = ["TurnCurve", "TurnRegion", "turn_region"]
+
+Mode = Literal["coast", "driven"]
+
+STEPS = 48  # continuation steps per curve (bounded loop)
+NEWTON = 4  # Newton iterations per step
+SCALE = np.array([1.0, 0.1, 0.1])  # arclength units of (speed [m/s], roll, steer [rad])
+FIRST_STEP, LARGEST_STEP = 0.1, 0.5  # arclength steps, in the units of SCALE
+DIFFERENCE = 1e-7  # the corrector's forward-difference step, in the units of SCALE
+TOLERANCE = 1e-9  # on the last Newton step, in the units of SCALE
+PARTIAL_STEP = (
+    1e-5  # central-difference step of the implicit derivatives' partials (units of SCALE; rig entries x max(|r|, 1))
+)
+_START, _TRACE, _TIP, _PEAK, _STOPPED = 0, 1, 2, 3, 4
+
+
+class TurnCurve(NamedTuple):
+    """A boundary curve of the region, from roll 0 towards the tip: `speed` [m/s], `roll`,
+    `steer` [rad], `steer_torque` [N m], each (..., STEPS); NaN after the curve's end."""
+
+    speed: Array
+    roll: Array
+    steer: Array
+    steer_torque: Array
+
+
+class TurnRegion(NamedTuple):
+    """The region of stable turns at constant steer torque in the (speed, roll) plane.
+
+    `hopf`, `fold`: the weave Hopf and capsize fold curves (`TurnCurve`); `tip`: the
+    `SteadyTurn` at the Bogdanov-Takens point where they meet; `largest_roll` [rad]: the
+    largest roll of a stable turn, at the speed `largest_roll_speed` [m/s]; `closed`:
+    both curves reached the tip within `STEPS` steps (otherwise a curve ends where the
+    budget ran out and `largest_roll` is only the largest roll traced). Right turns
+    (roll > 0); left turns mirror them. NaN where a curve or the tip was not found.
+    """
+
+    hopf: TurnCurve
+    fold: TurnCurve
+    tip: SteadyTurn
+    largest_roll: Array
+    largest_roll_speed: Array
+    closed: Array
+
+
+class _Point(NamedTuple):
+    """A turn at x = (v, roll, steer): the balance residual and what the region needs."""
+
+    balance: Array  # G: zero where a steer torque holds the turn
+    coefficients: Array  # (1, c1, c2, c3, c4) of the four eigenvalues' quartic
+    pitch: Array
+    torque: Array
+    yaw_rate_per_spin: Array
+
+
+def evaluate(r: reduced.Rig, x: Array, mode: Mode) -> _Point:
+    """The turn at x = (v, roll, steer) with the least-squares torque (exact where G = 0)."""
+    spin = x[0] / r.radii[0]
+    pitch, _ = pitch_of(r, x[1], x[2])
+    a0, a1, b, yaw = affine_balance(r, x[1], x[2], pitch)
+    a = a0 + spin * spin * a1
+    torque = -(a @ b) / (b @ b)
+    coefficients = characteristic(state_jacobian(r, x[1], x[2], pitch, spin, torque, mode))
+    return _Point((a[0] * b[1] - a[1] * b[0]) / (b @ b), coefficients, pitch, torque, yaw)
+
+
+def _hopf(c: Array) -> Array:
+    return c[1] * c[2] * c[3] - c[3] ** 2 - c[1] ** 2 * c[4]
+
+
+def _functions(point: _Point, curve) -> Array:
+    """(G, the curve's boundary function: H3 or c4, c3)."""
+    c = point.coefficients
+    return jnp.stack([point.balance, jnp.where(curve == 0, _hopf(c), c[4]), c[3]])
+
+
+def _newton(r, x, mode, curve, phase, anchor, tangent, step):
+    """(x, converged, point, gradients of (G, F) (2, 3)) after `NEWTON` iterations on (G, F,
+    the phase's condition: roll 0 at the start, the arclength while tracing, c3 at the
+    tip). The Jacobian of (G, F, c3) is a forward difference (values only, one vmapped
+    evaluation of 4 points: compiling the exact one, second derivatives of the equations
+    of motion, costs minutes); the root's accuracy is that of the residual regardless."""
+    offsets = jnp.concatenate([jnp.zeros((1, 3)), DIFFERENCE * jnp.diag(SCALE)])
+
+    def iteration(state, _):
+        x = state[0]
+        points = jax.vmap(lambda dx: evaluate(r, x + dx, mode))(offsets)
+        values = jax.vmap(lambda p: _functions(p, curve))(points)  # (4, 3)
+        rows = (values[1:] - values[0]).T / (DIFFERENCE * SCALE)  # (3, 3): d(G, F, c3) / dx
+        arc = tangent / SCALE
+        third_row = jnp.where(phase == _START, jnp.array([0.0, 1.0, 0.0]), jnp.where(phase == _TIP, rows[2], arc))
+        third = jnp.where(phase == _START, x[1], jnp.where(phase == _TIP, values[0, 2], arc @ (x - anchor) - step))
+        jacobian = jnp.stack([rows[0], rows[1], third_row])
+        change = jnp.linalg.solve(jacobian, jnp.stack([values[0, 0], values[0, 1], third]))
+        ok = jnp.all(jnp.isfinite(change))
+        point = jax.tree.map(lambda a: a[0], points)
+        return (
+            jnp.where(ok, x - change, x),
+            jnp.where(ok, jnp.max(jnp.abs(change / SCALE)), jnp.inf),
+            point,
+            rows[:2],
+        ), None
+
+    init = (x, jnp.inf, evaluate_zeros(), jnp.zeros((2, 3)))
+    (x, last, point, rows), _ = jax.lax.scan(iteration, init, None, length=NEWTON)
+    return x, last <= TOLERANCE, point, rows
+
+
+def evaluate_zeros() -> _Point:
+    zero = jnp.zeros(())
+    return _Point(zero, jnp.zeros(5), zero, zero, zero)
+
+
+def _tangent(rows: Array, previous: Array) -> Array:
+    """The unit tangent (in the units of SCALE) of {G = 0, F = 0}, oriented along `previous`."""
+    scaled = rows * SCALE
+    t = jnp.cross(scaled[0], scaled[1])
+    t = t / jnp.linalg.norm(t)
+    return jnp.where(t @ previous < 0, -t, t)
+
+
+class _State(NamedTuple):
+    x: Array
+    tangent: Array
+    step: Array
+    phase: Array
+    count: Array
+    monitor: Array  # c3 at x
+    points: Array  # (STEPS, 4): speed, roll, steer, torque
+    tip: Array  # (3,)
+    tip_point: _Point
+    peak_anchor: Array  # (3,) the last point before the roll's maximum on the curve
+    peak_tangent: Array  # (3,) the tangent there
+    bracket: Array  # (4,) arclength and tangent roll component on either side of the maximum
+    peak: Array  # (3,) the maximum (NaN if the roll has none inside the curve)
+
+
+def _trace(r: reduced.Rig, start_speed, curve, mode: Mode):
+    """(points (STEPS, 4), tip x (3,), tip data, peak x (3,)) of one boundary curve.
+
+    Phases: START (Newton at roll 0), TRACE (predictor-corrector steps until c3 <= 0),
+    TIP (Newton on (G, F, c3) from the crossing), then PEAK where the curve's roll has an
+    interior maximum (bracketed while tracing by the tangent's roll component turning
+    negative): false position (Illinois) on that component along the arclength from the
+    last point before it, each trial point corrected onto the curve."""
+
+    def body(s: _State, _):
+        tracing, peaking = s.phase == _TRACE, s.phase == _PEAK
+        lo, f_lo, hi, f_hi = (s.bracket[i] for i in range(4))
+        sigma = jnp.where(f_lo != f_hi, lo - f_lo * (hi - lo) / jnp.where(f_lo != f_hi, f_hi - f_lo, 1.0), lo)
+        anchor = jnp.where(peaking, s.peak_anchor, s.x)
+        direction = jnp.where(peaking, s.peak_tangent, s.tangent)
+        length = jnp.where(peaking, sigma, s.step)
+        guess = jnp.where(tracing | peaking, anchor + length * direction * SCALE, s.x)
+        newton_phase = jnp.where(peaking, _TRACE, s.phase)
+        x, ok, point, rows = _newton(r, guess, mode, curve, newton_phase, anchor, direction, length)
+        tangent = _tangent(rows, direction)
+        c3 = point.coefficients[3]
+        ok = ok & (x[0] > 0) & (jnp.abs(x[1]) < 1.4)
+        crossed = tracing & ok & (c3 <= 0)
+        keep = ok & ~crossed & ((s.phase == _START) | tracing)
+        record = jnp.array([x[0], x[1], x[2], point.torque])
+        points = s.points.at[jnp.minimum(s.count, STEPS - 1)].set(jnp.where(keep, record, s.points[s.count]))
+        at_tip = s.phase == _TIP
+        # a maximum of the roll between the previous point and this one (the first only)
+        found_peak = keep & tracing & (s.tangent[1] > 0) & (tangent[1] <= 0) & jnp.isnan(s.bracket[0])
+        # false position with the Illinois halving of the retained side's value
+        side = tangent[1] > 0
+        illinois = jnp.where(
+            side, jnp.array([sigma, tangent[1], hi, 0.5 * f_hi]), jnp.array([lo, 0.5 * f_lo, sigma, tangent[1]])
+        )
+        bracket = jnp.where(
+            found_peak,
+            jnp.stack([0.0, s.tangent[1], s.step, tangent[1]]),
+            jnp.where(peaking & ok, illinois, s.bracket),
+        )
+        # on crossing: the tip's Newton starts from the linear interpolation of c3 to zero
+        weight = s.monitor / jnp.where(s.monitor - c3 == 0, 1.0, s.monitor - c3)
+        failed = ~ok & ((s.phase == _START) | tracing) & (s.step <= FIRST_STEP / 64)
+        after_tip = jnp.where(jnp.isnan(s.bracket[0]), _STOPPED, _PEAK)
+        phase = jnp.where(
+            crossed,
+            _TIP,
+            jnp.where(
+                keep,
+                _TRACE,
+                jnp.where(failed | (peaking & ~ok), _STOPPED, jnp.where(at_tip & ok, after_tip, s.phase)),
+            ),
+        )
+        progress = jnp.all(jnp.isfinite(x))
+        new_x = jnp.where(crossed, s.x + weight * (x - s.x), jnp.where(keep | (at_tip & progress), x, s.x))
+        return _State(
+            x=new_x,
+            tangent=jnp.where(keep, tangent, s.tangent),
+            step=jnp.where(keep, jnp.minimum(1.5 * s.step, LARGEST_STEP), jnp.where(ok, s.step, s.step / 2)),
+            phase=phase,
+            count=s.count + keep,
+            monitor=jnp.where(keep, c3, s.monitor),
+            points=points,
+            tip=jnp.where(at_tip & ok, x, s.tip),
+            tip_point=jax.tree.map(lambda a, b: jnp.where(at_tip & ok, a, b), point, s.tip_point),
+            peak_anchor=jnp.where(found_peak, s.x, s.peak_anchor),
+            peak_tangent=jnp.where(found_peak, s.tangent, s.peak_tangent),
+            bracket=bracket,
+            peak=jnp.where(peaking & ok, x, s.peak),
+        ), None
+
+    nan3 = jnp.full(3, jnp.nan)
+    init = _State(
+        x=jnp.stack([start_speed, 0.0, 0.0]),
+        tangent=jnp.array([0.0, 1.0, 0.0]),
+        step=jnp.asarray(FIRST_STEP),
+        phase=jnp.asarray(_START),
+        count=jnp.asarray(0),
+        monitor=jnp.asarray(jnp.inf),
+        points=jnp.full((STEPS, 4), jnp.nan),
+        tip=nan3,
+        tip_point=evaluate_zeros(),
+        peak_anchor=nan3,
+        peak_tangent=nan3,
+        bracket=jnp.full(4, jnp.nan),
+        peak=nan3,
+    )
+    final, _ = jax.lax.scan(body, init, None, length=STEPS)
+    return final.points, final.tip, final.tip_point, final.peak
+
+
+# --------------------------------------------------------------------------- upright speeds
+
+
+def upright_speeds(r: reduced.Rig, mode: Mode) -> tuple[Array, Array]:
+    """(weave, capsize) speeds [m/s] of upright running, from the Jacobian at speeds 0 and 1
+    (the linear model's J(v) = [[0, I], [A0 + v^2 A2, v B1]]), bracketed on a speed grid and
+    refined by bisection; NaN where absent. Only starting points: the continuation's first
+    Newton solve makes them exact."""
+    zero = jnp.zeros(())
+    jacobians = jax.vmap(lambda s: state_jacobian(r, zero, zero, zero, s, zero, "driven"))(jnp.array([0.0, 1.0]))
+    a0 = jacobians[0, 2:, :2]
+    a2 = (jacobians[1, 2:, :2] - a0) / r.radii[0] ** 2  # per (m/s)^2: v = R_r s
+    b1 = jacobians[1, 2:, 2:] / r.radii[0]  # per m/s
+
+    def functions(v):
+        top = jnp.concatenate([jnp.zeros((2, 2)), jnp.eye(2)], axis=1)
+        j = jnp.concatenate([top, jnp.concatenate([a0 + v * v * a2, v * b1], axis=1)], axis=0)
+        c = characteristic(j)
+        return jnp.stack([_hopf(c), -c[4], c[3] / c[1]])
+
+    grid = jnp.linspace(0.05, 20.0, 400)
+    values = jax.vmap(functions)(grid)
+    up_weave = (values[:-1, 0] < 0) & (values[1:, 0] >= 0) & (values[1:, 2] > 0)  # the pair turns stable
+    first_weave = jnp.argmax(up_weave)
+    floor = jnp.where(jnp.any(up_weave), first_weave, 0)
+    up_capsize = (values[:-1, 1] < 0) & (values[1:, 1] >= 0) & (jnp.arange(399) >= floor)  # c4 turns negative
+
+    def bisect(index, which):
+        def halve(bounds, _):
+            lo, hi = bounds
+            mid = 0.5 * (lo + hi)
+            same = jnp.sign(functions(mid)[which]) == jnp.sign(functions(lo)[which])
+            return (jnp.where(same, mid, lo), jnp.where(same, hi, mid)), None
+
+        (lo, hi), _ = jax.lax.scan(halve, (grid[index], grid[index + 1]), None, length=40)
+        return 0.5 * (lo + hi)
+
+    weave = jnp.where(jnp.any(up_weave), bisect(first_weave, 0), jnp.nan)
+    capsize = jnp.where(jnp.any(up_capsize), bisect(jnp.argmax(up_capsize), 1), jnp.nan)
+    del mode  # upright, the spin decouples: both modes share these speeds
+    return weave, capsize
+
+
+# --------------------------------------------------------------------------- the region
+
+
+def _largest_roll(points, tip, tip_found, peaks) -> tuple[Array, Array, Array, Array]:
+    """(largest roll, its speed, the maximum's x (3,), whether it is the tip): the tip's
+    roll, or an interior maximum of the roll on either curve (the refined `peaks`; the
+    largest traced point where a curve's maximum was not bracketed)."""
+    rolls = jnp.where(jnp.isnan(points[..., 1]), -jnp.inf, points[..., 1])  # (2, STEPS)
+    curve, k = jnp.unravel_index(jnp.argmax(rolls), rolls.shape)
+    discrete = points[curve, k, :3]
+    peak_rolls = jnp.where(jnp.isnan(peaks[:, 1]), -jnp.inf, peaks[:, 1])
+    peak_curve = jnp.argmax(peak_rolls)
+    use_peak = peak_rolls[peak_curve] >= rolls[curve, k]
+    best = jnp.where(use_peak, peaks[peak_curve], discrete)
+    best_curve = jnp.where(use_peak, peak_curve, curve)
+    use_tip = tip_found & (tip[1] >= best[1])
+    return jnp.where(use_tip, tip[1], best[1]), jnp.where(use_tip, tip[0], best[0]), best, use_tip, best_curve
+
+
+def region(r: reduced.Rig, mode: Mode) -> tuple[TurnRegion, Array]:
+    """(the region, aux (9,): tip x, the largest roll's x, whether that is the tip,
+    whether the tip was found, the curve of the maximum), for `region_tangent`."""
+    weave, capsize = upright_speeds(r, mode)
+    starts = jnp.stack([jnp.where(jnp.isnan(weave), 1.0, weave), jnp.where(jnp.isnan(capsize), 1.0, capsize)])
+    points, tips, tip_points, peaks = jax.vmap(lambda v, curve: _trace(r, v, curve, mode))(starts, jnp.arange(2))
+    points = jnp.where(jnp.isnan(jnp.stack([weave, capsize]))[:, None, None], jnp.nan, points)
+    # the tip: from the fold's end (the Hopf's where the fold has none)
+    use_fold = jnp.all(jnp.isfinite(tips[1]))
+    tip = jnp.where(use_fold, tips[1], tips[0])
+    point = jax.tree.map(lambda a: jnp.where(use_fold, a[1], a[0]), tip_points)
+    found = jnp.all(jnp.isfinite(tip))
+    tip = jnp.where(found, tip, jnp.nan)
+    tip_turn = describe(
+        r, tip[1], tip[2], point.pitch, tip[0] / r.radii[0], point.torque, point.yaw_rate_per_spin, found
+    )
+    largest, largest_speed, best, use_tip, best_curve = _largest_roll(points, tip, found, peaks)
+    curves = [TurnCurve(*(points[i, :, k] for k in range(4))) for i in range(2)]
+    closed = jnp.all(jnp.isfinite(tips))
+    aux = jnp.concatenate([tip, best, jnp.stack([use_tip, found, best_curve]).astype(jnp.float64)])
+    return TurnRegion(curves[0], curves[1], tip_turn, largest, largest_speed, closed), aux
+
+
+# --------------------------------------------------------------------------- implicit derivatives
+
+
+def _outputs(r: reduced.Rig, x: Array, mode: Mode) -> Array:
+    """(G, H3, c4, c3, pitch, torque, yaw rate per spin) of the turn at x = (v, roll, steer)."""
+    point = evaluate(r, x, mode)
+    c = point.coefficients
+    return jnp.stack([point.balance, _hopf(c), c[4], c[3], point.pitch, point.torque, point.yaw_rate_per_spin])
+
+
+def _partials(r: reduced.Rig, x: Array, mode: Mode) -> tuple[Array, Array]:
+    """(d outputs / dx (7, 3), d outputs / d rig entries (7, n)) by central differences of
+    the exact first-order `_outputs` (one vmapped evaluation of 6 + 2n points)."""
+    flat, unravel = ravel_pytree(r)
+    n = flat.size
+    hx = PARTIAL_STEP * SCALE
+    hr = PARTIAL_STEP * jnp.maximum(jnp.abs(flat), 1.0)
+    dx = jnp.concatenate([jnp.diag(hx), -jnp.diag(hx), jnp.zeros((2 * n, 3))])
+    dr = jnp.concatenate([jnp.zeros((6, n)), jnp.diag(hr), -jnp.diag(hr)])
+    values = jax.vmap(lambda a, b: _outputs(unravel(flat + b), x + a, mode))(dx, dr)
+    return (values[:3] - values[3:6]).T / (2 * hx), (values[6 : 6 + n] - values[6 + n :]).T / (2 * hr)
+
+
+def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Array, mode: Mode) -> TurnRegion:
+    """The tangent of `region` along the rig tangent dr, by implicit differentiation: the
+    tip solves K = (G, c4, c3) = 0, so dx = -K_x^-1 K_r dr; an interior maximum of the
+    roll on a curve C = (G, F) = 0 moves by -mu . C_r dr with C_x^T mu = e_roll (the
+    envelope theorem). Linear in dr (the partials are evaluated at the primal only), so
+    reverse mode transposes it. The curve points carry no derivative (docs/steady_turns.md)."""
+    tip, best = aux[:3], aux[3:6]
+    use_tip, found, curve = aux[6] > 0, aux[7] > 0, aux[8]
+    safe = lambda x: jnp.where(jnp.all(jnp.isfinite(x)), x, jnp.array([3.0, 0.1, 0.03]))  # noqa: E731
+    jx, jr = jax.vmap(lambda x: _partials(r, x, mode))(jnp.stack([safe(tip), safe(best)]))
+    change = jr @ ravel_pytree(dr)[0]  # (2, 7): the outputs' change at fixed x
+    tip_rows = jnp.array([0, 2, 3])
+    dtip = -jnp.linalg.solve(jx[0][tip_rows], change[0][tip_rows])
+    dtip = jnp.where(found, dtip, 0.0)
+    dpitch, dtorque, dyaw = jx[0][4:] @ dtip + change[0][4:]
+    rows = jnp.where(curve == 0, jnp.array([0, 1]), jnp.array([0, 2]))
+    mu = jnp.linalg.lstsq(jx[1][rows].T, jnp.array([0.0, 1.0, 0.0]))[0]
+    dinterior = -mu @ change[1][rows]
+
+    def tip_turn(r, x, pitch, torque, yaw):
+        return describe(r, x[1], x[2], pitch, x[0] / r.radii[0], torque, yaw, found)
+
+    pitch, torque, yaw = _outputs(r, safe(tip), mode)[4:]
+    _, dturn = jax.jvp(tip_turn, (r, safe(tip), pitch, torque, yaw), (dr, dtip, dpitch, dtorque, dyaw))
+    dturn = jax.tree.map(lambda d: d if d.dtype == jax.dtypes.float0 else jnp.where(found, d, 0.0), dturn)
+    zero_curve = jax.tree.map(jnp.zeros_like, region_.hopf)
+    return TurnRegion(
+        hopf=zero_curve,
+        fold=zero_curve,
+        tip=dturn,
+        largest_roll=jnp.where(use_tip, dtip[1], dinterior),
+        largest_roll_speed=jnp.where(use_tip, dtip[0], 0.0),
+        closed=np.zeros((), jax.dtypes.float0),
+    )
+
+
+def _region_coast(r):
+    return region(r, "coast")
+
+
+def _region_driven(r):
+    return region(r, "driven")
+
+
+_KERNELS = {"coast": _region_coast, "driven": _region_driven}
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _tangents(mode: Mode, mb: Multibody, dmb: Multibody, regions: TurnRegion, aux: Array) -> TurnRegion:
+    """`region_tangent` over the bicycle's batch (flattened like `batch_apply`)."""
+    shape = batch_shape(mb)
+    flat = lambda x: jnp.broadcast_to(x, shape + jnp.shape(x)[len(shape) :]).reshape(-1, *jnp.shape(x)[len(shape) :])  # noqa: E731
+
+    def one(m, dm, region_, aux_):
+        r, dr = jax.jvp(reduced.rig, (m,), (dm,))
+        return region_tangent(r, dr, region_, aux_, mode)
+
+    leaves = lambda tree: jax.tree.map(lambda x: jnp.broadcast_to(x, shape).reshape(-1), tree)  # noqa: E731
+    out = jax.vmap(one)(leaves(mb), leaves(dmb), jax.tree.map(flat, regions), flat(aux))
+    return jax.tree.map(lambda x: x.reshape(*shape, *x.shape[1:]), out)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _region_of(mode: Mode, mb: Multibody) -> TurnRegion:
+    return batch_apply(_KERNELS[mode], mb)[0]
+
+
+@_region_of.defjvp
+def _region_of_jvp(mode, primals, tangents):
+    (mb,), (dmb,) = primals, tangents
+    regions, aux = batch_apply(_KERNELS[mode], mb)  # the compiled primal, reused
+    return regions, _tangents(mode, mb, dmb, regions, aux)
+
+
+def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[str, float], list[dict]]:
+    """(key numbers, curve rows) of one region, for the command line: the upright weave and
+    capsize speeds, the tip, the largest stable roll [deg] and, at `roll` [rad], the
+    stable speeds (the boundary's lowest and highest crossings of that roll, linear
+    between the curve points; NaN where it has none); rows of
+    (curve, speed, roll, steer, steer_torque)."""
+    curves = {name: np.stack([np.asarray(x) for x in getattr(region, name)], 1) for name in ("hopf", "fold")}
+    curves = {name: c[np.isfinite(c[:, 1])] for name, c in curves.items()}
+    tip = region.tip
+    summary = {
+        "weave speed [m/s]": curves["hopf"][0, 0] if len(curves["hopf"]) else np.nan,
+        "capsize speed [m/s]": curves["fold"][0, 0] if len(curves["fold"]) else np.nan,
+        "tip speed [m/s]": float(tip.speed),
+        "tip roll [deg]": float(np.degrees(tip.roll)),
+        "tip steer [deg]": float(np.degrees(tip.steer)),
+        "tip steer torque [N m]": float(tip.steer_torque),
+        "largest roll [deg]": float(np.degrees(region.largest_roll)),
+        "largest roll speed [m/s]": float(region.largest_roll_speed),
+        "closed (both curves reach the tip)": float(region.closed),
+    }
+    if roll is not None:  # the boundary's crossings of that roll, linear between the points
+        crossings = []
+        for c in curves.values():
+            a, b = c[:-1], c[1:]
+            hit = (a[:, 1] - roll) * (b[:, 1] - roll) <= 0
+            weight = (roll - a[hit, 1]) / np.where(b[hit, 1] == a[hit, 1], 1.0, b[hit, 1] - a[hit, 1])
+            crossings += list(a[hit, 0] + weight * (b[hit, 0] - a[hit, 0]))
+        edges = (min(crossings), max(crossings)) if len(crossings) >= 2 else (np.nan, np.nan)
+        summary |= {"stable from [m/s]": float(edges[0]), "stable to [m/s]": float(edges[1])}
+    names = ("speed", "roll", "steer", "steer_torque")
+    rows = [{"curve": name, **dict(zip(names, map(float, row)))} for name, c in curves.items() for row in c]
+    return summary, rows
+
+
+def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast") -> TurnRegion:
+    """The region of stable steady turns at constant steer torque, in the (speed, roll) plane.
+
+    Traces the weave Hopf and capsize fold curves by pseudo-arclength continuation from
+    the upright weave and capsize speeds (roll 0) to the Bogdanov-Takens point where they
+    meet (module docstring); `mode` "coast" (rear wheel free) or "driven" (its spin rate
+    held). Returns a `TurnRegion`. Batched over the bicycle's batch shape; compiled once
+    per mode. `largest_roll`, `largest_roll_speed` and the tip's speed, roll and steer are
+    differentiable with respect to the bicycle (implicit differentiation).
+    """
+    check_mode("turn_region", mode)
+    return _region_of(mode, *check_inputs("turn_region", bike))
