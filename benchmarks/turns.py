@@ -4,7 +4,8 @@ Measures, in one run on the same machine:
 
 * batched `steady_turn` + `turn_eigenvalues` (coasting) over N (roll, steer) points after
   compilation (turns per second), and the compile times;
-* `turn_region` of the benchmark bicycle (both curves and the tip), after compilation;
+* `turn_region` of the benchmark bicycle (both curves and the tip), after compilation
+  (full mode only);
 * the baseline, point by point as research codes do it, on the same JAX equations
   (`_multibody.reduced`, jitted): SciPy `fsolve` for (pitch, s, T) on the front contact
   height and the two accelerations, then a forward finite-difference Jacobian of the
@@ -81,10 +82,6 @@ def main() -> None:
     both = lambda: bikejax.turn_eigenvalues(bike, bikejax.steady_turn(bike, roll, steer))  # noqa: E731
     rate = n / best_time(both, 1 if args.quick else 3)
 
-    region = lambda: bikejax.turn_region(bike)  # noqa: E731
-    compile_region = compile_time(region)
-    region_s = best_time(region, 1 if args.quick else 3)
-
     solve = _baseline(bike)
     start = time.perf_counter()
     baseline_values = [solve(float(a), float(d)) for a, d in zip(roll[:n_baseline], steer[:n_baseline])]
@@ -99,14 +96,16 @@ def main() -> None:
         "turns": n,
         "compile_steady_turn_s": round(compile_turn, 2),
         "compile_turn_eigenvalues_s": round(compile_eigen, 2),
-        "compile_turn_region_s": round(compile_region, 2),
         "turns_with_eigenvalues_per_s": round(rate, 1),
-        "region_s": round(region_s, 3),
         "baseline_turns_per_s": round(baseline_rate, 2),
         "speedup_vs_baseline": round(rate / baseline_rate, 1),
         "baseline_max_eigenvalue_difference": difference,
-        "region_tip_speed": float(region().tip.speed),
     }
+    if not args.quick:  # the region's compile alone takes 1-2 minutes on a 2-core CPU
+        region = lambda: bikejax.turn_region(bike)  # noqa: E731
+        result["compile_turn_region_s"] = round(compile_time(region), 2)
+        result["region_s"] = round(best_time(region, 3), 3)
+        result["region_tip_speed"] = float(region().tip.speed)
     report(result, args.json)
 
 
