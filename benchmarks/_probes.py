@@ -254,7 +254,7 @@ ok = all(np.allclose(np.sort_complex(back[i, :2]), np.sort_complex(-forward[i, :
 print('weave columns hold the time-reversed weave' if ok else f'weave columns at -10 m/s: {back[0, :2]}')
 """
 INFLUENCE_ONE_VALID = """
-r = bikejax.influence_index(bikejax.to_multibody(bikejax.benchmark()), ['R_f'], kappa=[1.0, 3.0, 10.0])
+r = bikejax.influence_index(bikejax.benchmark(), ['lam'], kappa=[1.0, 6.0, 10.0])  # lam < pi/2 only at 1
 print('valid', r.valid.tolist(), 'index', float(r.index[0]), r.rows()[0].get('reason', ''))
 """
 DISTRIBUTED = """

@@ -39,7 +39,10 @@ def bike_from_argument(text: str) -> Benchmark:
     path = Path(text)
     if not path.exists():
         raise CommandError(f"--bike: {text!r} is neither {' nor '.join(BUILTIN_BIKES)} nor an existing file")
-    return load(path, strict=False)
+    try:
+        return load(path, strict=False)
+    except (OSError, ValueError) as error:
+        raise CommandError(f"--bike: {error}") from error
 
 
 MAX_SPEED = 1e6  # [m/s] the closed-form roots are checked against numpy's eig to 1e-11 up to here
@@ -320,11 +323,16 @@ def _influence(args: argparse.Namespace) -> None:
 
 def _simulate(args: argparse.Namespace) -> None:
     """`bikejax simulate`: a nonlinear run beside the linear model from the same perturbation."""
-    from ._simulate.integrate import RESULTS, simulate, simulate_linear
+    from ._simulate.integrate import DEFAULT_MAX_STEPS, RESULTS, simulate, simulate_linear
 
     bike = bike_from_argument(args.bike)
     if args.save_every < 1:
         raise CommandError(f"--save-every: must be a positive integer, got {args.save_every}")
+    if args.dt > 0 and args.t_final / args.dt > DEFAULT_MAX_STEPS:  # else simulate names the bad --dt
+        raise CommandError(
+            f"--t-final: {args.t_final:g} s at --dt {args.dt:g} s is {args.t_final / args.dt:.4g} steps, more than "
+            f"{DEFAULT_MAX_STEPS}; shorten --t-final or take a larger --dt"
+        )
     common = dict(roll=args.roll, steer=args.steer, roll_rate=args.roll_rate, steer_rate=args.steer_rate)
     torques = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
     run = simulate(

@@ -71,6 +71,8 @@ OPTIMIZE = ["optimize", "--objective", "band-width", "--free", "c"]
         ([*OPTIMIZE, "--output", "/proc/x.txt"], "--output"),
         (["simulate", "--plot", "/proc/x.png"], "--plot"),
         (["simulate", "--csv", "DIR"], "--csv"),
+        (["simulate", "--t-final", "1e7"], "--t-final"),
+        (["stability", "--bike", "DIR"], "--bike"),
     ],
 )
 def test_cli_errors_come_first_in_one_line(argv, option, tmp_path, monkeypatch, capsys, no_computation):
