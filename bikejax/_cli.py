@@ -48,6 +48,7 @@ def bike_from_argument(text: str) -> Benchmark:
 MAX_SPEED = 1e6  # [m/s] the closed-form roots are checked against numpy's eig to 1e-11 up to here
 MAX_SPEEDS = 10_000_000  # --speeds count: with --csv, streamed chunk by chunk
 MAX_HELD_SPEEDS = 100_000  # with --json or --plot, where every eigenvalue is held in memory
+MAX_RECOVERY_SPEEDS = 10_000  # --speeds count of `recovery`: speeds x --members runs per bisection round
 SPEED_CHUNK = 65_536  # speeds per compiled eigenvalue call (one shape, bounded memory)
 MAX_KAPPA = 10_001  # --kappa count: 28 parameters x count variants, built in memory
 
@@ -399,9 +400,15 @@ def _recovery(args: argparse.Namespace) -> None:
     from ._studies.tables import write_csv, write_json
 
     bike = bike_from_argument(args.bike)
+    speeds = speed_grid(args.speeds)
+    if speeds.count > MAX_RECOVERY_SPEEDS:
+        raise CommandError(
+            f"--speeds: at most {MAX_RECOVERY_SPEEDS} speeds for recovery (each a batch of nonlinear runs), "
+            f"got {speeds.count}"
+        )
     with tqdm(total=args.rounds, desc="bisection rounds", unit="round", file=sys.stderr) as bar:
         result = recovery_boundary(
-            bike, speed_grid(args.speeds).values(), kick_range=(args.kick_min, args.kick_max), rounds=args.rounds,
+            bike, speeds.values(), kick_range=(args.kick_min, args.kick_max), rounds=args.rounds,
             members=args.members, mode=args.mode, t_final=args.t_final, dt=args.dt,
             progress=lambda done, _: bar.update(done - bar.n),
         )  # fmt: skip

@@ -73,6 +73,7 @@ OPTIMIZE = ["optimize", "--objective", "band-width", "--free", "c"]
         (["simulate", "--csv", "DIR"], "--csv"),
         (["simulate", "--t-final", "1e7"], "--t-final"),
         (["stability", "--bike", "DIR"], "--bike"),
+        (["recovery", "--speeds", "1:10:100000"], "--speeds"),
     ],
 )
 def test_cli_errors_come_first_in_one_line(argv, option, tmp_path, monkeypatch, capsys, no_computation):
