@@ -25,8 +25,11 @@ BATCHED = (
 )  # fmt: skip
 
 
-def _run_chunk(mb: Multibody, values: dict[str, Any], saveat: Any, static: tuple) -> Trajectory:
+def _run_chunk(mb: Multibody, values: dict[str, Any], times: Any, static: tuple) -> Trajectory:
+    """The vmapped runs; `times` the traced save times, or None where `static` holds the
+    number of samples as "saveat" (it sets the output shape)."""
     options = dict(static)
+    saveat = options.pop("saveat", times)
 
     def one(mb, values):
         values = dict(values)
@@ -92,7 +95,9 @@ def simulate_batch(
     batched |= {k: kwargs.pop(k) for k in BATCHED if k in kwargs and not callable(kwargs[k]) and kwargs[k] is not None}
     batched = {k: np.asarray(v, dtype=np.float64 if k != "max_steps" else np.int64) for k, v in batched.items()}
     saveat = kwargs.pop("saveat", None)
-    if saveat is not None and not isinstance(saveat, (int, np.integer)):
+    if isinstance(saveat, (int, np.integer)):  # a number of samples sets the output shape: static
+        kwargs["saveat"], saveat = int(saveat), None
+    elif saveat is not None:  # save times are traced
         saveat = np.asarray(saveat, dtype=np.float64)
     sizes = {k: v.shape[0] for k, v in batched.items() if v.ndim}
     sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(mb.names(), jax.tree.leaves(mb)) if np.ndim(v)}

@@ -208,3 +208,16 @@ def test_bad_adaptive_inputs_raise_naming_the_argument(kwargs, message):
     args = dict(speed=SPEED, t_final=1.0) | kwargs
     with pytest.raises(ValueError, match=message):
         bikejax.simulate(MB, args.pop("speed"), args.pop("t_final"), **args)
+
+
+def test_simulate_batch_equals_single_runs_with_a_number_of_samples():
+    """`simulate_batch` in chunks (of 1 here, with padding) gives each run as `simulate`
+    does, `saveat=5` samples each, and every run its own status (one falls)."""
+    rates = [0.2, 3.0]
+    batch = bikejax.simulate_batch(MB, 2.0, 1.5, roll_rate=rates, saveat=5, chunk_size=1)
+    assert batch.t.shape == (2, 5)
+    for i, rate in enumerate(rates):
+        single = bikejax.simulate(MB, 2.0, 1.5, roll_rate=rate, saveat=5)
+        assert int(batch.status[i]) == int(single.status)
+        np.testing.assert_allclose(batch.roll[i], single.roll, rtol=0, atol=1e-12)
+    assert [RESULTS(int(s)) for s in batch.status] == [RESULTS.ok, RESULTS.fallen]
