@@ -327,8 +327,7 @@ def _simulate(args: argparse.Namespace) -> None:
     from ._simulate.integrate import DEFAULT_MAX_STEPS, RESULTS, simulate, simulate_linear
 
     bike = bike_from_argument(args.bike)
-    if args.save_every < 1:
-        raise CommandError(f"--save-every: must be a positive integer, got {args.save_every}")
+    positive_integer("--save-every", args.save_every)
     if args.dt > 0 and args.t_final / args.dt > DEFAULT_MAX_STEPS:  # else simulate names the bad --dt
         raise CommandError(
             f"--t-final: {args.t_final:g} s at --dt {args.dt:g} s is {args.t_final / args.dt:.4g} steps, more than "

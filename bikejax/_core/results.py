@@ -11,8 +11,6 @@ from __future__ import annotations
 
 import enum
 
-import numpy as np
-
 __all__ = ["RESULTS"]
 
 _MESSAGES = {
@@ -71,8 +69,3 @@ class RESULTS(enum.IntEnum):
 
     def __str__(self) -> str:
         return self.name
-
-    @classmethod
-    def describe(cls, status) -> list[str]:
-        """'name: message' for each status value of an array (any shape), flattened."""
-        return [f"{cls(int(s)).name}: {cls(int(s)).message}" for s in np.ravel(np.asarray(status))]

@@ -87,7 +87,7 @@ def handling_level(hqm: ArrayLike) -> Array:
 def _quality(bike: Benchmark, speed: Array, omega: Array):
     def one(b, v):
         candidates = rider_candidates(b, v)
-        _, slot = select(candidates)
+        slot = select(candidates)
         gains = gains_of(slot, jnp.sum(candidates.valid))
         safe = jax.tree.map(lambda x: jnp.where(slot.valid, x, 0.0), gains)
         eigenvalues = jnp.linalg.eigvals(closed_loop_matrix(b, v, safe))
@@ -124,7 +124,7 @@ def _peaks(bike: Benchmark, speed: Array) -> tuple[Array, Array]:
     """(peak HQM, admissible) for flattened bicycles and speeds."""
 
     def one(b, v):
-        _, slot = select(rider_candidates(b, v))
+        slot = select(rider_candidates(b, v))
         return slot.peak, slot.valid
 
     return jax.vmap(one)(bike, speed)
@@ -167,8 +167,8 @@ def handling_bounds(bike: Benchmark, free: tuple[str, ...] = ("c", "w", "lam", "
     """The bounds of the published optimal-handling design (Moore, Hubbard, Hess 2016) for the
     free `Benchmark` parameters among c, w, lam, rF: the wheelbase at least the x of the mass
     centre of the rear and front frames, w >= (mH xH + mB xB) / (mH + mB) [m] (the rider sits
-    ahead of the rear contact), lam in (0, pi/2) and rF > 0 (the physical ranges; the paper
-    allows |lam| <= pi/2, the benchmark parameterization needs lam > 0); trail c free."""
+    ahead of the rear contact), lam in (0, pi/2) and rF > 0 (the published design space: a steer axis tilted
+    backwards, though `Benchmark` accepts |lam| < pi/2); trail c free."""
     w_min = float((np.asarray(bike.mH) * bike.xH + np.asarray(bike.mB) * bike.xB) / (bike.mH + bike.mB))
     table = {"w": (w_min, math.inf), "lam": (0.0, math.pi / 2), "rF": (0.0, math.inf), "c": (-math.inf, math.inf)}
     return {name: table[name] for name in free if name in table}

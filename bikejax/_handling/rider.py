@@ -358,10 +358,10 @@ def rider_candidates(bike: Benchmark, speed: Array) -> Candidates:
     )  # fmt: skip
 
 
-def select(candidates: Candidates) -> tuple[Array, Candidates]:
-    """(index, the slot): the admissible gain set of least peak HQM (slot 0, flagged, if none)."""
+def select(candidates: Candidates) -> Candidates:
+    """The slot of the admissible gain set of least peak HQM (slot 0, flagged, if none)."""
     index = jnp.argmin(jax.lax.stop_gradient(candidates.peak))
-    return index, jax.tree.map(lambda x: x[index], candidates)
+    return jax.tree.map(lambda x: x[index], candidates)
 
 
 def closed_loop_matrix(bike: Benchmark, speed: Array, gains: RiderGains) -> Array:
@@ -423,7 +423,7 @@ def gains_of(slot: Candidates, count: Array) -> RiderGains:
 def _gains(bike: Benchmark, speed: Array) -> RiderGains:
     def one(b, v):
         candidates = rider_candidates(b, v)
-        _, slot = select(candidates)
+        slot = select(candidates)
         return gains_of(slot, jnp.sum(candidates.valid))
 
     return jax.vmap(one)(bike, speed)

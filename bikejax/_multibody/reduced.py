@@ -314,6 +314,9 @@ def _array_jvp(generic):
     return rule
 
 
+front_height_arrays = functools.partial(_front_height, array_ops)  # the array form of `front_height`
+
+
 def front_height(r: Rig, lean, steer, pitch):
     """Height [m] of the front wheel's lowest point: the holonomic condition on the pitch."""
     return _front_height(tuple_ops, r, lean, steer, pitch)
@@ -335,7 +338,7 @@ def solve_pitch(r: Rig, lean, steer, pitch, iterations: int):
 def _solve_pitch_jvp(iterations, primals, tangents):
     r, lean, steer, _ = primals
     pitch, gap = solve_pitch(*primals, iterations)
-    height = functools.partial(_front_height, array_ops)
+    height = front_height_arrays
     zero_r = jax.tree.map(jnp.zeros_like, r)
     _, change = jax.jvp(height, (r, lean, steer, pitch), (*tangents[:3], jnp.zeros_like(pitch)))
     _, slope = jax.jvp(
@@ -361,7 +364,6 @@ rates.defjvp(_array_jvp(_rates))
 derivative.defjvp(_array_jvp(_derivative))
 _rates_arrays = functools.partial(_rates, array_ops)  # the array forms alone: tests and benchmarks
 _derivative_arrays = functools.partial(_derivative, array_ops)
-front_height_arrays = functools.partial(_front_height, array_ops)  # the array form of `front_height`
 
 
 def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, Array]:

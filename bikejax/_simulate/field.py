@@ -14,7 +14,7 @@ output is checked when traced).
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, Literal, NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +24,7 @@ from .._multibody import reduced as reduced
 
 __all__ = ["Drive", "initial_state", "observed", "project", "vector_field"]
 
-Mode = Literal["driven", "coast"]
+Mode = reduced.Mode  # "driven" or "coast"
 
 NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
 INITIAL_NEWTON = 6  # rounds of NEWTON iterations from pitch 0 for the initial conditions (a loop: one trace)

@@ -51,7 +51,7 @@ from .tableaus import TABLEAUS
 
 __all__ = ["RESULTS", "Event", "SimulationError", "Trajectory", "simulate", "simulate_linear"]
 
-Mode = Literal["driven", "coast"]
+Mode = reduced.Mode  # "driven" or "coast"
 Torque = float | Any | None
 
 DEFAULT_SAMPLES = 501  # saved samples of an adaptive run, evenly spaced over [0, t_final]

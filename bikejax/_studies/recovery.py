@@ -95,7 +95,7 @@ def _recovered_batch(
         roll, steer, roll_rate, steer_rate = (kick * direction[i] for i in range(4))
         run = simulate(
             mb, speed, t_final, dt, roll=roll, steer=steer, roll_rate=roll_rate, steer_rate=steer_rate,
-            mode=mode, save_every=save_every, fall_angle=fall_angle,
+            mode=mode, save_every=save_every, fall_angle=fall_angle, diagnostics=False,
         )  # fmt: skip
         return recovered(run, decay=decay)
 

@@ -24,7 +24,7 @@ turned round, they only name the columns: the complex pair first).
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -38,7 +38,7 @@ from .steady import SteadyTurn, batch_apply, check_inputs
 
 __all__ = ["turn_eigenvalues"]
 
-Mode = Literal["coast", "driven"]
+Mode = reduced.Mode  # "driven" or "coast"
 _STATES = {"driven": (reduced.LEAN, reduced.STEER, reduced.LEAN_RATE, reduced.STEER_RATE)}
 _STATES["coast"] = (*_STATES["driven"], reduced.REAR_SPIN_RATE)
 
@@ -70,10 +70,10 @@ def characteristic(jacobian: Array) -> Array:
     4x4 J; of a 5x5 coasting J with its zero eigenvalue deflated). Faddeev-LeVerrier."""
     n = jacobian.shape[-1]
     coefficients, m = [jnp.ones(())], jnp.zeros_like(jacobian)
-    for k in range(1, n + 1):
+    for k in range(1, 5):  # c5 (= -det J, zero when coasting) is not needed
         m = jacobian @ m + coefficients[-1] * jnp.eye(n)
         coefficients.append(-jnp.trace(jacobian @ m) / k)
-    return jnp.stack(coefficients[:5])
+    return jnp.stack(coefficients)
 
 
 def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode) -> Array:
@@ -107,8 +107,8 @@ def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode =
     Differentiable with respect to the bicycle and the turn.
     """
     check_mode("turn_eigenvalues", mode)
-    if not all(hasattr(turn, name) for name in ("roll", "steer", "pitch", "spin_rate", "steer_torque")):
-        raise TypeError(f"turn_eigenvalues: expected a SteadyTurn, got {type(turn).__name__}")
     names = ("roll", "steer", "pitch", "spin_rate", "steer_torque")
+    if not all(hasattr(turn, name) for name in names):
+        raise TypeError(f"turn_eigenvalues: expected a SteadyTurn, got {type(turn).__name__}")
     fields = {name: getattr(turn, name) for name in names}
     return batch_apply(_KERNELS[mode], *check_inputs("turn_eigenvalues", bike, scalars=False, **fields))

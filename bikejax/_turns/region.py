@@ -30,7 +30,7 @@ as objectives; the other curve points carry no derivative.
 from __future__ import annotations
 
 import functools
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -46,7 +46,7 @@ from .steady import SteadyTurn, affine_balance, batch_apply, batch_shape, check_
 
 __all__ = ["TurnCurve", "TurnRegion", "turn_region"]
 
-Mode = Literal["coast", "driven"]
+Mode = reduced.Mode  # "driven" or "coast"
 
 STEPS = 48  # continuation steps per curve (bounded loop)
 NEWTON = 4  # Newton iterations per step

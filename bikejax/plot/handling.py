@@ -27,7 +27,7 @@ def _axes(ax: Any, size: tuple[float, float]) -> tuple[Any, Any]:
     return ax.figure, ax
 
 
-def _levels(ax: Any, horizontal: bool = True) -> None:
+def _levels(ax: Any) -> None:
     """Shade the three handling levels below, between and above the lines HQM = 5 and 8."""
     top = max(ax.get_ylim()[1], 1.5 * LEVELS[1])
     bounds = (ax.get_ylim()[0], *LEVELS, top)

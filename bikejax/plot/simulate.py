@@ -33,8 +33,8 @@ def roll_steer_history(
     else:
         fig = axes[0].figure
     t = np.asarray(run.t)
+    every = _markevery(len(t))
     for ax, name, symbol in zip(axes, ("roll", "steer"), (r"$\phi$", r"$\delta$")):
-        every = _markevery(len(t))
         ax.plot(t, np.asarray(getattr(run, name)), "-o", ms=4, mfc="none", markevery=every, label=labels[0])
         if linear is not None:
             tl = np.asarray(linear.t)
