@@ -38,6 +38,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array
 
+from .._linear.stability import critical_speeds
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
@@ -271,49 +272,6 @@ def _trace(r: reduced.Rig, start_speed, curve, mode: Mode):
     return final.points, final.tip, final.tip_point, final.peak
 
 
-# --------------------------------------------------------------------------- upright speeds
-
-
-def upright_speeds(r: reduced.Rig, mode: Mode) -> tuple[Array, Array]:
-    """(weave, capsize) speeds [m/s] of upright running, from the Jacobian at speeds 0 and 1
-    (the linear model's J(v) = [[0, I], [A0 + v^2 A2, v B1]]), bracketed on a speed grid and
-    refined by bisection; NaN where absent. Only starting points: the continuation's first
-    Newton solve makes them exact."""
-    zero = jnp.zeros(())
-    jacobians = jax.vmap(lambda s: state_jacobian(r, zero, zero, zero, s, zero, "driven"))(jnp.array([0.0, 1.0]))
-    a0 = jacobians[0, 2:, :2]
-    a2 = (jacobians[1, 2:, :2] - a0) / r.radii[0] ** 2  # per (m/s)^2: v = R_r s
-    b1 = jacobians[1, 2:, 2:] / r.radii[0]  # per m/s
-
-    def functions(v):
-        top = jnp.concatenate([jnp.zeros((2, 2)), jnp.eye(2)], axis=1)
-        j = jnp.concatenate([top, jnp.concatenate([a0 + v * v * a2, v * b1], axis=1)], axis=0)
-        c = characteristic(j)
-        return jnp.stack([_hopf(c), -c[4], c[3] / c[1]])
-
-    grid = jnp.linspace(0.05, 20.0, 400)
-    values = jax.vmap(functions)(grid)
-    up_weave = (values[:-1, 0] < 0) & (values[1:, 0] >= 0) & (values[1:, 2] > 0)  # the pair turns stable
-    first_weave = jnp.argmax(up_weave)
-    floor = jnp.where(jnp.any(up_weave), first_weave, 0)
-    up_capsize = (values[:-1, 1] < 0) & (values[1:, 1] >= 0) & (jnp.arange(399) >= floor)  # c4 turns negative
-
-    def bisect(index, which):
-        def halve(bounds, _):
-            lo, hi = bounds
-            mid = 0.5 * (lo + hi)
-            same = jnp.sign(functions(mid)[which]) == jnp.sign(functions(lo)[which])
-            return (jnp.where(same, mid, lo), jnp.where(same, hi, mid)), None
-
-        (lo, hi), _ = jax.lax.scan(halve, (grid[index], grid[index + 1]), None, length=40)
-        return 0.5 * (lo + hi)
-
-    weave = jnp.where(jnp.any(up_weave), bisect(first_weave, 0), jnp.nan)
-    capsize = jnp.where(jnp.any(up_capsize), bisect(jnp.argmax(up_capsize), 1), jnp.nan)
-    del mode  # upright, the spin decouples: both modes share these speeds
-    return weave, capsize
-
-
 # --------------------------------------------------------------------------- the region
 
 
@@ -333,10 +291,10 @@ def _largest_roll(points, tip, tip_found, peaks) -> tuple[Array, Array, Array, A
     return jnp.where(use_tip, tip[1], best[1]), jnp.where(use_tip, tip[0], best[0]), best, use_tip, best_curve
 
 
-def region(r: reduced.Rig, mode: Mode) -> tuple[TurnRegion, Array]:
+def region(r: reduced.Rig, weave, capsize, mode: Mode) -> tuple[TurnRegion, Array]:
     """(the region, aux (9,): tip x, the largest roll's x, whether that is the tip,
-    whether the tip was found, the curve of the maximum), for `region_tangent`."""
-    weave, capsize = upright_speeds(r, mode)
+    whether the tip was found, the curve of the maximum), for `region_tangent`; the
+    curves start from the upright `weave` and `capsize` speeds [m/s] (NaN: no curve)."""
     starts = jnp.stack([jnp.where(jnp.isnan(weave), 1.0, weave), jnp.where(jnp.isnan(capsize), 1.0, capsize)])
     points, tips, tip_points, peaks = jax.vmap(lambda v, curve: _trace(r, v, curve, mode))(starts, jnp.arange(2))
     points = jnp.where(jnp.isnan(jnp.stack([weave, capsize]))[:, None, None], jnp.nan, points)
@@ -415,12 +373,12 @@ def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Ar
     )
 
 
-def _region_coast(r):
-    return region(r, "coast")
+def _region_coast(r, weave, capsize):
+    return region(r, weave, capsize, "coast")
 
 
-def _region_driven(r):
-    return region(r, "driven")
+def _region_driven(r, weave, capsize):
+    return region(r, weave, capsize, "driven")
 
 
 _KERNELS = {"coast": _region_coast, "driven": _region_driven}
@@ -441,15 +399,21 @@ def _tangents(mode: Mode, mb: Multibody, dmb: Multibody, regions: TurnRegion, au
     return jax.tree.map(lambda x: x.reshape(*shape, *x.shape[1:]), out)
 
 
+def _region_and_aux(mode: Mode, mb: Multibody) -> tuple[TurnRegion, Array]:
+    """The compiled region; its curves start from the exact upright speeds of
+    `critical_speeds` (upright, the spin decouples: both modes share them)."""
+    return batch_apply(_KERNELS[mode], mb, *critical_speeds(mb))
+
+
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
 def _region_of(mode: Mode, mb: Multibody) -> TurnRegion:
-    return batch_apply(_KERNELS[mode], mb)[0]
+    return _region_and_aux(mode, mb)[0]
 
 
 @_region_of.defjvp
 def _region_of_jvp(mode, primals, tangents):
     (mb,), (dmb,) = primals, tangents
-    regions, aux = batch_apply(_KERNELS[mode], mb)  # the compiled primal, reused
+    regions, aux = _region_and_aux(mode, mb)  # the compiled primal, reused
     return regions, _tangents(mode, mb, dmb, regions, aux)
 
 
