@@ -1,0 +1,135 @@
+"""Argument checks at the public entry points: one wording for every caller.
+
+Every message reads `"<caller>: <name> must be <rule>, got <value>"`, so that a user sees
+which function and which argument refused the value. Traced values (under `jit`, `vmap`
+or `grad`) cannot be checked: they pass through, and batched results flag bad members
+instead (each analysis says how).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from .precision import as_float64
+
+__all__ = ["MODES", "Mode", "check_mode", "is_traced", "positive_integer", "real_array", "real_scalar"]
+
+Mode = Literal["driven", "coast"]
+"""How the rear wheel turns: "driven" (its spin rate relative to the rear frame held
+constant) or "coast" (free, an extra degree of freedom)."""
+
+MODES: tuple[str, ...] = ("driven", "coast")
+
+
+def is_traced(value: Any) -> bool:
+    """Whether any leaf of `value` is a JAX tracer (under `jit`, `vmap`, `grad`)."""
+    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree.leaves(value))
+
+
+def check_mode(caller: str, mode: Any) -> Mode:
+    """`mode` if it is "driven" or "coast", else ValueError naming the caller."""
+    if not isinstance(mode, str) or mode not in MODES:
+        raise ValueError(f"{caller}: mode must be 'driven' or 'coast', got {mode!r}")
+    return mode  # type: ignore[return-value]
+
+
+def _refuse_non_numbers(caller: str, name: str, value: Any) -> None:
+    if isinstance(value, (str, bytes, bool, np.bool_, complex)) or value is None:
+        raise ValueError(f"{caller}: {name} must be a real number, got {value!r}")
+
+
+def _check_values(
+    caller: str,
+    name: str,
+    value: Any,
+    array: np.ndarray,
+    *,
+    positive: bool,
+    nonnegative: bool,
+    below: float | None,
+) -> None:
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{caller}: {name} must be finite, got {value!r}")
+    if positive and not np.all(array > 0):
+        raise ValueError(f"{caller}: {name} must be > 0, got {value!r}")
+    if nonnegative and not np.all(array >= 0):
+        raise ValueError(f"{caller}: {name} must be >= 0, got {value!r}")
+    if below is not None and not np.all(np.abs(array) < below):
+        raise ValueError(f"{caller}: {name} must satisfy |{name}| < {below:.6g}, got {value!r}")
+
+
+def real_scalar(
+    caller: str,
+    name: str,
+    value: Any,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+    below: float | None = None,
+) -> Array:
+    """A float64 0-d array from a real number or 0-d array.
+
+    A concrete value must be a real scalar (not a bool, string, complex or None), finite,
+    and if asked `> 0`, `>= 0` or `|value| < below`; narrower floats are promoted with a
+    `Float32InputWarning`. Traced values pass unchecked.
+    """
+    _refuse_non_numbers(caller, name, value)
+    value = as_float64(value, f"{caller}: {name}", stacklevel=4)
+    if not is_traced(value):
+        try:
+            array = np.asarray(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{caller}: {name} must be a real number, got {value!r}") from None
+        if array.ndim:
+            raise ValueError(f"{caller}: {name} must be a scalar, got shape {array.shape}")
+        if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
+            raise ValueError(f"{caller}: {name} must be a real number, got {value!r} (dtype {array.dtype})")
+        _check_values(caller, name, value, array, positive=positive, nonnegative=nonnegative, below=below)
+    return jnp.asarray(value, jnp.float64)
+
+
+def real_array(
+    caller: str,
+    name: str,
+    value: Any,
+    *,
+    positive: bool = False,
+    nonnegative: bool = False,
+    below: float | None = None,
+    check_values: bool = True,
+) -> Array:
+    """A float64 array of any shape from real numbers (the rules of `real_scalar`, applied
+    to every element when `check_values`; a batch that flags bad members passes False and
+    keeps only the type check)."""
+    _refuse_non_numbers(caller, name, value)
+    value = as_float64(value, f"{caller}: {name}", stacklevel=4)
+    if not is_traced(value):
+        try:
+            array = np.asarray(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{caller}: {name} must be a number or an array of numbers, got {value!r}") from None
+        if array.dtype == np.bool_ or not (
+            np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
+        ):
+            raise ValueError(f"{caller}: {name} must be real numbers, got {value!r} (dtype {array.dtype})")
+        if check_values:
+            _check_values(caller, name, value, array, positive=positive, nonnegative=nonnegative, below=below)
+    return jnp.asarray(value, jnp.float64)
+
+
+def positive_integer(caller: str, name: str, value: Any, *, maximum: int | None = None) -> int:
+    """`value` as a Python int >= 1 (and <= `maximum`); bools and non-integral numbers are refused."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{caller}: {name} must be a positive integer, got {value!r}")
+    if value < 1:
+        raise ValueError(f"{caller}: {name} must be a positive integer, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"{caller}: {name} must be at most {maximum}, got {value!r}")
+    return int(value)
+
+
