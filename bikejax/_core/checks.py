@@ -131,5 +131,3 @@ def positive_integer(caller: str, name: str, value: Any, *, maximum: int | None 
     if maximum is not None and value > maximum:
         raise ValueError(f"{caller}: {name} must be at most {maximum}, got {value!r}")
     return int(value)
-
-
