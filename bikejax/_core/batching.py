@@ -72,7 +72,11 @@ def place(tree: Any, sharding: Sharding | None) -> Any:
     """Every leaf of `tree` on the devices: `jnp.asarray`, or split over `sharding`."""
     if sharding is None:
         return jax.tree.map(jnp.asarray, tree)
-    return jax.tree.map(lambda x: jax.make_array_from_callback(x.shape, sharding, lambda index, x=x: x[index]), tree)
+
+    def split(x: np.ndarray) -> jax.Array:
+        return jax.make_array_from_callback(x.shape, sharding, lambda index: x[index])
+
+    return jax.tree.map(split, tree)
 
 
 def leading_size(caller: str, tree: Any) -> int:

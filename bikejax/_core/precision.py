@@ -43,7 +43,7 @@ class Float32InputWarning(UserWarning):
 
 def require_float64(what: str) -> None:
     """Raise `Float64Error` (naming `what`, the entry point) unless `jax_enable_x64` is on."""
-    if not jax.config.jax_enable_x64:
+    if not jax.config.read("jax_enable_x64"):
         raise Float64Error(
             f"{what}: bikejax computes in float64, but jax_enable_x64 is off (turned off after "
             f"`import bikejax`?); turn it back on with {FIX}"
