@@ -1,6 +1,7 @@
 """Cost of gradients of the critical speeds and speed of the optimizer.
 
     python benchmarks/gradients.py [--quick] [--json FILE]
+    python benchmarks/gradients.py --region      # only the largest-stable-roll step (about 10 min)
 
 Derivatives of the (weave, capsize) speeds w.r.t. the 46 Multibody parameters (all but g,
 through the exact `to_benchmark`), relative to one forward evaluation of the same shape:
@@ -14,6 +15,12 @@ through the exact `to_benchmark`), relative to one forward evaluation of the sam
 The kernel counts (XLA fusions in the compiled programs) show where the reverse pass's
 cost comes from: the forward fuses into a handful of kernels, its transpose into over a
 hundred, each a pass over the batch. Then `optimize` steps per second. All after compilation.
+
+`--region`: where the time of an `optimize` step on the objective "largest-stable-roll"
+goes. Its step (the region, its implicit tangent and the optimizer update in one program)
+is compiled once per process and reused by every step; the domain check of a candidate
+is that step's value (a separate forward program, compiled once more, was the old way:
+its cost is the region's own compile, measured first).
 """
 
 from __future__ import annotations
@@ -46,12 +53,36 @@ def timed(figures, label, function, *args, repeats: int = REPEATS) -> tuple[floa
     return times[0], times[len(times) // 2]
 
 
+def region_step(figures: dict[str, float | int | str]) -> None:
+    """Compile and run times of the largest-stable-roll objective and of its optimizer step."""
+    bike = bikejax.benchmark()
+    objective, maximize = bikejax.named_objective("largest-stable-roll")
+    forward_compile = compile_time(lambda: bikejax.turn_region(bike).largest_roll)
+    figures["region_forward_compile_s"] = forward_compile
+    figures["region_forward_s"] = wall_times(lambda: bikejax.turn_region(bike).largest_roll, 3)[0]
+    step = lambda steps: bikejax.optimize(bike, objective, ["c"], steps=steps, maximize=maximize)  # noqa: E731
+    step_compile = compile_time(lambda: step(0).value)
+    figures["optimize_step_compile_s"] = step_compile
+    start = time.perf_counter()
+    result = step(3)
+    figures["optimize_s_per_step"] = (time.perf_counter() - start) / max(result.steps, 1)
+    figures["optimize_compile_over_forward_compile"] = step_compile / forward_compile
+    figures["one_program_over_two"] = step_compile / (step_compile + forward_compile)
+
+
 def main() -> None:
-    args = parser(__doc__.splitlines()[0]).parse_args()
+    p = parser(__doc__.splitlines()[0])
+    p.add_argument("--region", action="store_true", help="only the largest-stable-roll optimizer step")
+    args = p.parse_args()
+    if args.region:
+        figures: dict[str, float | int | str] = {"device": jax.devices()[0].platform}
+        region_step(figures)
+        report(figures, args.json)
+        return
     n_batch, n_steps = (1000, 50) if args.quick else (10_000, 300)
     mb = to_multibody(bikejax.benchmark())
     x0 = jnp.array([float(getattr(mb, n)) for n in NAMES])
-    figures: dict[str, float | int | str] = {"device": jax.devices()[0].platform, "parameters": len(NAMES)}
+    figures = {"device": jax.devices()[0].platform, "parameters": len(NAMES)}
 
     def speeds(x):  # (weave, capsize) [m/s] from the 46 multibody parameters
         return jnp.stack(bikejax.critical_speeds(to_benchmark(mb.replace(**dict(zip(NAMES, x))))))

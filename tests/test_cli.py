@@ -1,4 +1,8 @@
+import argparse
+import importlib.metadata
 import json
+import os
+import pathlib
 import subprocess
 import sys
 
@@ -8,6 +12,7 @@ from conftest import DATA
 
 import bikejax
 from bikejax._cli import main
+from bikejax._cli.output import write_output
 
 
 def test_stability_prints_critical_speeds_and_writes_json(tmp_path, capsys):
@@ -36,14 +41,15 @@ def test_stability_csv_and_plot_for_a_file(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["stability", "--bike", "nosuchbike"], "neither benchmark nor riderless"),
-        (["stability", "--speeds", "0:10"], "--speeds"),
-        (["stability", "--speeds", "0:10:1"], "at least 2"),
+        (["stability", "--bike", "nosuchbike"], "--bike must be benchmark or riderless or an existing file"),
+        (["stability", "--speeds", "0:10"], "--speeds must be start:stop:count such as 0:10:201, got '0:10'"),
+        (["stability", "--speeds", "0:10:1"], "--speeds must have a count of at least 2"),
         (["stability", "--bike", str(DATA / "TmsBenchmark.txt")], "rR, rF, mR, mF must be > 0"),
         (["stability", "--bike", str(DATA / "JasonBrowserBenchmark.txt")], "missing benchmark parameter"),
-        (["turns", "--roll", "90"], "--roll: must lie within +-90 degrees"),
-        (["turns", "--roll", "nan"], "--roll: must be a finite number"),
-        (["turns", "--mode", "driven", "--bike", "nosuchbike"], "neither benchmark nor riderless"),
+        (["turns", "--roll", "1.6"], "--roll must lie within +-1.5708 rad (+-90deg), got '1.6'"),
+        (["turns", "--roll=-90deg"], "--roll must lie within +-1.5708 rad"),
+        (["turns", "--roll", "nan"], "--roll must be finite, got 'nan'"),
+        (["turns", "--mode", "driven", "--bike", "nosuchbike"], "--bike must be benchmark or riderless"),
     ],
 )
 def test_errors_are_one_line_with_exit_code_2(argv, message, capsys):
@@ -52,10 +58,75 @@ def test_errors_are_one_line_with_exit_code_2(argv, message, capsys):
     assert err[-1].startswith("bikejax: error:") and message in err[-1]
 
 
-def test_console_script_help():
-    for argv in (["--help"], ["stability", "--help"]):
-        result = subprocess.run(
-            [sys.executable, "-m", "bikejax._cli", *argv], capture_output=True, text=True, check=True
-        )
-        assert result.stdout.startswith("usage: bikejax")
-        assert ("--bike" in result.stdout) == (argv != ["--help"])
+def test_console_script_help_describes_every_command_and_the_version():
+    def run(*argv):
+        return subprocess.run([sys.executable, "-m", "bikejax._cli", *argv], capture_output=True, text=True, check=True)
+
+    top, command = run("--help").stdout, run("stability", "--help").stdout
+    assert top.startswith("usage: bikejax") and command.startswith("usage: bikejax stability")
+    assert "--bike" in command and "--bike" not in top
+    for name in ("stability", "simulate", "recovery", "turns", "handling", "influence", "optimize"):
+        assert f"\n    {name}" in top  # each command listed with its one-line help
+    for topic in ("linear stability", "nonlinear runs", "recovery", "steady turns", "handling", "design"):
+        assert topic in top.split("positional arguments")[0]  # the description names every job
+    assert run("--version").stdout.strip() == f"bikejax {importlib.metadata.version('bikejax')}"
+
+
+def test_json_to_standard_output_and_the_report_to_standard_error(capsys):
+    assert main(["stability", "--speeds", "0:10:3", "--json", "-"]) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)  # only the data on standard output
+    assert data["speeds"] == [0.0, 5.0, 10.0] and "weave speed" in captured.err
+    assert not pathlib.Path("-").exists()
+
+
+def test_an_interrupted_write_leaves_no_partial_file(tmp_path):
+    target = tmp_path / "out.csv"
+    args = argparse.Namespace(csv=str(target), stdout=None)
+
+    def interrupted(path):
+        path.write_text("speed\n1.0\n")  # half written when the user presses ctrl-C
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        write_output(args, "csv", interrupted)
+    assert list(tmp_path.iterdir()) == []  # no target, no temporary left behind
+    target.write_text("old\n")
+    with pytest.raises(KeyboardInterrupt):
+        write_output(args, "csv", interrupted)
+    assert target.read_text() == "old\n" and list(tmp_path.iterdir()) == [target]  # the old file kept whole
+    write_output(args, "csv", lambda path: path.write_text("new\n"))
+    assert target.read_text() == "new\n" and list(tmp_path.iterdir()) == [target]
+
+
+def test_turns_without_a_stable_band_is_one_line_and_writes_nothing(tmp_path, capsys):
+    bike, out = tmp_path / "NoBandBenchmark.txt", tmp_path / "curves.csv"
+    bikejax.save(bikejax.benchmark().replace(c=-0.02), bike)  # negative trail: the weave never turns stable
+    assert main(["turns", "--bike", str(bike), "--csv", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("bikejax: error: --bike must have a self-stable speed band"), err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("text", "radians", "mirrored"),
+    [("0.1", 0.1, False), ("5deg", np.radians(5.0), False), ("-0.1", 0.1, True), ("-5 DEG", np.radians(5.0), True)],
+)
+def test_turns_roll_is_in_radians_or_degrees_and_a_left_turn_is_mirrored(text, radians, mirrored, monkeypatch, capsys):
+    import bikejax._turns.region as region
+
+    asked = []
+    monkeypatch.setattr(region, "turn_region", lambda bike, mode: "region")
+    monkeypatch.setattr(region, "region_summary", lambda r, roll: (asked.append(roll), ({}, []))[1])
+    assert main(["turns", f"--roll={text}"]) == 0
+    assert asked == [pytest.approx(radians, rel=1e-15)]  # a left turn: the right turn's stable speeds
+    assert ("a left turn, the mirror of the right turn" in capsys.readouterr().out) == mirrored
+
+
+def test_compiled_programs_are_kept_between_runs(tmp_path):
+    env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"} | {
+        "BIKEJAX_CACHE_DIR": str(tmp_path)
+    }
+    code = "import jax; from bikejax._cli import main; main(['stability']); print(jax.config.jax_compilation_cache_dir)"
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
+    assert result.stdout.splitlines()[-1] == str(tmp_path)

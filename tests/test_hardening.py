@@ -1,7 +1,6 @@
-"""Issue 12: every bad input gets a clear answer; nothing crashes, hangs or lies.
+"""Every bad input gets a clear answer; nothing crashes, hangs or lies.
 
-One regression test per probe (benchmarks/_probes.py runs them all as subprocesses), CLI
-cases as in-process `main([...])` calls that must fail before any computation, and
+CLI cases as in-process `main([...])` calls that must fail before any computation, and
 hypothesis fuzzing of the CLI's range parsers and of `bikejax.load`.
 """
 
@@ -19,7 +18,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import bikejax
-from bikejax._cli import CommandError, kappa_grid, main, parse_grid, speed_grid
+from bikejax._cli import main
+from bikejax._cli.arguments import CommandError, kappa_grid, parse_grid, speed_grid
 from bikejax._core.precision import Float32InputWarning, Float64Error
 
 # --- the CLI: one line, exit 2, naming the argument, before any computation -------------
@@ -32,15 +32,21 @@ def no_computation(monkeypatch):
     def computed(*args, **kwargs):
         raise AssertionError("computed before the error")
 
-    import bikejax._cli as cli
+    import bikejax._cli.stability as stability
+    import bikejax._cli.turns as turns
+    import bikejax._handling.quality as quality
     import bikejax._simulate.integrate as integrate
-    import bikejax._studies.design as design
     import bikejax._studies.influence as influence
+    import bikejax._studies.optimize as optimize
+    import bikejax._studies.recovery as recovery
+    import bikejax._turns.region as region
 
-    for module, name in [(cli, "critical_speeds"), (cli, "eigenvalues"), (influence, "influence_index")]:
+    for module, name in [
+        (stability, "critical_speeds"), (stability, "eigenvalues"), (influence, "influence_index"),
+        (optimize, "optimize"), (integrate, "simulate"), (recovery, "recovery_boundary"),
+        (quality, "handling_quality"), (region, "turn_region"), (turns, "critical_speeds"),
+    ]:  # fmt: skip
         monkeypatch.setattr(module, name, computed)
-    monkeypatch.setattr(design, "optimize", computed)
-    monkeypatch.setattr(integrate, "simulate", computed)
 
 
 OPTIMIZE = ["optimize", "--objective", "band-width", "--free", "c"]
@@ -74,19 +80,35 @@ OPTIMIZE = ["optimize", "--objective", "band-width", "--free", "c"]
         (["simulate", "--t-final", "1e7"], "--t-final"),
         (["stability", "--bike", "DIR"], "--bike"),
         (["recovery", "--speeds", "1:10:100000"], "--speeds"),
+        (["recovery", "--members", "1000"], "--members"),
+        (["recovery", "--members", "1"], "--members"),
+        (["recovery", "--t-final", "0.001"], "--t-final"),
+        (["recovery", "--t-final", "1.005"], "--t-final"),
+        (["recovery", "--rounds", "0"], "--rounds"),
+        (["handling", "--speed", "1e6"], "--speed"),
+        (["handling", "--speed", "nan"], "--speed"),
+        (["turns", "--roll", "2"], "--roll"),
+        (["turns", "--roll", "90deg"], "--roll"),
+        (["turns", "--roll", "nan"], "--roll"),
+        (["turns", "--roll", "five"], "--roll"),
+        (["turns", "--plot", "-"], "--plot"),
+        (["influence", "--json", "-", "--csv", "-"], "--json and --csv"),
+        (["stability", "--bike", "BIN"], "--bike"),
     ],
 )
 def test_cli_errors_come_first_in_one_line(argv, option, tmp_path, monkeypatch, capsys, no_computation):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "DIR").mkdir()
+    (tmp_path / "BIN").write_bytes(bytes(range(256)) * 4)  # a binary file as a bicycle
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"bikejax: error: {option}:"), err
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["DIR"]  # the checks create nothing
+    assert len(err) == 1 and err[0].startswith(f"bikejax: error: {option}"), err
+    assert err[0][len(f"bikejax: error: {option}")] in " :", err  # the option, whole
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["BIN", "DIR"]  # the checks create nothing
 
 
 def test_cli_computes_only_what_was_requested(capsys, monkeypatch, no_computation):
-    import bikejax._cli as cli
+    import bikejax._cli.stability as cli
 
     monkeypatch.setattr(cli, "critical_speeds", lambda bike: (4.0, 6.0))
     assert main(["stability", "--speeds", "0:10:10000000"]) == 0  # no output file: no eigenvalues
@@ -94,7 +116,7 @@ def test_cli_computes_only_what_was_requested(capsys, monkeypatch, no_computatio
 
 
 def test_cli_out_of_memory_is_one_line_naming_the_size(capsys, monkeypatch, tmp_path):
-    import bikejax._cli as cli
+    import bikejax._cli.stability as cli
 
     def exhausted(*args):
         raise MemoryError
@@ -107,7 +129,7 @@ def test_cli_out_of_memory_is_one_line_naming_the_size(capsys, monkeypatch, tmp_
 
 
 def test_cli_stability_csv_in_chunks_equals_one_call(tmp_path, monkeypatch):
-    import bikejax._cli as cli
+    import bikejax._cli.stability as cli
 
     monkeypatch.setattr(cli, "SPEED_CHUNK", 4)  # 11 speeds: chunks of 4, 4, 3 (padded)
     path = tmp_path / "e.csv"
@@ -147,7 +169,7 @@ def test_fuzz_range_parsers(text):
         try:
             values = parse(text)
         except CommandError as error:
-            assert str(error).startswith(("--speeds: ", "--kappa: ")) and "\n" not in str(error)
+            assert str(error).startswith(("--speeds must ", "--kappa must ")) and "\n" not in str(error)
             continue
         grid = values if parse is speed_grid else None
         count = grid.count if grid else values.size
@@ -295,5 +317,5 @@ def test_optimize_stops_at_the_edge_of_the_objective_domain():
     # sqrt(c - 0.0795) is NaN below c = 0.0795: steps there are rejected (halved), so the
     # optimizer stalls at the edge with a finite value, never returning a NaN design
     result = bikejax.optimize(bikejax.benchmark(), lambda b: jnp.sqrt(b.c - 0.0795), ["c"], steps=50)
-    assert result.status == "stalled" and np.isfinite(result.value) and not result.converged
+    assert result.status is bikejax.RESULTS.stalled and np.isfinite(result.value) and not result.converged
     assert result.bike.c >= 0.0795 and np.all(np.isfinite(result.history.objective))

@@ -13,6 +13,7 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .._linear.stability import critical_speeds, eigenvalues
+from ._layout import figure_axes
 from .handling import bicycle_side_view, hqm_curve, peak_hqm_curve
 from .recovery import recovery_map
 from .simulate import ground_track, roll_steer_history
@@ -54,16 +55,11 @@ def stability_map(
     Modes are coloured (weave blue, capsize red, castor green), the self-stable band
     between the weave and capsize speeds is shaded and both speeds are marked. A second
     bicycle or model `compare` (e.g. the multibody linearization) is overlaid with square
-    markers, as in Pappalardo et al.'s Figures 3 and 4. Accepts whatever `bikejax.eigenvalues`
+    markers, as in Pappalardo et al. 2021, Figures 3 and 4. Accepts whatever `bikejax.eigenvalues`
     accepts. Returns `(figure, axes)`.
     """
-    import matplotlib.pyplot as plt
-
     speeds = np.linspace(0.0, 10.0, 201) if speeds is None else np.asarray(speeds, dtype=float)
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.5, 5.0), layout="constrained")
-    else:
-        fig = ax.figure
+    fig, ax = figure_axes(ax, (7.5, 5.0))
     suffix = f" ({labels[0]})" if labels[0] else ""
     _draw_modes(ax, speeds, np.asarray(eigenvalues(bike, speeds)), label_suffix=suffix)
     if compare is not None:

@@ -12,19 +12,11 @@ from jaxtyping import ArrayLike
 from .._handling.quality import LEVELS, handling_quality, peak_hqm
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import as_benchmark
+from ._layout import figure_axes
 
 __all__ = ["bicycle_side_view", "hqm_curve", "peak_hqm_curve"]
 
 _LEVEL_COLORS = ("#e8f5e9", "#fff8e1", "#ffebee")
-
-
-def _axes(ax: Any, size: tuple[float, float]) -> tuple[Any, Any]:
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        fig, ax = plt.subplots(figsize=size, layout="constrained")
-        return fig, ax
-    return ax.figure, ax
 
 
 def _levels(ax: Any) -> None:
@@ -57,7 +49,7 @@ def hqm_curve(
     """|HQM(j omega)| against omega [rad/s] (log-log) at `speed` [m/s] for a bicycle or a
     {label: bicycle} mapping, with each continuous peak marked and the level lines 5 and 8;
     `reference` = (omega, hqm) overlays published points. Returns (figure, axes)."""
-    fig, ax = _axes(ax, (7.0, 4.5))
+    fig, ax = figure_axes(ax, (7.0, 4.5))
     w = np.geomspace(0.1, 100.0, 600) if omega is None else np.asarray(omega, float)
     for label, bike in _named(bikes).items():
         q = handling_quality(bike, speed, w)
@@ -84,7 +76,7 @@ def peak_hqm_curve(
 ) -> tuple[Any, Any]:
     """The peak HQM against speed [m/s] for a bicycle or a {label: bicycle} mapping (gaps where
     no rider gains are admissible), with the level lines. Returns (figure, axes)."""
-    fig, ax = _axes(ax, (7.0, 4.5))
+    fig, ax = figure_axes(ax, (7.0, 4.5))
     v = np.linspace(2.0, 10.0, 33) if speeds is None else np.asarray(speeds, float)
     for label, bike in _named(bikes).items():
         peaks = np.asarray(peak_hqm(bike, v))
@@ -137,12 +129,8 @@ def bicycle_side_view(bikes: Any, *, axes: Any | None = None, title: str | None 
     import matplotlib.pyplot as plt
 
     named = {k: as_benchmark(v) for k, v in _named(bikes).items()}
-    if axes is None:
-        fig, axes = plt.subplots(1, len(named), figsize=(3.6 * len(named), 3.2), layout="constrained", squeeze=False)
-        axes = axes[0]
-    else:
-        axes = np.atleast_1d(axes)
-        fig = axes[0].figure
+    fig, axes = figure_axes(axes, (3.6 * len(named), 3.2), (1, len(named)), squeeze=False)
+    axes = np.ravel(axes)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     extent = max(float(np.asarray(b.w) + np.asarray(b.rF)) + max(0.0, float(np.asarray(b.c))) for b in named.values())
     height = max(max(-float(np.asarray(b.zB)), 2 * float(np.asarray(b.rR))) for b in named.values())

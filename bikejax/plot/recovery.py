@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from .._linear.stability import critical_speeds
+from ._layout import figure_axes
 
 __all__ = ["recovery_map"]
 
@@ -28,12 +29,7 @@ def recovery_map(bike: Any, result: Any, *, ax: Any | None = None, title: str | 
     (down triangles) or the largest recovered (up triangles, the boundary lies above),
     and the linear self-stable band of `bike` (weave to capsize speed, `critical_speeds`)
     shaded. Returns `(figure, axes)`."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.5, 4.5), layout="constrained")
-    else:
-        fig = ax.figure
+    fig, ax = figure_axes(ax, (7.5, 4.5))
     speed, boundary, lower = (np.asarray(x, dtype=float) for x in (result.speed, result.boundary, result.lower))
     upper = np.asarray(result.upper, dtype=float)
     none, full = np.asarray(result.none_recover), np.asarray(result.all_recover)

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from ._layout import figure_axes
+
 __all__ = ["ground_track", "roll_steer_history"]
 
 
@@ -26,12 +28,7 @@ def roll_steer_history(
     one `linear` (e.g. `simulate_linear`) overlaid dashed with square markers, as in Pappalardo et al. 2021,
     Figures 5-8 (solid with circles: the nonlinear model). Returns `(figure, (ax_roll,
     ax_steer))`."""
-    import matplotlib.pyplot as plt
-
-    if axes is None:
-        fig, axes = plt.subplots(2, 1, figsize=(7.5, 5.5), sharex=True, layout="constrained")
-    else:
-        fig = axes[0].figure
+    fig, axes = figure_axes(axes, (7.5, 5.5), (2, 1), sharex=True)
     t = np.asarray(run.t)
     every = _markevery(len(t))
     for ax, name, symbol in zip(axes, ("roll", "steer"), (r"$\phi$", r"$\delta$")):
@@ -62,12 +59,7 @@ def ground_track(
     `Trajectory`s, in the global X (forward), Y (left) axes, equal scales (the front path
     only where the run has it: `simulate(..., diagnostics=True)`, the default with `dt=`).
     Returns `(figure, axes)`."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(6.5, 5.5), layout="constrained")
-    else:
-        fig = ax.figure
+    fig, ax = figure_axes(ax, (6.5, 5.5))
     labels = labels or tuple(f"run {i + 1}" for i in range(len(runs)))
     for run, label in zip(runs, labels):
         rear = np.asarray(run.rear_contact)

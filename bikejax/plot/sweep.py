@@ -9,6 +9,7 @@ import numpy as np
 
 from .._studies.influence import InfluenceIndex
 from ..pappalardo2021 import FIGURE_STUDIES, TABLE7
+from ._layout import figure_axes
 
 __all__ = ["critical_speed_curves", "influence_bars", "trajectory_panels"]
 
@@ -32,14 +33,9 @@ def _label(name: str) -> str:
 def influence_bars(
     result: InfluenceIndex, *, published: Mapping[str, float] | None = TABLE7, ax: Any | None = None
 ) -> tuple[Any, Any]:
-    """Stability influence index per parameter (bars), Pappalardo et al.'s Table 7 beside it, and
+    """Stability influence index per parameter (bars), Pappalardo et al. 2021, Table 7 beside it, and
     the class thresholds 0.3 and 0.5 (dotted). Returns `(figure, axes)`."""
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(11.0, 4.2), layout="constrained")
-    else:
-        fig = ax.figure
+    fig, ax = figure_axes(ax, (11.0, 4.2))
     x = np.arange(len(result.names))
     width = 0.4 if published else 0.8
     ax.bar(x - (width / 2 if published else 0), result.index, width, color="tab:blue", label="bikejax")
@@ -67,13 +63,8 @@ def critical_speed_curves(
     """Pappalardo et al. 2021, Figure 9: weave (solid) and capsize (dashed) speeds against kappa, one panel per
     parameter, with the base bicycle's speeds marked (circle, square) at kappa = 1.
     Returns `(figure, axes)`."""
-    import matplotlib.pyplot as plt
-
-    if axes is None:
-        rows = -(-len(names) // 3)
-        fig, axes = plt.subplots(rows, 3, figsize=(11.0, 3.2 * rows), layout="constrained", squeeze=False)
-    else:
-        fig = np.ravel(axes)[0].figure
+    rows = -(-len(names) // 3)
+    fig, axes = figure_axes(axes, (11.0, 3.2 * rows), (rows, 3), squeeze=False)
     base = int(np.argmin(np.abs(result.kappa - 1.0)))
     for ax, name in zip(np.ravel(axes), names):
         h = result.names.index(name)
@@ -97,12 +88,7 @@ def trajectory_panels(
     axis: the values, as `simulate_sweep` returns). The middle value is drawn solid with
     squares (the benchmark), the first dotted with circles, the last dashed with diamonds.
     Returns `(figure, axes)`."""
-    import matplotlib.pyplot as plt
-
-    if axes is None:
-        fig, axes = plt.subplots(1, 2, figsize=(11.0, 3.6), layout="constrained")
-    else:
-        fig = axes[0].figure
+    fig, axes = figure_axes(axes, (11.0, 3.6), (1, 2))
     t = np.asarray(trajectory.t)
     styles = [(":", "o"), ("-", "s"), ("--", "D")] if len(values) == 3 else [("-", None)] * len(values)
     unit = _UNITS.get(name, "")

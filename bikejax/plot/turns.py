@@ -12,16 +12,9 @@ from jaxtyping import ArrayLike
 from .._turns.eigen import turn_eigenvalues
 from .._turns.region import turn_region
 from .._turns.steady import steady_turn_at_speed
+from ._layout import figure_axes
 
 __all__ = ["turn_eigenvalue_curves", "turn_region_map", "turn_torque_map"]
-
-
-def _axes(ax: Any, figsize=(7.0, 4.8)) -> tuple[Any, Any]:
-    import matplotlib.pyplot as plt
-
-    if ax is None:
-        return plt.subplots(figsize=figsize, layout="constrained")
-    return ax.figure, ax
 
 
 def turn_torque_map(
@@ -43,7 +36,7 @@ def turn_torque_map(
     grid_v, grid_roll = np.meshgrid(speeds, rolls, indexing="ij")
     turn = steady_turn_at_speed(bike, grid_v, grid_roll)
     torque, lateral = np.asarray(turn.steer_torque), np.asarray(turn.lateral_acceleration)
-    fig, ax = _axes(ax)
+    fig, ax = figure_axes(ax, (7.0, 4.8))
     ok = np.isfinite(torque) & np.isfinite(lateral)  # scattered: the turns' lateral accelerations
     v, lateral, torque = grid_v[ok], lateral[ok], torque[ok]
     limit = np.percentile(np.abs(torque), 95) if torque.size else 1.0
@@ -78,7 +71,7 @@ def turn_eigenvalue_curves(
     rolls = np.asarray(rolls, float)
     grid_v, grid_roll = np.meshgrid(speeds, rolls, indexing="ij")
     values = np.asarray(turn_eigenvalues(bike, steady_turn_at_speed(bike, grid_v, grid_roll), mode))
-    fig, ax = _axes(ax)
+    fig, ax = figure_axes(ax, (7.0, 4.8))
     colors = plt.cm.viridis(np.linspace(0.0, 0.85, len(rolls)))
     for j, (roll, color) in enumerate(zip(rolls, colors)):
         for k in range(4):
@@ -112,7 +105,7 @@ def turn_region_map(
 
     bikes = list(bikes) if isinstance(bikes, (list, tuple)) else [bikes]
     labels = list(labels) if labels is not None else [f"bicycle {i + 1}" for i in range(len(bikes))]
-    fig, ax = _axes(ax)
+    fig, ax = figure_axes(ax, (7.0, 4.8))
     colors = plt.cm.tab10(np.arange(len(bikes)))
     for bike, label, color in zip(bikes, labels, colors):
         region = turn_region(bike, mode)

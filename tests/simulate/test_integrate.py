@@ -235,7 +235,7 @@ def test_cli_simulate_writes_csv_and_plot(tmp_path, capsys):
     # issue 12: a huge t_final is one line naming max_steps (no abort); a fallen run says when it fell
     assert main([*argv, "--t-final", "1e7"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("bikejax: error: --t-final:") and "more than 1000000" in err[0], err
+    assert len(err) == 1 and err[0].startswith("bikejax: error: --t-final must") and "more than 1000000" in err[0], err
     fallen = ["simulate", "--speed", "1", "--roll", "0.05", "--t-final", "5", "--save-every", "1"]  # compiled above
     assert main(fallen) == 0
     out = capsys.readouterr().out

@@ -144,12 +144,10 @@ def test_peak_roll_gradient_through_an_integrator(bikes):
 
 
 def test_peak_roll_gradient_through_simulate(bikes):
-    if not hasattr(bikejax, "simulate"):
-        pytest.skip("bikejax.simulate (issue 4) is not available yet")
     mb = to_multibody(bikes["benchmark"])
 
     def run(m):
-        return bikejax.simulate(m, 4.0, 1.0, 0.01, roll_rate=0.5).roll  # the call per issue 4
+        return bikejax.simulate(m, 4.0, 1.0, 0.01, roll_rate=0.5).roll
 
     names = ("H_f", "m_2", "I_zz4")
     exact = jax.grad(lambda x: bikejax.peak_roll(mb.replace(**dict(zip(names, x))), run))(
@@ -186,7 +184,7 @@ def test_optimize_improves_stays_valid_and_beats_a_grid(bikes, objective, free, 
     bike = bikes["benchmark"].replace(IFxx=0.16)  # room for IFyy up to 0.32 (triangle inequality)
     result = bikejax.optimize(bike, objective, free, bounds=bounds, steps=250, maximize=True)
     start, best = float(objective(bike)), result.value
-    assert best > start + 0.1 and result.status in ("converged", "max_steps")
+    assert best > start + 0.1 and result.status in (bikejax.RESULTS.converged, bikejax.RESULTS.max_steps)
     assert result.history.objective[0] == pytest.approx(start) and result.history.objective[-1] == best
     for k in free:
         path = result.history.parameters[k]
@@ -202,7 +200,7 @@ def test_optimize_target_weave_speed_and_active_triangle_inequality(bikes):
     result = bikejax.optimize(bike, bikejax.weave_speed_error, ["c", "lam", "IFyy"], steps=300)
     assert float(bikejax.critical_speeds(result.bike).weave) == pytest.approx(3.0, abs=1e-3)
     assert np.all(result.history.parameters["IFyy"] <= 2 * bike.IFxx + 1e-12)
-    assert result.status != "stalled"
+    assert result.status is not bikejax.RESULTS.stalled
 
 
 def test_total_mass_constraint_and_no_recompilation(bikes):
@@ -219,9 +217,9 @@ def test_total_mass_constraint_and_no_recompilation(bikes):
             sum(float(getattr(bike, m)) for m in masses), rel=1e-14
         )
         assert result.bike.mB != bike.mB
-    # traced once for the step and once for the domain check (a finite value at each accepted
-    # iterate): both compiled programs are reused across calls, step counts and bicycles
-    assert len(calls) == 2
+    # traced once: one value_and_grad per point (its value is the domain check of a candidate),
+    # the compiled program reused across calls, step counts and bicycles
+    assert len(calls) == 1
 
 
 def test_multibody_trail_via_fork_offset_mirrors_the_benchmark(bikes):
@@ -240,12 +238,11 @@ def test_multibody_trail_via_fork_offset_mirrors_the_benchmark(bikes):
 
 
 def test_multibody_wheel_radius_keeps_the_geometry_and_matches_linearize(bikes):
-    linearize = pytest.importorskip("bikejax._multibody.linearize").linearize
     mb = to_multibody(bikes["benchmark"])
     result = bikejax.optimize(mb, bikejax.band_width, ["R_f", "m_4"], steps=20, maximize=True)
     opt = result.bike
     assert float(opt.z_G4) == float(opt.R_f) != float(mb.R_f) and result.value > float(bikejax.band_width(mb))
-    for ours, exact in zip(bikejax.canonical(to_benchmark(opt)), linearize(opt)):
+    for ours, exact in zip(bikejax.canonical(to_benchmark(opt)), bikejax.linearize(opt)):
         np.testing.assert_allclose(np.asarray(ours), np.asarray(exact), rtol=1e-10, atol=1e-12)
 
 
@@ -282,7 +279,7 @@ def test_cli_optimize_prints_the_path_and_writes_a_file(tmp_path, capsys):
     optimized = bikejax.load(out)
     assert float(bikejax.band_width(optimized)) > float(bikejax.band_width(bikejax.benchmark())) + 0.3
     for bad, message in [
-        (["--objective", "band-width", "--free", "c", "--bounds", "c=0.2"], "--bounds: expected name=lo:hi"),
+        (["--objective", "band-width", "--free", "c", "--bounds", "c=0.2"], "--bounds must be name=lo:hi"),
         (["--objective", "band-width", "--free", "q"], "unknown free parameter 'q'"),
     ]:
         assert main(["optimize", *bad, "--output", str(out)]) == 2

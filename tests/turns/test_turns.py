@@ -243,7 +243,7 @@ def test_cli_prints_the_region_and_writes_the_curves(region, tmp_path, capsys):
     from bikejax._cli import main
 
     path = tmp_path / "region.json"
-    assert main(["turns", "--bike", "benchmark", "--roll", "5", "--json", str(path)]) == 0
+    assert main(["turns", "--bike", "benchmark", "--roll", "5deg", "--json", str(path)]) == 0
     out = capsys.readouterr().out
     assert "largest roll [deg]" in out and "stable from [m/s]" in out
     payload = __import__("json").loads(path.read_text())

@@ -1,208 +1,35 @@
-"""Gradient-based design: differentiable objectives and a bounded optax optimizer.
-
-Objectives are pure functions of a bicycle (`Benchmark` or `Multibody`; a `Multibody` is
-converted exactly with `to_benchmark` for the linear ones) returning a float64 scalar,
-so `jax.grad` works on them:
-
-* `band_width(bike)`: width of the self-stable speed band, v_c - v_w [m/s]; defined and
-  finite everywhere (where there is no band: minus the `stability_margin` [1/s]).
-* `weave_speed(bike)`: the weave speed [m/s] (capped); `weave_speed_error(bike, target)`
-  its squared distance to a target [m^2/s^2], e.g. "self-stable from 3 m/s".
-* `weave_damping(bike, speed)`: decay rate -Re(lambda_weave) of the weave at a speed [1/s].
-* `roll_steer_gain(bike, speed, frequency)`: |H(i omega)| of roll per steer torque
-  [rad/(N m)], the handling transfer of the linear model.
-* `peak_roll(bike, simulate)`: the largest |roll| [rad] of a run of any simulate-like
-  callable (the nonlinear integrator, `bikejax.simulate`, adapted by a lambda).
-* handling under the rider model (`_handling`): `peak_hqm(bike, speed)` at one speed and
-  `worst_peak_hqm(bike)` over 3-8 m/s; `handling_bounds(bike, free)` gives their published
-  bounds (wheelbase lower bound of Moore et al. 2016).
+"""Gradient-based design: a bounded optax optimizer over chosen parameters of a bicycle.
 
 `optimize(bike, objective, free, bounds=..., constraints=..., steps=..., optimizer=...)`
-runs optax on an unconstrained reparameterization of the free parameters (module
-`_Transform`: a sigmoid onto finite bounds, an exponential onto half-open ones), rejects
-(by halving) any step that leaves the physically valid set (`validate()` on every
-iterate: the class's `validity` rules, with the triangle inequality) or the objective's domain
-(a non-finite value, e.g. no admissible rider gains for `peak_hqm`), and returns an
-`OptimizeResult` with the bicycle, the path and the final gradient.
+runs optax on an unconstrained reparameterization of the free parameters (`_Transform`:
+a sigmoid onto finite bounds, an exponential onto half-open ones), rejects (by halving)
+any step that leaves the physically valid set (`validate()` on every iterate: the class's
+`validity` rules, with the triangle inequality) or the objective's domain (a non-finite
+value, e.g. no admissible rider gains for `peak_hqm`), and returns an `OptimizeResult`
+with the bicycle, the path and the final gradient. The objectives are in `objectives`.
 """
 
 from __future__ import annotations
 
-import functools
 import itertools
 import math
-from collections.abc import Callable, Mapping, Sequence
-from typing import NamedTuple, Protocol
+from collections.abc import Mapping, Sequence
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
-from jaxtyping import Array, ArrayLike, Float
+from jaxtyping import Array
 
 from .._core.precision import as_float64
 from .._core.results import RESULTS
-from .._handling.quality import peak_hqm, worst_peak_hqm
-from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
-from .._parameters.multibody import Multibody, as_benchmark
+from .._parameters.multibody import Multibody
 from .._parameters.parameter_set import InvalidParameterError
-from .._turns.region import turn_region
+from .objectives import Bike, Objective
 
-__all__ = [
-    "CONSTRAINTS",
-    "OBJECTIVES",
-    "History",
-    "Objective",
-    "OptimizeResult",
-    "band_width",
-    "named_objective",
-    "optimize",
-    "peak_roll",
-    "physical_range",
-    "roll_steer_gain",
-    "stability_margin",
-    "weave_damping",
-    "weave_speed",
-    "weave_speed_error",
-]
-
-Bike = Benchmark | Multibody
-Scalar = Float[Array, ""]
-
-
-class Objective(Protocol):
-    """A differentiable function of a bicycle returning a scalar (float64)."""
-
-    def __call__(self, bike: Bike, /) -> Scalar: ...
-
-
-# --- objectives -----------------------------------------------------------------------
-
-
-def _capped(speed: Array, v_max: ArrayLike) -> Array:
-    """min(speed, v_max), with NaN (no such speed) read as v_max; finite gradients."""
-    return jnp.where(jnp.isnan(speed), v_max, jnp.minimum(jnp.where(jnp.isnan(speed), 0.0, speed), v_max))
-
-
-def weave_speed(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
-    """The weave speed v_w [m/s] (`critical_speeds(...).weave`), capped at `v_max`.
-
-    Where the weave never turns stable (NaN from `critical_speeds`) this returns `v_max`
-    with a zero gradient, so it is defined and finite everywhere.
-    """
-    return _capped(critical_speeds(as_benchmark(bike)).weave, v_max)
-
-
-def weave_speed_error(bike: Bike, target: ArrayLike = 3.0, *, v_max: ArrayLike = 10.0) -> Scalar:
-    """(v_w - target)^2 [m^2/s^2], with v_w = `weave_speed(bike, v_max=v_max)`: minimize it
-    to make a bicycle self-stable from `target` [m/s] (a cargo or child's bicycle)."""
-    return (weave_speed(bike, v_max=v_max) - target) ** 2
-
-
-def stability_margin(bike: Bike, *, v_max: ArrayLike = 10.0, n: int = 401) -> Scalar:
-    """min over speeds v in [0, v_max] of max Re(lambda(v)) [1/s]: < 0 where some speed is
-    self-stable, > 0 (how far from stable the least unstable speed is) where none is.
-
-    Evaluated on a grid of `n` speeds, then on `n` speeds across the two cells around the
-    grid minimum (resolution v_max / (n - 1)^2 / 2). Its gradient is the gradient at the
-    minimizing grid speed (which itself is held fixed).
-    """
-    bench = as_benchmark(bike)
-    cell = v_max / (n - 1)
-
-    def largest_real_part(speeds: Array) -> Array:
-        return jnp.max(jnp.real(eigenvalues(bench, speeds)), axis=-1)
-
-    coarse = jnp.linspace(0.0, 1.0, n) * v_max
-    centre = jax.lax.stop_gradient(coarse[jnp.argmin(largest_real_part(coarse))])
-    fine = jnp.clip(centre + jnp.linspace(-1.0, 1.0, n) * cell, 0.0, v_max)
-    return jnp.min(largest_real_part(fine))
-
-
-def band_width(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
-    """Width of the self-stable speed band: min(v_c, v_max) - v_w [m/s], or, where no speed
-    up to v_max is self-stable, -stability_margin(bike) [1/s] (<= 0).
-
-    v_w, v_c are `critical_speeds(bike)`; a capsize speed that does not exist (capsize stable
-    above v_w) counts as v_max. "No band" means v_w is NaN (the weave never turns stable) or
-    >= v_max. Both pieces are zero where the band closes, so the value is continuous there
-    up to the resolution of `stability_margin` (2.5e-4 m/s), it is never NaN, and its
-    gradient is finite everywhere; the gradient (and the unit) changes at the edge. Maximize
-    it: the negative piece pulls a bicycle without a band towards having one.
-    """
-    bench = as_benchmark(bike)
-    weave, capsize = critical_speeds(bench)
-    has_band = jnp.isfinite(weave) & (weave < v_max)
-    width = _capped(capsize, v_max) - jnp.where(has_band, weave, 0.0)
-    # the eigenvalue grid of the margin only where there is no band (both under vmap)
-    no_band = lambda b: -stability_margin(b, v_max=v_max)  # noqa: E731
-    return jax.lax.cond(has_band, lambda _: width, no_band, bench)
-
-
-def weave_damping(bike: Bike, speed: ArrayLike) -> Scalar:
-    """Decay rate of the weave at `speed` [m/s]: -Re(lambda_weave) [1/s], positive when the
-    weave is damped (column 0 of `eigenvalues`, see `bikejax.MODES`). Maximize it."""
-    return -jnp.real(eigenvalues(as_benchmark(bike), jnp.reshape(jnp.asarray(speed, jnp.float64), (1,)))[0, 0])
-
-
-def roll_steer_gain(bike: Bike, speed: ArrayLike, frequency: ArrayLike = 0.0) -> Scalar:
-    """|H(i omega)| [rad/(N m)]: amplitude of roll per unit steer torque at `speed` [m/s]
-    and angular frequency `frequency` = omega [rad/s] (0: the static gain).
-
-    H(s) = [(M s^2 + v C1 s + g K0 + v^2 K2)^-1]_(roll, steer) = -A_12(s) / det A(s) of the
-    linear model, roll and steer torque both positive to the right. Infinite where det A = 0
-    (a steady turn at the capsize speed for omega = 0, an undamped mode at omega).
-    """
-    M, C1, K0, K2, g = linear_model(as_benchmark(bike))
-    v = jnp.asarray(speed, dtype=jnp.float64)
-    s = 1j * jnp.asarray(frequency, dtype=jnp.float64)
-    a = M * s**2 + v * C1 * s + g * K0 + v**2 * K2
-    det = a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]
-    return jnp.abs(a[0, 1]) / jnp.abs(det)
-
-
-def peak_roll(bike: Bike, simulate: Callable[[Bike], ArrayLike]) -> Scalar:
-    """max |roll| [rad] over a run: `simulate(bike)` returns the roll angles of a
-    trajectory (any array; e.g. `lambda mb: bikejax.simulate(mb, 5.0, 3.0, 0.01, ...)`
-    followed by picking the roll, after a lateral push as the initial roll rate).
-    Differentiable when `simulate` is (a fixed-step `lax.scan` integrator is)."""
-    return jnp.max(jnp.abs(jnp.asarray(simulate(bike))))
-
-
-OBJECTIVES: dict[str, str] = {
-    "band-width": "maximize band_width, v_c - v_w [m/s]",
-    "weave-speed": "minimize weave_speed_error, (v_w - target)^2 [m^2/s^2]",
-    "weave-damping": "maximize weave_damping at speed, -Re(lambda_weave) [1/s]",
-    "roll-gain": "maximize roll_steer_gain at speed and frequency, |roll / steer torque| [rad/(N m)]",
-    "handling": "minimize peak_hqm at speed, the peak handling quality metric of the rider model [-]",
-    "handling-range": "minimize worst_peak_hqm, a smooth max of peak_hqm over 3-8 m/s [-]",
-    "largest-stable-roll": "maximize the largest roll of a stable steady turn, coasting (turn_region) [rad]",
-}
-"""The objectives by name (command line), each with its default sense."""
-
-
-@functools.cache  # the same function for the same arguments: a compiled step is reused
-def named_objective(
-    name: str, *, speed: float = 5.0, frequency: float = 0.0, target: float = 3.0
-) -> tuple[Objective, bool]:
-    """(objective, maximize) for a name of `OBJECTIVES`; `speed` [m/s] and `frequency`
-    [rad/s] parameterize weave-damping, roll-gain and handling, `target` [m/s] weave-speed."""
-    table: dict[str, tuple[Objective, bool]] = {
-        "band-width": (band_width, True),
-        "weave-speed": (lambda bike: weave_speed_error(bike, target), False),
-        "weave-damping": (lambda bike: weave_damping(bike, speed), True),
-        "roll-gain": (lambda bike: roll_steer_gain(bike, speed, frequency), True),
-        "handling": (lambda bike: peak_hqm(bike, speed), False),
-        "handling-range": (worst_peak_hqm, False),
-        "largest-stable-roll": (lambda bike: turn_region(bike).largest_roll, True),
-    }
-    if name not in table:
-        raise ValueError(f"unknown objective {name!r}; known: {', '.join(OBJECTIVES)}")
-    return table[name]
-
-
-# --- bounds and the reparameterization ------------------------------------------------
+__all__ = ["CONSTRAINTS", "History", "OptimizeResult", "optimize", "physical_range"]
 
 _CARRIER = {Benchmark: "mB", Multibody: "m_2"}  # absorbs mass changes under "total_mass"
 _MASSES = {Benchmark: ("mR", "mB", "mH", "mF"), Multibody: ("m_1", "m_2", "m_3", "m_4")}
@@ -354,8 +181,8 @@ class OptimizeResult(NamedTuple):
     `converged`: grad_norm <= gtol; `status`: `RESULTS.converged`, `RESULTS.max_steps`,
     `RESULTS.stalled` (no step of 2^-30 the proposed one stayed physically valid) or
     `RESULTS.non_finite` (the objective or its gradient turned NaN or infinite at the last
-    iterate, whose `value` it is), which compare equal to their names and carry a
-    `.message`; `steps`: steps taken.
+    iterate, whose `value` it is), members of `RESULTS` with a `.name` and a `.message`;
+    `steps`: steps taken.
     """
 
     bike: Bike
@@ -400,7 +227,8 @@ def optimize(
     Every iterate is a valid bicycle: bounds hold through the reparameterization, and a
     step that breaks a joint condition (triangle inequality, geometry) is replaced by the
     step without the move of one parameter (the first that is valid, so an active
-    condition holds that parameter), or else halved until it is valid. The step is compiled
+    condition holds that parameter), or else halved until it is valid. Each point is evaluated
+    once (value and gradient together; the value is also its domain check). The step is compiled
     once per objective, optimizer object, free names, bound sides and constraints, and
     reused for any bicycle and bound values (pass the same optimizer object to reuse it).
     Returns an `OptimizeResult`. Raises ValueError if the objective or its gradient is not
@@ -426,8 +254,9 @@ def optimize(
     values, norms = [], []
     path = [_to_physical(transform, limits, u)]
     status = RESULTS.max_steps
+    evaluation = _step(setup, base, limits, u, state)
     for k in range(steps + 1):  # the last pass only evaluates the final iterate
-        value, gradient, norm, proposal, state = _step(setup, base, limits, u, state)
+        value, gradient, norm, proposal, state = evaluation
         values.append(float(value))
         norms.append(float(norm))
         if not (math.isfinite(values[-1]) and math.isfinite(norms[-1])):
@@ -446,11 +275,11 @@ def optimize(
         if not np.all(np.isfinite(np.asarray(proposal))):
             raise ValueError(f"optimize: the optimizer proposed a non-finite step at step {k} (a NaN or infinite "
                              "learning rate?)")  # fmt: skip
-        accepted = _valid_step(setup, bike, base, limits, u, proposal)
+        accepted = _valid_step(setup, bike, base, limits, u, proposal, state)
         if accepted is None:
             status = RESULTS.stalled
             break
-        u, physical = accepted
+        u, physical, evaluation = accepted
         path.append(physical)
     return OptimizeResult(
         bike=setup.assembly(bike, path[-1]),
@@ -458,7 +287,7 @@ def optimize(
         history=History(np.asarray(values), {k: np.array([x[k] for x in path]) for k in free}, np.asarray(norms)),
         grad_norm=norms[-1],
         gradient={k: float(v) for k, v in gradient.items()},
-        converged=status == RESULTS.converged,
+        converged=status is RESULTS.converged,
         status=status,
         steps=len(path) - 1,
     )
@@ -496,16 +325,15 @@ def _to_physical(transform: _Transform, limits: Array, u: Array) -> dict[str, fl
     return {k: float(v) for k, v in _physical(transform, limits, u).items()}
 
 
-@jax.jit(static_argnames=("setup",))
-def _finite(setup: _Setup, bike: Bike, limits: Array, u: Array) -> Array:
-    return jnp.isfinite(setup.objective(setup.assembly(bike, setup.transform.physical(limits, u))))
-
-
-def _valid_step(setup: _Setup, bike: Bike, base: Bike, limits: Array, u: Array, proposal: Array, halvings: int = 30):
-    """(u, free parameter values) of the first valid bicycle with a finite objective among: the proposal; the
-    proposal with one coordinate kept at u (in order: a joint condition active on that
+def _valid_step(
+    setup: _Setup, bike: Bike, base: Bike, limits: Array, u: Array, proposal: Array, state, halvings: int = 30
+):
+    """(u, free parameter values, `_step` at u) of the first valid bicycle with a finite objective among: the
+    proposal; the proposal with one coordinate kept at u (in order: a joint condition active on that
     parameter, as a triangle inequality IFyy <= 2 IFxx, stops only its move); the proposal
-    halved toward u, up to `halvings` times. None if none is valid."""
+    halved toward u, up to `halvings` times. None if none is valid. The objective and its
+    gradient are evaluated once per candidate (`_step`), and the accepted candidate's
+    evaluation is the next iteration's."""
     n = u.shape[0]
     keep = (proposal.at[j].set(u[j]) for j in range(n if n > 1 else 0))
     halved = (u + 0.5**k * (proposal - u) for k in range(1, halvings + 1))
@@ -513,8 +341,9 @@ def _valid_step(setup: _Setup, bike: Bike, base: Bike, limits: Array, u: Array, 
         physical = _to_physical(setup.transform, limits, candidate)
         try:
             setup.assembly(bike, physical)
-            if bool(_finite(setup, base, limits, candidate)):
-                return candidate, physical
         except InvalidParameterError:
             continue
+        evaluation = _step(setup, base, limits, candidate, state)
+        if math.isfinite(float(evaluation[0])):
+            return candidate, physical, evaluation
     return None

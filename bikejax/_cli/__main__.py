@@ -1,0 +1,7 @@
+"""`python -m bikejax._cli`: the `bikejax` command."""
+
+import sys
+
+from . import main
+
+sys.exit(main())

@@ -1,0 +1,162 @@
+"""Arguments every command shares: the bicycle, grids, angles and value checks.
+
+A bad value is a `CommandError`, one line worded as the library's checks are:
+"<option> must be ..., got ...".
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+from .._parameters.benchmark import Benchmark, benchmark, riderless
+from .._parameters.io import load
+
+__all__ = [
+    "BUILTIN_BIKES",
+    "MAX_SPEED",
+    "MAX_SPEEDS",
+    "CommandError",
+    "Grid",
+    "add_bike_argument",
+    "angle",
+    "bike_from_argument",
+    "finite",
+    "integer_in",
+    "json_number",
+    "kappa_grid",
+    "parse_grid",
+    "speed_grid",
+]
+
+BUILTIN_BIKES: dict[str, Callable[[], Benchmark]] = {"benchmark": benchmark, "riderless": riderless}
+MAX_SPEED = 1e6  # [m/s] the closed-form roots are checked against numpy's eig to 1e-11 up to here
+MAX_SPEEDS = 10_000_000  # --speeds count: with --csv, streamed chunk by chunk
+MAX_KAPPA = 10_001  # --kappa count: 28 parameters x count variants, built in memory
+
+
+class CommandError(Exception):
+    """A user error reported as one line with exit status 2."""
+
+
+def bike_from_argument(text: str) -> Benchmark:
+    """A built-in bicycle by name, or a BicycleParameters file by path."""
+    if text in BUILTIN_BIKES:
+        return BUILTIN_BIKES[text]()
+    path = Path(text)
+    if not path.exists():
+        raise CommandError(f"--bike must be {' or '.join(BUILTIN_BIKES)} or an existing file, got {text!r}")
+    try:
+        return load(path, strict=False)
+    except (OSError, ValueError) as error:
+        raise CommandError(f"--bike: {error}") from error
+
+
+def add_bike_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+
+
+class Grid(NamedTuple):
+    """An evenly spaced grid `np.linspace(start, stop, count)`, made a chunk at a time."""
+
+    start: float
+    stop: float
+    count: int
+
+    def values(self, begin: int = 0, end: int | None = None) -> np.ndarray:
+        """`np.linspace(start, stop, count)[begin:end]`, bit for bit, without the rest."""
+        end = self.count if end is None else min(end, self.count)
+        step = (self.stop - self.start) / (self.count - 1)
+        values = np.arange(begin, end) * step + self.start
+        if end == self.count and end > begin:
+            values[-1] = self.stop
+        return values
+
+    def chunks(self, size: int) -> Iterator[np.ndarray]:
+        for begin in range(0, self.count, size):
+            yield self.values(begin, begin + size)
+
+
+def parse_grid(text: str, option: str, example: str, *, max_count: int) -> Grid:
+    """'start:stop:count' -> a `Grid` of at least 2 and at most `max_count` finite values."""
+    try:
+        start, stop, count_text = text.split(":")
+        start, stop, count = float(start), float(stop), float(count_text)
+        if not count.is_integer():
+            raise ValueError
+        count = int(count)
+    except (ValueError, OverflowError):
+        raise CommandError(f"{option} must be start:stop:count such as {example}, got {text!r}") from None
+    if not (np.isfinite(start) and np.isfinite(stop)):
+        raise CommandError(f"{option} must have a finite start and stop, got {text!r}")
+    if count < 2:
+        raise CommandError(f"{option} must have a count of at least 2, got {text!r}")
+    if count > max_count:
+        raise CommandError(f"{option} must have a count of at most {max_count}, got {count}")
+    return Grid(start, stop, count)
+
+
+def speed_grid(text: str, *, max_count: int = MAX_SPEEDS) -> Grid:
+    """--speeds 'start:stop:count' [m/s]; |v| <= MAX_SPEED, negative speeds ride backwards."""
+    grid = parse_grid(text, "--speeds", "0:10:201", max_count=max_count)
+    if max(abs(grid.start), abs(grid.stop)) > MAX_SPEED:
+        raise CommandError(
+            f"--speeds must lie within +-{MAX_SPEED:g} m/s (float64 loses the eigenvalues beyond), got {text!r}"
+        )
+    return grid
+
+
+def kappa_grid(text: str) -> np.ndarray:
+    """--kappa 'start:stop:count': scale factors, finite and > 0."""
+    grid = parse_grid(text, "--kappa", "0.5:1.5:101", max_count=MAX_KAPPA)
+    if min(grid.start, grid.stop) <= 0:
+        raise CommandError(f"--kappa must be > 0 (kappa multiplies each parameter), got {text!r}")
+    return grid.values()
+
+
+def integer_in(option: str, value: int, least: int = 1, most: int | None = None) -> int:
+    """`value` if least <= value (<= most)."""
+    if value < least or (most is not None and value > most):
+        rule = f"an integer >= {least}" if most is None else f"an integer from {least} to {most}"
+        raise CommandError(f"{option} must be {rule}, got {value}")
+    return value
+
+
+def finite(
+    option: str, value: float, *, positive: bool = False, within: tuple[float, float] | None = None, unit: str = ""
+) -> float:
+    """`value` if finite (and > 0, and within [lo, hi] `unit`)."""
+    if not math.isfinite(value):
+        raise CommandError(f"{option} must be finite, got {value}")
+    if positive and value <= 0:
+        raise CommandError(f"{option} must be > 0, got {value:g}")
+    if within is not None and not within[0] <= value <= within[1]:
+        raise CommandError(f"{option} must lie within {within[0]:g} to {within[1]:g} {unit}, got {value:g}".rstrip())
+    return value
+
+
+def angle(option: str, text: str, *, below: float = math.pi / 2) -> float:
+    """An angle option [rad]: radians, or degrees with a 'deg' suffix ('0.1', '5deg');
+    finite and |angle| < `below` [rad]."""
+    number = text.strip().lower()
+    degrees = number.endswith("deg")
+    try:
+        value = float(number.removesuffix("deg"))
+    except ValueError:
+        raise CommandError(f"{option} must be an angle in rad, or in degrees as 5deg, got {text!r}") from None
+    if not math.isfinite(value):
+        raise CommandError(f"{option} must be finite, got {text!r}")
+    value = math.radians(value) if degrees else value
+    if not abs(value) < below:
+        raise CommandError(f"{option} must lie within +-{below:.6g} rad (+-{math.degrees(below):.6g}deg), got {text!r}")
+    return value
+
+
+def json_number(x: float) -> float | None:
+    """`x`, or None (JSON null) where it is NaN or infinite."""
+    return x if math.isfinite(x) else None

@@ -1,0 +1,114 @@
+"""`bikejax simulate`: a nonlinear run beside the linear model from the same perturbation."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from typing import Any
+
+import numpy as np
+
+from .arguments import CommandError, add_bike_argument, bike_from_argument, integer_in
+from .output import add_outputs, save_plot, write_output
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(commands: Any) -> None:
+    parser = commands.add_parser(
+        "simulate",
+        help="nonlinear multibody run from a perturbed straight run, beside the linear model",
+        description="Integrate the nonlinear multibody bicycle (RK4 with projection onto the constraints) from "
+        "upright straight running at --speed with the given perturbation, and the linear benchmark model from "
+        "the same perturbation (Pappalardo et al. 2021, Section 3.3, Figures 5-8).",
+    )
+    add_bike_argument(parser)
+    parser.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
+    parser.add_argument("--t-final", type=float, default=5.0, help="duration in s (default: 5)")
+    parser.add_argument("--dt", type=float, default=1e-3, help="time step in s (default: 0.001)")
+    parser.add_argument("--roll", type=float, default=0.0, help="initial roll angle in rad (default: 0)")
+    parser.add_argument("--steer", type=float, default=0.0, help="initial steer angle in rad (default: 0)")
+    parser.add_argument("--roll-rate", type=float, default=0.0, help="initial roll rate in rad/s (default: 0)")
+    parser.add_argument("--steer-rate", type=float, default=0.0, help="initial steer rate in rad/s (default: 0)")
+    parser.add_argument("--roll-torque", type=float, default=0.0, help="constant roll torque in N m (default: 0)")
+    parser.add_argument("--steer-torque", type=float, default=0.0, help="constant steer torque in N m (default: 0)")
+    parser.add_argument(
+        "--mode", choices=("driven", "coast"), default="driven",
+        help="driven: rear-wheel spin rate held; coast: free (default: driven)",
+    )  # fmt: skip
+    parser.add_argument("--save-every", type=int, default=10, help="keep every N-th step (default: 10)")
+    add_outputs(parser, plot="roll, steer and the ground track", csv="the saved samples")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> None:
+    from .._core.results import RESULTS
+    from .._simulate.integrate import DEFAULT_MAX_STEPS, simulate, simulate_linear
+
+    bike = bike_from_argument(args.bike)
+    integer_in("--save-every", args.save_every)
+    if args.dt > 0 and args.t_final / args.dt > DEFAULT_MAX_STEPS:  # else simulate names the bad --dt
+        raise CommandError(
+            f"--t-final must take at most {DEFAULT_MAX_STEPS} steps of --dt, got {args.t_final:g} s at --dt "
+            f"{args.dt:g} s: {args.t_final / args.dt:.4g} steps, more than {DEFAULT_MAX_STEPS}; shorten --t-final "
+            "or take a larger --dt"
+        )
+    common = dict(roll=args.roll, steer=args.steer, roll_rate=args.roll_rate, steer_rate=args.steer_rate)
+    torques = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
+    run = simulate(
+        bike, args.speed, args.t_final, args.dt, mode=args.mode, save_every=args.save_every, **common, **torques
+    )
+    linear = simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)
+    status = RESULTS(int(run.status))
+    t, roll, steer = (np.asarray(x) for x in (run.t, run.roll, run.steer))
+    print(f"bicycle             {args.bike}")
+    if status is RESULTS.ok:
+        print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
+        print(f"status              {status.name}")
+    else:
+        stop = float(run.event_time)
+        print(
+            f"mode                {args.mode}, v = {args.speed:g} m/s, stopped at t = {stop:.4g} of {args.t_final:g} s"
+        )
+        print(f"status              {status.name} at t = {stop:.4g} s: {status.message}")
+    print(f"max |roll|          {np.max(np.abs(roll)):.6g} rad (linear {np.max(np.abs(np.asarray(linear.roll))):.6g})")
+    print(
+        f"max |steer|         {np.max(np.abs(steer)):.6g} rad (linear {np.max(np.abs(np.asarray(linear.steer))):.6g})"
+    )
+    print(f"final roll, steer   {roll[-1]:.6g}, {steer[-1]:.6g} rad; heading {float(run.heading[-1]):.6g} rad")
+    print(f"final speed         {float(run.speed[-1]):.9g} m/s")
+    print(f"max residual        {float(np.max(np.asarray(run.constraint_residual))):.3g}")
+    energy = np.asarray(run.energy)
+    print(f"energy drift        {float(np.max(np.abs(energy - energy[0])) / abs(energy[0])):.3g} (relative)")
+    if args.csv:
+        names = ["t", "roll", "steer", "roll_rate", "steer_rate", "speed", "heading"]
+        columns = [np.asarray(getattr(run, n)) for n in names]
+        rear, front = np.asarray(run.rear_contact), np.asarray(run.front_contact)
+        extra = {"rear_x": rear[:, 0], "rear_y": rear[:, 1], "front_x": front[:, 0], "front_y": front[:, 1]}
+        extra |= {"constraint_residual": np.asarray(run.constraint_residual), "energy": energy}
+        extra |= {"linear_roll": np.asarray(linear.roll), "linear_steer": np.asarray(linear.steer)}
+
+        def write_csv(path):
+            with open(path, "w", newline="") as handle:
+                writer = csv.writer(handle)
+                writer.writerow(names + list(extra))
+                for row in zip(*columns, *extra.values()):
+                    writer.writerow([repr(float(x)) for x in row])
+
+        write_output(args, "csv", write_csv)
+    if args.plot:
+        save_plot(args, lambda: _plot(run, linear, args))
+
+
+def _plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
+    import matplotlib.pyplot as plt
+
+    from ..plot.simulate import ground_track, roll_steer_history
+
+    fig = plt.figure(figsize=(11.0, 5.5), layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.6, 1.0))
+    axes = (fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0]))
+    axes[1].sharex(axes[0])
+    roll_steer_history(run, linear, axes=axes, title=f"{args.bike}, v = {args.speed:g} m/s, {args.mode}")
+    ground_track(run, linear, labels=("nonlinear", "linear"), ax=fig.add_subplot(grid[:, 1]), title="ground track")
+    return fig
