@@ -32,7 +32,7 @@ from .benchmark import Benchmark
 from .principal import PRINCIPAL, PRINCIPAL_TIED, principal_to_benchmark
 from .validity import InvalidParameterError, lenient_triangle_inequality
 
-__all__ = ["load", "save"]
+__all__ = ["load", "read_values", "save"]
 
 _YAML_SUFFIXES = (".yml", ".yaml")
 _PARAMETERIZATIONS = {"benchmark": "benchmark", "meijaard2007": "benchmark", "principal": "principal"}
@@ -171,6 +171,16 @@ def load(path: str | os.PathLike, *, strict: bool = True) -> Benchmark:
         return build(values)
     with lenient_triangle_inequality():
         return build(values)
+
+
+def read_values(path: str | os.PathLike) -> dict[str, float]:
+    """The numbers of a BicycleParameters `.txt` or YAML file by name (a `+/-std` dropped),
+    with no check that they form a parameter set: a rider file such as
+    `JasonBrowserBenchmark.txt` holds only the rider's mB, xB, yB, zB and inertias."""
+    path = Path(path)
+    text = _text(path)
+    entries = _read_yaml(path, text)[1] if path.suffix.lower() in _YAML_SUFFIXES else _read_text(path, text)
+    return {str(n): _number(str(n), v, path) for n, v in entries.items()}
 
 
 def _scalar(bike: Benchmark, name: str) -> float:
