@@ -48,6 +48,9 @@ from ._parameters.benchmark import benchmark as benchmark  # noqa: E402
 from ._parameters.benchmark import riderless as riderless  # noqa: E402
 from ._parameters.io import load as load  # noqa: E402
 from ._parameters.io import save as save  # noqa: E402
+from ._parameters.kooijman2008 import KOOIJMAN2008 as KOOIJMAN2008  # noqa: E402
+from ._parameters.kooijman2008 import Kooijman2008 as Kooijman2008  # noqa: E402
+from ._parameters.kooijman2008 import kooijman2008 as kooijman2008  # noqa: E402
 from ._parameters.multibody import Multibody as Multibody  # noqa: E402
 from ._parameters.multibody import multibody_geometry as multibody_geometry  # noqa: E402
 from ._parameters.multibody import to_benchmark as to_benchmark  # noqa: E402
@@ -76,10 +79,16 @@ from ._studies.design import weave_damping as weave_damping  # noqa: E402
 from ._studies.design import weave_speed as weave_speed  # noqa: E402
 from ._studies.design import weave_speed_error as weave_speed_error  # noqa: E402
 from ._studies.figures import simulate_sweep as simulate_sweep  # noqa: E402
+from ._studies.fit import Fit as Fit  # noqa: E402
+from ._studies.fit import fit as fit  # noqa: E402
 from ._studies.influence import Elasticities as Elasticities  # noqa: E402
 from ._studies.influence import InfluenceIndex as InfluenceIndex  # noqa: E402
 from ._studies.influence import elasticities as elasticities  # noqa: E402
 from ._studies.influence import influence_index as influence_index  # noqa: E402
+from ._studies.measured import MeasuredSpeeds as MeasuredSpeeds  # noqa: E402
+from ._studies.measured import measured_bicycles as measured_bicycles  # noqa: E402
+from ._studies.measured import measured_speeds as measured_speeds  # noqa: E402
+from ._studies.measured import with_rider as with_rider  # noqa: E402
 from ._studies.recovery import Recovery as Recovery  # noqa: E402
 from ._studies.recovery import recovered as recovered  # noqa: E402
 from ._studies.recovery import recovery_boundary as recovery_boundary  # noqa: E402
@@ -116,6 +125,7 @@ def __getattr__(name: str):
 
 __all__ = [
     "CONSTRAINTS",
+    "KOOIJMAN2008",
     "LEVELS",
     "MODES",
     "OBJECTIVES",
@@ -125,12 +135,15 @@ __all__ = [
     "Elasticities",
     "Event",
     "EventState",
+    "Fit",
     "HandlingQuality",
     "History",
     "InfluenceIndex",
     "InvalidParameterError",
+    "Kooijman2008",
     "LinearModel",
     "LinearizedDAE",
+    "MeasuredSpeeds",
     "Multibody",
     "Objective",
     "OptimizeResult",
@@ -152,16 +165,20 @@ __all__ = [
     "critical_speeds",
     "eigenvalues",
     "elasticities",
+    "fit",
     "grid",
     "handling_bounds",
     "handling_level",
     "handling_quality",
     "hands_free_turns",
     "influence_index",
+    "kooijman2008",
     "linear_model",
     "linearize",
     "linearized_dae",
     "load",
+    "measured_bicycles",
+    "measured_speeds",
     "multibody_geometry",
     "named_objective",
     "optimize",
@@ -192,6 +209,7 @@ __all__ = [
     "weave_damping",
     "weave_speed",
     "weave_speed_error",
+    "with_rider",
     "worst_peak_hqm",
     "write_csv",
     "write_json",

@@ -26,6 +26,7 @@ LAYERS = {
     "_handling": 4,
     "_studies": 5,
     "plot": 6,
+    "_experiment_cli": 6.5,  # the command's animation and measured-bicycles pieces (below the command)
     "_cli": 7,
     "__init__": 8,
 }
@@ -124,6 +125,9 @@ PUBLIC = {
     # steady turns
     "SteadyTurn", "TurnCurve", "TurnRegion", "hands_free_turns", "steady_turn", "steady_turn_at_speed",
     "turn_eigenvalues", "turn_region",
+    # the Kooijman 2008 experiment, fitting to measurements, the measured bicycles
+    "KOOIJMAN2008", "Fit", "Kooijman2008", "MeasuredSpeeds", "fit", "kooijman2008", "measured_bicycles",
+    "measured_speeds", "with_rider",
 }  # fmt: skip
 
 

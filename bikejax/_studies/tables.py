@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from .influence import Elasticities, InfluenceIndex
+from .measured import MeasuredSpeeds
 from .recovery import Recovery
 from .sweep import Sweep
 
@@ -20,7 +21,7 @@ def _plain(value: Any) -> Any:
     return value
 
 
-def write_csv(result: Sweep | InfluenceIndex | Elasticities | Recovery, path: str | Path) -> None:
+def write_csv(result: Sweep | InfluenceIndex | Elasticities | Recovery | MeasuredSpeeds, path: str | Path) -> None:
     """Write `result.rows()` as CSV (one row per variant, parameter or speed; NaN as "nan")."""
     records = result.rows()
     with open(path, "w", newline="") as handle:

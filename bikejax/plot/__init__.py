@@ -13,6 +13,7 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .._linear.stability import critical_speeds, eigenvalues
+from .animate import Frames, animate, animation_frames, mode_run, save_animation
 from .handling import bicycle_side_view, hqm_curve, peak_hqm_curve
 from .recovery import recovery_map
 from .simulate import ground_track, roll_steer_history
@@ -20,9 +21,10 @@ from .sweep import critical_speed_curves, influence_bars, trajectory_panels
 from .turns import turn_eigenvalue_curves, turn_region_map, turn_torque_map
 
 __all__ = [
-    "MODE_COLORS", "bicycle_side_view", "critical_speed_curves", "ground_track", "hqm_curve", "influence_bars",
-    "peak_hqm_curve", "recovery_map", "roll_steer_history", "stability_map", "trajectory_panels",
-    "turn_eigenvalue_curves", "turn_region_map", "turn_torque_map",
+    "MODE_COLORS", "Frames", "animate", "animation_frames", "bicycle_side_view", "critical_speed_curves",
+    "ground_track", "hqm_curve", "influence_bars", "mode_run", "peak_hqm_curve", "recovery_map",
+    "roll_steer_history", "save_animation", "stability_map", "trajectory_panels", "turn_eigenvalue_curves",
+    "turn_region_map", "turn_torque_map",
 ]  # fmt: skip
 
 MODE_COLORS = {"weave": "tab:blue", "capsize": "tab:red", "castor": "tab:green"}
