@@ -41,6 +41,7 @@ __all__ = ["Frames", "animate", "animation_frames", "mode_run", "save_animation"
 _CALLER = "animate"
 _EX, _EY, _EZ = np.eye(3)
 _MEIJAARD = np.array([1.0, -1.0, -1.0])  # (X, Y left, Z up) -> (x, y right, z down)
+_CHUNK = 64  # frames per compiled geometry call
 _RIM = np.linspace(0.0, 2.0 * np.pi, 49)
 
 
@@ -157,8 +158,12 @@ def animation_frames(
         rolled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(contact, axis=0), axis=1))])
         values = at_frames(np.stack([run.roll, run.steer, run.heading, contact[:, 0], contact[:, 1], rolled], -1))
         from_angles = True
-    drawn = {k: np.asarray(v) for k, v in _geometry(bike, jnp.asarray(values), from_angles).items()}
-    radii = drawn.pop("radii")
+    # chunks of one size, the last padded by repeating the final frame: one compile for any duration
+    pad = -len(times) % _CHUNK
+    values = np.concatenate([values, np.repeat(values[-1:], pad, axis=0)])
+    chunks = [_geometry(bike, jnp.asarray(c), from_angles) for c in np.split(values, len(values) // _CHUNK)]
+    radii = np.asarray(chunks[0].pop("radii"))
+    drawn = {k: np.concatenate([np.asarray(c[k]) for c in chunks])[: len(times)] for k in chunks[0]}
     return Frames(t=times, radii=radii, **{k: v * _MEIJAARD for k, v in drawn.items()})
 
 
