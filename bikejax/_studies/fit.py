@@ -257,15 +257,21 @@ def _measurements(eigenvalues_: Any, speeds: Any, critical: Any) -> tuple[Array,
     return v, values, shape
 
 
+def _mapping(name: str, value: Any, kind: str, allowed: Any, unknown: str) -> Mapping[str, Any]:
+    """`value` (None: empty) as a mapping whose keys are all in `allowed`, else ValueError."""
+    value = {} if value is None else value
+    if not isinstance(value, Mapping):
+        raise ValueError(f"{_CALLER}: {name} must be a mapping of {kind}, got {value!r}")
+    extra = sorted(set(value) - set(allowed))
+    if extra:
+        raise ValueError(f"{_CALLER}: {name} name {unknown}: {extra} (allowed: {list(allowed)})")
+    return value
+
+
 def _weights(weights: Any, members: dict[str, Array]) -> dict[str, Array]:
     """{group: weights broadcast to the group's measurements}; a complex weave weight is
     (real part's, imaginary part's)."""
-    weights = {} if weights is None else weights
-    if not isinstance(weights, Mapping):
-        raise ValueError(f"{_CALLER}: weights must be a mapping of group to 1/standard deviation, got {weights!r}")
-    unknown = sorted(set(weights) - set(members))
-    if unknown:
-        raise ValueError(f"{_CALLER}: weights name groups with no measurement: {unknown} (measured: {list(members)})")
+    weights = _mapping("weights", weights, "group to 1/standard deviation", members, "groups with no measurement")
     out = {}
     for g, values in members.items():
         given = np.asarray(weights.get(g, 1.0))
@@ -282,12 +288,7 @@ def _weights(weights: Any, members: dict[str, Array]) -> dict[str, Array]:
 
 
 def _limits(bike: Benchmark, names: tuple[str, ...], bounds: Any) -> tuple[np.ndarray, np.ndarray]:
-    bounds = {} if bounds is None else bounds
-    if not isinstance(bounds, Mapping):
-        raise ValueError(f"{_CALLER}: bounds must be a mapping of parameter to (lo, hi), got {bounds!r}")
-    extra = sorted(set(bounds) - set(names))
-    if extra:
-        raise ValueError(f"{_CALLER}: bounds name parameters that are not free: {extra}")
+    bounds = _mapping("bounds", bounds, "parameter to (lo, hi)", names, "parameters that are not free")
     lo, hi = [], []
     for n in names:
         a, b = Benchmark.validity.range(n)

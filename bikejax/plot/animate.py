@@ -262,7 +262,7 @@ def animate(
         ax.set_ylim(centre[1] + span[1] / 2, centre[1] - span[1] / 2)  # y (right) drawn leftwards: z up
         ax.set_zlim(0.05, -span[2] + 0.05)  # z down, drawn upwards
 
-    ax.set_box_aspect(tuple(span))
+    ax.set_box_aspect(tuple(span), zoom=1.3)
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.set_pane_color((1.0, 1.0, 1.0, 0.0))
     ax.grid(False)
