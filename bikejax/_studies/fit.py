@@ -297,7 +297,8 @@ def _limits(bike: Benchmark, names: tuple[str, ...], bounds: Any) -> tuple[np.nd
             if not isinstance(pair, Sequence) or len(pair) != 2:
                 raise ValueError(f"{_CALLER}: bounds[{n!r}] must be a pair (lo, hi), got {pair!r}")
             user_lo, user_hi = (
-                float(real_scalar(_CALLER, f"bounds[{n!r}]", p)) if math.isfinite(p) else float(p) for p in pair
+                float(p) if isinstance(p, float) and math.isinf(p) else float(real_scalar(_CALLER, f"bounds[{n!r}]", p))
+                for p in pair
             )
             a, b = max(a, user_lo), min(b, user_hi)
         x = float(np.asarray(getattr(bike, n)))

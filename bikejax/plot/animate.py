@@ -246,7 +246,7 @@ def animate(
     grid = float(real_scalar(_CALLER, "grid", grid, positive=True))
     rR, rF = (float(r) for r in f.radii)
     fig = plt.figure(figsize=figsize, dpi=positive_integer(_CALLER, "dpi", dpi))
-    ax = fig.add_subplot(projection="3d", computed_zorder=False)
+    ax = fig.add_axes((0.0, 0.0, 0.92, 1.0), projection="3d", computed_zorder=False)  # room for the z label
     ax.view_init(elev=elevation, azim=azimuth)
     path = np.concatenate([f.rear_contact, f.front_contact])
     height = 2.2 * max(rR, rF) + 0.3

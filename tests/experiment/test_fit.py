@@ -84,6 +84,8 @@ def test_critical_speeds_alone_fix_two_parameters_and_bounds_hold(truth):
         (dict(free=["xB"], eigenvalues={"capsize": [1.0]}, weights={"capsize": -1.0}), "must be > 0"),
         (dict(free=["xB"], eigenvalues={"capsize": [1.0]}, bounds={"xB": (0.5, 0.9)}), "within its bounds"),
         (dict(free=["xB", "zB"], eigenvalues={"capsize": [1.0]}), "1 measurements for 2 free"),
+        (dict(free=["xB"], eigenvalues={"capsize": [1.0]}, bounds={"xB": ("a", 1.0)}), "must be a real number"),
+        (dict(free=["xB"], eigenvalues={"capsize": [1.0]}, bounds={"zB": (0.0, 1.0)}), "not free"),
         (dict(free=["xB"]), "give eigenvalues, critical_speeds or both"),
         (dict(free=["xB"], critical_speeds={"castor": 1.0}), "'weave' or 'capsize'"),
     ],
@@ -92,3 +94,11 @@ def test_bad_arguments_are_named(kwargs, match):
     speeds = [3.0] if "eigenvalues" in kwargs else None
     with pytest.raises((ValueError, bikejax.InvalidParameterError), match=match):
         bikejax.fit(bikejax.kooijman2008(), speeds, **kwargs)
+
+
+def test_iterates_stay_physical_when_the_data_ask_for_more(truth):
+    # no positive rear-frame mass gives a weave speed of 1 m/s: the fit drives mB towards 0 but stays valid
+    result = bikejax.fit(truth, critical_speeds={"weave": 1.0}, free=["mB"])
+    assert 0.0 < float(result.values[0]) < 1e-3
+    assert bool(result.bike.valid())
+    assert float(result.cost) > 0.5  # the misfit that remains
