@@ -246,7 +246,7 @@ def animate(
     grid = float(real_scalar(_CALLER, "grid", grid, positive=True))
     rR, rF = (float(r) for r in f.radii)
     fig = plt.figure(figsize=figsize, dpi=positive_integer(_CALLER, "dpi", dpi))
-    ax = fig.add_axes((0.0, 0.0, 0.92, 1.0), projection="3d", computed_zorder=False)  # room for the z label
+    ax = fig.add_subplot(projection="3d", computed_zorder=False)
     ax.view_init(elev=elevation, azim=azimuth)
     path = np.concatenate([f.rear_contact, f.front_contact])
     height = 2.2 * max(rR, rF) + 0.3
@@ -262,13 +262,14 @@ def animate(
         ax.set_ylim(centre[1] + span[1] / 2, centre[1] - span[1] / 2)  # y (right) drawn leftwards: z up
         ax.set_zlim(0.05, -span[2] + 0.05)  # z down, drawn upwards
 
-    ax.set_box_aspect(tuple(span), zoom=1.3)
+    ax.set_box_aspect(tuple(span), zoom=1.15)
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.set_pane_color((1.0, 1.0, 1.0, 0.0))
     ax.grid(False)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m] (down)")
+    ax.set_zlabel("z [m]")
+    ax.text2D(0.02, 0.02, "x forward, y right, z down", transform=ax.transAxes, fontsize=7, color="0.4")
     if title:
         ax.set_title(title)
     road = ax.plot([], [], [], color="0.75", lw=0.6, zorder=0)[0]  # grid lines fixed to the ground
