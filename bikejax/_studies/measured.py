@@ -14,7 +14,7 @@ import os
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -43,7 +43,7 @@ def with_rider(bike: Benchmark, rider: Mapping[str, float]) -> Benchmark:
     m = bodies[0]["mB"] + bodies[1]["mB"]
     x = sum(b["mB"] * b["xB"] for b in bodies) / m
     z = sum(b["mB"] * b["zB"] for b in bodies) / m
-    inertia = dict.fromkeys(("IBxx", "IByy", "IBzz", "IBxz"), 0.0)
+    inertia: dict[str, Any] = dict.fromkeys(("IBxx", "IByy", "IBzz", "IBxz"), 0.0)
     for b in bodies:  # parallel axes to the common mass centre (IBxz the tensor entry, -sum m x z)
         dx, dz = b["xB"] - x, b["zB"] - z
         shift = {"IBxx": dz * dz, "IByy": dx * dx + dz * dz, "IBzz": dx * dx, "IBxz": -dx * dz}

@@ -79,6 +79,7 @@ class Frames(NamedTuple):
 def _points(p: bicycle.Parts, q: jax.Array) -> dict[str, jax.Array]:
     """The drawn points of one configuration q (24), in the multibody's global axes."""
     qs = q.reshape(4, 6)
+    up = jnp.asarray(_EZ)
     turn = [mbd.attitude(bicycle.body(p, i), qs[i, 3:]) for i in range(4)]
     _, _, local_j, axis_j = p.joints
     rear_axle, front_axle = turn[0] @ _EZ, turn[3] @ _EZ  # body z: the axles (`bicycle` disc constraints)
@@ -89,8 +90,8 @@ def _points(p: bicycle.Parts, q: jax.Array) -> dict[str, jax.Array]:
     crown = head + jnp.dot(front_centre - head, axis) * axis
     return dict(
         rear_centre=qs[0, :3], front_centre=front_centre,
-        rear_contact=mbd.disc_contact_point(qs[0, :3], rear_axle, p.radii[0], _EZ),
-        front_contact=mbd.disc_contact_point(front_centre, front_axle, p.radii[1], _EZ),
+        rear_contact=mbd.disc_contact_point(qs[0, :3], rear_axle, p.radii[0], up),
+        front_contact=mbd.disc_contact_point(front_centre, front_axle, p.radii[1], up),
         head=head, crown=crown, bar=head - 0.12 * axis, rear_mass=qs[1, :3], front_mass=qs[2, :3],
         rear_axle=rear_axle, front_axle=front_axle, rear_spoke=turn[0] @ _EX, front_spoke=turn[3] @ _EX,
         steer_axis=axis, bar_axis=turn[2] @ _EZ,
@@ -326,15 +327,17 @@ def save_animation(animation: Any, path: str | Path, *, fps: float | None = None
 
     path = Path(path)
     rate = (
-        1000.0 / animation._interval if fps is None else float(real_scalar("save_animation", "fps", fps, positive=True))
+        1000.0 / animation.event_source.interval
+        if fps is None
+        else float(real_scalar("save_animation", "fps", fps, positive=True))
     )
     suffix = path.suffix.lower()
     if suffix == ".gif":
-        writer: Any = PillowWriter(fps=rate)
+        writer: Any = PillowWriter(fps=rate)  # type: ignore[arg-type]  # stubs say int; any rate works
     elif suffix == ".mp4":
         if shutil.which("ffmpeg") is None:
             raise ValueError("save_animation: writing .mp4 needs ffmpeg on the PATH; write a .gif instead")
-        writer = FFMpegWriter(fps=rate)
+        writer = FFMpegWriter(fps=rate)  # type: ignore[arg-type]
     else:
         raise ValueError(f"save_animation: path must end in .gif or .mp4, got {path.name!r}")
     animation.save(path, writer=writer)
@@ -370,7 +373,7 @@ def mode_run(
     amplitude = float(real_scalar(caller, "amplitude", amplitude, positive=True))
     n = positive_integer(caller, "samples", samples)
     bench = as_benchmark(bike)
-    lam = complex(np.asarray(eigenvalues(bench, [v]))[0, MODES.index(mode)])
+    lam = complex(np.asarray(eigenvalues(bench, np.array([v])))[0, MODES.index(mode)])
     M, C1, K0, K2, g = (np.asarray(m, dtype=float) for m in linear_model(bench))
     matrix = M * lam**2 + v * C1 * lam + g * K0 + v * v * K2
     row = matrix[0] if np.abs(matrix[0]).max() >= np.abs(matrix[1]).max() else matrix[1]
