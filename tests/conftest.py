@@ -19,7 +19,9 @@ import bikejax
 
 jax.config.update("jax_enable_x64", True)
 
-SHARED = pathlib.Path(__file__).resolve().parents[1].parent / "shared" / "reference"
+# The published reference numbers ship in tests/data/reference (with their sources); new ones
+# arrive in ../shared/reference, the repository's sibling (tests/test_reference_data.py).
+REFERENCE = pathlib.Path(__file__).resolve().parent / "data" / "reference"
 DATA = pathlib.Path(__file__).resolve().parent / "data" / "bicycleparameters"
 
 # Files of BicycleParameters that are complete benchmark parameter sets of real bicycles.
@@ -31,11 +33,8 @@ MEASURED = [
 
 
 def reference(name: str) -> dict:
-    """A published reference table from ../shared/reference (the repository's sibling)."""
-    path = SHARED / f"{name}.json"
-    if not path.exists():
-        pytest.skip(f"reference data {path} not available")
-    return json.loads(path.read_text())
+    """A published reference table from tests/data/reference."""
+    return json.loads((REFERENCE / f"{name}.json").read_text())
 
 
 def load_measured(name: str) -> bikejax.Benchmark:

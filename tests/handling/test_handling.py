@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import SHARED
+from conftest import REFERENCE
 
 import bikejax
 from bikejax._cli import main
@@ -17,10 +17,7 @@ FREE = ("c", "w", "lam", "rF")
 
 @pytest.fixture(scope="module")
 def curve():
-    path = SHARED / "moore2016_hqm_benchmark_5ms.csv"
-    if not path.exists():
-        pytest.skip(f"reference data {path} not available")
-    return np.loadtxt(path, delimiter=",")
+    return np.loadtxt(REFERENCE / "moore2016_hqm_benchmark_5ms.csv", delimiter=",")
 
 
 @pytest.fixture(scope="module")

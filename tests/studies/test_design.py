@@ -144,12 +144,10 @@ def test_peak_roll_gradient_through_an_integrator(bikes):
 
 
 def test_peak_roll_gradient_through_simulate(bikes):
-    if not hasattr(bikejax, "simulate"):
-        pytest.skip("bikejax.simulate (issue 4) is not available yet")
     mb = to_multibody(bikes["benchmark"])
 
     def run(m):
-        return bikejax.simulate(m, 4.0, 1.0, 0.01, roll_rate=0.5).roll  # the call per issue 4
+        return bikejax.simulate(m, 4.0, 1.0, 0.01, roll_rate=0.5).roll  # fixed-step RK4: reverse-mode differentiable
 
     names = ("H_f", "m_2", "I_zz4")
     exact = jax.grad(lambda x: bikejax.peak_roll(mb.replace(**dict(zip(names, x))), run))(
@@ -240,12 +238,11 @@ def test_multibody_trail_via_fork_offset_mirrors_the_benchmark(bikes):
 
 
 def test_multibody_wheel_radius_keeps_the_geometry_and_matches_linearize(bikes):
-    linearize = pytest.importorskip("bikejax._multibody.linearize").linearize
     mb = to_multibody(bikes["benchmark"])
     result = bikejax.optimize(mb, bikejax.band_width, ["R_f", "m_4"], steps=20, maximize=True)
     opt = result.bike
     assert float(opt.z_G4) == float(opt.R_f) != float(mb.R_f) and result.value > float(bikejax.band_width(mb))
-    for ours, exact in zip(bikejax.canonical(to_benchmark(opt)), linearize(opt)):
+    for ours, exact in zip(bikejax.canonical(to_benchmark(opt)), bikejax.linearize(opt)):
         np.testing.assert_allclose(np.asarray(ours), np.asarray(exact), rtol=1e-10, atol=1e-12)
 
 

@@ -7,7 +7,6 @@ programs are shared: the turns of every test are evaluated in a few batched call
 fixed shapes.
 """
 
-import inspect
 import math
 
 import jax
@@ -209,9 +208,6 @@ def test_simulation_stays_in_a_stable_turn_and_leaves_an_unstable_one_at_its_rat
     assert rate == pytest.approx(np.max(eigenvalues["coast"][1].real), rel=1e-2)
 
 
-@pytest.mark.skipif(
-    "turn" not in inspect.signature(bikejax.simulate).parameters, reason="simulate(..., turn=) not merged yet"
-)
 def test_simulate_from_a_steady_turn_argument_equals_the_explicit_start(turns):
     """`simulate(..., turn=)` (duck-typed: roll, steer, spin_rate, steer_torque) starts at
     the same state as the explicit arguments: the same run to rounding, and still put."""
