@@ -22,4 +22,4 @@ def test_shipped_copy_equals_the_arrived_reference(name):
         pytest.skip("no ../shared/reference beside this checkout to compare the shipped copies with")
     arrived = ARRIVALS / name
     assert arrived.exists(), f"{name} ships in tests/data/reference but is no longer in {ARRIVALS}"
-    assert (REFERENCE / name).read_bytes() == arrived.read_bytes(), f"tests/data/reference/{name} differs from {arrived}"
+    assert (REFERENCE / name).read_bytes() == arrived.read_bytes(), f"the shipped {name} differs from {arrived}"
