@@ -1,4 +1,4 @@
-"""Every probe of issue 12 ("Hardening"), each in a fresh subprocess, as a markdown table.
+"""Every hardening probe (a bad input, a hostile use), each in a fresh subprocess, as a markdown table.
 
     python benchmarks/_probes.py                      # the package found on PYTHONPATH / installed
     python benchmarks/_probes.py --pythonpath /tmp/base12 --only 3,4
@@ -487,7 +487,7 @@ def main() -> None:
     env = dict(os.environ, PYTHONPATH=str(root), JAX_PLATFORMS="cpu")
     items = {int(x) for x in args.only.split(",")} if args.only else None
     STARTUP["seconds"] = run(Probe(0, "import", "import bikejax", generic), env).seconds
-    print(f"probes of issue 12 on {root} (import bikejax: {STARTUP['seconds']:.1f} s)\n")
+    print(f"hardening probes on {root} (import bikejax: {STARTUP['seconds']:.1f} s)\n")
     print("| # | probe | exit | first line of stderr (else stdout) | verdict |")
     print("|---|---|---|---|---|")
     for probe in probes():

@@ -16,7 +16,7 @@ Not run by CI (the name starts with an underscore): each run compiles for 10-40 
 
 `--env NAME=VALUE` sets a variable in the children only (e.g. `XLA_FLAGS`, to test a cause).
 See docs/xla_notes.md for what it found: the cause (LAPACK calls waiting on XLA's thread
-pool), the fix (`bikejax/_small_linalg.py`) and the runs before and after.
+pool), the fix (`bikejax/_core/small_linalg.py`) and the runs before and after.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Throughput and compile time of the multibody linearization (issue 3).
+"""Throughput and compile time of the multibody linearization.
 
 Measures, in one run on the same machine: the compile time of `jax.vmap(linearize)` for a
 batch, the batched throughput after compilation (bicycles per second), and the baseline of

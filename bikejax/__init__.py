@@ -7,7 +7,7 @@ Importing starts no JAX backend and allocates nothing on a device.
 Data flows one way: parameters (`Benchmark`, `Multibody`) -> models (`canonical`, the
 multibody `bicycle` and its `linearize`) -> analysis (`eigenvalues`, `critical_speeds`,
 `simulate`, `sweep`, `influence_index`, `optimize`) -> `plot` and the `bikejax` command.
-The published data of Pappalardo et al. (2021) are in `bikejax.pappalardo2021`.
+The published data of Pappalardo et al. 2021 are in `bikejax.pappalardo2021`.
 """
 
 import importlib.metadata

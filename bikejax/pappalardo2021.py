@@ -1,4 +1,4 @@
-"""The published data of Pappalardo, Lettieri and Guida (2021), "A general multibody
+"""The published data of Pappalardo, Lettieri, Guida (2021), "A general multibody
 approach for the linear and nonlinear stability analysis of bicycle systems. Part II".
 
 Named after the paper, as BicycleParameters names its parameter sets after their

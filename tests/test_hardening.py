@@ -1,4 +1,4 @@
-"""Issue 12: every bad input gets a clear answer; nothing crashes, hangs or lies.
+"""Hardening: every bad input gets a clear answer; nothing crashes, hangs or lies.
 
 One regression test per probe (benchmarks/_probes.py runs them all as subprocesses), CLI
 cases as in-process `main([...])` calls that must fail before any computation, and

@@ -5,7 +5,7 @@
 with f = (roll torque T_phi, steer torque T_delta). Roll is positive to the right, steer
 positive to the right (Meijaard's axes: x forward, y right, z down).
 
-Departure from Pappalardo et al. (2021): its Eq. 77 writes K = K0 + v^2 K2 and its Eq. 79 gives
+Departure from Pappalardo et al. 2021: its Eq. 77 writes K = K0 + v^2 K2 and its Eq. 79 gives
 K0 without g; here, as in Meijaard 2007, K0 excludes g and K = g K0 + v^2 K2.
 """
 

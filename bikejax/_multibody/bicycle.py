@@ -32,7 +32,7 @@ Constraints, in the order of Pappalardo et al.'s Eqs. 38 and 43:
 So 18 holonomic (17 in mode "coast") and 4 nonholonomic constraints, 24 - 22 = 2 degrees
 of freedom of velocity when driven (roll and steer rates), 3 when coasting.
 
-Functions for an integrator (issue 4) on the index-1 form `[[M, A^T], [A, 0]] [qdd; nu] =
+Functions for an integrator on the index-1 form `[[M, A^T], [A, 0]] [qdd; nu] =
 [Q_b; gamma]` with projection onto the constraints; all are pure, take `mb` first, accept
 traced inputs and use `mode` ("driven" or "coast") as a static option:
 

@@ -133,8 +133,8 @@ def riderless() -> Benchmark:
     """The riderless bicycle of Kooijman et al. (2008), as printed in Pappalardo et al.'s Table 9.
 
     lam is 21 degrees (0.36652 rad), as in Kooijman's paper and in BicycleParameters'
-    "Silver" file of the same bicycle; Pappalardo et al. (2021) prints it rounded to 0.366 rad. Weave
-    speed 3.98 m/s and capsize 7.89 m/s (Pappalardo et al. (2021) reads about 3.99 and 7.90 off its map).
+    "Silver" file of the same bicycle; Pappalardo et al. 2021 prints it rounded to 0.366 rad. Weave
+    speed 3.98 m/s and capsize 7.89 m/s (Pappalardo et al. 2021 reads about 3.99 and 7.90 off its map).
     Reference: Kooijman, Schwab, Meijaard (2008), Multibody Syst. Dyn. 19:115-132.
     """
     return Benchmark(

@@ -3,7 +3,7 @@
 * `<Name>Benchmark.txt`: one `name = value+/-std` line per parameter (the `+/-std` part
   is optional and ignored), `#` comments.
 * YAML (`.yml`, `.yaml`), read with PyYAML's safe loader: BicycleParameters'
-  `parameter_sets/*.yml` with a `values:` mapping (and `parameterization`, `parameters`,
+  parameter sets (its `parameter_sets` folder) with a `values:` mapping (and `parameterization`, `parameters`,
   `rider`, `description` keys), or a flat `name: value` mapping. A value may be a number,
   a string such as `0.08+/-0.001`, or a mapping `{value: 0.08, std: 0.001}`. The
   parameterization is `benchmark` (Meijaard 2007) or `principal` (Moore 2019, converted

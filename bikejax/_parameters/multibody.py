@@ -18,7 +18,7 @@ steer axis), y_i up in the body's plane, z_i to the right along the axles. Inert
 (its Eq. 46 states only the rotation by 3 pi / 2 about X and omits the rotation by alpha_i
 about z_i, which its tables nevertheless contain).
 
-Choice of beta: `to_multibody` uses beta = eps as Pappalardo et al. (2021) does (Table 3: beta = eps =
+Choice of beta: `to_multibody` uses beta = eps as Pappalardo et al. 2021 does (Table 3: beta = eps =
 0.3142 rad). Then B->C is perpendicular to the steer axis (C is the foot of the
 perpendicular from the rear axle onto the steer axis), cos(beta - eps) = 1 in Eq. 13 and the
 steer axis is the body-2 y axis. Any beta with cos(beta - eps) > 0 describes the same

@@ -92,7 +92,7 @@ def influence_index(
     len(names) x len(kappa) variants in one batched call (see `sweep` for `sharding`,
     `chunk_size`, `progress`), and s_e^h = 1 - min(v_c - v_w) / max(v_c - v_w) over kappa.
     Default: Pappalardo et al.'s 28 parameters of Table 7 and kappa = 0.5 ... 1.5 (101 values),
-    i.e. +-50% about the benchmark (Pappalardo et al. (2021) does not state its ranges). A variant
+    i.e. +-50% about the benchmark (Pappalardo et al. 2021 does not state its ranges). A variant
     without a self-stable band has width 0; invalid variants are ignored, and a parameter
     with fewer than two valid variants, or none with a band, gets index NaN with its reason
     in `reasons`. Parameters that do not enter the linear model give exactly 0. Raises

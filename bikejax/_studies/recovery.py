@@ -1,5 +1,5 @@
 """The basin of recovery: for every speed, the largest kick from which the nonlinear
-bicycle returns to upright straight running (issue 14, item 4).
+bicycle returns to upright straight running.
 
 The nonlinear counterpart of the stability map (Pappalardo et al. 2021, Section 3.3): the
 linear self-stable band (weave speed < v < capsize speed) says that *small* perturbations

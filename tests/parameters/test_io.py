@@ -144,7 +144,7 @@ def test_principal_conversion_is_differentiable_and_checks_tied_entries():
         principal_to_benchmark({k: v for k, v in values.items() if k != "kHbb"})
 
 
-# --- YAML that the old hand-written reader misread (issue 12, probe 5) -----------------
+# --- YAML that the old hand-written reader misread ------------------------------
 
 
 def _yaml(values: dict, indent: str = "  ") -> str:
@@ -181,7 +181,7 @@ def test_text_file_with_a_byte_order_mark_reads(tmp_path):
     assert bikejax.load(path) == bikejax.benchmark()
 
 
-# --- bad files: each error names the file, the parameter and the line (issue 12, probe 10)
+# --- bad files: each error names the file, the parameter and the line
 
 
 @pytest.mark.parametrize("suffix", [".txt", ".yml"])

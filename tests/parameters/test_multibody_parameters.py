@@ -154,7 +154,7 @@ def test_geometry_closes_and_points_match_table_1():
         ({"I_xx3": -1.0}, "I_xx3"),
         ({"I_zz2": 100.0}, "I_zz2"),  # breaks the triangle inequality
         ({"I_xy2": float("nan")}, "I_xy2"),
-        ({"epsilon": -1.6, "beta": -1.6}, "epsilon"),  # was L_r <= 0, no longer a rule (issue 11)
+        ({"epsilon": -1.6, "beta": -1.6}, "epsilon"),  # was L_r <= 0, no longer a rule
         ({"beta": 2.5}, "beta"),
         ({"z_G1": 0.31}, "z_G1"),
         ({"epsilon": 1.6}, "epsilon"),

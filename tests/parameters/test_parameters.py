@@ -58,7 +58,7 @@ def test_is_immutable_and_replace_validates():
         ({"mB": -1.0}, "mB"),
         ({"mF": 0.0}, "mF"),
         ({"rR": -0.3}, "rR"),
-        ({"lam": -math.pi / 2}, "lam"),  # any tilt short of horizontal is valid (issue 11); lam = 0 was rejected
+        ({"lam": -math.pi / 2}, "lam"),  # any tilt short of horizontal is valid; lam = 0 was rejected
         ({"lam": math.pi / 2}, "lam"),
         ({"c": float("nan")}, "c"),
         ({"IBxz": 6.0}, "rear frame"),  # IBxx IBzz < IBxz^2: not positive definite

@@ -1,6 +1,6 @@
 """The constraint-projected integrator and the nonlinear runs of seed Section 3.3.
 
-Independent truth: the augmented index-1 solve of `_bicycle.accelerations`, the
+Independent truth: the augmented index-1 solve of `_multibody.bicycle.accelerations`, the
 constraint residual functions of `_bicycle`, the linear benchmark model, a DOP853
 reference at rtol 1e-13, energy conservation, and the RK4 convergence slope. Compiled
 functions are shared through module-level configurations (one compile per shape).
@@ -45,7 +45,7 @@ def _random_state(rng, mode):
 @pytest.mark.parametrize("mode", ["driven", "coast"])
 def test_accelerations_equal_the_augmented_index1_solve(mode):
     """q'' of the reduced equations (q' along the state's derivative) equals
-    _bicycle.accelerations ([[M, A^T], [A, 0]] by Schur complement)."""
+    `_multibody.bicycle.accelerations` ([[M, A^T], [A, 0]] by Schur complement)."""
     rng = np.random.default_rng(1)
     coordinates = lambda y, spin: integrate._coordinates(RIG, y, spin, mode)  # noqa: E731
     derivative = lambda y, spin: reduced.derivative(RIG, tuple(y), spin, (0.0, 0.0), mode)  # noqa: E731
@@ -232,7 +232,7 @@ def test_cli_simulate_writes_csv_and_plot(tmp_path, capsys):
     assert len(csv_path.read_text().splitlines()) == 5002 and png_path.stat().st_size > 0
     assert main([*argv, "--dt", "0"]) == 2
     assert "bikejax: error: dt must be > 0" in capsys.readouterr().err
-    # issue 12: a huge t_final is one line naming max_steps (no abort); a fallen run says when it fell
+    # a huge t_final is one line naming max_steps (no abort); a fallen run says when it fell
     assert main([*argv, "--t-final", "1e7"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("bikejax: error: --t-final:") and "more than 1000000" in err[0], err

@@ -1,4 +1,4 @@
-"""The basin of recovery (issue 14, item 4): cheap settings, one compiled batch shape.
+"""The basin of recovery: cheap settings, one compiled batch shape.
 
 The benchmark bicycle is self-stable between 4.29 and 6.02 m/s (Meijaard et al. 2007): at
 5 m/s small roll-rate kicks die out and large ones make it fall; at 1 m/s the capsize and

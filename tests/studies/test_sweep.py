@@ -121,7 +121,7 @@ def test_invalid_variants_finish_and_are_flagged(mb):
     assert np.all(np.isnan(result.weave[:3])) and np.all(np.isnan(result.eigenvalues[:3]))
     assert result.stable[3] and np.isfinite(result.width[3])
     # geometry that does not close, a steer axis past horizontal, a non positive-definite tensor
-    # L_f < 0 (the front axle's foot on the steer axis above C) is a bicycle since issue 11,
+    # L_f < 0 (the front axle's foot on the steer axis above C) is a bicycle,
     # for the sweep as for the constructor: L_f's sign depends on the choice of beta
     assert bikejax.sweep(mb, "R_f", [1.5]).valid[0]
     assert float(bikejax.multibody_geometry(mb.replace(R_f=1.5, z_G4=1.5))["L_f"]) < 0
