@@ -140,7 +140,8 @@ def test_every_path_named_in_backticks_exists():
 
 
 def test_every_dotted_bikejax_name_in_backticks_resolves():
-    dead = [f"{where}: `{span}`" for where, span in SPANS if DOTTED.match(span) and not is_path(span) and not resolves(span)]
+    names = [(where, span) for where, span in SPANS if DOTTED.match(span) and not is_path(span)]
+    dead = [f"{where}: `{span}`" for where, span in names if not resolves(span)]
     assert not dead, "names that do not resolve:\n" + "\n".join(dead)
 
 
