@@ -1,12 +1,14 @@
 """bikejax: dynamics of the Whipple-Carvallo bicycle in JAX.
 
 Importing bikejax enables 64-bit floats in JAX (`jax_enable_x64`): every computation
-here is float64, and so is any JAX code you run after `import bikejax` (README, "Float64").
+here is float64, and so is any JAX code you run after `import bikejax` (`docs/conventions.md`).
 Importing starts no JAX backend and allocates nothing on a device.
 
 Data flows one way: parameters (`Benchmark`, `Multibody`) -> models (`canonical`, the
 multibody `bicycle` and its `linearize`) -> analysis (`eigenvalues`, `critical_speeds`,
 `simulate`, `sweep`, `influence_index`, `optimize`) -> `plot` and the `bikejax` command.
+The domains also have their own public modules: `bikejax.turns`, `bikejax.handling` and
+`bikejax.plot`.
 The published data of Pappalardo et al. 2021 are in `bikejax.pappalardo2021`.
 """
 
@@ -17,8 +19,12 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from . import handling as handling  # noqa: E402
 from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
+from . import turns as turns  # noqa: E402
+from ._core.precision import Float32InputWarning as Float32InputWarning  # noqa: E402
+from ._core.precision import Float64Error as Float64Error  # noqa: E402
 from ._core.results import RESULTS as RESULTS  # noqa: E402
 from ._handling.quality import LEVELS as LEVELS  # noqa: E402
 from ._handling.quality import HandlingQuality as HandlingQuality  # noqa: E402
@@ -125,6 +131,8 @@ __all__ = [
     "Elasticities",
     "Event",
     "EventState",
+    "Float32InputWarning",
+    "Float64Error",
     "HandlingQuality",
     "History",
     "InfluenceIndex",
@@ -153,6 +161,7 @@ __all__ = [
     "eigenvalues",
     "elasticities",
     "grid",
+    "handling",
     "handling_bounds",
     "handling_level",
     "handling_quality",
@@ -189,6 +198,7 @@ __all__ = [
     "to_multibody",
     "turn_eigenvalues",
     "turn_region",
+    "turns",
     "weave_damping",
     "weave_speed",
     "weave_speed_error",

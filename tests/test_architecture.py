@@ -26,6 +26,8 @@ LAYERS = {
     "_handling": 4,
     "_studies": 5,
     "plot": 6,
+    "turns": 6,
+    "handling": 6,
     "_cli": 7,
     "__init__": 8,
 }
@@ -124,12 +126,23 @@ PUBLIC = {
     # steady turns
     "SteadyTurn", "TurnCurve", "TurnRegion", "hands_free_turns", "steady_turn", "steady_turn_at_speed",
     "turn_eigenvalues", "turn_region",
+    # float64 at the entry points; the public modules of the domains
+    "Float32InputWarning", "Float64Error", "handling", "turns",
 }  # fmt: skip
 
 
 def test_public_namespace_is_pinned():
     assert set(bikejax.__all__) == PUBLIC
     assert all(hasattr(bikejax, n) for n in bikejax.__all__)
+
+
+@pytest.mark.parametrize("module", [bikejax.turns, bikejax.handling, bikejax.plot])
+def test_domain_modules_export_what_the_flat_namespace_has(module):
+    assert module.__all__ and all(hasattr(module, n) for n in module.__all__)
+    flat = [n for n in module.__all__ if hasattr(bikejax, n)]
+    assert all(getattr(module, n) is getattr(bikejax, n) for n in flat)
+    if module is not bikejax.plot:  # the plots are only in bikejax.plot
+        assert flat == list(module.__all__)
 
 
 @pytest.mark.parametrize("name", ["TABLE7", "TABLE7_CLASSES", "FIGURE_STUDIES", "KAPPA", "classify"])

@@ -1,20 +1,75 @@
-"""The Python examples in README.md run as written."""
+"""The examples in README.md, the documentation pages and the docstrings give the numbers they show.
 
+Each Markdown file runs as one doctest session (its `>>>` examples build on each other, like the
+cells of a notebook), in a scratch folder where `tests/` is the repository's. Each module's
+docstrings run as doctests too. Outputs compare as printed (`ELLIPSIS` and
+`NORMALIZE_WHITESPACE`), so an example shows rounded numbers. The pages whose examples compile
+for minutes are `slow`.
+"""
+
+import doctest
+import importlib
 import pathlib
-import re
 
 import matplotlib
+import pytest
 
 matplotlib.use("Agg")
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
+SLOW_PAGES = {"docs/guide.md"}  # steady turns, handling and linearization compile for minutes on 2 cores
+SLOW_MODULES = {"bikejax._simulate.integrate"}
 
 
-def test_readme_python_blocks_run(tmp_path, monkeypatch):
-    blocks = re.findall(r"```python\n(.*?)```", (ROOT / "README.md").read_text(), flags=re.S)
-    assert blocks
+def pages() -> list:
+    found = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    out = []
+    for path in found:
+        if ">>> " not in path.read_text():
+            continue
+        name = str(path.relative_to(ROOT))
+        marks = [pytest.mark.slow] if name in SLOW_PAGES else []
+        out.append(pytest.param(path, id=name, marks=marks))
+    return out
+
+
+def run(test: doctest.DocTest) -> None:
+    runner, report = doctest.DocTestRunner(optionflags=FLAGS), []
+    runner.run(test, out=report.append)
+    assert runner.failures == 0, "".join(report)
+
+
+@pytest.mark.parametrize("path", pages())
+def test_markdown_examples(path, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "tests").symlink_to(ROOT / "tests")
-    namespace: dict = {}  # the blocks build on each other, like cells of one session
-    for block in blocks:
-        exec(compile(block, "README.md", "exec"), namespace)
+    text = path.read_text()
+    test = doctest.DocTestParser().get_doctest(text, {}, str(path.relative_to(ROOT)), str(path), 0)
+    run(test)
+
+
+def modules() -> list:
+    names = sorted(
+        ".".join(p.relative_to(ROOT).with_suffix("").parts).removesuffix(".__init__")
+        for p in (ROOT / "bikejax").rglob("*.py")
+    )
+    out = []
+    for name in names:
+        source = (ROOT / name.replace(".", "/")).with_suffix(".py")
+        if not source.exists():
+            source = ROOT / name.replace(".", "/") / "__init__.py"
+        if ">>> " in source.read_text():
+            marks = [pytest.mark.slow] if name in SLOW_MODULES else []
+            out.append(pytest.param(name, id=name, marks=marks))
+    return out
+
+
+@pytest.mark.parametrize("name", modules())
+def test_docstring_examples(name, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    module = importlib.import_module(name)
+    tests = [t for t in doctest.DocTestFinder().find(module) if t.examples]
+    assert tests, f"{name} has '>>> ' in its source but no docstring example"
+    for test in tests:
+        run(test)

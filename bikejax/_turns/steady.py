@@ -349,7 +349,7 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
         >>> import bikejax
         >>> turn = bikejax.steady_turn(bikejax.benchmark(), 0.0873, 0.025)
         >>> round(float(turn.speed), 3), bool(turn.exists)
-        (3.628, True)
+        (6.046, True)
     """
     return batch_apply(turn_from_angles, *check_inputs("steady_turn", bike, roll=roll, steer=steer))
 
