@@ -180,3 +180,23 @@ def test_no_tracker_numbers_and_one_citation_of_the_paper(path):
         assert not TRACKER.search(line), f"{path.relative_to(ROOT)}:{number} names a tracker issue: {line.strip()}"
         for rule, pattern in CITATIONS.items():
             assert not pattern.search(line), f"{path.relative_to(ROOT)}:{number}: {rule}: {line.strip()}"
+
+
+def test_every_docs_page_is_linked_from_the_index():
+    index = (ROOT / "docs" / "index.md").read_text()
+    linked = {target.split("#")[0] for target in LINK.findall(index)}
+    pages = {str(p.relative_to(ROOT / "docs")) for p in (ROOT / "docs").rglob("*.md")} - {"index.md"}
+    assert not pages - linked, f"docs/index.md does not link {sorted(pages - linked)}"
+
+
+def test_every_public_name_is_in_the_api_reference():
+    import bikejax
+
+    page = (ROOT / "docs" / "api" / "bikejax.md").read_text()
+    listed = set(re.findall(r"^::: bikejax\.(\w+)$", page, flags=re.M))
+    modules = {"plot", "pappalardo2021", "turns", "handling"}  # their own pages, or sections of this one
+    missing = set(bikejax.__all__) - listed - modules
+    assert not missing, f"docs/api/bikejax.md does not document {sorted(missing)}"
+    assert listed <= set(bikejax.__all__), (
+        f"docs/api/bikejax.md documents non-public {sorted(listed - set(bikejax.__all__))}"
+    )

@@ -134,7 +134,7 @@ _peaks_jit = jax.jit(_peaks)
 
 
 def peak_hqm(bike: Bike, speed: ArrayLike) -> Array:
-    """The peak over frequency of the handling quality metric at `speed` [m/s] [-].
+    """The peak over frequency of the handling quality metric (dimensionless) at `speed` [m/s].
 
     A continuous maximum over omega >= 0 (not a grid), differentiable: the maximizing frequency
     is held fixed (envelope theorem) and the gains are differentiated through their roots.
