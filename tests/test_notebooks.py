@@ -1,4 +1,4 @@
-"""Every notebook in notebooks/ executes from top to bottom without error."""
+"""Every notebook in notebooks/ executes from top to bottom without error (slow: minutes each)."""
 
 import pathlib
 
@@ -7,6 +7,9 @@ import pytest
 from nbclient import NotebookClient
 
 NOTEBOOKS = sorted((pathlib.Path(__file__).resolve().parents[1] / "notebooks").glob("*.ipynb"))
+
+
+pytestmark = pytest.mark.slow
 
 
 @pytest.mark.filterwarnings("ignore")
