@@ -11,6 +11,8 @@ K0 without g; here, as in Meijaard 2007, K0 excludes g and K = g K0 + v^2 K2.
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -32,10 +34,12 @@ def canonical(bike: Benchmark) -> tuple[Matrix2, Matrix2, Matrix2, Matrix2]:
     Shapes (..., 2, 2) for a batched `bike`. Units: M [kg m^2], C1 [kg m], K0 [kg m],
     K2 [kg] so that M q'' [N m] with q in rad, v in m/s, g in m/s^2.
     """
-    return tuple(_matrix(*m[0], *m[1]) for m in canonical_entries(bike))  # type: ignore[return-value]
+    M, C1, K0, K2 = (_matrix(*m[0], *m[1]) for m in canonical_entries(bike))
+    return M, C1, K0, K2
 
 
-Entries = tuple[tuple[Array, Array], tuple[Array, Array]]
+# The entries ((m11, m12), (m21, m22)) of a 2x2 matrix: numbers, or arrays of the batch shape.
+Entries = tuple[tuple[Any, Any], tuple[Any, Any]]
 
 
 def canonical_entries(bike: Benchmark) -> tuple[Entries, Entries, Entries, Entries]:

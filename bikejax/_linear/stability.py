@@ -109,7 +109,7 @@ def _speed_polynomials(bike: Bicycle) -> _SpeedPolynomials:
         model = linear_model(bike)
         M, C1, K0, K2 = (_entries(m) for m in model[:4])
         g = model.g
-    gK0 = tuple(tuple(g * x for x in row) for row in K0)
+    gK0 = ((g * K0[0][0], g * K0[0][1]), (g * K0[1][0], g * K0[1][1]))
     return _SpeedPolynomials(
         a4=_det2(M),
         a3_0=_det(M, C1),
@@ -323,10 +323,11 @@ def _critical_speeds(bike: Bicycle) -> CriticalSpeeds:
     c = _speed_polynomials(bike)
     h = _hurwitz_quadratic(c)
     w_weave, w_capsize = _critical_roots(h, (c.a0_2, c.a0_1, c.a0_0), c.a1_0, c.a1_1, c.a3_0)
-    speeds = (_safe_sqrt_nan(w_weave), _safe_sqrt_nan(w_capsize))
+    weave, capsize = _safe_sqrt_nan(w_weave), _safe_sqrt_nan(w_capsize)
     if not isinstance(bike, LinearModel):  # members a batch rebuilt unchecked holds outside the validity rules
-        speeds = tuple(jnp.where(bike.valid(), s, jnp.nan) for s in speeds)
-    return CriticalSpeeds(*speeds)
+        valid = bike.valid()
+        weave, capsize = jnp.where(valid, weave, jnp.nan), jnp.where(valid, capsize, jnp.nan)
+    return CriticalSpeeds(weave, capsize)
 
 
 @jax.custom_jvp

@@ -72,6 +72,7 @@ from .._parameters.multibody import (
     mass_centres,
     reference_orientations,
 )
+from .._parameters.parameter_set import Value
 from . import bodies as mbd
 from . import reduced as reduced
 
@@ -146,7 +147,7 @@ def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
     The two wheel contacts and the three joints are each evaluated by one `vmap`."""
     qs = q.reshape(4, 6)
     height = jax.vmap(mbd.disc_height, in_axes=(0, 0, None, 0, None))
-    contacts = height(body(p, _WHEELS), qs[_WHEELS], _EZ, p.radii, _UP)
+    contacts = height(body(p, _WHEELS), qs[_WHEELS], jnp.asarray(_EZ), p.radii, jnp.asarray(_UP))
     local_i, normals_i, local_j, axis_j = p.joints
     joints = jax.vmap(mbd.revolute)(
         body(p, _JOINT_I), qs[_JOINT_I], local_i, normals_i, body(p, _JOINT_J), qs[_JOINT_J], local_j, axis_j
@@ -159,10 +160,11 @@ def _nonholonomic(p: Parts, q: Vector24, qdot: Vector24) -> Array:
     """D(q) qdot (Pappalardo et al. 2021, Eq. 43): X, Y slip velocities of the rear, then the front contact."""
     slip = jax.vmap(mbd.disc_slip, in_axes=(0, 0, 0, None, 0, None))
     wheels = body(p, _WHEELS)
-    return slip(wheels, q.reshape(4, 6)[_WHEELS], qdot.reshape(4, 6)[_WHEELS], _EZ, p.radii, _HORIZONTAL).reshape(4)
+    axle, horizontal = jnp.asarray(_EZ), jnp.asarray(_HORIZONTAL)
+    return slip(wheels, q.reshape(4, 6)[_WHEELS], qdot.reshape(4, 6)[_WHEELS], axle, p.radii, horizontal).reshape(4)
 
 
-def constraint_functions(p: Parts, mode: Mode):
+def constraint_functions(p: Parts, mode: Mode) -> tuple[mbd.Holonomic, mbd.Nonholonomic]:
     """(holonomic(q), nonholonomic(q, qdot)) at t = 0 for the assembly helpers."""
     _check_mode(mode)
     drive = 0.0 if mode == "driven" else None
@@ -173,7 +175,7 @@ def mass_blocks(p: Parts, q: Vector24) -> Float[Array, "4 6 6"]:
     return jax.vmap(mbd.mass_matrix)(p.bodies, q.reshape(4, 6))
 
 
-def _applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: ArrayLike) -> Vector24:
+def _applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: Value) -> Vector24:
     gravity = jnp.stack([0.0, 0.0, -g])
 
     def body_forces(body, qi, vi):
@@ -213,7 +215,8 @@ def holonomic_residual(
 
 def velocity_constraint_matrix(mb: Multibody, q: Vector24, *, mode: Mode = "coast") -> Array:
     """A = [C_q; D] (22 x 24 driven, 21 x 24 coasting), both blocks by `jax.jacfwd`."""
-    return mbd.velocity_constraint_matrix(*constraint_functions(parts(mb), mode), q)
+    holonomic, nonholonomic = constraint_functions(parts(mb), mode)
+    return mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
 
 
 def velocity_constraint_residual(
@@ -238,7 +241,8 @@ def velocity_constraint_residual(
 def constraint_acceleration_term(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> Array:
     """gamma = -(dA/dt) qdot, so that the constraints hold at acceleration level as
     A qdd = gamma (the drive is linear in t, so it adds no term)."""
-    return mbd.constraint_acceleration_term(*constraint_functions(parts(mb), mode), q, qdot)
+    holonomic, nonholonomic = constraint_functions(parts(mb), mode)
+    return mbd.constraint_acceleration_term(holonomic, nonholonomic, q, qdot)
 
 
 def accelerations(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> tuple[Array, Array]:
@@ -282,7 +286,7 @@ def reference_state(mb: Multibody, speed: ArrayLike) -> tuple[Vector24, Vector24
 def state(
     mb: Multibody,
     *,
-    yaw: ArrayLike = 0.0,
+    yaw: Value = 0.0,
     roll: ArrayLike = 0.0,
     steer: ArrayLike = 0.0,
     roll_rate: ArrayLike = 0.0,

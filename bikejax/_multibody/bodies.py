@@ -110,9 +110,9 @@ class RigidBody:
     when the rotation coordinates are zero.
     """
 
-    mass: ArrayLike
-    inertia: ArrayLike
-    orientation: ArrayLike
+    mass: Array
+    inertia: Array
+    orientation: Array
 
 
 def attitude(body: RigidBody, theta: Vector3) -> Matrix3:

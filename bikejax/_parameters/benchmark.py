@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import math
 
-from jaxtyping import ArrayLike
-
-from .parameter_set import ParameterSet, parameter_set
+from .parameter_set import ParameterSet, Value, parameter_set
 from .validity import Validity
 
 __all__ = ["Benchmark", "benchmark", "riderless"]
@@ -80,32 +78,32 @@ class Benchmark(ParameterSet):
     Reference: Meijaard, Papadopoulos, Ruina, Schwab (2007), Proc. R. Soc. A 463:1955.
     """
 
-    w: ArrayLike
-    c: ArrayLike
-    lam: ArrayLike
-    g: ArrayLike
-    rR: ArrayLike
-    mR: ArrayLike
-    IRxx: ArrayLike
-    IRyy: ArrayLike
-    xB: ArrayLike
-    zB: ArrayLike
-    mB: ArrayLike
-    IBxx: ArrayLike
-    IByy: ArrayLike
-    IBzz: ArrayLike
-    IBxz: ArrayLike
-    xH: ArrayLike
-    zH: ArrayLike
-    mH: ArrayLike
-    IHxx: ArrayLike
-    IHyy: ArrayLike
-    IHzz: ArrayLike
-    IHxz: ArrayLike
-    rF: ArrayLike
-    mF: ArrayLike
-    IFxx: ArrayLike
-    IFyy: ArrayLike
+    w: Value
+    c: Value
+    lam: Value
+    g: Value
+    rR: Value
+    mR: Value
+    IRxx: Value
+    IRyy: Value
+    xB: Value
+    zB: Value
+    mB: Value
+    IBxx: Value
+    IByy: Value
+    IBzz: Value
+    IBxz: Value
+    xH: Value
+    zH: Value
+    mH: Value
+    IHxx: Value
+    IHyy: Value
+    IHzz: Value
+    IHxz: Value
+    rF: Value
+    mF: Value
+    IFxx: Value
+    IFyy: Value
 
     units = {name: unit for name, (unit, _) in _FIELDS.items()}
     descriptions = {name: text for name, (_, text) in _FIELDS.items()}

@@ -37,7 +37,7 @@ from jaxtyping import Array, ArrayLike
 
 from .._core.rotations import rot_z
 from .benchmark import Benchmark
-from .parameter_set import ParameterSet, parameter_set
+from .parameter_set import ParameterSet, Value, parameter_set
 from .validity import Condition, InvalidParameterError, Validity, lenient_triangle_inequality
 
 __all__ = ["Multibody", "as_benchmark", "as_multibody", "multibody_geometry", "to_benchmark", "to_multibody"]
@@ -125,53 +125,53 @@ class Multibody(ParameterSet):
     definite and obeying the triangle inequality. Every valid `Benchmark` converts.
     """
 
-    R_r: ArrayLike
-    R_f: ArrayLike
-    W_b: ArrayLike
-    H_f: ArrayLike
-    beta: ArrayLike
-    epsilon: ArrayLike
-    x_G1: ArrayLike
-    y_G1: ArrayLike
-    z_G1: ArrayLike
-    m_1: ArrayLike
-    I_xx1: ArrayLike
-    I_yy1: ArrayLike
-    I_zz1: ArrayLike
-    I_xy1: ArrayLike
-    I_xz1: ArrayLike
-    I_yz1: ArrayLike
-    x_G2: ArrayLike
-    y_G2: ArrayLike
-    z_G2: ArrayLike
-    m_2: ArrayLike
-    I_xx2: ArrayLike
-    I_yy2: ArrayLike
-    I_zz2: ArrayLike
-    I_xy2: ArrayLike
-    I_xz2: ArrayLike
-    I_yz2: ArrayLike
-    x_G3: ArrayLike
-    y_G3: ArrayLike
-    z_G3: ArrayLike
-    m_3: ArrayLike
-    I_xx3: ArrayLike
-    I_yy3: ArrayLike
-    I_zz3: ArrayLike
-    I_xy3: ArrayLike
-    I_xz3: ArrayLike
-    I_yz3: ArrayLike
-    x_G4: ArrayLike
-    y_G4: ArrayLike
-    z_G4: ArrayLike
-    m_4: ArrayLike
-    I_xx4: ArrayLike
-    I_yy4: ArrayLike
-    I_zz4: ArrayLike
-    I_xy4: ArrayLike
-    I_xz4: ArrayLike
-    I_yz4: ArrayLike
-    g: ArrayLike
+    R_r: Value
+    R_f: Value
+    W_b: Value
+    H_f: Value
+    beta: Value
+    epsilon: Value
+    x_G1: Value
+    y_G1: Value
+    z_G1: Value
+    m_1: Value
+    I_xx1: Value
+    I_yy1: Value
+    I_zz1: Value
+    I_xy1: Value
+    I_xz1: Value
+    I_yz1: Value
+    x_G2: Value
+    y_G2: Value
+    z_G2: Value
+    m_2: Value
+    I_xx2: Value
+    I_yy2: Value
+    I_zz2: Value
+    I_xy2: Value
+    I_xz2: Value
+    I_yz2: Value
+    x_G3: Value
+    y_G3: Value
+    z_G3: Value
+    m_3: Value
+    I_xx3: Value
+    I_yy3: Value
+    I_zz3: Value
+    I_xy3: Value
+    I_xz3: Value
+    I_yz3: Value
+    x_G4: Value
+    y_G4: Value
+    z_G4: Value
+    m_4: Value
+    I_xx4: Value
+    I_yy4: Value
+    I_zz4: Value
+    I_xy4: Value
+    I_xz4: Value
+    I_yz4: Value
+    g: Value
 
     units = {name: unit for name, (unit, _) in _FIELDS.items()}
     descriptions = {name: text for name, (_, text) in _FIELDS.items()}
@@ -228,7 +228,7 @@ def joint_points(mb: Multibody) -> tuple[Array, Array, Array]:
 
 def _trail(mb: Multibody) -> Array:
     """The trail T_b = R_f tan(eps) - H_f / cos(eps) [m] (Pappalardo et al. 2021, Eq. 14)."""
-    return mb.R_f * jnp.tan(mb.epsilon) - mb.H_f / jnp.cos(mb.epsilon)
+    return jnp.tan(mb.epsilon) * mb.R_f - mb.H_f / jnp.cos(mb.epsilon)
 
 
 def multibody_geometry(mb: Multibody) -> dict[str, Array]:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar, TypeAlias, TypeVar, dataclass_transform
 
 import jax
 import numpy as np
@@ -26,9 +26,12 @@ from jaxtyping import Array
 
 from .validity import InvalidParameterError, Validity, lenient_triangle_inequality
 
-__all__ = ["InvalidParameterError", "ParameterSet", "lenient_triangle_inequality", "parameter_set"]
+__all__ = ["InvalidParameterError", "ParameterSet", "Value", "lenient_triangle_inequality", "parameter_set"]
 
 P = TypeVar("P", bound="ParameterSet")
+
+Value: TypeAlias = float | np.ndarray | Array
+"""A parameter's value: a real number, or an array of real numbers (a batch of bicycles)."""
 
 
 def _real_array(name: str, value: Any, owner: str) -> np.ndarray | None:
@@ -51,13 +54,14 @@ def _real_array(name: str, value: Any, owner: str) -> np.ndarray | None:
     )
 
 
+@dataclass_transform(frozen_default=True)
 def parameter_set(cls: type[P]) -> type[P]:
     """Class decorator: a frozen dataclass whose fields are all pytree leaves.
 
     Unflattening bypasses `__init__` (and so the checks), see the module docstring.
     """
     cls = dataclasses.dataclass(frozen=True, repr=False)(cls)
-    names = tuple(f.name for f in dataclasses.fields(cls))
+    names = tuple(f.name for f in dataclasses.fields(cls))  # type: ignore[arg-type]
 
     def flatten(obj):
         return tuple(getattr(obj, n) for n in names), None

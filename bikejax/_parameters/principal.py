@@ -20,6 +20,7 @@ handling bicycles, Bicycle and Motorcycle Dynamics 2019, doi:10.6084/m9.figshare
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import jax
 import jax.numpy as jnp
@@ -74,10 +75,10 @@ def principal_to_benchmark(p: Mapping[str, ArrayLike]) -> Benchmark:
     mB = v["mD"] + v["mP"]
     xB = (v["mD"] * v["xD"] + v["mP"] * v["xP"]) / mB
     zB = (v["mD"] * v["zD"] + v["mP"] * v["zP"]) / mB
-    IB = (0.0, 0.0, 0.0, 0.0)  # xx, yy, zz, xz
+    IB: tuple[Any, ...] = (0.0, 0.0, 0.0, 0.0)  # xx, yy, zz, xz
     for body in "DP":  # central inertias moved to the combined mass centre (parallel axes)
         m, dx, dz = v[f"m{body}"], xB - v[f"x{body}"], zB - v[f"z{body}"]
-        central = _rotated(m, *(v[f"k{body}{a}"] for a in ("aa", "yy", "bb")), v[f"alpha{body}"])
+        central = _rotated(m, v[f"k{body}aa"], v[f"k{body}yy"], v[f"k{body}bb"], v[f"alpha{body}"])
         shift = (dz**2, dx**2 + dz**2, dx**2, -dx * dz)
         IB = tuple(i + c + m * d for i, c, d in zip(IB, central, shift))
     IBxx, IByy, IBzz, IBxz = IB

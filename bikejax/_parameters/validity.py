@@ -123,34 +123,51 @@ class Validity:
     @functools.cached_property
     def conditions(self) -> tuple[Condition, ...]:
         """Every condition, in the order errors report them."""
-        out = [Condition((n,), "must be > 0", lambda v, xp, n=n: v[n] > 0) for n in self.positive]
+        out = []
+        for n in self.positive:
+
+            def positive(v: Values, xp: Any, n: str = n) -> Any:
+                return v[n] > 0
+
+            out.append(Condition((n,), "must be > 0", positive))
         for n, (lo, hi, meaning) in self.intervals.items():
-            text = f"must satisfy {_bound(lo)} < {n} < {_bound(hi)} ({meaning})"
-            out.append(Condition((n,), text, lambda v, xp, n=n, lo=lo, hi=hi: (v[n] > lo) & (v[n] < hi)))
+
+            def inside(v: Values, xp: Any, n: str = n, lo: float = lo, hi: float = hi) -> Any:
+                return (v[n] > lo) & (v[n] < hi)
+
+            out.append(Condition((n,), f"must satisfy {_bound(lo)} < {n} < {_bound(hi)} ({meaning})", inside))
         out += self.joint
         for n, (entry, meaning) in self.tied.items():
             out.append(Condition((n,), f"must {meaning}", functools.partial(self._tie_holds, n, entry)))
         for label, entries in self.inertias.items():
 
-            def tensor(v, xp, entries=entries):
+            def tensor(v: Values, xp: Any, entries: tuple = entries) -> tuple:
                 return tuple(v[e] if isinstance(e, str) else e for e in entries)
 
-            def minimum(v, xp, tensor=tensor):
+            def minimum(v: Values, xp: Any, tensor: Callable = tensor) -> Any:
                 return functools.reduce(xp.minimum, principal_minors(tensor(v, xp), xp))
+
+            def definite(v: Values, xp: Any, minimum: Callable = minimum) -> Any:
+                return minimum(v, xp) >= -_SEMI_DEFINITE_TOLERANCE
+
+            def strictly_definite(v: Values, xp: Any, minimum: Callable = minimum) -> Any:
+                return minimum(v, xp) > 0
+
+            def excess(v: Values, xp: Any, tensor: Callable = tensor) -> Any:
+                return _triangle_excess(tensor(v, xp), xp)
+
+            def triangle(v: Values, xp: Any, excess: Callable = excess) -> Any:
+                return excess(v, xp) <= 1e-12
 
             subject = (f"inertia tensor of {label}",)
             out.append(
-                Condition(
-                    subject,
-                    "is not positive definite (a principal moment of inertia is negative)",
-                    lambda v, xp, minimum=minimum: minimum(v, xp) >= -_SEMI_DEFINITE_TOLERANCE,
-                )
+                Condition(subject, "is not positive definite (a principal moment of inertia is negative)", definite)
             )
             out.append(
                 Condition(
                     subject,
                     "has a zero principal moment of inertia (positive semi-definite only)",
-                    lambda v, xp, minimum=minimum: minimum(v, xp) > 0,
+                    strictly_definite,
                     tolerance=True,
                 )
             )
@@ -159,9 +176,9 @@ class Validity:
                     subject,
                     "breaks the triangle inequality (a principal moment exceeds the sum of the "
                     "other two by {measure:.2%} of the largest)",
-                    lambda v, xp, tensor=tensor: _triangle_excess(tensor(v, xp), xp) <= 1e-12,
+                    triangle,
                     tolerance=True,
-                    measure=lambda v, xp, tensor=tensor: _triangle_excess(tensor(v, xp), xp),
+                    measure=excess,
                 )
             )
         return tuple(out)
