@@ -21,6 +21,7 @@ import json
 import pathlib
 import re
 import subprocess
+import warnings
 
 import pytest
 
@@ -109,9 +110,11 @@ def resolves(dotted: str) -> bool:
         except ImportError:
             continue
         for attr in parts[cut:]:
-            if not hasattr(obj, attr):
-                return False
-            obj = getattr(obj, attr)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)  # a deprecated name still resolves
+                if not hasattr(obj, attr):
+                    return False
+                obj = getattr(obj, attr)
         return True
     return False
 

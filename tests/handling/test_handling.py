@@ -62,6 +62,7 @@ def test_published_optimal_design():
     assert bool(q.stable) and int(q.level) == 1
 
 
+@pytest.mark.slow
 def test_peak_gradient_matches_central_differences_and_flags_a_batch():
     bike = bikejax.benchmark()
     x0 = jnp.array([float(getattr(bike, n)) for n in FREE])

@@ -152,6 +152,7 @@ def random_bikes(n, seed=0):
     return bikes
 
 
+@pytest.mark.slow
 def test_vmap_over_1000_random_bicycles_equals_loop():
     bikes = random_bikes(1000)
     batch = jax.tree.map(lambda *x: jnp.asarray(x), *bikes)

@@ -53,6 +53,7 @@ def _benchmark_frame(q, qdot, qdd):
     return out
 
 
+@pytest.mark.slow
 def test_basu_mandal_state_is_consistent():
     data, q, qdot = _basu_mandal()
     assert np.max(np.abs(bicycle.holonomic_residual(MB, q))) < 1e-14

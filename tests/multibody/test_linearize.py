@@ -28,6 +28,7 @@ def _to_multibody(bike):
         return bikejax.to_multibody(bike)
 
 
+@pytest.mark.slow
 def test_benchmark_equals_meijaard_and_canonical():
     ref = reference("meijaard2007")
     bike = bikejax.benchmark()
@@ -37,6 +38,7 @@ def test_benchmark_equals_meijaard_and_canonical():
         assert _relative(matrix, closed) < 1e-11, name
 
 
+@pytest.mark.slow
 def test_measured_bicycles_equal_canonical(measured_bikes):
     """Every measured bicycle and the riderless one, linearized in one vmapped call (the
     measured files are scalars: load gives 0-d arrays, so single calls share one compile)."""
@@ -89,6 +91,7 @@ def test_random_bicycles_equal_canonical(bike, beta_offset):
         assert _relative(a, b) < 1e-11, label
 
 
+@pytest.mark.slow
 def test_speed_dependence_is_exactly_polynomial():
     """The reduction at single (v, g) equals M, v C1, g K0 + v^2 K2 (an independent check of
     the separation, which uses (1, 0) and (0, 1))."""
@@ -103,6 +106,7 @@ def test_speed_dependence_is_exactly_polynomial():
         np.testing.assert_allclose(kv, g * k0 + v**2 * k2, rtol=1e-12, atol=1e-12 * (g + v**2))
 
 
+@pytest.mark.slow
 def test_full_linearized_dae_reduces_to_the_same_matrices():
     """The 24-coordinate DAE, reduced here with NumPy, gives the same (roll, steer) model,
     and its ignorable coordinates (X, Y, heading, front wheel angle) do not couple back."""

@@ -138,6 +138,7 @@ def test_revolute_joint_residual_and_rank():
     assert np.linalg.matrix_rank(np.asarray(jax.jacfwd(residual)(x)), tol=1e-10) == 5
 
 
+@pytest.mark.slow
 def test_constraint_acceleration_term_is_the_second_time_derivative():
     """A qdd - gamma = d^2/dt^2 C(q(t)) and d/dt (D q') along q(t) = q + v t + a t^2 / 2."""
     body = _random_body(KEY)

@@ -126,6 +126,7 @@ def test_every_user_of_hypot_like_functions_is_checked():
 
 
 @pytest.mark.parametrize("name", list(CASES))
+@pytest.mark.slow
 def test_jit_vmap_derivatives_equal_unjitted_single_derivatives(name):
     f, _, sample = CASES[name]
     x = sample(np.random.default_rng(7), 4)

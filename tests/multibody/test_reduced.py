@@ -68,6 +68,7 @@ def test_both_backends_compute_every_op_as_numpy():
 
 
 @pytest.mark.parametrize("mode", ["driven", "coast"])
+@pytest.mark.slow
 def test_tuple_and_array_forms_of_the_one_source_agree(mode):
     """On random states: derivative, rates and the front height in both forms to 1e-13;
     Kane's mass matrix and forces (`mass_matrix_and_forces`) give the derivative's rates."""
@@ -101,6 +102,7 @@ def test_tuple_and_array_forms_of_the_one_source_agree(mode):
         assert np.max(np.abs(np.asarray(fast) - np.asarray(array))) < 1e-13 * scale, name
 
 
+@pytest.mark.slow
 def test_reverse_pass_is_that_of_the_array_form():
     """XLA compiles the reverse pass of the tuple form pathologically slowly, so the
     derivative's custom JVP is the array form's: its transposed linearization has 1560

@@ -52,6 +52,7 @@ def _angles(run):
 
 
 @pytest.mark.parametrize("mode", ["driven", "coast"])
+@pytest.mark.slow
 def test_adaptive_at_tight_tolerance_matches_rk4_on_three_bicycles(mode):
     """rtol 1e-10 against RK4 at dt = 1 ms over 5 s: benchmark, Browser, Pista."""
     fixed, adaptive = _fixed(mode), _adaptive(_BATCH, [1e-10] * 3, mode)
@@ -72,6 +73,7 @@ def test_error_scales_with_the_tolerance():
     assert np.all(np.diff(steps) > 0), steps
 
 
+@pytest.mark.slow
 def test_coasting_conserves_energy_at_tight_tolerance():
     run = bikejax.simulate(
         MB, SPEED, 10.0, roll_rate=0.5, mode="coast", rtol=1e-10, atol=1e-12, saveat=11, diagnostics=True
@@ -131,6 +133,7 @@ def test_max_steps_status_and_throw(fall):
     assert bikejax.simulate(MB, 2.0, 5.0, roll=0.05, throw=True).result == RESULTS.fallen  # an answer
 
 
+@pytest.mark.slow
 def test_batch_members_end_independently_with_user_events(fall):
     """One batch: a fall, an uneventful run, a run stopped by a user event, and a NaN
     steer torque (traced, so only the run can tell)."""
@@ -151,6 +154,7 @@ def test_batch_members_end_independently_with_user_events(fall):
         bikejax.simulate(MB, 5.0, 1.0, events=[bikejax.Event(lambda t, s: "no", name="bad")])
 
 
+@pytest.mark.slow
 def test_steady_turn_start_holds_the_turn():
     """turn=: a steady turn reached by a long fixed-step run, restarted exactly there."""
     settled = bikejax.simulate(MB, SPEED, 50.0, 1e-2, steer_torque=0.1)  # the run of test_integrate
@@ -210,6 +214,7 @@ def test_bad_adaptive_inputs_raise_naming_the_argument(kwargs, message):
         bikejax.simulate(MB, args.pop("speed"), args.pop("t_final"), **args)
 
 
+@pytest.mark.slow
 def test_simulate_batch_equals_single_runs_with_a_number_of_samples():
     """`simulate_batch` in chunks (of 1 here, with padding) gives each run as `simulate`
     does, `saveat=5` samples each, and every run its own status (one falls)."""

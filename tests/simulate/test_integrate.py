@@ -43,6 +43,7 @@ def _random_state(rng, mode):
 
 
 @pytest.mark.parametrize("mode", ["driven", "coast"])
+@pytest.mark.slow
 def test_accelerations_equal_the_augmented_index1_solve(mode):
     """q'' of the reduced equations (q' along the state's derivative) equals
     `_multibody.bicycle.accelerations` ([[M, A^T], [A, 0]] by Schur complement)."""
@@ -66,6 +67,7 @@ def test_accelerations_equal_the_augmented_index1_solve(mode):
 
 
 @pytest.mark.parametrize("mode", ["driven", "coast"])
+@pytest.mark.slow
 def test_scalar_and_array_forms_agree_and_the_jvp_matches_differences(mode):
     """The fast scalar form (the primal) equals the array form (its JVP), and that JVP
     matches central differences of the scalar form."""
@@ -105,6 +107,7 @@ def test_constraints_hold_at_every_step_and_drive_is_exact(small_run):
     assert np.max(np.abs(q[:, 5] - q[:, 11] - SPIN * np.asarray(small_run.t))) < 1e-9
 
 
+@pytest.mark.slow
 def test_coast_conserves_energy_and_speed_is_free():
     run = bikejax.simulate(MB, SPEED, 10.0, 2e-3, roll_rate=0.5, mode="coast", save_every=50)
     assert run.result == bikejax.RESULTS.ok
@@ -144,6 +147,7 @@ def _reference(t_final: float):
     return sol.y[[reduced.LEAN, reduced.STEER], -1]
 
 
+@pytest.mark.slow
 def test_accuracy_against_tight_reference_and_fourth_order_convergence():
     reference, short = _reference(5.0), _reference(1.0)
     dts = [0.02, 0.01, 0.005]
@@ -179,6 +183,7 @@ def test_long_turn_with_steer_torque_stays_regular():
     assert np.ptp(np.asarray(run.roll)[-100:]) < 1e-3
 
 
+@pytest.mark.slow
 def test_vmap_over_initial_conditions_and_bicycles(small_run):
     bikes = jax.tree.map(lambda a, b: jnp.stack([a, b]), MB, MB)
     rates = jnp.array([1e-4, 0.3])
@@ -188,6 +193,7 @@ def test_vmap_over_initial_conditions_and_bicycles(small_run):
     assert np.all(np.asarray(batch.status) == 0)
 
 
+@pytest.mark.slow
 def test_controller_torque_and_linear_counterpart():
     def controller(t, x):  # a PD roll-to-steer controller
         return 10.0 * x[0] + 2.0 * x[2]

@@ -60,11 +60,13 @@ def bikes():
 
 
 @pytest.mark.parametrize("name", ["benchmark", "riderless"])
+@pytest.mark.slow
 def test_critical_speed_gradients_match_finite_differences(bikes, name):
     assert_gradient_matches(weave_and_capsize, bikes[name], 1e-6)
 
 
 @pytest.mark.parametrize("name", ["benchmark", "riderless"])
+@pytest.mark.slow
 def test_eigenvalue_real_part_gradients_match_finite_differences(bikes, name):
     assert_gradient_matches(real_parts, bikes[name], 1e-6)
 
@@ -79,6 +81,7 @@ def edge_trail(bike):
     return hi
 
 
+@pytest.mark.slow
 def test_band_width_near_and_across_the_edge(bikes):
     bike = bikes["benchmark"]
     c_edge = edge_trail(bike)
@@ -108,6 +111,7 @@ def damping_and_gain(bike):
     return jnp.stack([bikejax.weave_damping(bike, 5.0), bikejax.roll_steer_gain(bike, 5.0, 3.0)])
 
 
+@pytest.mark.slow
 def test_weave_damping_and_roll_gain_against_the_state_space(bikes):
     bike, speed = bikes["benchmark"], 5.0
     A = np.asarray(bikejax.state_matrix(bike, speed))
@@ -137,12 +141,14 @@ def linear_run(bike, speed=5.0, push=0.5, t_final=2.0, dt=0.01):
     return jax.lax.scan(rk4, jnp.array([0.0, 0.0, push, 0.0]), None, length=round(t_final / dt))[1]
 
 
+@pytest.mark.slow
 def test_peak_roll_gradient_through_an_integrator(bikes):
     objective = functools.partial(bikejax.peak_roll, simulate=linear_run)
     assert 0.05 < float(objective(bikes["benchmark"])) < 0.5
     assert_gradient_matches(objective, bikes["benchmark"], 1e-4, names=("c", "lam", "mB", "xB", "zB", "IFyy"))
 
 
+@pytest.mark.slow
 def test_peak_roll_gradient_through_simulate(bikes):
     mb = to_multibody(bikes["benchmark"])
 
@@ -180,6 +186,7 @@ def grid_best(objective, bike, names, bounds, n=41):
     ],
     ids=["band-width", "weave-damping"],
 )
+@pytest.mark.slow
 def test_optimize_improves_stays_valid_and_beats_a_grid(bikes, objective, free, bounds):
     bike = bikes["benchmark"].replace(IFxx=0.16)  # room for IFyy up to 0.32 (triangle inequality)
     result = bikejax.optimize(bike, objective, free, bounds=bounds, steps=250, maximize=True)
@@ -194,6 +201,7 @@ def test_optimize_improves_stays_valid_and_beats_a_grid(bikes, objective, free, 
     assert grid <= best + resolution
 
 
+@pytest.mark.slow
 def test_optimize_target_weave_speed_and_active_triangle_inequality(bikes):
     # self-stable from 3 m/s: the riderless bicycle's IFyy = 2 IFxx, so IFyy cannot grow
     bike = bikes["riderless"]
@@ -203,6 +211,7 @@ def test_optimize_target_weave_speed_and_active_triangle_inequality(bikes):
     assert result.status != "stalled"
 
 
+@pytest.mark.slow
 def test_total_mass_constraint_and_no_recompilation(bikes):
     calls = []
 
@@ -222,6 +231,7 @@ def test_total_mass_constraint_and_no_recompilation(bikes):
     assert len(calls) == 2
 
 
+@pytest.mark.slow
 def test_multibody_trail_via_fork_offset_mirrors_the_benchmark(bikes):
     bike = bikes["benchmark"]
     mb = to_multibody(bike)
@@ -237,6 +247,7 @@ def test_multibody_trail_via_fork_offset_mirrors_the_benchmark(bikes):
     assert float(to_benchmark(by_h.bike).c) == pytest.approx(float(by_c.bike.c), rel=1e-9)
 
 
+@pytest.mark.slow
 def test_multibody_wheel_radius_keeps_the_geometry_and_matches_linearize(bikes):
     mb = to_multibody(bikes["benchmark"])
     result = bikejax.optimize(mb, bikejax.band_width, ["R_f", "m_4"], steps=20, maximize=True)
@@ -270,6 +281,7 @@ def test_multibody_axle_positions_cannot_be_free(bikes):
         bikejax.optimize(to_multibody(bikes["benchmark"]), bikejax.band_width, ["z_G4"])
 
 
+@pytest.mark.slow
 def test_cli_optimize_prints_the_path_and_writes_a_file(tmp_path, capsys):
     out = tmp_path / "OptBenchmark.txt"
     argv = ["optimize", "--objective", "band-width", "--free", "c,IFyy", "--bounds", "c=0.02:0.15"]

@@ -27,17 +27,20 @@ def driven():
     return bikejax.recovery_boundary(BIKE, SPEEDS, rounds=ROUNDS, **RUNS)
 
 
+@pytest.mark.slow
 def test_inside_the_stable_band_small_kicks_recover_and_the_boundary_is_finite(driven):
     assert not driven.none_recover[1] and not driven.all_recover[1]
     assert 0.05 < driven.lower[1] < driven.boundary[1] < driven.upper[1] < 5.0
     assert driven.upper[1] - driven.lower[1] == pytest.approx((5.0 - 0.05) / 2 / 4 ** (ROUNDS - 1))
 
 
+@pytest.mark.slow
 def test_far_below_the_weave_speed_the_boundary_tends_to_zero(driven):
     assert driven.none_recover[0] and not driven.all_recover[0]
     assert driven.lower[0] == 0.0 and driven.upper[0] == pytest.approx(0.05 / 4 ** (ROUNDS - 1))
 
 
+@pytest.mark.slow
 def test_more_rounds_only_narrow_the_bracket_and_reuse_one_compiled_batch(driven, caplog):
     with jax.log_compiles(), caplog.at_level(logging.WARNING):
         coarser = [bikejax.recovery_boundary(BIKE, SPEEDS, rounds=r, **RUNS) for r in (1, 2)]
@@ -48,6 +51,7 @@ def test_more_rounds_only_narrow_the_bracket_and_reuse_one_compiled_batch(driven
         np.testing.assert_allclose(finer_up - finer_lo, (up - lo) / 4, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_single_runs_on_either_side_of_the_boundary(driven):
     def run(kick):
         return bikejax.simulate(BIKE, 5.0, 6.0, 0.02, roll_rate=float(kick), save_every=2)
@@ -58,6 +62,7 @@ def test_single_runs_on_either_side_of_the_boundary(driven):
     assert not bool(bikejax.recovered(above)) and above.result != bikejax.RESULTS.ok  # it falls
 
 
+@pytest.mark.slow
 def test_plot_beside_the_stable_band(driven):
     import matplotlib
 
@@ -72,6 +77,7 @@ def test_plot_beside_the_stable_band(driven):
     matplotlib.pyplot.close(fig)
 
 
+@pytest.mark.slow
 def test_cli_coasting_writes_json(tmp_path, capsys):
     out = tmp_path / "r.json"
     argv = ["recovery", "--speeds", "1:5:2", "--mode", "coast", "--rounds", "2", "--t-final", "6", "--dt", "0.02"]

@@ -53,6 +53,7 @@ def test_parameters_without_linear_effect_give_exactly_zero(study):
     assert len(nonzero) == 24
 
 
+@pytest.mark.slow
 def test_the_fast_path_equals_the_multibody_linearization(mb):
     """`to_benchmark` + closed-form speeds against the autodiff linearization of the DAE,
     and the four fields left out by `to_benchmark` truly have no effect on it (wheels kept
@@ -86,6 +87,7 @@ def test_the_fast_path_equals_the_multibody_linearization(mb):
     np.testing.assert_allclose([only_xx.weave[0], only_xx.capsize[0]], exact[3], rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_batched_sweep_equals_a_loop_of_single_evaluations(mb):
     values = np.linspace(0.25, 0.5, 7)
     result = bikejax.sweep(mb, "R_f", values, speeds=[3.0, 5.0])
@@ -114,6 +116,7 @@ def test_grid_is_the_cartesian_product(mb):
     np.testing.assert_allclose([result.weave[k], result.capsize[k]], expected, rtol=1e-14)
 
 
+@pytest.mark.slow
 def test_invalid_variants_finish_and_are_flagged(mb):
     masses = np.array([-1.0, 0.0, np.nan, 85.0])
     result = bikejax.sweep(mb, "m_2", masses, speeds=np.linspace(0, 10, 5))
@@ -237,6 +240,7 @@ def test_elasticities_match_central_differences(mb):
         assert result.elasticity[result.names.index(name)] == 0.0
 
 
+@pytest.mark.slow
 def test_sharded_and_unsharded_results_are_identical(tmp_path):
     script = textwrap.dedent(
         """

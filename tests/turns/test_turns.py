@@ -59,6 +59,7 @@ def eigenvalues(turns, upright):
     return {mode: np.asarray(bikejax.turn_eigenvalues(BENCH, both, mode)) for mode in ("coast", "driven")}
 
 
+@pytest.mark.slow
 def test_basu_mandal_hands_free_turns(turns, eigenvalues):
     data, turn = turns
     n = len(data["turns"])
@@ -76,6 +77,7 @@ def test_basu_mandal_hands_free_turns(turns, eigenvalues):
         assert bool(np.all(values.real < 0)) == ref["stable"] == (ref["number"] in (6, 7))
 
 
+@pytest.mark.slow
 def test_peterson_turn_needs_a_right_hand_torque(turns, eigenvalues):
     """His torque to 1e-9; the file calls the turn stable, but its speed lies above the
     upright capsize speed and a small capsize eigenvalue is positive (docs/steady_turns.md)."""
@@ -91,6 +93,7 @@ def test_peterson_turn_needs_a_right_hand_torque(turns, eigenvalues):
     assert 0.01 < np.max(eigenvalues["coast"][i].real) < 0.03 and 0.01 < np.max(eigenvalues["driven"][i].real) < 0.03
 
 
+@pytest.mark.slow
 def test_mirror_symmetry(turns, eigenvalues):
     data, turn = turns
     i, n = len(data["turns"]), len(data["turns"])  # Peterson's turn and its mirror; turn 6 and its mirror
@@ -102,6 +105,7 @@ def test_mirror_symmetry(turns, eigenvalues):
             np.testing.assert_allclose(eigenvalues[mode][b], eigenvalues[mode][a], rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_upright_limit_of_the_eigenvalues(turns, upright, eigenvalues):
     assert np.all(np.asarray(upright.exists)) and np.all(np.asarray(upright.steer) == 0)
     linear = np.asarray(bikejax.eigenvalues(BENCH, SPEEDS))
@@ -110,6 +114,7 @@ def test_upright_limit_of_the_eigenvalues(turns, upright, eigenvalues):
         np.testing.assert_allclose(eigenvalues[mode][n:], linear, rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.slow
 def test_inverse_forms_find_the_turns_of_steady_turn(turns):
     """At Peterson's speed and roll, `steady_turn_at_speed` finds his steer and torque; the
     hands-free curve has zero torque, each point a turn of `steady_turn`, and leaves
@@ -127,6 +132,7 @@ def test_inverse_forms_find_the_turns_of_steady_turn(turns):
     assert float(free.speed[0]) == pytest.approx(capsize, rel=1e-4)  # O(roll^2) from upright
 
 
+@pytest.mark.slow
 def test_gradients_of_the_torque_and_the_speed_match_central_differences(turns):
     """Tangents along the roll, the steer and the trail (the bicycle) at every fixture turn."""
     _, roll, steer = _angles()
@@ -167,6 +173,7 @@ def test_bad_input_raises_for_one_turn_and_is_flagged_in_a_batch():
     assert np.all(np.isnan(np.asarray(turn.speed[:4]))) and np.all(np.asarray(turn.exists[4:]))
 
 
+@pytest.mark.slow
 def test_region_meets_the_upright_speeds_and_closes_at_the_tip(region):
     speeds = bikejax.critical_speeds(BENCH)
     assert region.hopf.speed[0] == pytest.approx(float(speeds.weave), rel=1e-10)
@@ -192,6 +199,7 @@ def _simulate_turn(turn, i, kick, t_final, *, through_turn=False):
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_simulation_stays_in_a_stable_turn_and_leaves_an_unstable_one_at_its_rate(turns, eigenvalues):
     """Basu-Mandal's turn 6 (stable) stays put over 5 s; turn 2 (a real eigenvalue 1.99
     1/s), kicked by 1e-9 rad/s, leaves at that rate once the stable modes have decayed."""
@@ -208,6 +216,7 @@ def test_simulation_stays_in_a_stable_turn_and_leaves_an_unstable_one_at_its_rat
     assert rate == pytest.approx(np.max(eigenvalues["coast"][1].real), rel=1e-2)
 
 
+@pytest.mark.slow
 def test_simulate_from_a_steady_turn_argument_equals_the_explicit_start(turns):
     """`simulate(..., turn=)` (duck-typed: roll, steer, spin_rate, steer_torque) starts at
     the same state as the explicit arguments: the same run to rounding, and still put."""
@@ -218,6 +227,7 @@ def test_simulate_from_a_steady_turn_argument_equals_the_explicit_start(turns):
     assert np.max(np.abs(np.asarray(through.roll) - turn.roll[5])) < 1e-8
 
 
+@pytest.mark.slow
 def test_largest_stable_roll_and_tip_speed_gradients_match_central_differences(region):
     """Reverse mode (as `optimize` uses) through the implicit derivatives of an interior
     maximum of the roll (the benchmark's, on the fold curve) and of the tip."""
@@ -235,6 +245,7 @@ def test_largest_stable_roll_and_tip_speed_gradients_match_central_differences(r
     np.testing.assert_allclose(gradient, difference, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_cli_prints_the_region_and_writes_the_curves(region, tmp_path, capsys):
     from bikejax._cli import main
 
