@@ -1,15 +1,17 @@
 """The examples in README.md, the documentation pages and the docstrings give the numbers they show.
 
-Each Markdown file runs as one doctest session (its `>>>` examples build on each other, like the
-cells of a notebook), in a scratch folder where `tests/` is the repository's. Each module's
-docstrings run as doctests too. Outputs compare as printed (`ELLIPSIS` and
-`NORMALIZE_WHITESPACE`), so an example shows rounded numbers. The pages whose examples compile
-for minutes are `slow`.
+Each Markdown file runs as one session, in a scratch folder where `tests/` is the repository's:
+its `>>>` examples as a doctest, then its ```python blocks in order (they build on each other,
+like the cells of a notebook). Each module's docstrings run as doctests too. Outputs compare as
+printed (`ELLIPSIS` and `NORMALIZE_WHITESPACE`), so an example shows rounded numbers. The
+README's examples are in the fast loop; the pages' and a few docstrings' compile for minutes and
+are `slow`.
 """
 
 import doctest
 import importlib
 import pathlib
+import re
 
 import matplotlib
 import pytest
@@ -18,18 +20,19 @@ matplotlib.use("Agg")
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
-SLOW_PAGES = {"docs/guide.md"}  # steady turns, handling and linearization compile for minutes on 2 cores
-SLOW_MODULES = {"bikejax._simulate.integrate"}
+NOT_RUN = {"docs/xla_notes.md"}  # its blocks reproduce an XLA deadlock
+SLOW_MODULES = {"bikejax._simulate.integrate", "bikejax._turns.steady"}  # a simulate or a turn: 30 s or more
 
 
 def pages() -> list:
     found = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
     out = []
     for path in found:
-        if ">>> " not in path.read_text():
-            continue
         name = str(path.relative_to(ROOT))
-        marks = [pytest.mark.slow] if name in SLOW_PAGES else []
+        text = path.read_text()
+        if name in NOT_RUN or (">>> " not in text and "```python" not in text):
+            continue
+        marks = [] if name == "README.md" else [pytest.mark.slow]
         out.append(pytest.param(path, id=name, marks=marks))
     return out
 
@@ -44,9 +47,10 @@ def run(test: doctest.DocTest) -> None:
 def test_markdown_examples(path, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "tests").symlink_to(ROOT / "tests")
-    text = path.read_text()
-    test = doctest.DocTestParser().get_doctest(text, {}, str(path.relative_to(ROOT)), str(path), 0)
-    run(test)
+    text, namespace = path.read_text(), {}
+    run(doctest.DocTestParser().get_doctest(text, namespace, str(path.relative_to(ROOT)), str(path), 0))
+    for block in re.findall(r"^```python\n(.*?)^```", text, flags=re.S | re.M):
+        exec(compile(block, str(path), "exec"), namespace)
 
 
 def modules() -> list:
