@@ -61,7 +61,6 @@ def test_adaptive_at_tight_tolerance_matches_rk4_on_three_bicycles(mode):
     assert np.all(np.asarray(adaptive.steps) < 5000 / 5)  # far fewer steps than RK4
 
 
-@pytest.mark.slow
 def test_error_scales_with_the_tolerance():
     reference = _angles(_fixed("driven"))[:, 0]
     same = jax.tree.map(lambda x: jnp.stack([x] * 3), MB)
