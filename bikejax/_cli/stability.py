@@ -13,6 +13,7 @@ import numpy as np
 from .._linear.stability import critical_speeds, eigenvalues
 from .._parameters.benchmark import Benchmark
 from .arguments import CommandError, Grid, add_bike_argument, bike_from_argument, json_number, speed_grid
+from .experiment import add_all_bikes_argument, all_bikes_command
 from .output import add_outputs, save_plot, write_output
 
 __all__ = ["add_parser", "grid_eigenvalues", "run"]
@@ -43,6 +44,7 @@ def add_parser(commands: Any) -> None:
         csv="the eigenvalues, one row per speed",
         exclusive=True,
     )
+    add_all_bikes_argument(parser)
     parser.set_defaults(run=run)
 
 
@@ -59,6 +61,9 @@ def grid_eigenvalues(bike: Benchmark, grid: Grid) -> Iterator[tuple[np.ndarray, 
 
 
 def run(args: argparse.Namespace) -> None:
+    if args.all_bikes:
+        all_bikes_command(args)
+        return
     bike = bike_from_argument(args.bike)
     grid = speed_grid(args.speeds)
     if (args.json or args.plot) and grid.count > MAX_HELD_SPEEDS:

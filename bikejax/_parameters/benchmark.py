@@ -9,9 +9,7 @@ from __future__ import annotations
 
 import math
 
-from jaxtyping import ArrayLike
-
-from .parameter_set import ParameterSet, parameter_set
+from .parameter_set import ParameterSet, Value, parameter_set
 from .validity import Validity
 
 __all__ = ["Benchmark", "benchmark", "riderless"]
@@ -80,32 +78,32 @@ class Benchmark(ParameterSet):
     Reference: Meijaard, Papadopoulos, Ruina, Schwab (2007), Proc. R. Soc. A 463:1955.
     """
 
-    w: ArrayLike
-    c: ArrayLike
-    lam: ArrayLike
-    g: ArrayLike
-    rR: ArrayLike
-    mR: ArrayLike
-    IRxx: ArrayLike
-    IRyy: ArrayLike
-    xB: ArrayLike
-    zB: ArrayLike
-    mB: ArrayLike
-    IBxx: ArrayLike
-    IByy: ArrayLike
-    IBzz: ArrayLike
-    IBxz: ArrayLike
-    xH: ArrayLike
-    zH: ArrayLike
-    mH: ArrayLike
-    IHxx: ArrayLike
-    IHyy: ArrayLike
-    IHzz: ArrayLike
-    IHxz: ArrayLike
-    rF: ArrayLike
-    mF: ArrayLike
-    IFxx: ArrayLike
-    IFyy: ArrayLike
+    w: Value
+    c: Value
+    lam: Value
+    g: Value
+    rR: Value
+    mR: Value
+    IRxx: Value
+    IRyy: Value
+    xB: Value
+    zB: Value
+    mB: Value
+    IBxx: Value
+    IByy: Value
+    IBzz: Value
+    IBxz: Value
+    xH: Value
+    zH: Value
+    mH: Value
+    IHxx: Value
+    IHyy: Value
+    IHzz: Value
+    IHxz: Value
+    rF: Value
+    mF: Value
+    IFxx: Value
+    IFyy: Value
 
     units = {name: unit for name, (unit, _) in _FIELDS.items()}
     descriptions = {name: text for name, (_, text) in _FIELDS.items()}
@@ -133,8 +131,8 @@ def riderless() -> Benchmark:
     """The riderless bicycle of Kooijman et al. (2008), as printed in Pappalardo et al.'s Table 9.
 
     lam is 21 degrees (0.36652 rad), as in Kooijman's paper and in BicycleParameters'
-    "Silver" file of the same bicycle; Pappalardo et al. (2021) prints it rounded to 0.366 rad. Weave
-    speed 3.98 m/s and capsize 7.89 m/s (Pappalardo et al. (2021) reads about 3.99 and 7.90 off its map).
+    "Silver" file of the same bicycle; Pappalardo et al. 2021 prints it rounded to 0.366 rad. Weave
+    speed 3.98 m/s and capsize 7.89 m/s (Pappalardo et al. 2021 reads about 3.99 and 7.90 off its map).
     Reference: Kooijman, Schwab, Meijaard (2008), Multibody Syst. Dyn. 19:115-132.
     """
     return Benchmark(

@@ -6,7 +6,7 @@ import pathlib
 import pytest
 
 import bikejax
-from bikejax._experiment_cli import add_all_bikes_argument, add_animate_argument, all_bikes_command, write_animation
+from bikejax._cli.experiment import add_all_bikes_argument, add_animate_argument, all_bikes_command, write_animation
 
 DATA = pathlib.Path(__file__).resolve().parents[1] / "data" / "bicycleparameters"
 

@@ -6,7 +6,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import SHARED
+from conftest import REFERENCE
 
 import bikejax
 from bikejax._cli import main
@@ -17,10 +17,7 @@ FREE = ("c", "w", "lam", "rF")
 
 @pytest.fixture(scope="module")
 def curve():
-    path = SHARED / "moore2016_hqm_benchmark_5ms.csv"
-    if not path.exists():
-        pytest.skip(f"reference data {path} not available")
-    return np.loadtxt(path, delimiter=",")
+    return np.loadtxt(REFERENCE / "moore2016_hqm_benchmark_5ms.csv", delimiter=",")
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +62,7 @@ def test_published_optimal_design():
     assert bool(q.stable) and int(q.level) == 1
 
 
+@pytest.mark.slow
 def test_peak_gradient_matches_central_differences_and_flags_a_batch():
     bike = bikejax.benchmark()
     x0 = jnp.array([float(getattr(bike, n)) for n in FREE])

@@ -53,6 +53,7 @@ def test_parameters_without_linear_effect_give_exactly_zero(study):
     assert len(nonzero) == 24
 
 
+@pytest.mark.slow
 def test_the_fast_path_equals_the_multibody_linearization(mb):
     """`to_benchmark` + closed-form speeds against the autodiff linearization of the DAE,
     and the four fields left out by `to_benchmark` truly have no effect on it (wheels kept
@@ -86,6 +87,7 @@ def test_the_fast_path_equals_the_multibody_linearization(mb):
     np.testing.assert_allclose([only_xx.weave[0], only_xx.capsize[0]], exact[3], rtol=1e-10)
 
 
+@pytest.mark.slow
 def test_batched_sweep_equals_a_loop_of_single_evaluations(mb):
     values = np.linspace(0.25, 0.5, 7)
     result = bikejax.sweep(mb, "R_f", values, speeds=[3.0, 5.0])
@@ -114,6 +116,7 @@ def test_grid_is_the_cartesian_product(mb):
     np.testing.assert_allclose([result.weave[k], result.capsize[k]], expected, rtol=1e-14)
 
 
+@pytest.mark.slow
 def test_invalid_variants_finish_and_are_flagged(mb):
     masses = np.array([-1.0, 0.0, np.nan, 85.0])
     result = bikejax.sweep(mb, "m_2", masses, speeds=np.linspace(0, 10, 5))
@@ -121,7 +124,7 @@ def test_invalid_variants_finish_and_are_flagged(mb):
     assert np.all(np.isnan(result.weave[:3])) and np.all(np.isnan(result.eigenvalues[:3]))
     assert result.stable[3] and np.isfinite(result.width[3])
     # geometry that does not close, a steer axis past horizontal, a non positive-definite tensor
-    # L_f < 0 (the front axle's foot on the steer axis above C) is a bicycle since issue 11,
+    # L_f < 0 (the front axle's foot on the steer axis above C) is a bicycle,
     # for the sweep as for the constructor: L_f's sign depends on the choice of beta
     assert bikejax.sweep(mb, "R_f", [1.5]).valid[0]
     assert float(bikejax.multibody_geometry(mb.replace(R_f=1.5, z_G4=1.5))["L_f"]) < 0
@@ -237,6 +240,7 @@ def test_elasticities_match_central_differences(mb):
         assert result.elasticity[result.names.index(name)] == 0.0
 
 
+@pytest.mark.slow
 def test_sharded_and_unsharded_results_are_identical(tmp_path):
     script = textwrap.dedent(
         """

@@ -14,11 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from ._parameters.benchmark import Benchmark
-from ._parameters.multibody import Multibody
-from ._studies.measured import measured_bicycles, measured_speeds
-from ._studies.tables import write_csv
-from .plot.animate import animate, save_animation
+from .._parameters.benchmark import Benchmark
+from .._parameters.multibody import Multibody
+from .._studies.measured import measured_bicycles, measured_speeds
+from .._studies.tables import write_csv
+from ..plot.animate import animate, save_animation
+from .output import write_output
 
 __all__ = [
     "ANIMATION_SUFFIXES",
@@ -77,5 +78,4 @@ def all_bikes_command(args: argparse.Namespace) -> None:
         cells = [f"{x:11.4f}" if np.isfinite(x) else f"{'none':>11}" for x in (weave, capsize)]
         print(f"{name:<{width}}  {cells[0]}  {cells[1]:>13}")
     if getattr(args, "csv", None):
-        write_csv(table, args.csv)
-        print(f"wrote {args.csv}")
+        write_output(args, "csv", lambda path: write_csv(table, path))
