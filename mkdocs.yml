@@ -23,6 +23,7 @@ nav:
       - Steady turns: steady_turns.md
       - Handling: handling.md
       - The basin of recovery: recovery.md
+      - The Kooijman 2008 experiment and fitting: experiment.md
       - Parametric studies: studies.md
       - Departures from Pappalardo et al. 2021: departures.md
   - Performance:
