@@ -1,4 +1,4 @@
-"""Steady turns with their eigenvalues per second, and the time to trace a region (issue 13).
+"""Steady turns with their eigenvalues per second, and the time to trace a region.
 
 Measures, in one run on the same machine:
 

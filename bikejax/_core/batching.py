@@ -28,6 +28,7 @@ __all__ = [
     "place",
     "to_host",
     "tree_batch_shape",
+    "vmap_leading",
 ]
 
 
@@ -126,16 +127,25 @@ def tree_batch_shape(tree: Any) -> tuple[int, ...]:
     return tuple(np.broadcast_shapes(*(np.shape(leaf) for leaf in jax.tree.leaves(tree))))
 
 
-def broadcast_vmap(fn: Callable[..., Any], *trees: Any) -> Any:
-    """`fn` applied member by member over the broadcast batch shape of every leaf of
-    `trees`, as one `vmap` over a flattened axis; every output leaf gets that shape in
-    front of its own. (Traceable: call it inside `jit`.)"""
-    shape = tuple(np.broadcast_shapes(*(tree_batch_shape(t) for t in trees)))
+def vmap_leading(fn: Callable[..., Any], shape: tuple[int, ...], *trees: Any) -> Any:
+    """`fn` applied member by member over the leading `shape` axes, which every leaf of
+    `trees` has in front of its own, as one `vmap` over a flattened axis; every output leaf
+    gets `shape` in front of its own. (Traceable: call it inside `jit`.)"""
+    shape = tuple(shape)
     size = int(np.prod(shape, dtype=np.int64))
 
     def flat(x: Any) -> Any:
         x = jnp.asarray(x)
-        return jnp.broadcast_to(x, shape).reshape(size) if x.ndim or shape else x.reshape(1)
+        return x.reshape(size, *x.shape[len(shape) :])
 
     out = jax.vmap(fn)(*(jax.tree.map(flat, t) for t in trees))
     return jax.tree.map(lambda x: x.reshape(*shape, *x.shape[1:]), out)
+
+
+def broadcast_vmap(fn: Callable[..., Any], *trees: Any) -> Any:
+    """`fn` applied member by member over the broadcast batch shape of every leaf of
+    `trees`, as one `vmap` over a flattened axis (`vmap_leading`); every output leaf gets
+    that shape in front of its own. (Traceable: call it inside `jit`.)"""
+    shape = tuple(np.broadcast_shapes(*(tree_batch_shape(t) for t in trees)))
+    spread = [jax.tree.map(lambda x: jnp.broadcast_to(jnp.asarray(x), shape), t) for t in trees]
+    return vmap_leading(fn, shape, *spread)

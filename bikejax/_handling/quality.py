@@ -21,26 +21,20 @@ Method and departures from the reference: docs/handling.md.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
+from .._core.batching import tree_batch_shape
+from .._core.checks import is_traced, real_array, real_scalar
+from .._core.precision import require_float64
 from .._parameters.benchmark import Benchmark
-from .._parameters.multibody import Multibody
-from .rider import (
-    RiderGains,
-    broadcast,
-    check_speed,
-    closed_loop_matrix,
-    gains_of,
-    hqm_response,
-    no_gains_message,
-    rider_candidates,
-    select,
-)
+from .._parameters.multibody import Multibody, as_benchmark
+from .hqm import hqm_response
+from .rider import NEUROMUSCULAR, RiderGains, closed_loop_matrix, handling_arguments, refuse_single, rider_choice
 
 __all__ = [
     "LEVELS",
@@ -54,6 +48,7 @@ __all__ = [
 
 Bike = Benchmark | Multibody
 LEVELS = (5.0, 8.0)  # HQM below the first: level 1; up to the second: level 2; above: level 3
+OMEGA = np.linspace(0.01, 40.0, 100)  # [rad/s] the published frequency grid
 
 
 class HandlingQuality(NamedTuple):
@@ -79,58 +74,64 @@ class HandlingQuality(NamedTuple):
 
 def handling_level(hqm: ArrayLike) -> Array:
     """The handling level of an HQM value: 1 below 5, 2 from 5 to 8, 3 above 8 (0 for NaN)."""
-    h = jnp.asarray(hqm, jnp.float64)
+    h = real_array("handling_level", "hqm", hqm, check_values=False)
     return jnp.where(jnp.isnan(h), 0, 1 + (h >= LEVELS[0]).astype(jnp.int32) + (h > LEVELS[1]).astype(jnp.int32))
 
 
 @jax.jit
-def _quality(bike: Benchmark, speed: Array, omega: Array):
+def _quality(bike: Benchmark, speed: Array) -> tuple[Any, ...]:
+    """Everything of `HandlingQuality` but the curve, and the roll loop's polynomials for it:
+    independent of the frequencies, so a new `omega` does not recompile it."""
+
     def one(b, v):
-        candidates = rider_candidates(b, v)
-        slot = select(candidates)
-        gains = gains_of(slot, jnp.sum(candidates.valid))
+        slot, gains = rider_choice(b, v)
         safe = jax.tree.map(lambda x: jnp.where(slot.valid, x, 0.0), gains)
         eigenvalues = jnp.linalg.eigvals(closed_loop_matrix(b, v, safe))
         eigenvalues = jnp.where(slot.valid, eigenvalues, jnp.nan)
-        hqm = jnp.where(slot.valid, hqm_response(slot.k_delta, slot.U, slot.P, omega), jnp.nan)
         stable = slot.valid & jnp.all(jnp.real(eigenvalues) < 0)
-        return hqm, slot.peak, jnp.where(slot.valid, slot.peak_frequency, jnp.nan), gains, eigenvalues, stable
+        curve = (slot.k_delta * NEUROMUSCULAR[0] ** 2, slot.U, slot.P, slot.valid)
+        return curve, slot.peak, jnp.where(slot.valid, slot.peak_frequency, jnp.nan), gains, eigenvalues, stable
 
     return jax.vmap(one)(bike, speed)
+
+
+@jax.jit
+def _curve(gain: Array, U: Array, P: Array, valid: Array, omega: Array) -> Array:
+    """|HQM| of every member at `omega` (NaN where not admissible): a small program."""
+    hqm = jax.vmap(hqm_response, (0, 0, 0, None))(gain, U, P, omega)
+    return jnp.where(valid[:, None], hqm, jnp.nan)
 
 
 def handling_quality(bike: Bike, speed: ArrayLike, omega: ArrayLike | None = None) -> HandlingQuality:
     """The handling quality metric of `bike` at `speed` [m/s] at the frequencies `omega` [rad/s]
     (default: the published grid linspace(0.01, 40, 100)), with its peak, level, the rider's
     gains and the closed loop's eigenvalues. Batched over bicycles and speeds like `rider_gains`;
-    a single bicycle at a single speed without admissible gains raises ValueError.
+    a single bicycle at a single speed without admissible gains raises ValueError. A new
+    number of frequencies compiles only the small program of the curve.
     """
-    v = check_speed(speed, "handling_quality")
-    w = jnp.linspace(0.01, 40.0, 100) if omega is None else jnp.asarray(omega, jnp.float64).reshape(-1)
-    flat, v, shape = broadcast(bike, v)
-    hqm, peak, peak_frequency, gains, eigenvalues, stable = _quality(flat, v, w)
+    caller = "handling_quality"
+    flat, v, shape = handling_arguments(caller, bike, speed)
+    w = real_array(caller, "omega", OMEGA if omega is None else omega, nonnegative=True).reshape(-1)
+    curve, peak, peak_frequency, gains, eigenvalues, stable = _quality(flat, v)
     unflat = lambda x: x.reshape(*shape, *x.shape[1:])  # noqa: E731
     gains = jax.tree.map(unflat, gains)
-    if shape == () and not isinstance(gains.admissible, jax.core.Tracer) and not bool(gains.admissible):
-        raise ValueError(no_gains_message("handling_quality", float(v[0])))
+    refuse_single(caller, shape, gains.admissible, v)
     peak = unflat(peak)
     return HandlingQuality(
-        omega=w, hqm=unflat(hqm), peak=peak, peak_frequency=unflat(peak_frequency), level=handling_level(peak),
-        gains=gains, eigenvalues=unflat(eigenvalues), stable=unflat(stable),
+        omega=w, hqm=unflat(_curve(*curve, w)), peak=peak, peak_frequency=unflat(peak_frequency),
+        level=handling_level(peak), gains=gains, eigenvalues=unflat(eigenvalues), stable=unflat(stable),
     )  # fmt: skip
 
 
+@jax.jit
 def _peaks(bike: Benchmark, speed: Array) -> tuple[Array, Array]:
     """(peak HQM, admissible) for flattened bicycles and speeds."""
 
     def one(b, v):
-        slot = select(rider_candidates(b, v))
+        slot, _ = rider_choice(b, v)
         return slot.peak, slot.valid
 
     return jax.vmap(one)(bike, speed)
-
-
-_peaks_jit = jax.jit(_peaks)
 
 
 def peak_hqm(bike: Bike, speed: ArrayLike) -> Array:
@@ -141,11 +142,9 @@ def peak_hqm(bike: Bike, speed: ArrayLike) -> Array:
     Batched like `rider_gains`; where no gain set is admissible it is +inf (zero gradient), and a
     single bicycle at a single concrete speed without one raises ValueError.
     """
-    v = check_speed(speed, "peak_hqm")
-    flat, v, shape = broadcast(bike, v)
-    peak, valid = _peaks_jit(flat, v)
-    if shape == () and not isinstance(valid, jax.core.Tracer) and not bool(valid[0]):
-        raise ValueError(no_gains_message("peak_hqm", float(v[0])))
+    flat, v, shape = handling_arguments("peak_hqm", bike, speed)
+    peak, valid = _peaks(flat, v)
+    refuse_single("peak_hqm", shape, valid, v)
     return peak.reshape(shape)
 
 
@@ -154,8 +153,19 @@ def worst_peak_hqm(bike: Bike, speeds: ArrayLike = (3.0, 4.0, 5.0, 6.0, 7.0, 8.0
     the p-norm (sum h_i^p)^(1/p), between max h_i and n^(1/p) max h_i (at most 4.6 % above for
     6 speeds and p = 40). It is log-sum-exp of log h_i at temperature 1/p: smooth where the
     largest peak changes speed (the exact max has a kink there, on which gradient steps
-    zigzag) and independent of the scale of h. +inf where some speed has no admissible gains."""
-    flat, v, _ = broadcast(bike, check_speed(jnp.asarray(speeds, jnp.float64), "worst_peak_hqm").reshape(-1))
+    zigzag) and independent of the scale of h. +inf where some speed has no admissible gains.
+    `p` >= 1 (a norm); `speeds` a non-empty list; `bike` one bicycle (ValueError otherwise)."""
+    caller = "worst_peak_hqm"
+    p = real_scalar(caller, "p", p)
+    if not is_traced(p) and not float(p) >= 1:
+        raise ValueError(f"{caller}: p must be >= 1 (a p-norm of the peaks), got {float(p)!r}")
+    if np.size(speeds) == 0:
+        raise ValueError(f"{caller}: speeds must not be empty, got {speeds!r}")
+    if isinstance(bike, (Benchmark, Multibody)) and tree_batch_shape(bike) != ():
+        raise ValueError(
+            f"{caller}: bike must be a single bicycle (jax.vmap over a batch), got batch shape {tree_batch_shape(bike)}"
+        )
+    flat, v, _ = handling_arguments(caller, bike, real_array(caller, "speeds", speeds).reshape(-1), "speeds")
     h, _ = _peaks(flat, v)
     top = jax.lax.stop_gradient(jnp.max(h))
     finite = jnp.isfinite(top)
@@ -163,12 +173,17 @@ def worst_peak_hqm(bike: Bike, speeds: ArrayLike = (3.0, 4.0, 5.0, 6.0, 7.0, 8.0
     return jnp.where(finite, top * jnp.sum(safe**p) ** (1.0 / p), jnp.inf)
 
 
-def handling_bounds(bike: Benchmark, free: tuple[str, ...] = ("c", "w", "lam", "rF")) -> dict[str, tuple[float, float]]:
+def handling_bounds(bike: Bike, free: tuple[str, ...] = ("c", "w", "lam", "rF")) -> dict[str, tuple[float, float]]:
     """The bounds of the published optimal-handling design (Moore, Hubbard, Hess 2016) for the
     free `Benchmark` parameters among c, w, lam, rF: the wheelbase at least the x of the mass
     centre of the rear and front frames, w >= (mH xH + mB xB) / (mH + mB) [m] (the rider sits
     ahead of the rear contact), lam in (0, pi/2) and rF > 0 (the published design space: a steer axis tilted
-    backwards, though `Benchmark` accepts |lam| < pi/2); trail c free."""
-    w_min = float((np.asarray(bike.mH) * bike.xH + np.asarray(bike.mB) * bike.xB) / (bike.mH + bike.mB))
+    backwards, though `Benchmark` accepts |lam| < pi/2); trail c free. `bike` a `Benchmark` or
+    `Multibody` (converted)."""
+    require_float64("handling_bounds")
+    if not isinstance(bike, (Benchmark, Multibody)):
+        raise ValueError(f"handling_bounds: bike must be a Benchmark or a Multibody, got {type(bike).__name__}")
+    b = as_benchmark(bike)
+    w_min = float((np.asarray(b.mH) * b.xH + np.asarray(b.mB) * b.xB) / (b.mH + b.mB))
     table = {"w": (w_min, math.inf), "lam": (0.0, math.pi / 2), "rF": (0.0, math.inf), "c": (-math.inf, math.inf)}
     return {name: table[name] for name in free if name in table}

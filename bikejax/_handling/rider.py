@@ -27,48 +27,49 @@ takes the one of least peak HQM. The selected root is a smooth function of the b
 the choice does not change, and the peak HQM stays continuous where it changes between two
 admissible sets (they tie there); it jumps only where the admissible set itself changes (a root
 turns unstable or two roots meet). Derivatives of the roots are exact by the implicit function
-theorem (one Newton step with the derivative held, `_implicit_root`).
+theorem (one Newton step with the derivative held, `polynomial.implicit_root`).
 
-All polynomials are ascending coefficient arrays (p[k] multiplies s^k).
+All polynomials are ascending coefficient arrays (p[k] multiplies s^k; `polynomial`); the metric
+and its peak are in `hqm`.
 """
 
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
+from .._core.checks import is_traced, real_array
+from .._core.precision import as_float64, require_float64
 from .._linear.canonical import canonical
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_benchmark
+from .hqm import hqm_response, peak_frequency
+from .polynomial import add, hurwitz, implicit_root, multiply, positive_real_roots, value
 
 __all__ = [
     "CROSSOVER",
     "DAMPING",
+    "MAX_SPEED",
     "NEUROMUSCULAR",
     "Candidates",
     "RiderGains",
-    "check_speed",
     "closed_loop_matrix",
-    "hqm_response",
+    "handling_arguments",
     "rider_candidates",
+    "rider_choice",
     "rider_gains",
-    "select",
 ]
 
 NEUROMUSCULAR = (30.0, 0.707)  # (w_nm [rad/s], z_nm) of G_nm
 DAMPING = (0.1289, 0.0855)  # damping ratios of the placed pole pairs of the delta and phi' loops
 CROSSOVER = (2.0, 1.0, 0.5)  # crossover frequencies [rad/s] of the phi, psi and y loops
-HQM_FILTER = 20.0  # [rad/s]: the 400 / (s^2 + 40 s + 400) filter of the metric (a double pole at 20)
+MAX_SPEED = 30.0  # [m/s] above it the rider model is refused: its placed poles pass w_nm (docs/handling.md)
 _SCALE = 10.0  # [rad/s]: root polynomials are solved in omega / _SCALE
-_GRID = np.concatenate([np.zeros(1), np.geomspace(1e-2, 2e2, 127)])  # seeds of the peak search [rad/s]
-_PEAK_STEPS = 24  # safeguarded Newton steps of the peak search
-_PEAKS = 3  # local maxima of the grid refined
-_ROOT_TOL = 1e-6  # |Im| / |omega| below which a companion eigenvalue is a real root
 
 
 class RiderGains(NamedTuple):
@@ -91,39 +92,6 @@ class RiderGains(NamedTuple):
     count: Array
 
 
-# --- polynomials ------------------------------------------------------------------------
-
-
-def _mul(a: Array, b: Array) -> Array:
-    terms = [[] for _ in range(a.shape[-1] + b.shape[-1] - 1)]
-    for i in range(a.shape[-1]):
-        for j in range(b.shape[-1]):
-            terms[i + j].append(a[i] * b[j])
-    return jnp.stack([sum(t[1:], t[0]) for t in terms])
-
-
-def _add(a: Array, b: Array) -> Array:
-    n = max(a.shape[-1], b.shape[-1])
-    return jnp.pad(a, (0, n - a.shape[-1])) + jnp.pad(b, (0, n - b.shape[-1]))
-
-
-def _val(p: Array, s: Array) -> Array:
-    out = jnp.zeros_like(s) + p[-1]
-    for k in range(p.shape[-1] - 2, -1, -1):
-        out = out * s + p[k]
-    return out
-
-
-def _val3(p: Array, s: Array) -> tuple[Array, Array, Array]:
-    """p(s), p'(s), p''(s) by Horner's scheme."""
-    value, first, second = jnp.zeros_like(s) + p[-1], jnp.zeros_like(s), jnp.zeros_like(s)
-    for k in range(p.shape[-1] - 2, -1, -1):
-        second = second * s + 2 * first
-        first = first * s + value
-        value = value * s + p[k]
-    return value, first, second
-
-
 def _ray(zeta: float) -> complex:
     """The unit point of damping ratio zeta in the upper left half-plane."""
     return complex(-zeta, math.sqrt(1.0 - zeta * zeta))
@@ -142,63 +110,18 @@ def _ray_polynomial(D: Array, N: Array, zeta: float) -> Array:
     return jnp.stack([terms[j + 1] * _SCALE**j for j in range(n - 1)])
 
 
-def _real_roots(h: Array) -> tuple[Array, Array]:
-    """(x, valid): the positive real roots of the polynomial h (ascending, exact degree), polished."""
-    h = jax.lax.stop_gradient(h)
-    n = h.shape[-1] - 1
-    monic = h[:-1] / h[-1]
-    companion = jnp.zeros((n, n)).at[1:, :-1].set(jnp.eye(n - 1)).at[:, -1].set(-monic)
-    z = jnp.linalg.eigvals(companion)
-    x = jnp.real(z)
-    valid = (jnp.abs(jnp.imag(z)) <= _ROOT_TOL * jnp.abs(z)) & (x > 0) & jnp.isfinite(x)
-    x = jnp.where(valid, x, 1.0)
-    for _ in range(3):
-        value, slope, _ = _val3(h, x)
-        x = x - jnp.where(slope != 0, value / jnp.where(slope != 0, slope, 1.0), 0.0)
-    value, slope, _ = _val3(h, x)
-    scale = _val(jnp.abs(h), jnp.abs(x))
-    valid &= (jnp.abs(value) <= 1e-8 * scale) & (slope != 0) & (x > 0)
-    return jnp.where(valid, x, 1.0), valid
-
-
-def _implicit_root(h: Array, x0: Array) -> Array:
-    """x0 (a root of h, constant) plus one Newton step with h' held: equal to x0 in value, and
-    with the tangent -dh / h' of the implicit function theorem."""
-    value, slope, _ = _val3(h, x0)
-    return x0 - value / jax.lax.stop_gradient(slope)
-
-
 def _placed(D: Array, N: Array, zeta: float) -> tuple[Array, Array, Array]:
     """(omega [rad/s], k, valid) of every root: D + k N has a pole pair of damping ratio zeta at omega."""
     h = _ray_polynomial(D, N, zeta)
-    x0, valid = _real_roots(h)
-    x = _implicit_root(h, x0)
+    x0, valid = positive_real_roots(h)
+    x = implicit_root(h, x0)
     omega = _SCALE * x
     s = omega * _ray(zeta)
-    n_value = _val(N, s)
-    degenerate = jnp.abs(n_value) <= 1e-12 * _val(jnp.abs(N), jnp.abs(s))
-    k = -jnp.real(_val(D, s) / jnp.where(degenerate, 1.0, n_value))
+    n_value = value(N, s)
+    degenerate = jnp.abs(n_value) <= 1e-12 * value(jnp.abs(N), jnp.abs(s))
+    k = -jnp.real(value(D, s) / jnp.where(degenerate, 1.0, n_value))
     valid &= ~jax.lax.stop_gradient(degenerate) & jnp.isfinite(k) & (k != 0)
     return omega, jnp.where(valid, k, 1.0), valid
-
-
-def _hurwitz(p: Array) -> Array:
-    """Whether every root of p (ascending coefficients) has a negative real part (Routh's test)."""
-    p = jax.lax.stop_gradient(p)
-    a = p[::-1]  # descending
-    n = a.shape[-1] - 1
-    rows = [a[0::2], a[1::2]]
-    width = rows[0].shape[-1]
-    rows[1] = jnp.pad(rows[1], (0, width - rows[1].shape[-1]))
-    first = [rows[0][0], rows[1][0]]
-    for _ in range(n - 1):
-        upper, lower = rows[-2], rows[-1]
-        pivot = jnp.where(lower[0] != 0, lower[0], 1.0)
-        shifted = lambda r: jnp.pad(r[1:], (0, 1))  # noqa: E731
-        rows.append((lower[0] * shifted(upper) - upper[0] * shifted(lower)) / pivot)
-        first.append(rows[-1][0])
-    column = jnp.stack(first) * jnp.sign(a[0])
-    return jnp.all(column > 0)
 
 
 # --- the candidates -----------------------------------------------------------------------
@@ -245,62 +168,8 @@ def _plant(bike: Benchmark, speed: Array) -> _Plant:
     v = speed
     K = bike.g * K0 + v * v * K2
     entry = lambda i, j: jnp.stack([K[i, j], v * C1[i, j], M[i, j]])  # noqa: E731
-    d = _add(_mul(entry(0, 0), entry(1, 1)), -_mul(entry(0, 1), entry(1, 0)))
+    d = add(multiply(entry(0, 0), entry(1, 1)), -multiply(entry(0, 1), entry(1, 0)))
     return _Plant(d, entry(0, 0), entry(0, 1), v, jnp.asarray(bike.c, jnp.float64), bike.lam, bike.w)
-
-
-def _hqm_log(U: Array, P: Array, w: Array) -> tuple[Array, Array, Array]:
-    """log|U / (F P)|^2 (F the metric's filter) at j w and its first two derivatives in w."""
-    F = jnp.array([HQM_FILTER**2, 2 * HQM_FILTER, 1.0])
-    s = 1j * w
-    value, first, second = jnp.zeros_like(w), jnp.zeros_like(w), jnp.zeros_like(w)
-    for poly, sign in ((U, 1.0), (F, -1.0), (P, -1.0)):
-        p0, p1, p2 = _val3(poly.astype(jnp.complex128), s)
-        r1 = p1 / p0
-        value += sign * 2 * jnp.log(jnp.abs(p0))
-        first += sign * 2 * jnp.real(1j * r1)
-        second += sign * 2 * jnp.real(r1 * r1 - p2 / p0)
-    return value, first, second
-
-
-def hqm_response(k_delta: Array, U: Array, P: Array, omega: Array) -> Array:
-    """|HQM(j omega)| = |400 / ((j w)^2 + 40 j w + 400)| |k_delta w_nm^2 U(j w) / P(j w)| (reference file)."""
-    wn = NEUROMUSCULAR[0]
-    s = 1j * omega
-    filt = HQM_FILTER**2 / (s * s + 2 * HQM_FILTER * s + HQM_FILTER**2)
-    return jnp.abs(filt * k_delta * wn**2 * _val(U.astype(jnp.complex128), s) / _val(P.astype(jnp.complex128), s))
-
-
-def _peak_frequency(U: Array, P: Array) -> Array:
-    """The frequency [rad/s] of the largest |HQM| over omega >= 0: the `_PEAKS` best local maxima
-    of `_GRID` (an optimum often has peaks of nearly equal height) each refined by safeguarded
-    Newton on the derivative of log|HQM|^2 inside the bracket of its grid neighbours (bisection
-    where a Newton step leaves the bracket or the curvature is not negative); the best of them."""
-    U, P = jax.lax.stop_gradient(U), jax.lax.stop_gradient(P)
-    seeds = jnp.asarray(_GRID)  # a NumPy constant at import (no backend started), indexed by traced values here
-    values, _, _ = _hqm_log(U, P, seeds)
-    values = jnp.where(jnp.isfinite(values), values, -jnp.inf)
-    padded = jnp.concatenate([values[1:2], values, jnp.full(1, -jnp.inf)])  # |HQM| is even in omega
-    local = (values >= padded[:-2]) & (values >= padded[2:])
-    _, index = jax.lax.top_k(jnp.where(local, values, -jnp.inf), _PEAKS)
-    last = _GRID.shape[0] - 1
-
-    def refine(i):
-        lo, hi = seeds[jnp.maximum(i - 1, 0)], seeds[jnp.minimum(i + 1, last)]
-
-        def step(_, bracket):
-            lo, hi, x = bracket
-            _, first, second = _hqm_log(U, P, x)
-            lo, hi = jnp.where(first > 0, x, lo), jnp.where(first > 0, hi, x)
-            newton = x - first / jnp.where(second < 0, second, -1.0)
-            inside = (second < 0) & (newton > lo) & (newton < hi)
-            return lo, hi, jnp.where(inside, newton, 0.5 * (lo + hi))
-
-        return jax.lax.fori_loop(0, _PEAK_STEPS, step, (lo, hi, seeds[i]))[2]
-
-    x = jax.vmap(refine)(index)
-    refined, _, _ = _hqm_log(U, P, x)
-    return x[jnp.argmax(jnp.where(jnp.isfinite(refined), refined, -jnp.inf))]
 
 
 def rider_candidates(bike: Benchmark, speed: Array) -> Candidates:
@@ -308,47 +177,47 @@ def rider_candidates(bike: Benchmark, speed: Array) -> Candidates:
     wn, zn = NEUROMUSCULAR
     pl = _plant(bike, speed)
     nm = jnp.array([wn * wn, 2 * zn * wn, 1.0])
-    D_delta, N_delta = _mul(pl.d, nm), wn * wn * pl.a11
+    D_delta, N_delta = multiply(pl.d, nm), wn * wn * pl.a11
     w_delta, k_delta, valid_delta = _placed(D_delta, N_delta, DAMPING[0])
     roll = wn * wn * jnp.concatenate([jnp.zeros(1), -pl.a12])  # s (-a12) w_nm^2: phi' per (k_delta delta_c)
     cos = jnp.cos(pl.lam)
     heading = jnp.stack([pl.v, pl.c]) * cos  # (v + c s) cos(lam): w s psi = heading * delta
 
     def phidot_loop(kd):
-        P_delta = _add(D_delta, kd * N_delta)
+        P_delta = add(D_delta, kd * N_delta)
         omega, kp, valid = _placed(P_delta, kd * roll, DAMPING[1])
         return P_delta, omega, kp, valid
 
     P_delta, w_phidot, k_phidot, valid_phidot = jax.vmap(phidot_loop)(k_delta)
 
     def outer(P_delta, kd, kp):
-        P_p = _add(P_delta, kd * kp * roll)
+        P_p = add(P_delta, kd * kp * roll)
         inner_roll = kd * kp * wn * wn * -pl.a12  # phi per phi'_c, over P_p
         s0 = 1j * CROSSOVER[0]
-        k_phi = 1 / jnp.abs(_val(inner_roll, s0) / _val(P_p, s0))
-        P_phi = _add(P_p, k_phi * inner_roll)
+        k_phi = 1 / jnp.abs(value(inner_roll, s0) / value(P_p, s0))
+        P_phi = add(P_p, k_phi * inner_roll)
         steer = k_phi * kd * kp * wn * wn * pl.a11  # delta per phi_c, over P_phi
         s1 = 1j * CROSSOVER[1]
-        k_psi = 1 / jnp.abs(_val(heading, s1) * _val(steer, s1) / (pl.w * s1 * _val(P_phi, s1)))
-        P_psi = _add(_mul(P_phi, jnp.stack([0.0, pl.w])), k_psi * _mul(heading, steer))
-        lateral = pl.v * k_psi * cos * _mul(steer, jnp.stack([pl.v, pl.c + pl.w]))  # y per psi_c, over s P_psi
+        k_psi = 1 / jnp.abs(value(heading, s1) * value(steer, s1) / (pl.w * s1 * value(P_phi, s1)))
+        P_psi = add(multiply(P_phi, jnp.stack([0.0, pl.w])), k_psi * multiply(heading, steer))
+        lateral = pl.v * k_psi * cos * multiply(steer, jnp.stack([pl.v, pl.c + pl.w]))  # y per psi_c, over s P_psi
         s2 = 1j * CROSSOVER[2]
-        k_y = 1 / jnp.abs(_val(lateral, s2) / (s2 * _val(P_psi, s2)))
-        Q = _add(jnp.concatenate([jnp.zeros(1), P_psi]), k_y * lateral)
-        U = _add(pl.a11, -kp * jnp.concatenate([jnp.zeros(1), pl.a12]))
+        k_y = 1 / jnp.abs(value(lateral, s2) / (s2 * value(P_psi, s2)))
+        Q = add(jnp.concatenate([jnp.zeros(1), P_psi]), k_y * lateral)
+        U = add(pl.a11, -kp * jnp.concatenate([jnp.zeros(1), pl.a12]))
         return k_phi, k_psi, k_y, U, P_phi, Q
 
     kd2 = jnp.broadcast_to(k_delta[:, None], k_phidot.shape)
     valid = valid_delta[:, None] & valid_phidot
     kp2 = jnp.where(valid, k_phidot, 1.0)
     k_phi, k_psi, k_y, U, P_phi, Q = jax.vmap(jax.vmap(outer, (None, None, 0)), (0, 0, 0))(P_delta, k_delta, kp2)
-    exists = valid & jnp.isfinite(k_phi) & jnp.isfinite(k_psi) & jnp.isfinite(k_y) & (pl.v > 0)
-    stable = jax.vmap(jax.vmap(_hurwitz))(P_phi) & jax.vmap(jax.vmap(_hurwitz))(Q)
+    exists = valid & jnp.isfinite(k_phi) & jnp.isfinite(k_psi) & jnp.isfinite(k_y) & (pl.v > 0) & (pl.v <= MAX_SPEED)
+    stable = jax.vmap(jax.vmap(hurwitz))(P_phi) & jax.vmap(jax.vmap(hurwitz))(Q)
     flat = lambda x: x.reshape(-1, *x.shape[2:])  # noqa: E731
     U, P_phi, Q, exists, valid = flat(U), flat(P_phi), flat(Q), flat(exists), flat(exists & stable)
-    w_peak = jax.vmap(_peak_frequency)(U, P_phi)
+    w_peak = jax.vmap(peak_frequency)(U, P_phi)
     kd_flat = flat(kd2)
-    peak = jax.vmap(hqm_response)(kd_flat, U, P_phi, jax.lax.stop_gradient(w_peak))
+    peak = jax.vmap(hqm_response)(kd_flat * wn * wn, U, P_phi, jax.lax.stop_gradient(w_peak))
     inf = jnp.inf
     return Candidates(
         k_delta=kd_flat, k_phidot=flat(kp2), k_phi=flat(k_phi), k_psi=flat(k_psi), k_y=flat(k_y),
@@ -356,12 +225,6 @@ def rider_candidates(bike: Benchmark, speed: Array) -> Candidates:
         exists=exists, valid=valid,
         peak=jnp.where(valid, peak, inf), peak_frequency=jnp.where(valid, w_peak, inf), U=U, P=P_phi, Q=Q,
     )  # fmt: skip
-
-
-def select(candidates: Candidates) -> Candidates:
-    """The slot of the admissible gain set of least peak HQM (slot 0, flagged, if none)."""
-    index = jnp.argmin(jax.lax.stop_gradient(candidates.peak))
-    return jax.tree.map(lambda x: x[index], candidates)
 
 
 def closed_loop_matrix(bike: Benchmark, speed: Array, gains: RiderGains) -> Array:
@@ -390,26 +253,6 @@ def closed_loop_matrix(bike: Benchmark, speed: Array, gains: RiderGains) -> Arra
 # --- the public entry -------------------------------------------------------------------
 
 
-def check_speed(speed: ArrayLike, caller: str) -> Array:
-    """`speed` [m/s] as float64; a concrete speed must be finite and > 0 (ValueError naming it)."""
-    if not isinstance(speed, jax.core.Tracer):
-        values = np.asarray(speed, dtype=np.float64)
-        if not np.all(np.isfinite(values) & (values > 0)):
-            raise ValueError(
-                f"{caller}: speed must be finite and > 0 m/s (the rider's heading and lateral position loops "
-                f"need forward motion), got {values.tolist()}"
-            )
-    return jnp.asarray(speed, jnp.float64)
-
-
-def broadcast(bike: Benchmark | Multibody, speed: Array) -> tuple[Benchmark, Array, tuple[int, ...]]:
-    """(bicycle and speed flattened to one batch axis, the batch shape)."""
-    bench = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), as_benchmark(bike))
-    shape = jnp.broadcast_shapes(speed.shape, *(x.shape for x in jax.tree.leaves(bench)))
-    flat = jax.tree.map(lambda x: jnp.broadcast_to(x, shape).reshape(-1), bench)
-    return flat, jnp.broadcast_to(speed, shape).reshape(-1), shape
-
-
 def gains_of(slot: Candidates, count: Array) -> RiderGains:
     """The `RiderGains` of a selected slot (NaN where it is not admissible)."""
     nan = lambda x: jnp.where(slot.valid, x, jnp.nan)  # noqa: E731
@@ -419,14 +262,59 @@ def gains_of(slot: Candidates, count: Array) -> RiderGains:
     )  # fmt: skip
 
 
+def rider_choice(bike: Benchmark, speed: Array) -> tuple[Candidates, RiderGains]:
+    """(the selected slot, its `RiderGains`) of one bicycle (scalar leaves) at one speed: the
+    admissible gain set of least peak HQM (slot 0, flagged, if there is none)."""
+    candidates = rider_candidates(bike, speed)
+    index = jnp.argmin(jax.lax.stop_gradient(candidates.peak))
+    slot = jax.tree.map(lambda x: x[index], candidates)
+    return slot, gains_of(slot, jnp.sum(candidates.valid))
+
+
+def handling_arguments(
+    caller: str, bike: Any, speed: Any, name: str = "speed"
+) -> tuple[Benchmark, Array, tuple[int, ...]]:
+    """(the bicycle and the speeds [m/s] broadcast and flattened to one batch axis, the batch
+    shape) after the boundary checks: float64 (`Float64Error` if x64 is off), a `Benchmark`
+    or `Multibody`, concrete speeds real, finite, > 0 and at most `MAX_SPEED` (ValueError
+    naming the argument; traced speeds above it are flagged not admissible), shapes that
+    broadcast. Every leaf becomes a float64 array: one compiled program for Python and NumPy
+    numbers alike."""
+    require_float64(caller)
+    if not isinstance(bike, (Benchmark, Multibody)):
+        raise ValueError(f"{caller}: bike must be a Benchmark or a Multibody, got {type(bike).__name__}")
+    bench = jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), as_benchmark(as_float64(bike, f"{caller}: bike")))
+    v = real_array(caller, name, speed, positive=True)
+    if not is_traced(v) and not np.all(np.asarray(v) <= MAX_SPEED):
+        raise ValueError(
+            f"{caller}: {name} must be <= {MAX_SPEED:g} m/s (the rider model's range, docs/handling.md), "
+            f"got {np.asarray(v).tolist()}"
+        )
+    shapes = [v.shape, *(x.shape for x in jax.tree.leaves(bench))]
+    try:
+        shape = tuple(np.broadcast_shapes(*shapes))
+    except ValueError:
+        raise ValueError(f"{caller}: the shapes of bike and {name} do not broadcast: {shapes}") from None
+    flat = jax.tree.map(lambda x: jnp.broadcast_to(x, shape).reshape(-1), bench)
+    return flat, jnp.broadcast_to(v, shape).reshape(-1), shape
+
+
+def no_gains_message(caller: str, speed: float) -> str:
+    return (
+        f"{caller}: no admissible rider gains at {speed:g} m/s: no root of the pole placement (steer and roll "
+        "rate loops) gives a stable roll loop and a stable closed loop with the crossover gains"
+    )
+
+
+def refuse_single(caller: str, shape: tuple[int, ...], admissible: Array, speed: Array) -> None:
+    """ValueError for a single bicycle at a single concrete speed without admissible gains."""
+    if shape == () and not is_traced(admissible) and not bool(np.asarray(admissible).reshape(-1)[0]):
+        raise ValueError(no_gains_message(caller, float(np.asarray(speed).reshape(-1)[0])))
+
+
 @jax.jit
 def _gains(bike: Benchmark, speed: Array) -> RiderGains:
-    def one(b, v):
-        candidates = rider_candidates(b, v)
-        slot = select(candidates)
-        return gains_of(slot, jnp.sum(candidates.valid))
-
-    return jax.vmap(one)(bike, speed)
+    return jax.vmap(lambda b, v: rider_choice(b, v)[1])(bike, speed)
 
 
 def rider_gains(bike: Benchmark | Multibody, speed: ArrayLike) -> RiderGains:
@@ -435,18 +323,10 @@ def rider_gains(bike: Benchmark | Multibody, speed: ArrayLike) -> RiderGains:
 
     A single bicycle at a single concrete speed without an admissible gain set raises ValueError;
     in a batch or under a transformation such members are flagged (`admissible` False, gains
-    NaN). Differentiable (implicit function theorem through the pole-placement roots).
+    NaN). Speeds above `MAX_SPEED` are refused (docs/handling.md). Differentiable (implicit
+    function theorem through the pole-placement roots).
     """
-    v = check_speed(speed, "rider_gains")
-    flat, v, shape = broadcast(bike, v)
+    flat, v, shape = handling_arguments("rider_gains", bike, speed)
     gains = jax.tree.map(lambda x: x.reshape(shape), _gains(flat, v))
-    if shape == () and not isinstance(gains.admissible, jax.core.Tracer) and not bool(gains.admissible):
-        raise ValueError(no_gains_message("rider_gains", float(v[0])))
+    refuse_single("rider_gains", shape, gains.admissible, v)
     return gains
-
-
-def no_gains_message(caller: str, speed: float) -> str:
-    return (
-        f"{caller}: no admissible rider gains at {speed:g} m/s: no root of the pole placement (steer and roll "
-        "rate loops) gives a stable roll loop and a stable closed loop with the crossover gains"
-    )

@@ -32,7 +32,7 @@ Constraints, in the order of Pappalardo et al.'s Eqs. 38 and 43:
 So 18 holonomic (17 in mode "coast") and 4 nonholonomic constraints, 24 - 22 = 2 degrees
 of freedom of velocity when driven (roll and steer rates), 3 when coasting.
 
-Functions for an integrator (issue 4) on the index-1 form `[[M, A^T], [A, 0]] [qdd; nu] =
+Functions for an integrator on the index-1 form `[[M, A^T], [A, 0]] [qdd; nu] =
 [Q_b; gamma]` with projection onto the constraints; all are pure, take `mb` first, accept
 traced inputs and use `mode` ("driven" or "coast") as a static option:
 
@@ -57,7 +57,7 @@ smooth for any angle.
 
 from __future__ import annotations
 
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -65,6 +65,8 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Float
 
 from .._core import rotations
+from .._core.checks import Mode, check_mode
+from .._core.deprecations import Deprecation, warn_deprecated
 from .._parameters.multibody import (
     Multibody,
     inertia_tensors,
@@ -74,6 +76,7 @@ from .._parameters.multibody import (
 )
 from . import bodies as mbd
 from . import reduced as reduced
+from .pitch import upright_pitch
 
 __all__ = [
     "accelerations",
@@ -89,9 +92,15 @@ __all__ = [
     "velocity_constraint_residual",
 ]
 
-Mode = Literal["driven", "coast"]
 Vector24 = Float[Array, "24"]
 Vector2 = Float[Array, "2"]
+
+ITERATIONS_DEPRECATION = Deprecation(
+    old="bicycle.state(..., iterations=)",
+    new="leave it out: the pitch is solved by the one rule of `_multibody.pitch.upright_pitch`",
+    since="2026-12-17, 0.2.0",
+    removed_in="0.3.0",
+)
 
 _EX, _EY, _EZ = np.eye(3)
 _UP = _EZ
@@ -135,11 +144,6 @@ def body(p: Parts, index) -> mbd.RigidBody:
     return jax.tree.map(lambda x: x[index], p.bodies)
 
 
-def _check_mode(mode: str) -> None:
-    if mode not in ("driven", "coast"):
-        raise ValueError(f"mode must be 'driven' or 'coast', got {mode!r}")
-
-
 def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
     """C(q) in the order of Pappalardo et al. 2021, Eq. 38; the drive row C2 only when `drive_angle` is given.
 
@@ -164,7 +168,7 @@ def _nonholonomic(p: Parts, q: Vector24, qdot: Vector24) -> Array:
 
 def constraint_functions(p: Parts, mode: Mode):
     """(holonomic(q), nonholonomic(q, qdot)) at t = 0 for the assembly helpers."""
-    _check_mode(mode)
+    check_mode("bicycle", mode)
     drive = 0.0 if mode == "driven" else None
     return (lambda q: _holonomic(p, q, drive)), (lambda q, qdot: _nonholonomic(p, q, qdot))
 
@@ -207,7 +211,7 @@ def holonomic_residual(
 ) -> Array:
     """C(q, t) [m and rad]: 18 entries when `mode="driven"` (rear wheel spinning relative to
     the rear frame at `spin_rate` [rad/s] from angle 0 at t = 0), 17 when coasting."""
-    _check_mode(mode)
+    check_mode("bicycle", mode)
     return _holonomic(parts(mb), q, spin_rate * t if mode == "driven" else None)
 
 
@@ -228,7 +232,7 @@ def velocity_constraint_residual(
     """A qdot + C_t: the time derivative of C(q, t) stacked on D(q) qdot (zero on the
     constraint manifold)."""
     p = parts(mb)
-    _check_mode(mode)
+    check_mode("bicycle", mode)
     rate = spin_rate if mode == "driven" else None
     holonomic = lambda x, s: _holonomic(p, x, None if rate is None else rate * s)  # noqa: E731
     dc = jax.jvp(holonomic, (q, jnp.asarray(t, jnp.float64)), (qdot, jnp.ones((), jnp.float64)))[1]
@@ -292,7 +296,7 @@ def state(
     y: ArrayLike = 0.0,
     rear_spin: ArrayLike = 0.0,
     front_spin: ArrayLike = 0.0,
-    iterations: int = 12,
+    iterations: int | None = None,
 ) -> tuple[Vector24, Vector24]:
     """(q, qdot) satisfying every constraint, from Meijaard-convention angles.
 
@@ -301,13 +305,17 @@ def state(
     `rear_spin_rate` [rad/s]: rear wheel rotation rate relative to the rear frame, positive
     rolling forward (the opposite of Meijaard's right-handed wheel rates); `x`, `y` [m]:
     rear contact point (our axes, Y left); `rear_spin`, `front_spin` [rad]: wheel rotations
-    relative to their frames. The rear frame's pitch solves the front contact condition by
-    `iterations` Newton steps from 0. Returns coordinates in our axes.
+    relative to their frames. The rear frame's pitch solves the front contact condition
+    (`_multibody.pitch.upright_pitch`). Returns coordinates in our axes.
     """
     p = parts(mb)
     r = reduced.rig(mb)
     zero = jnp.zeros((), jnp.float64)
-    pitch, _ = reduced.solve_pitch(r, zero + roll, zero + steer, zero, iterations)
+    if iterations is None:
+        pitch, _ = upright_pitch(r, zero + roll, zero + steer)
+    else:
+        warn_deprecated(ITERATIONS_DEPRECATION)
+        pitch, _ = reduced.solve_pitch(r, zero + roll, zero + steer, zero, iterations)
     coordinates = (x, y, -yaw, roll, steer, pitch, rear_spin, front_spin)
     q = reduced.coordinates(r, jnp.stack([jnp.asarray(a, jnp.float64) for a in coordinates]))
     holonomic, nonholonomic = constraint_functions(p, "coast")

@@ -16,18 +16,17 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
 from .._multibody import reduced as reduced
+from .._multibody.pitch import upright_pitch
 
 __all__ = ["Drive", "initial_state", "observed", "project", "vector_field"]
 
 Mode = reduced.Mode  # "driven" or "coast"
 
 NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
-INITIAL_NEWTON = 6  # rounds of NEWTON iterations from pitch 0 for the initial conditions (a loop: one trace)
 PROJECTION_TOL = 1e-9  # [m] front contact height before the last Newton iteration
 
 
@@ -92,9 +91,9 @@ def project(drive: Drive, t: Array, y: Array) -> tuple[Array, Array]:
 
 
 def initial_state(r: reduced.Rig, roll, steer, roll_rate, steer_rate, spin_rate, mode: Mode) -> Array:
-    """The state at t = 0: positions, yaw and wheel angles zero, the pitch solved."""
+    """The state at t = 0: positions, yaw and wheel angles zero, the pitch solved from
+    upright (`_multibody.pitch.upright_pitch`)."""
     zero = jnp.zeros((), jnp.float64)
-    newton = lambda _, pitch: reduced.solve_pitch(r, roll, steer, pitch, NEWTON)[0]  # noqa: E731
-    pitch = jax.lax.fori_loop(0, INITIAL_NEWTON, newton, zero)
+    pitch, _ = upright_pitch(r, roll, steer)
     rates = (roll_rate, steer_rate, spin_rate)[: reduced.state_size(mode) - 8]
     return jnp.stack(jnp.broadcast_arrays(zero, zero, zero, roll, steer, pitch, zero, zero, *rates)).astype(jnp.float64)

@@ -24,28 +24,22 @@ turned round, they only name the columns: the complex pair first).
 
 from __future__ import annotations
 
-from typing import Any
-
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Complex
 
+from .._core.checks import Mode, check_mode, is_traced, real_array
 from .._linear.stability import quartic_mode_roots
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
-from .steady import SteadyTurn, batch_apply, check_inputs
+from .steady import SteadyTurn, balance, bicycle_argument, check_broadcast, turn_batch
 
 __all__ = ["turn_eigenvalues"]
 
-Mode = reduced.Mode  # "driven" or "coast"
 _STATES = {"driven": (reduced.LEAN, reduced.STEER, reduced.LEAN_RATE, reduced.STEER_RATE)}
 _STATES["coast"] = (*_STATES["driven"], reduced.REAR_SPIN_RATE)
-
-
-def check_mode(caller: str, mode: Any) -> None:
-    if mode not in _STATES:
-        raise ValueError(f"{caller}: mode must be 'coast' or 'driven', got {mode!r}")
+BALANCE_TOLERANCE = 1e-6  # relative residual of the turn's balance (and [rad] of its pitch) on the bicycle given
 
 
 def state_jacobian(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode) -> Array:
@@ -76,22 +70,20 @@ def characteristic(jacobian: Array) -> Array:
     return jnp.stack(coefficients)
 
 
-def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode) -> Array:
+def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *, mode: Mode) -> tuple[Array, Array]:
+    """(the four eigenvalues, whether the turn balances this bicycle): NaN where the turn is
+    not finite or does not balance (`BALANCE_TOLERANCE`: the roll and steer accelerations
+    relative to their terms, and the pitch against the front contact condition)."""
     ok = jnp.isfinite(roll + steer + pitch + spin + torque)
     safe = [jnp.where(ok, x, value) for x, value in ((roll, 0.1), (steer, 0.1), (pitch, 0.0), (spin, 1.0))]
-    values = quartic_mode_roots(characteristic(state_jacobian(r, *safe, jnp.where(ok, torque, 0.0), mode)))
-    return jnp.where(ok, values, jnp.nan)
-
-
-def _coast(r, *turn):
-    return _eigenvalues(r, *turn, "coast")
-
-
-def _driven(r, *turn):
-    return _eigenvalues(r, *turn, "driven")
-
-
-_KERNELS = {"coast": _coast, "driven": _driven}
+    torque = jnp.where(ok, torque, 0.0)
+    bal = balance(r, safe[0], safe[1])
+    s2 = safe[3] * safe[3]
+    residual = jnp.abs(bal.a0 + s2 * bal.a1 + torque * bal.b)
+    scale = jnp.abs(bal.a0) + s2 * jnp.abs(bal.a1) + jnp.abs(torque * bal.b) + 1.0
+    balanced = jnp.all(residual <= BALANCE_TOLERANCE * scale) & (jnp.abs(safe[2] - bal.pitch) <= BALANCE_TOLERANCE)
+    values = quartic_mode_roots(characteristic(state_jacobian(r, *safe, torque, mode)))
+    return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
 
 
 def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode = "coast") -> Complex[Array, "*batch 4"]:
@@ -103,12 +95,19 @@ def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode =
     docstring) or "driven" (the spin rate held). The Jacobian is exact (`jax.jacfwd` of
     the reduced equations); columns follow `MODES` (weave, weave, capsize, castor), and at
     roll = steer = 0 equal `eigenvalues(bike, speed)`. Batched over the turn's and the
-    bicycle's batch shapes by broadcasting; NaN where the turn does not exist.
+    bicycle's batch shapes by broadcasting; NaN where the turn does not exist or does not
+    balance the bicycle given (a single such turn raises ValueError).
     Differentiable with respect to the bicycle and the turn.
     """
-    check_mode("turn_eigenvalues", mode)
+    caller = "turn_eigenvalues"
+    mode = check_mode(caller, mode)
+    mb = bicycle_argument(caller, bike)
     names = ("roll", "steer", "pitch", "spin_rate", "steer_torque")
     if not all(hasattr(turn, name) for name in names):
-        raise TypeError(f"turn_eigenvalues: expected a SteadyTurn, got {type(turn).__name__}")
-    fields = {name: getattr(turn, name) for name in names}
-    return batch_apply(_KERNELS[mode], *check_inputs("turn_eigenvalues", bike, scalars=False, **fields))
+        raise TypeError(f"{caller}: turn must be a SteadyTurn, got {type(turn).__name__}")
+    fields = {name: real_array(caller, f"turn.{name}", getattr(turn, name), check_values=False) for name in names}
+    check_broadcast(caller, mb, **fields)
+    values, balanced = turn_batch(caller, _eigenvalues, mb, *fields.values(), mode=mode)
+    if not is_traced(balanced) and jnp.ndim(balanced) == 0 and not bool(balanced):
+        raise ValueError(f"{caller}: turn must be a steady turn of bike (it does not balance this bicycle)")
+    return values

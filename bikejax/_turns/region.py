@@ -9,7 +9,7 @@ is lost on
   complex pair on the imaginary axis, at frequency sqrt(c3 / c1));
 * the capsize fold curve, c4 = 0 (a real eigenvalue at zero).
 
-Each is traced from its upright speed (roll 0: the weave and capsize speeds of the linear
+Each is traced (`continuation`) from its upright speed (roll 0: the weave and capsize speeds of the linear
 model, from the upright Jacobian and then Newton on the curve's own equations) by
 pseudo-arclength continuation: a predictor along the tangent, then Newton on (G, F, the
 arclength condition) with a forward-difference Jacobian (values only: the exact one
@@ -38,27 +38,19 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 from jaxtyping import Array
 
+from .._core.batching import broadcast_vmap, vmap_leading
+from .._core.checks import Mode, check_mode
+from .._core.precision import as_float64
 from .._linear.stability import critical_speeds
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
-from .eigen import characteristic, check_mode, state_jacobian
-from .steady import SteadyTurn, affine_balance, batch_apply, batch_shape, check_inputs, describe, pitch_of
+from .continuation import SCALE, evaluate, hopf, trace
+from .steady import SteadyTurn, bicycle_argument, describe
 
 __all__ = ["TurnCurve", "TurnRegion", "turn_region"]
 
-Mode = reduced.Mode  # "driven" or "coast"
-
-STEPS = 48  # continuation steps per curve (bounded loop)
-NEWTON = 4  # Newton iterations per step
-SCALE = np.array([1.0, 0.1, 0.1])  # arclength units of (speed [m/s], roll, steer [rad])
-FIRST_STEP, LARGEST_STEP = 0.1, 0.5  # arclength steps, in the units of SCALE
-DIFFERENCE = 1e-7  # the corrector's forward-difference step, in the units of SCALE
-TOLERANCE = 1e-9  # on the last Newton step, in the units of SCALE
-PARTIAL_STEP = (
-    1e-5  # central-difference step of the implicit derivatives' partials (units of SCALE; rig entries x max(|r|, 1))
-)
-_START, _TRACE, _TIP, _PEAK, _STOPPED = 0, 1, 2, 3, 4
+PARTIAL_STEP = 1e-5  # central-difference step of the implicit derivatives' partials (SCALE units; rig x max(|r|, 1))
 
 
 class TurnCurve(NamedTuple):
@@ -90,193 +82,12 @@ class TurnRegion(NamedTuple):
     closed: Array
 
 
-class _Point(NamedTuple):
-    """A turn at x = (v, roll, steer): the balance residual and what the region needs."""
-
-    balance: Array  # G: zero where a steer torque holds the turn
-    coefficients: Array  # (1, c1, c2, c3, c4) of the four eigenvalues' quartic
-    pitch: Array
-    torque: Array
-    yaw_rate_per_spin: Array
-
-
-def evaluate(r: reduced.Rig, x: Array, mode: Mode) -> _Point:
-    """The turn at x = (v, roll, steer) with the least-squares torque (exact where G = 0)."""
-    spin = x[0] / r.radii[0]
-    pitch, _ = pitch_of(r, x[1], x[2])
-    a0, a1, b, yaw = affine_balance(r, x[1], x[2], pitch)
-    a = a0 + spin * spin * a1
-    torque = -(a @ b) / (b @ b)
-    coefficients = characteristic(state_jacobian(r, x[1], x[2], pitch, spin, torque, mode))
-    return _Point((a[0] * b[1] - a[1] * b[0]) / (b @ b), coefficients, pitch, torque, yaw)
-
-
-def _hopf(c: Array) -> Array:
-    return c[1] * c[2] * c[3] - c[3] ** 2 - c[1] ** 2 * c[4]
-
-
-def _functions(point: _Point, curve) -> Array:
-    """(G, the curve's boundary function: H3 or c4, c3)."""
-    c = point.coefficients
-    return jnp.stack([point.balance, jnp.where(curve == 0, _hopf(c), c[4]), c[3]])
-
-
-def _newton(r, x, mode, curve, phase, anchor, tangent, step):
-    """(x, converged, point, gradients of (G, F) (2, 3)) after `NEWTON` iterations on (G, F,
-    the phase's condition: roll 0 at the start, the arclength while tracing, c3 at the
-    tip). The Jacobian of (G, F, c3) is a forward difference (values only, one vmapped
-    evaluation of 4 points: compiling the exact one, second derivatives of the equations
-    of motion, costs minutes); the root's accuracy is that of the residual regardless."""
-    offsets = jnp.concatenate([jnp.zeros((1, 3)), DIFFERENCE * jnp.diag(SCALE)])
-
-    def iteration(state, _):
-        x = state[0]
-        points = jax.vmap(lambda dx: evaluate(r, x + dx, mode))(offsets)
-        values = jax.vmap(lambda p: _functions(p, curve))(points)  # (4, 3)
-        rows = (values[1:] - values[0]).T / (DIFFERENCE * SCALE)  # (3, 3): d(G, F, c3) / dx
-        arc = tangent / SCALE
-        third_row = jnp.where(phase == _START, jnp.array([0.0, 1.0, 0.0]), jnp.where(phase == _TIP, rows[2], arc))
-        third = jnp.where(phase == _START, x[1], jnp.where(phase == _TIP, values[0, 2], arc @ (x - anchor) - step))
-        jacobian = jnp.stack([rows[0], rows[1], third_row])
-        change = jnp.linalg.solve(jacobian, jnp.stack([values[0, 0], values[0, 1], third]))
-        ok = jnp.all(jnp.isfinite(change))
-        point = jax.tree.map(lambda a: a[0], points)
-        return (
-            jnp.where(ok, x - change, x),
-            jnp.where(ok, jnp.max(jnp.abs(change / SCALE)), jnp.inf),
-            point,
-            rows[:2],
-        ), None
-
-    init = (x, jnp.inf, evaluate_zeros(), jnp.zeros((2, 3)))
-    (x, last, point, rows), _ = jax.lax.scan(iteration, init, None, length=NEWTON)
-    return x, last <= TOLERANCE, point, rows
-
-
-def evaluate_zeros() -> _Point:
-    zero = jnp.zeros(())
-    return _Point(zero, jnp.zeros(5), zero, zero, zero)
-
-
-def _tangent(rows: Array, previous: Array) -> Array:
-    """The unit tangent (in the units of SCALE) of {G = 0, F = 0}, oriented along `previous`."""
-    scaled = rows * SCALE
-    t = jnp.cross(scaled[0], scaled[1])
-    t = t / jnp.linalg.norm(t)
-    return jnp.where(t @ previous < 0, -t, t)
-
-
-class _State(NamedTuple):
-    x: Array
-    tangent: Array
-    step: Array
-    phase: Array
-    count: Array
-    monitor: Array  # c3 at x
-    points: Array  # (STEPS, 4): speed, roll, steer, torque
-    tip: Array  # (3,)
-    tip_point: _Point
-    peak_anchor: Array  # (3,) the last point before the roll's maximum on the curve
-    peak_tangent: Array  # (3,) the tangent there
-    bracket: Array  # (4,) arclength and tangent roll component on either side of the maximum
-    peak: Array  # (3,) the maximum (NaN if the roll has none inside the curve)
-
-
-def _trace(r: reduced.Rig, start_speed, curve, mode: Mode):
-    """(points (STEPS, 4), tip x (3,), tip data, peak x (3,)) of one boundary curve.
-
-    Phases: START (Newton at roll 0), TRACE (predictor-corrector steps until c3 <= 0),
-    TIP (Newton on (G, F, c3) from the crossing), then PEAK where the curve's roll has an
-    interior maximum (bracketed while tracing by the tangent's roll component turning
-    negative): false position (Illinois) on that component along the arclength from the
-    last point before it, each trial point corrected onto the curve."""
-
-    def body(s: _State, _):
-        tracing, peaking = s.phase == _TRACE, s.phase == _PEAK
-        lo, f_lo, hi, f_hi = (s.bracket[i] for i in range(4))
-        sigma = jnp.where(f_lo != f_hi, lo - f_lo * (hi - lo) / jnp.where(f_lo != f_hi, f_hi - f_lo, 1.0), lo)
-        anchor = jnp.where(peaking, s.peak_anchor, s.x)
-        direction = jnp.where(peaking, s.peak_tangent, s.tangent)
-        length = jnp.where(peaking, sigma, s.step)
-        guess = jnp.where(tracing | peaking, anchor + length * direction * SCALE, s.x)
-        newton_phase = jnp.where(peaking, _TRACE, s.phase)
-        x, ok, point, rows = _newton(r, guess, mode, curve, newton_phase, anchor, direction, length)
-        tangent = _tangent(rows, direction)
-        c3 = point.coefficients[3]
-        ok = ok & (x[0] > 0) & (jnp.abs(x[1]) < 1.4)
-        crossed = tracing & ok & (c3 <= 0)
-        keep = ok & ~crossed & ((s.phase == _START) | tracing)
-        record = jnp.array([x[0], x[1], x[2], point.torque])
-        points = s.points.at[jnp.minimum(s.count, STEPS - 1)].set(jnp.where(keep, record, s.points[s.count]))
-        at_tip = s.phase == _TIP
-        # a maximum of the roll between the previous point and this one (the first only)
-        found_peak = keep & tracing & (s.tangent[1] > 0) & (tangent[1] <= 0) & jnp.isnan(s.bracket[0])
-        # false position with the Illinois halving of the retained side's value
-        side = tangent[1] > 0
-        illinois = jnp.where(
-            side, jnp.array([sigma, tangent[1], hi, 0.5 * f_hi]), jnp.array([lo, 0.5 * f_lo, sigma, tangent[1]])
-        )
-        bracket = jnp.where(
-            found_peak,
-            jnp.stack([0.0, s.tangent[1], s.step, tangent[1]]),
-            jnp.where(peaking & ok, illinois, s.bracket),
-        )
-        # on crossing: the tip's Newton starts from the linear interpolation of c3 to zero
-        weight = s.monitor / jnp.where(s.monitor - c3 == 0, 1.0, s.monitor - c3)
-        failed = ~ok & ((s.phase == _START) | tracing) & (s.step <= FIRST_STEP / 64)
-        after_tip = jnp.where(jnp.isnan(s.bracket[0]), _STOPPED, _PEAK)
-        phase = jnp.where(
-            crossed,
-            _TIP,
-            jnp.where(
-                keep,
-                _TRACE,
-                jnp.where(failed | (peaking & ~ok), _STOPPED, jnp.where(at_tip & ok, after_tip, s.phase)),
-            ),
-        )
-        progress = jnp.all(jnp.isfinite(x))
-        new_x = jnp.where(crossed, s.x + weight * (x - s.x), jnp.where(keep | (at_tip & progress), x, s.x))
-        return _State(
-            x=new_x,
-            tangent=jnp.where(keep, tangent, s.tangent),
-            step=jnp.where(keep, jnp.minimum(1.5 * s.step, LARGEST_STEP), jnp.where(ok, s.step, s.step / 2)),
-            phase=phase,
-            count=s.count + keep,
-            monitor=jnp.where(keep, c3, s.monitor),
-            points=points,
-            tip=jnp.where(at_tip & ok, x, s.tip),
-            tip_point=jax.tree.map(lambda a, b: jnp.where(at_tip & ok, a, b), point, s.tip_point),
-            peak_anchor=jnp.where(found_peak, s.x, s.peak_anchor),
-            peak_tangent=jnp.where(found_peak, s.tangent, s.peak_tangent),
-            bracket=bracket,
-            peak=jnp.where(peaking & ok, x, s.peak),
-        ), None
-
-    nan3 = jnp.full(3, jnp.nan)
-    init = _State(
-        x=jnp.stack([start_speed, 0.0, 0.0]),
-        tangent=jnp.array([0.0, 1.0, 0.0]),
-        step=jnp.asarray(FIRST_STEP),
-        phase=jnp.asarray(_START),
-        count=jnp.asarray(0),
-        monitor=jnp.asarray(jnp.inf),
-        points=jnp.full((STEPS, 4), jnp.nan),
-        tip=nan3,
-        tip_point=evaluate_zeros(),
-        peak_anchor=nan3,
-        peak_tangent=nan3,
-        bracket=jnp.full(4, jnp.nan),
-        peak=nan3,
-    )
-    final, _ = jax.lax.scan(body, init, None, length=STEPS)
-    return final.points, final.tip, final.tip_point, final.peak
-
-
 # --------------------------------------------------------------------------- the region
 
 
-def _largest_roll(points, tip, tip_found, peaks) -> tuple[Array, Array, Array, Array]:
-    """(largest roll, its speed, the maximum's x (3,), whether it is the tip): the tip's
+def _largest_roll(points, tip, tip_found, peaks) -> tuple[Array, Array, Array, Array, Array]:
+    """(largest roll, its speed, the maximum's x (3,), whether it is the tip, the curve of
+    the maximum (0 Hopf, 1 fold)): the tip's
     roll, or an interior maximum of the roll on either curve (the refined `peaks`; the
     largest traced point where a curve's maximum was not bracketed)."""
     rolls = jnp.where(jnp.isnan(points[..., 1]), -jnp.inf, points[..., 1])  # (2, STEPS)
@@ -296,7 +107,7 @@ def region(r: reduced.Rig, weave, capsize, mode: Mode) -> tuple[TurnRegion, Arra
     whether the tip was found, the curve of the maximum), for `region_tangent`; the
     curves start from the upright `weave` and `capsize` speeds [m/s] (NaN: no curve)."""
     starts = jnp.stack([jnp.where(jnp.isnan(weave), 1.0, weave), jnp.where(jnp.isnan(capsize), 1.0, capsize)])
-    points, tips, tip_points, peaks = jax.vmap(lambda v, curve: _trace(r, v, curve, mode))(starts, jnp.arange(2))
+    points, tips, tip_points, peaks = jax.vmap(lambda v, curve: trace(r, v, curve, mode))(starts, jnp.arange(2))
     points = jnp.where(jnp.isnan(jnp.stack([weave, capsize]))[:, None, None], jnp.nan, points)
     # the tip: from the fold's end (the Hopf's where the fold has none)
     use_fold = jnp.all(jnp.isfinite(tips[1]))
@@ -321,7 +132,7 @@ def _outputs(r: reduced.Rig, x: Array, mode: Mode) -> Array:
     """(G, H3, c4, c3, pitch, torque, yaw rate per spin) of the turn at x = (v, roll, steer)."""
     point = evaluate(r, x, mode)
     c = point.coefficients
-    return jnp.stack([point.balance, _hopf(c), c[4], c[3], point.pitch, point.torque, point.yaw_rate_per_spin])
+    return jnp.stack([point.balance, hopf(c), c[4], c[3], point.pitch, point.torque, point.yaw_rate_per_spin])
 
 
 def _partials(r: reduced.Rig, x: Array, mode: Mode) -> tuple[Array, Array]:
@@ -373,48 +184,36 @@ def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Ar
     )
 
 
-def _region_coast(r, weave, capsize):
-    return region(r, weave, capsize, "coast")
-
-
-def _region_driven(r, weave, capsize):
-    return region(r, weave, capsize, "driven")
-
-
-_KERNELS = {"coast": _region_coast, "driven": _region_driven}
+@functools.partial(jax.jit, static_argnums=0)
+def _region_and_aux(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> tuple[TurnRegion, Array]:
+    """The compiled region of every member (the batch shape of `weave`, in front of the
+    leaves of `rigs`)."""
+    return vmap_leading(lambda r, v, c: region(r, v, c, mode), jnp.shape(weave), rigs, weave, capsize)
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _tangents(mode: Mode, mb: Multibody, dmb: Multibody, regions: TurnRegion, aux: Array) -> TurnRegion:
-    """`region_tangent` over the bicycle's batch (flattened like `batch_apply`)."""
-    shape = batch_shape(mb)
-    flat = lambda x: jnp.broadcast_to(x, shape + jnp.shape(x)[len(shape) :]).reshape(-1, *jnp.shape(x)[len(shape) :])  # noqa: E731
-
-    def one(m, dm, region_, aux_):
-        r, dr = jax.jvp(reduced.rig, (m,), (dm,))
-        return region_tangent(r, dr, region_, aux_, mode)
-
-    leaves = lambda tree: jax.tree.map(lambda x: jnp.broadcast_to(x, shape).reshape(-1), tree)  # noqa: E731
-    out = jax.vmap(one)(leaves(mb), leaves(dmb), jax.tree.map(flat, regions), flat(aux))
-    return jax.tree.map(lambda x: x.reshape(*shape, *x.shape[1:]), out)
-
-
-def _region_and_aux(mode: Mode, mb: Multibody) -> tuple[TurnRegion, Array]:
-    """The compiled region; its curves start from the exact upright speeds of
-    `critical_speeds` (upright, the spin decouples: both modes share them)."""
-    return batch_apply(_KERNELS[mode], mb, *critical_speeds(mb))
+def _tangents(mode: Mode, rigs: reduced.Rig, drigs: reduced.Rig, regions: TurnRegion, aux: Array) -> TurnRegion:
+    """`region_tangent` of every member."""
+    return vmap_leading(lambda *a: region_tangent(*a, mode), jnp.shape(aux)[:-1], rigs, drigs, regions, aux)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _region_of(mode: Mode, mb: Multibody) -> TurnRegion:
-    return _region_and_aux(mode, mb)[0]
+def _region_of(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> TurnRegion:
+    return _region_and_aux(mode, rigs, weave, capsize)[0]
 
 
 @_region_of.defjvp
-def _region_of_jvp(mode, primals, tangents):
-    (mb,), (dmb,) = primals, tangents
-    regions, aux = _region_and_aux(mode, mb)  # the compiled primal, reused
-    return regions, _tangents(mode, mb, dmb, regions, aux)
+def _region_of_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tuple[TurnRegion, TurnRegion]:
+    """The curves carry no derivative, so the upright speeds' tangents are not needed."""
+    rigs, weave, capsize = primals
+    regions, aux = _region_and_aux(mode, rigs, weave, capsize)  # the compiled primal, reused
+    return regions, _tangents(mode, rigs, tangents[0], regions, aux)
+
+
+@jax.jit
+def _rigs(mb: Multibody) -> reduced.Rig:
+    """The model's arrays of every member of a (batched) bicycle, leading batch axes."""
+    return broadcast_vmap(reduced.rig, mb)
 
 
 def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[str, float], list[dict]]:
@@ -461,5 +260,8 @@ def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast") -> TurnRegion
     per mode. `largest_roll`, `largest_roll_speed` and the tip's speed, roll and steer are
     differentiable with respect to the bicycle (implicit differentiation).
     """
-    check_mode("turn_region", mode)
-    return _region_of(mode, *check_inputs("turn_region", bike))
+    mode = check_mode("turn_region", mode)
+    bike = as_float64(bike, "turn_region: bike")
+    mb = bicycle_argument("turn_region", bike)
+    weave, capsize = critical_speeds(bike)  # exact upright roots; upright, the spin decouples: both modes share them
+    return _region_of(mode, _rigs(mb), weave, capsize)

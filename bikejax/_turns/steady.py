@@ -23,14 +23,18 @@ positive to the right. `pitch` is the reduced model's rear frame pitch [rad] abo
 rear axle (Y to the left: positive nose down), zero in the upright reference
 configuration.
 
-At roll = steer = 0 every speed is a (straight) turn, so `steady_turn` reports no turn
-there; `steady_turn_at_speed` parameterizes turns by speed and roll and covers it.
+At steer 0 (or pi: the handlebar turned round) both wheels run in one plane and the
+bicycle runs straight: no speed is determined, so `steady_turn` reports no turn there (nor
+where |yaw rate / spin rate| < `STRAIGHT`, a circle above 1e9 rear wheel radii: straight
+running to rounding); `steady_turn_at_speed` parameterizes turns by speed and roll and
+covers straight running at roll 0.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import jax
@@ -38,17 +42,20 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike
 
+from .._core.batching import broadcast_vmap, map_chunks, tree_batch_shape
+from .._core.checks import is_traced, real_array, real_scalar
 from .._core.precision import as_float64
 from .._multibody import reduced as reduced
+from .._multibody.pitch import upright_pitch
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_multibody
 
 __all__ = ["SteadyTurn", "hands_free_turns", "steady_turn", "steady_turn_at_speed"]
 
-PITCH_ITERATIONS = 10  # Newton steps on the front contact condition from pitch 0
-PITCH_TOLERANCE = 1e-10  # [m] front contact height before the last Newton step
 SECANT_STEPS = 6  # secant steps on the steer per continuation stage of the inverse forms
 STAGES = 4  # continuation stages in roll, from upright to the requested roll
+STRAIGHT = 1e-9  # |yaw rate / spin rate| below which a solution of `steady_turn` is straight running, not a turn
+CHUNK_SIZE = 4096  # turns per compiled call of a concrete batch (bounded memory, one program per chunk shape)
 
 
 class SteadyTurn(NamedTuple):
@@ -78,44 +85,53 @@ class SteadyTurn(NamedTuple):
 # --------------------------------------------------------------------------- one turn (a Rig, scalars)
 
 
-def affine_balance(r: reduced.Rig, roll, steer, pitch) -> tuple[Array, Array, Array, Array]:
-    """(a0, a1, b, yaw_rate_per_spin): the roll and steer accelerations at zero roll and
-    steer rates are a0 + s^2 a1 + T b [rad/s^2] exactly (each (2,)), s the held spin rate
-    and T the steer torque; the yaw rate is s times the last output (Meijaard's sign,
-    positive turning right). All four are forward-mode derivatives of the reduced
-    equations (driven form) at s = 1, T = 0: with respect to s (2 a1 and the yaw rate),
-    to T (b) and to gravity g (a0 / g: gravity is the only term without a velocity). Only
-    tangents are used, so only the equations' array form runs (their scalar form, the
-    primal, is dead code: under vmap it compiles and runs far slower)."""
+class Balance(NamedTuple):
+    """The balance of a turn at (roll, steer) [rad] with zero roll and steer rates: the
+    pitch [rad] on the front contact condition and whether it `converged`; the roll and
+    steer accelerations are a0 + s^2 a1 + T b [rad/s^2] exactly (each (2,)), s the held
+    spin rate [rad/s] and T the steer torque [N m]; the yaw rate is s
+    `yaw_rate_per_spin` (Meijaard's sign, positive turning right)."""
+
+    pitch: Array
+    converged: Array
+    a0: Array
+    a1: Array
+    b: Array
+    yaw_rate_per_spin: Array
+
+
+def balance(r: reduced.Rig, roll: Array, steer: Array) -> Balance:
+    """The `Balance` at (roll, steer): the pitch by `upright_pitch`, then forward-mode
+    derivatives of the reduced equations (driven form) at s = 1, T = 0: with respect to s
+    (2 a1 and the yaw rate), to T (b) and to gravity g (a0 / g: gravity is the only term
+    without a velocity). Only tangents are used, so only the equations' array form runs
+    (their scalar form, the primal, is dead code: under vmap it compiles and runs far
+    slower)."""
+    pitch, converged = upright_pitch(r, roll, steer)
     zero = jnp.zeros_like(roll)
     y = (zero, zero, zero, roll, steer, pitch, zero, zero, zero, zero)
 
-    def rates(p):
+    def rates(p: Array) -> Array:
         return reduced.derivative(r._replace(g=p[2]), y, p[0], (zero, p[1]), "driven")
 
     jac = jax.jacfwd(rates)(jnp.stack([jnp.ones_like(roll), zero, zero + r.g]))  # (10, 3)
     acc = jac[reduced.LEAN_RATE : reduced.STEER_RATE + 1]
-    return acc[:, 2] * r.g, acc[:, 0] / 2, acc[:, 1], -jac[reduced.YAW, 0]
+    return Balance(pitch, converged, acc[:, 2] * r.g, acc[:, 0] / 2, acc[:, 1], -jac[reduced.YAW, 0])
 
 
-def pitch_of(r: reduced.Rig, roll, steer) -> tuple[Array, Array]:
-    """(pitch, converged): the rear frame's pitch on the front contact condition by
-    `PITCH_ITERATIONS` Newton steps from 0 (implicitly differentiated by
-    `reduced.solve_pitch`, called once per step inside a scan: one compiled step)."""
-
-    def step(pitch, _):
-        pitch, gap = reduced.solve_pitch(r, roll, steer, pitch, 1)
-        return pitch, gap
-
-    pitch, gaps = jax.lax.scan(step, jnp.zeros_like(roll), None, length=PITCH_ITERATIONS)
-    return pitch, gaps[-1] <= PITCH_TOLERANCE
+def held_torque(bal: Balance, spin: Array) -> tuple[Array, Array]:
+    """(T, residual) at the spin rate s [rad/s]: the least-squares steer torque [N m] (exact
+    where the residual is zero) and (a0 + s^2 a1) x b [rad^2/s^4], zero where some torque
+    holds the turn."""
+    a = bal.a0 + spin * spin * bal.a1
+    return -(a @ bal.b) / (bal.b @ bal.b), _cross(a, bal.b)
 
 
 def _cross(a: Array, b: Array) -> Array:
     return a[0] * b[1] - a[1] * b[0]
 
 
-def _where(ok, x):
+def _where(ok: Array, x: Array) -> Array:
     """x where ok, NaN elsewhere."""
     return jnp.where(ok, x, jnp.nan)
 
@@ -144,20 +160,28 @@ def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin
     )
 
 
-def turn_from_angles(r: reduced.Rig, roll, steer) -> SteadyTurn:
-    """The steady turn at (roll, steer): the 2x2 solve for (s^2, T) (module docstring)."""
+def _solve_angles(r: reduced.Rig, roll: Array, steer: Array) -> tuple[Balance, Array, Array, Array]:
+    """(balance, spin rate, torque, exists) of the turn at (roll, steer): the 2x2 solve for
+    (s^2, T) (module docstring); not a turn where |roll| >= 90 degrees, the pitch did not
+    converge, the system is singular, s^2 <= 0 or the bicycle runs straight (`STRAIGHT`)."""
     upright = jnp.abs(roll) < math.pi / 2
     roll = jnp.where(upright, roll, 0.0)
-    pitch, converged = pitch_of(r, roll, steer)
-    a0, a1, b, yaw = affine_balance(r, roll, steer, pitch)
-    det = _cross(a1, b)
+    bal = balance(r, roll, steer)
+    det = _cross(bal.a1, bal.b)
     regular = det != 0
     det = jnp.where(regular, det, 1.0)
-    spin_squared = -_cross(a0, b) / det
-    torque = -_cross(a1, a0) / det
-    exists = upright & converged & regular & (spin_squared > 0) & jnp.isfinite(spin_squared + torque)
+    spin_squared = -_cross(bal.a0, bal.b) / det
+    torque = -_cross(bal.a1, bal.a0) / det
+    turning = jnp.abs(bal.yaw_rate_per_spin) >= STRAIGHT
+    exists = upright & bal.converged & regular & turning & (spin_squared > 0) & jnp.isfinite(spin_squared + torque)
     spin = jnp.sqrt(jnp.where(exists, spin_squared, 1.0))
-    return describe(r, roll, steer, pitch, spin, torque, yaw, exists)
+    return bal, spin, torque, exists
+
+
+def turn_from_angles(r: reduced.Rig, roll: Array, steer: Array) -> SteadyTurn:
+    """The steady turn at (roll, steer) [rad] (`_solve_angles`)."""
+    bal, spin, torque, exists = _solve_angles(r, roll, steer)
+    return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -221,8 +245,8 @@ def upright_balance(r: reduced.Rig) -> tuple[Array, Array, Array]:
     points = jnp.array([[h, 0.0], [-h, 0.0], [0.0, h], [0.0, -h]])
 
     def at(q):
-        pitch, _ = pitch_of(r, q[0], q[1])
-        return affine_balance(r, q[0], q[1], pitch)[:3]
+        bal = balance(r, q[0], q[1])
+        return bal.a0, bal.a1, bal.b
 
     a0, a1, b = jax.vmap(at)(points)
     columns = lambda a: jnp.stack([a[0] - a[1], a[2] - a[3]], axis=1) / (2 * h)  # noqa: E731
@@ -232,9 +256,7 @@ def upright_balance(r: reduced.Rig) -> tuple[Array, Array, Array]:
 def _speed_residual(steer, r: reduced.Rig, roll, spin) -> Array:
     """Zero where some steer torque holds the turn at (roll, steer) with spin rate `spin`:
     a0 + s^2 a1 parallel to b."""
-    pitch, _ = pitch_of(r, roll, steer)
-    a0, a1, b, _ = affine_balance(r, roll, steer, pitch)
-    return _cross(a0 + spin * spin * a1, b)
+    return held_torque(balance(r, roll, steer), spin)[1]
 
 
 def turn_at_speed(r: reduced.Rig, speed, roll) -> SteadyTurn:
@@ -245,20 +267,17 @@ def turn_at_speed(r: reduced.Rig, speed, roll) -> SteadyTurn:
     slope = -c[0] / jnp.where(c[1] == 0, 1.0, c[1])
     steer = _continued(lambda at, d: _speed_residual(d, r, at, spin), roll, slope)
     steer = implicit_root(_speed_residual, steer, r, roll, spin)
-    pitch, converged = pitch_of(r, roll, steer)
-    a0, a1, b, yaw = affine_balance(r, roll, steer, pitch)
-    a = a0 + spin * spin * a1
-    torque = -(a @ b) / (b @ b)  # least squares: exact at the root
-    balanced = jnp.abs(_cross(a, b)) <= 1e-8 * (jnp.linalg.norm(a) + 1e-6) * jnp.linalg.norm(b)
-    exists = converged & (jnp.abs(roll) < math.pi / 2) & (speed > 0) & balanced
-    return describe(r, roll, steer, pitch, spin, torque, yaw, exists)
+    bal = balance(r, roll, steer)
+    torque, residual = held_torque(bal, spin)  # least squares: exact at the root
+    scale = (jnp.linalg.norm(bal.a0 + spin * spin * bal.a1) + 1e-6) * jnp.linalg.norm(bal.b)
+    exists = bal.converged & (jnp.abs(roll) < math.pi / 2) & (speed > 0) & (jnp.abs(residual) <= 1e-8 * scale)
+    return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists)
 
 
 def _hands_free_residual(steer, r: reduced.Rig, roll) -> Array:
     """Zero where the turn at (roll, steer) needs no steer torque: a0 parallel to a1."""
-    pitch, _ = pitch_of(r, roll, steer)
-    a0, a1, _, _ = affine_balance(r, roll, steer, pitch)
-    return _cross(a1, a0)
+    bal = balance(r, roll, steer)
+    return _cross(bal.a1, bal.a0)
 
 
 def hands_free_turn(r: reduced.Rig, roll) -> SteadyTurn:
@@ -276,57 +295,61 @@ def hands_free_turn(r: reduced.Rig, roll) -> SteadyTurn:
     slope = jnp.where(spin_squared[0] <= spin_squared[1], roots[0], roots[1])
     steer = _continued(lambda at, d: _hands_free_residual(d, r, at), roll, slope)
     steer = implicit_root(_hands_free_residual, steer, r, roll)
-    turn = turn_from_angles(r, roll, steer)
-    return turn._replace(exists=turn.exists & (jnp.abs(turn.steer_torque) <= 1e-9))
+    bal, spin, torque, exists = _solve_angles(r, roll, steer)
+    exists = exists & (jnp.abs(torque) <= 1e-9)
+    return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists)
 
 
 # --------------------------------------------------------------------------- batching and checks
 
 
-def batch_shape(bike: Multibody) -> tuple[int, ...]:
-    return jnp.broadcast_shapes(*(jnp.shape(x) for x in jax.tree.leaves(bike)))
+def bicycle_argument(caller: str, bike: Any) -> Multibody:
+    """`bike` (a `Benchmark` or `Multibody`, possibly batched) as a `Multibody` with float64
+    array leaves (one type for every input: no recompilation for NumPy or Python numbers);
+    ValueError naming the caller for anything else."""
+    if not isinstance(bike, (Benchmark, Multibody)):
+        raise ValueError(f"{caller}: bike must be a Benchmark or a Multibody, got {type(bike).__name__}")
+    mb = as_multibody(as_float64(bike, f"{caller}: bike"))
+    return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), mb)
 
 
-@functools.partial(jax.jit, static_argnums=0)
-def batch_apply(fn, mb: Multibody, *args) -> Any:
-    """fn(rig, *scalars) over the broadcast of the bicycle's batch shape and the argument
-    arrays' shapes, as one vmap; outputs get that shape in front."""
-    args = [jnp.asarray(a, jnp.float64) for a in args]
-    shape = jnp.broadcast_shapes(batch_shape(mb), *(a.shape for a in args))
-    flat = lambda x: jnp.broadcast_to(jnp.asarray(x, jnp.float64), shape).reshape(-1)  # noqa: E731
-    out = jax.vmap(lambda m, *a: fn(reduced.rig(m), *a))(jax.tree.map(flat, mb), *(flat(a) for a in args))
-    return jax.tree.map(lambda x: x.reshape(*shape, *x.shape[1:]), out)
+def angle_argument(caller: str, name: str, value: Any, *, below: float | None = None) -> Array:
+    """A real array (bools, strings and complex numbers refused, ValueError naming the
+    argument); a single concrete value must also be finite (and |value| < `below`), while
+    the members of an array are flagged by the kernels instead."""
+    array = real_array(caller, name, value, check_values=False)
+    if array.ndim == 0 and not is_traced(array):
+        return real_scalar(caller, name, array, below=below)
+    return array
 
 
-def check_inputs(caller: str, bike: Benchmark | Multibody, *, scalars: bool = True, **values: Any) -> tuple:
-    """(the bicycle as a `Multibody`, *values) after the boundary checks: float64
-    (`as_float64`: narrower inputs promoted with a warning), a ValueError naming the
-    argument for shapes that do not broadcast and (`scalars`), for a single (scalar,
-    concrete) turn, for NaN or infinite values and |roll| >= 90 degrees. Members of a
-    batch are not checked: they get `exists=False`."""
-    bike, values = as_float64((bike, values), caller)
-    mb = as_multibody(bike)
-    shapes = {"bike": batch_shape(mb)}
-    for name, value in values.items():
-        if isinstance(value, jax.core.Tracer):
-            shapes[name] = value.shape
-            continue
-        try:
-            array = np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"{caller}: {name} must be a number or an array of numbers, got {value!r}") from None
-        shapes[name] = array.shape
-        if scalars and array.ndim == 0:
-            if not np.isfinite(array):
-                raise ValueError(f"{caller}: {name} must be finite, got {value!r}")
-            if name == "roll" and abs(float(array)) >= math.pi / 2:
-                raise ValueError(f"{caller}: roll must satisfy |roll| < pi/2 (90 degrees), got {float(array)!r} rad")
+def check_broadcast(caller: str, mb: Multibody, **values: Array) -> tuple[int, ...]:
+    """The broadcast batch shape of the bicycle and the arguments (ValueError naming them)."""
+    shapes = {"bike": tree_batch_shape(mb), **{name: jnp.shape(v) for name, v in values.items()}}
     try:
-        np.broadcast_shapes(*shapes.values())
+        return tuple(np.broadcast_shapes(*shapes.values()))
     except ValueError:
         described = ", ".join(f"{name} {shape}" for name, shape in shapes.items())
         raise ValueError(f"{caller}: the shapes do not broadcast: {described}") from None
-    return (mb, *values.values())
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _kernel(fn: Callable[..., Any], mode: str | None, mb: Multibody, *args: Array) -> Any:
+    options = {} if mode is None else {"mode": mode}
+    return broadcast_vmap(lambda m, *a: fn(reduced.rig(m), *a, **options), mb, *args)
+
+
+def turn_batch(caller: str, fn: Callable[..., Any], mb: Multibody, *args: Array, mode: str | None = None) -> Any:
+    """fn(rig, *scalars[, mode=]) over the broadcast of the bicycle's batch shape and the
+    arguments' shapes; outputs get that shape in front. Concrete inputs run flattened in
+    chunks of `CHUNK_SIZE` (`map_chunks`: bounded memory, one compiled program per chunk
+    shape); traced ones (under `jit`, `vmap`, `grad`) as one compiled `vmap`."""
+    if is_traced((mb, args)):
+        return _kernel(fn, mode, mb, *args)
+    shape = tuple(np.broadcast_shapes(tree_batch_shape(mb), *(np.shape(a) for a in args)))
+    flat = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), shape).reshape(-1), (mb, *args))
+    out = map_chunks(caller, lambda members: _kernel(fn, mode, *members), flat, chunk_size=CHUNK_SIZE)
+    return jax.tree.map(lambda x: jnp.asarray(x.reshape(*shape, *x.shape[1:])), out)
 
 
 # --------------------------------------------------------------------------- public API
@@ -340,18 +363,24 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
     `Benchmark` or a `Multibody`, batched by broadcasting the bicycle's batch shape with
     those of `roll` and `steer` (or under `jax.vmap`), and is differentiable with respect
     to the bicycle and the angles. Where no turn exists (s^2 <= 0: the bicycle would have
-    to run at an imaginary speed; |roll| >= 90 degrees; the pitch not found) the fields
-    are NaN and `exists` is False; a single bad turn (scalar NaN, |roll| >= 90 degrees) or
-    shapes that do not broadcast raise ValueError. The forward-running turn (s > 0) is
+    to run at an imaginary speed; straight running at steer 0 or pi, see the module
+    docstring; |roll| >= 90 degrees; the pitch not found) the fields are NaN and `exists`
+    is False; a single bad turn (scalar NaN, |roll| >= 90 degrees), an argument that is not
+    real numbers or shapes that do not broadcast raise ValueError. The forward-running turn (s > 0) is
     returned; running backwards (-s) is a turn too.
 
     !!! example
         >>> import bikejax
         >>> turn = bikejax.steady_turn(bikejax.benchmark(), 0.0873, 0.025)
         >>> round(float(turn.speed), 3), bool(turn.exists)
-        (3.628, True)
+        (6.046, True)
     """
-    return batch_apply(turn_from_angles, *check_inputs("steady_turn", bike, roll=roll, steer=steer))
+    caller = "steady_turn"
+    mb = bicycle_argument(caller, bike)
+    roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
+    steer = angle_argument(caller, "steer", steer)
+    check_broadcast(caller, mb, roll=roll, steer=steer)
+    return turn_batch(caller, turn_from_angles, mb, roll, steer)
 
 
 def steady_turn_at_speed(bike: Benchmark | Multibody, speed: ArrayLike, roll: ArrayLike) -> SteadyTurn:
@@ -364,7 +393,12 @@ def steady_turn_at_speed(bike: Benchmark | Multibody, speed: ArrayLike, roll: Ar
     torque 0). Differentiable (the steer implicitly). Batched and checked like
     `steady_turn`; `exists` is False where the Newton iteration did not converge.
     """
-    return batch_apply(turn_at_speed, *check_inputs("steady_turn_at_speed", bike, speed=speed, roll=roll))
+    caller = "steady_turn_at_speed"
+    mb = bicycle_argument(caller, bike)
+    speed = angle_argument(caller, "speed", speed)
+    roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
+    check_broadcast(caller, mb, speed=speed, roll=roll)
+    return turn_batch(caller, turn_at_speed, mb, speed, roll)
 
 
 def hands_free_turns(bike: Benchmark | Multibody, roll: ArrayLike) -> SteadyTurn:
@@ -377,4 +411,8 @@ def hands_free_turns(bike: Benchmark | Multibody, roll: ArrayLike) -> SteadyTurn
     the branch has no turn at that roll or the iteration did not converge. Batched and
     checked like `steady_turn`.
     """
-    return batch_apply(hands_free_turn, *check_inputs("hands_free_turns", bike, roll=roll))
+    caller = "hands_free_turns"
+    mb = bicycle_argument(caller, bike)
+    roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
+    check_broadcast(caller, mb, roll=roll)
+    return turn_batch(caller, hands_free_turn, mb, roll)

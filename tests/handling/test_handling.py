@@ -10,6 +10,8 @@ from conftest import SHARED
 
 import bikejax
 from bikejax._cli import main
+from bikejax._core.precision import Float64Error
+from bikejax._handling import quality
 
 PUBLISHED_OPTIMUM = {"c": -0.239348, "w": 1.507286, "lam": 0.678171, "rF": 0.187690}
 FREE = ("c", "w", "lam", "rF")
@@ -82,10 +84,60 @@ def test_peak_gradient_matches_central_differences_and_flags_a_batch():
 
 
 def test_bad_input_is_reported():
-    with pytest.raises(ValueError, match="speed must be finite and > 0"):
-        bikejax.rider_gains(bikejax.benchmark(), 0.0)
+    bike = bikejax.benchmark()
+    with pytest.raises(ValueError, match="rider_gains: speed must be > 0"):
+        bikejax.rider_gains(bike, 0.0)
     with pytest.raises(ValueError, match="no admissible rider gains at 1 m/s"):
-        bikejax.handling_quality(bikejax.benchmark(), 1.0)
+        bikejax.handling_quality(bike, 1.0)
+    with pytest.raises(ValueError, match=r"peak_hqm: speed must be <= 30 m/s"):
+        bikejax.peak_hqm(bike, 1e6)
+    for p in (0.0, -1.0, 0.5):
+        with pytest.raises(ValueError, match="worst_peak_hqm: p must be >= 1"):
+            bikejax.worst_peak_hqm(bike, p=p)
+    with pytest.raises(ValueError, match="worst_peak_hqm: speeds must not be empty"):
+        bikejax.worst_peak_hqm(bike, [])
+    with pytest.raises(ValueError, match="worst_peak_hqm: bike must be a single bicycle"):
+        bikejax.worst_peak_hqm(bike.replace(c=np.array([0.08, 0.09])))
+    assert bikejax.handling_bounds(bikejax.to_multibody(bike)) == pytest.approx(bikejax.handling_bounds(bike))
+
+
+def test_no_recompile_for_numpy_speeds_or_new_frequencies(benchmark_quality):
+    programs = quality._quality._cache_size()
+    q = bikejax.handling_quality(bikejax.benchmark(), np.float64(5.0), np.linspace(0.1, 30.0, 7))
+    assert quality._quality._cache_size() == programs
+    np.testing.assert_allclose(float(q.peak), float(benchmark_quality.peak), rtol=1e-14)
+    assert q.hqm.shape == (7,)
+
+
+def test_gradient_at_an_inadmissible_point_is_zero_and_the_peak_inf():
+    bike = bikejax.benchmark()
+    x0 = jnp.array([float(getattr(bike, n)) for n in FREE])
+    peak = lambda x: bikejax.peak_hqm(bike.replace(**dict(zip(FREE, x))), 1.0)  # noqa: E731
+    value, gradient = jax.value_and_grad(peak)(x0)  # the program of the gradient test above
+    assert np.isinf(float(value)) and np.all(np.asarray(gradient) == 0)
+
+
+def test_every_entry_point_refuses_to_run_without_x64(benchmark_quality):
+    """With x64 off every entry point raises `Float64Error` before tracing anything, and
+    after x64 is back on the compiled programs still work."""
+    bike = bikejax.benchmark()
+    calls = [
+        lambda: bikejax.rider_gains(bike, 5.0),
+        lambda: bikejax.handling_quality(bike, 5.0),
+        lambda: bikejax.peak_hqm(bike, 5.0),
+        lambda: bikejax.worst_peak_hqm(bike),
+        lambda: bikejax.handling_level(4.0),
+        lambda: bikejax.handling_bounds(bike),
+        lambda: bikejax.closed_loop_matrix(bike, 5.0, benchmark_quality.gains),
+    ]
+    jax.config.update("jax_enable_x64", False)
+    try:
+        for call in calls:
+            with pytest.raises(Float64Error):
+                call()
+    finally:
+        jax.config.update("jax_enable_x64", True)
+    assert float(bikejax.handling_quality(bike, 5.0).peak) == pytest.approx(float(benchmark_quality.peak), rel=1e-14)
 
 
 def test_handling_level():

@@ -7,7 +7,6 @@ programs are shared: the turns of every test are evaluated in a few batched call
 fixed shapes.
 """
 
-import inspect
 import math
 
 import jax
@@ -17,6 +16,8 @@ import pytest
 from conftest import reference
 
 import bikejax
+from bikejax._core.precision import Float64Error
+from bikejax._turns import steady
 
 BENCH = bikejax.benchmark()
 SPEEDS = np.array([3.0, 5.0, 7.0])
@@ -168,6 +169,78 @@ def test_bad_input_raises_for_one_turn_and_is_flagged_in_a_batch():
     assert np.all(np.isnan(np.asarray(turn.speed[:4]))) and np.all(np.asarray(turn.exists[4:]))
 
 
+def test_straight_running_and_a_missing_hands_free_turn_are_no_turns():
+    """Steer 0 or pi (to rounding) is straight running: no speed is determined, so no turn
+    (not 1.9e9 m/s); a hands-free turn that does not exist has NaN fields."""
+    _, roll, steer = _angles()
+    roll, steer = roll.copy(), steer.copy()
+    roll[:3], steer[:3] = -1.0, [0.0, -math.pi, math.pi]
+    turn = bikejax.steady_turn(BENCH, roll, steer)  # the fixture's shape: no new compile
+    np.testing.assert_array_equal(np.asarray(turn.exists[:3]), False)
+    assert np.all(np.isnan(np.asarray(turn.speed[:3]))) and np.all(np.asarray(turn.exists[3:]))
+    free = bikejax.hands_free_turns(BENCH, np.array([0.5, 0.5, 0.5, np.radians(2.0)]))  # the shape of a test above
+    assert not np.any(np.asarray(free.exists[:3])) and bool(free.exists[3])
+    for field in ("speed", "steer_torque", "steer", "yaw_rate"):
+        assert np.all(np.isnan(np.asarray(getattr(free, field))[:3])), field
+
+
+def test_arguments_are_checked_and_numbers_of_any_type_share_one_program(turns, monkeypatch):
+    """Strings and bools are refused by name; a batch runs in chunks (here of one turn) that
+    give the unchunked numbers; Python, NumPy and JAX numbers reuse one compiled program."""
+    for bad in ("0.1", True, None):
+        with pytest.raises(ValueError, match="steady_turn: roll must be a real number"):
+            bikejax.steady_turn(BENCH, bad, 0.03)
+    with pytest.raises(ValueError, match="bike must be a Benchmark or a Multibody"):
+        bikejax.steady_turn({"c": 0.08}, 0.1, 0.03)
+    _, turn = turns
+    _, roll, steer = _angles()
+    monkeypatch.setattr(steady, "CHUNK_SIZE", 1)
+    chunked = bikejax.steady_turn(BENCH, roll[:2], steer[:2])
+    for field in ("speed", "steer_torque", "pitch"):
+        np.testing.assert_allclose(np.asarray(getattr(chunked, field)), getattr(turn, field)[:2], rtol=1e-13)
+    programs = steady._kernel._cache_size()
+    for a, d, bike in (
+        (float(roll[0]), float(steer[0]), BENCH),
+        (np.float64(roll[0]), np.float64(steer[0]), BENCH.replace(c=np.float64(BENCH.c))),
+        (jnp.asarray(roll[0]), np.array([steer[0]]), bikejax.to_multibody(BENCH)),
+    ):
+        one = bikejax.steady_turn(bike, a, d)
+        assert float(np.ravel(one.speed)[0]) == pytest.approx(turn.speed[0], rel=1e-12)
+    assert steady._kernel._cache_size() == programs
+
+
+def test_every_entry_point_refuses_to_run_without_x64(turns):
+    """With x64 off every entry point raises `Float64Error` before tracing anything, so
+    nothing compiled in float32 is left behind when it is switched back on."""
+    _, turn = turns
+    one = type(turn)(*(np.asarray(x)[0] for x in turn))
+    calls = [
+        lambda: bikejax.steady_turn(BENCH, 0.1, 0.03),
+        lambda: bikejax.steady_turn_at_speed(BENCH, 5.0, 0.1),
+        lambda: bikejax.hands_free_turns(BENCH, 0.1),
+        lambda: bikejax.turn_eigenvalues(BENCH, one),
+        lambda: bikejax.turn_region(BENCH),
+    ]
+    jax.config.update("jax_enable_x64", False)
+    try:
+        for call in calls:
+            with pytest.raises(Float64Error):
+                call()
+    finally:
+        jax.config.update("jax_enable_x64", True)
+
+
+def test_eigenvalues_of_a_turn_of_another_bicycle_are_flagged(turns, upright):
+    """A turn balances only the bicycle it was computed for: with another trail the
+    fixture's turns are flagged (NaN), upright running (which balances any bicycle) is not."""
+    both = _concat(turns[1], upright)
+    other = np.asarray(bikejax.turn_eigenvalues(BENCH.replace(c=0.1), both, "driven"))  # the fixture's shape
+    n = len(turns[1].roll)
+    assert np.all(np.isnan(other[:n]))
+    linear = np.asarray(bikejax.eigenvalues(BENCH.replace(c=0.1), SPEEDS))
+    np.testing.assert_allclose(other[n:], linear, rtol=1e-9, atol=1e-9)
+
+
 def test_region_meets_the_upright_speeds_and_closes_at_the_tip(region):
     speeds = bikejax.critical_speeds(BENCH)
     assert region.hopf.speed[0] == pytest.approx(float(speeds.weave), rel=1e-10)
@@ -209,9 +282,6 @@ def test_simulation_stays_in_a_stable_turn_and_leaves_an_unstable_one_at_its_rat
     assert rate == pytest.approx(np.max(eigenvalues["coast"][1].real), rel=1e-2)
 
 
-@pytest.mark.skipif(
-    "turn" not in inspect.signature(bikejax.simulate).parameters, reason="simulate(..., turn=) not merged yet"
-)
 def test_simulate_from_a_steady_turn_argument_equals_the_explicit_start(turns):
     """`simulate(..., turn=)` (duck-typed: roll, steer, spin_rate, steer_torque) starts at
     the same state as the explicit arguments: the same run to rounding, and still put."""
