@@ -210,6 +210,18 @@ ENTRY_POINTS = {
     "influence_index": lambda b: bikejax.influence_index(b, ["c"], kappa=[0.9, 1.1]),
     "elasticities": lambda b: bikejax.elasticities(b),
     "optimize": lambda b: bikejax.optimize(b, bikejax.band_width, ["c"], steps=1),
+    "steady_turn": lambda b: bikejax.steady_turn(b, 0.1, 0.03),
+    "steady_turn_at_speed": lambda b: bikejax.steady_turn_at_speed(b, 5.0, 0.1),
+    "hands_free_turns": lambda b: bikejax.hands_free_turns(b, 0.1),
+    "turn_eigenvalues": lambda b: bikejax.turn_eigenvalues(b, bikejax.SteadyTurn(*[0.1] * 11)),
+    "turn_region": lambda b: bikejax.turn_region(b),
+    "rider_gains": lambda b: bikejax.rider_gains(b, 5.0),
+    "handling_quality": lambda b: bikejax.handling_quality(b, 5.0),
+    "peak_hqm": lambda b: bikejax.peak_hqm(b, 5.0),
+    "worst_peak_hqm": lambda b: bikejax.worst_peak_hqm(b),
+    "handling_level": lambda b: bikejax.handling_level(4.0),
+    "handling_bounds": lambda b: bikejax.handling_bounds(b),
+    "closed_loop_matrix": lambda b: bikejax.closed_loop_matrix(b, 5.0, bikejax.RiderGains(*[1.0] * 9)),
 }
 
 

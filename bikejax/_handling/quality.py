@@ -115,7 +115,7 @@ def handling_quality(bike: Bike, speed: ArrayLike, omega: ArrayLike | None = Non
     curve, peak, peak_frequency, gains, eigenvalues, stable = _quality(flat, v)
     unflat = lambda x: x.reshape(*shape, *x.shape[1:])  # noqa: E731
     gains = jax.tree.map(unflat, gains)
-    refuse_single(caller, shape, gains.admissible, v)
+    refuse_single(caller, (flat, v), shape, gains.admissible, v)
     peak = unflat(peak)
     return HandlingQuality(
         omega=w, hqm=unflat(_curve(*curve, w)), peak=peak, peak_frequency=unflat(peak_frequency),
@@ -144,7 +144,7 @@ def peak_hqm(bike: Bike, speed: ArrayLike) -> Array:
     """
     flat, v, shape = handling_arguments("peak_hqm", bike, speed)
     peak, valid = _peaks(flat, v)
-    refuse_single("peak_hqm", shape, valid, v)
+    refuse_single("peak_hqm", (flat, v), shape, valid, v)
     return peak.reshape(shape)
 
 

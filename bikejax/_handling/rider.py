@@ -230,6 +230,7 @@ def rider_candidates(bike: Benchmark, speed: Array) -> Candidates:
 def closed_loop_matrix(bike: Benchmark, speed: Array, gains: RiderGains) -> Array:
     """The 8x8 state matrix of the whole closed loop, state (phi, delta, phi', delta', T, T', psi, y):
     the plant, the neuromuscular filter (T its output, the steer torque) and the kinematics."""
+    require_float64("closed_loop_matrix")
     wn, zn = NEUROMUSCULAR
     M, C1, K0, K2 = canonical(bike)
     v = speed
@@ -306,9 +307,10 @@ def no_gains_message(caller: str, speed: float) -> str:
     )
 
 
-def refuse_single(caller: str, shape: tuple[int, ...], admissible: Array, speed: Array) -> None:
-    """ValueError for a single bicycle at a single concrete speed without admissible gains."""
-    if shape == () and not is_traced(admissible) and not bool(np.asarray(admissible).reshape(-1)[0]):
+def refuse_single(caller: str, inputs: Any, shape: tuple[int, ...], admissible: Array, speed: Array) -> None:
+    """ValueError for a single bicycle at a single concrete speed without admissible gains
+    (not under a transformation of the `inputs`: there the member is flagged)."""
+    if shape == () and not is_traced(inputs) and not bool(np.asarray(admissible).reshape(-1)[0]):
         raise ValueError(no_gains_message(caller, float(np.asarray(speed).reshape(-1)[0])))
 
 
@@ -328,5 +330,5 @@ def rider_gains(bike: Benchmark | Multibody, speed: ArrayLike) -> RiderGains:
     """
     flat, v, shape = handling_arguments("rider_gains", bike, speed)
     gains = jax.tree.map(lambda x: x.reshape(shape), _gains(flat, v))
-    refuse_single("rider_gains", shape, gains.admissible, v)
+    refuse_single("rider_gains", (flat, v), shape, gains.admissible, v)
     return gains

@@ -263,5 +263,6 @@ def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast") -> TurnRegion
     mode = check_mode("turn_region", mode)
     bike = as_float64(bike, "turn_region: bike")
     mb = bicycle_argument("turn_region", bike)
-    weave, capsize = critical_speeds(bike)  # exact upright roots; upright, the spin decouples: both modes share them
+    # the curves' starts, the exact upright roots (the spin decouples there: both modes share them); no derivative
+    weave, capsize = critical_speeds(jax.lax.stop_gradient(bike))
     return _region_of(mode, _rigs(mb), weave, capsize)

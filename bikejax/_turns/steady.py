@@ -349,7 +349,7 @@ def turn_batch(caller: str, fn: Callable[..., Any], mb: Multibody, *args: Array,
     shape = tuple(np.broadcast_shapes(tree_batch_shape(mb), *(np.shape(a) for a in args)))
     flat = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), shape).reshape(-1), (mb, *args))
     out = map_chunks(caller, lambda members: _kernel(fn, mode, *members), flat, chunk_size=CHUNK_SIZE)
-    return jax.tree.map(lambda x: jnp.asarray(x.reshape(*shape, *x.shape[1:])), out)
+    return jax.tree.map(lambda x: jnp.asarray(x.reshape(shape + x.shape[1:])), out)
 
 
 # --------------------------------------------------------------------------- public API

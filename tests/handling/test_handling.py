@@ -98,7 +98,9 @@ def test_bad_input_is_reported():
         bikejax.worst_peak_hqm(bike, [])
     with pytest.raises(ValueError, match="worst_peak_hqm: bike must be a single bicycle"):
         bikejax.worst_peak_hqm(bike.replace(c=np.array([0.08, 0.09])))
-    assert bikejax.handling_bounds(bikejax.to_multibody(bike)) == pytest.approx(bikejax.handling_bounds(bike))
+    converted, direct = bikejax.handling_bounds(bikejax.to_multibody(bike)), bikejax.handling_bounds(bike)
+    assert converted.keys() == direct.keys()
+    np.testing.assert_allclose([converted[k] for k in direct], [direct[k] for k in direct], rtol=1e-12)
 
 
 def test_no_recompile_for_numpy_speeds_or_new_frequencies(benchmark_quality):
@@ -117,27 +119,16 @@ def test_gradient_at_an_inadmissible_point_is_zero_and_the_peak_inf():
     assert np.isinf(float(value)) and np.all(np.asarray(gradient) == 0)
 
 
-def test_every_entry_point_refuses_to_run_without_x64(benchmark_quality):
-    """With x64 off every entry point raises `Float64Error` before tracing anything, and
-    after x64 is back on the compiled programs still work."""
-    bike = bikejax.benchmark()
-    calls = [
-        lambda: bikejax.rider_gains(bike, 5.0),
-        lambda: bikejax.handling_quality(bike, 5.0),
-        lambda: bikejax.peak_hqm(bike, 5.0),
-        lambda: bikejax.worst_peak_hqm(bike),
-        lambda: bikejax.handling_level(4.0),
-        lambda: bikejax.handling_bounds(bike),
-        lambda: bikejax.closed_loop_matrix(bike, 5.0, benchmark_quality.gains),
-    ]
+def test_handling_runs_after_x64_was_switched_off_and_on(benchmark_quality):
+    """Refused before tracing (`tests/test_hardening.py` checks every entry point), so no
+    float32 program is left behind to fail once x64 is back on."""
     jax.config.update("jax_enable_x64", False)
     try:
-        for call in calls:
-            with pytest.raises(Float64Error):
-                call()
+        with pytest.raises(Float64Error):
+            bikejax.peak_hqm(bikejax.benchmark(), 5.0)
     finally:
         jax.config.update("jax_enable_x64", True)
-    assert float(bikejax.handling_quality(bike, 5.0).peak) == pytest.approx(float(benchmark_quality.peak), rel=1e-14)
+    assert float(bikejax.handling_quality(bikejax.benchmark(), 5.0).peak) == float(benchmark_quality.peak)
 
 
 def test_handling_level():
@@ -155,3 +146,4 @@ def test_cli_handling_prints_gains_peak_and_level(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["gains"]["k_phi"] == pytest.approx(12.672, rel=1e-3) and data["stable"]
     assert main(["handling", "--speed", "0"]) == 2
+    assert main(["handling", "--speed", "1e6"]) == 2  # beyond the rider model's range

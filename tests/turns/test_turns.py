@@ -16,7 +16,6 @@ import pytest
 from conftest import reference
 
 import bikejax
-from bikejax._core.precision import Float64Error
 from bikejax._turns import steady
 
 BENCH = bikejax.benchmark()
@@ -207,27 +206,6 @@ def test_arguments_are_checked_and_numbers_of_any_type_share_one_program(turns, 
         one = bikejax.steady_turn(bike, a, d)
         assert float(np.ravel(one.speed)[0]) == pytest.approx(turn.speed[0], rel=1e-12)
     assert steady._kernel._cache_size() == programs
-
-
-def test_every_entry_point_refuses_to_run_without_x64(turns):
-    """With x64 off every entry point raises `Float64Error` before tracing anything, so
-    nothing compiled in float32 is left behind when it is switched back on."""
-    _, turn = turns
-    one = type(turn)(*(np.asarray(x)[0] for x in turn))
-    calls = [
-        lambda: bikejax.steady_turn(BENCH, 0.1, 0.03),
-        lambda: bikejax.steady_turn_at_speed(BENCH, 5.0, 0.1),
-        lambda: bikejax.hands_free_turns(BENCH, 0.1),
-        lambda: bikejax.turn_eigenvalues(BENCH, one),
-        lambda: bikejax.turn_region(BENCH),
-    ]
-    jax.config.update("jax_enable_x64", False)
-    try:
-        for call in calls:
-            with pytest.raises(Float64Error):
-                call()
-    finally:
-        jax.config.update("jax_enable_x64", True)
 
 
 def test_eigenvalues_of_a_turn_of_another_bicycle_are_flagged(turns, upright):
