@@ -21,6 +21,7 @@ Method and departures from the reference: docs/handling.md.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, NamedTuple
 
 import jax
@@ -148,7 +149,9 @@ def peak_hqm(bike: Bike, speed: ArrayLike) -> Array:
     return peak.reshape(shape)
 
 
-def worst_peak_hqm(bike: Bike, speeds: ArrayLike = (3.0, 4.0, 5.0, 6.0, 7.0, 8.0), *, p: float = 40.0) -> Array:
+def worst_peak_hqm(
+    bike: Bike, speeds: ArrayLike | Sequence[float] = (3.0, 4.0, 5.0, 6.0, 7.0, 8.0), *, p: float = 40.0
+) -> Array:
     """A smooth maximum over `speeds` [m/s] of the peaks h_i = `peak_hqm` of a single bicycle:
     the p-norm (sum h_i^p)^(1/p), between max h_i and n^(1/p) max h_i (at most 4.6 % above for
     6 speeds and p = 40). It is log-sum-exp of log h_i at temperature 1/p: smooth where the
@@ -156,9 +159,9 @@ def worst_peak_hqm(bike: Bike, speeds: ArrayLike = (3.0, 4.0, 5.0, 6.0, 7.0, 8.0
     zigzag) and independent of the scale of h. +inf where some speed has no admissible gains.
     `p` >= 1 (a norm); `speeds` a non-empty list; `bike` one bicycle (ValueError otherwise)."""
     caller = "worst_peak_hqm"
-    p = real_scalar(caller, "p", p)
-    if not is_traced(p) and not float(p) >= 1:
-        raise ValueError(f"{caller}: p must be >= 1 (a p-norm of the peaks), got {float(p)!r}")
+    power = real_scalar(caller, "p", p)
+    if not is_traced(power) and not float(power) >= 1:
+        raise ValueError(f"{caller}: p must be >= 1 (a p-norm of the peaks), got {float(power)!r}")
     if np.size(speeds) == 0:
         raise ValueError(f"{caller}: speeds must not be empty, got {speeds!r}")
     if isinstance(bike, (Benchmark, Multibody)) and tree_batch_shape(bike) != ():
@@ -170,7 +173,7 @@ def worst_peak_hqm(bike: Bike, speeds: ArrayLike = (3.0, 4.0, 5.0, 6.0, 7.0, 8.0
     top = jax.lax.stop_gradient(jnp.max(h))
     finite = jnp.isfinite(top)
     safe = jnp.where(jnp.isfinite(h) & finite, h, 1.0) / jnp.where(finite, top, 1.0)
-    return jnp.where(finite, top * jnp.sum(safe**p) ** (1.0 / p), jnp.inf)
+    return jnp.where(finite, top * jnp.sum(safe**power) ** (1.0 / power), jnp.inf)
 
 
 def handling_bounds(bike: Bike, free: tuple[str, ...] = ("c", "w", "lam", "rF")) -> dict[str, tuple[float, float]]:

@@ -89,7 +89,7 @@ class RiderGains(NamedTuple):
     w_delta: Array
     w_phidot: Array
     admissible: Array
-    count: Array
+    count: Array  # type: ignore[assignment]  (shadows tuple.count: a public field name)
 
 
 def _ray(zeta: float) -> complex:
@@ -169,7 +169,9 @@ def _plant(bike: Benchmark, speed: Array) -> _Plant:
     K = bike.g * K0 + v * v * K2
     entry = lambda i, j: jnp.stack([K[i, j], v * C1[i, j], M[i, j]])  # noqa: E731
     d = add(multiply(entry(0, 0), entry(1, 1)), -multiply(entry(0, 1), entry(1, 0)))
-    return _Plant(d, entry(0, 0), entry(0, 1), v, jnp.asarray(bike.c, jnp.float64), bike.lam, bike.w)
+    return _Plant(
+        d, entry(0, 0), entry(0, 1), v, jnp.asarray(bike.c, jnp.float64), jnp.asarray(bike.lam), jnp.asarray(bike.w)
+    )
 
 
 def rider_candidates(bike: Benchmark, speed: Array) -> Candidates:

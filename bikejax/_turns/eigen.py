@@ -37,7 +37,7 @@ from .steady import SteadyTurn, balance, bicycle_argument, check_broadcast, turn
 
 __all__ = ["turn_eigenvalues"]
 
-_STATES = {"driven": (reduced.LEAN, reduced.STEER, reduced.LEAN_RATE, reduced.STEER_RATE)}
+_STATES: dict[str, tuple[int, ...]] = {"driven": (reduced.LEAN, reduced.STEER, reduced.LEAN_RATE, reduced.STEER_RATE)}
 _STATES["coast"] = (*_STATES["driven"], reduced.REAR_SPIN_RATE)
 BALANCE_TOLERANCE = 1e-6  # relative residual of the turn's balance (and [rad] of its pitch) on the bicycle given
 
@@ -82,7 +82,7 @@ def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *, mode: Mode
     residual = jnp.abs(bal.a0 + s2 * bal.a1 + torque * bal.b)
     scale = jnp.abs(bal.a0) + s2 * jnp.abs(bal.a1) + jnp.abs(torque * bal.b) + 1.0
     balanced = jnp.all(residual <= BALANCE_TOLERANCE * scale) & (jnp.abs(safe[2] - bal.pitch) <= BALANCE_TOLERANCE)
-    values = quartic_mode_roots(characteristic(state_jacobian(r, *safe, torque, mode)))
+    values = quartic_mode_roots(characteristic(state_jacobian(r, safe[0], safe[1], safe[2], safe[3], torque, mode)))
     return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
 
 

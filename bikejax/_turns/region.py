@@ -180,7 +180,7 @@ def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Ar
         tip=dturn,
         largest_roll=jnp.where(use_tip, dtip[1], dinterior),
         largest_roll_speed=jnp.where(use_tip, dtip[0], 0.0),
-        closed=np.zeros((), jax.dtypes.float0),
+        closed=np.zeros((), jax.dtypes.float0),  # type: ignore[arg-type]  (the tangent of a bool)
     )
 
 
@@ -194,7 +194,9 @@ def _region_and_aux(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array)
 @functools.partial(jax.jit, static_argnums=0)
 def _tangents(mode: Mode, rigs: reduced.Rig, drigs: reduced.Rig, regions: TurnRegion, aux: Array) -> TurnRegion:
     """`region_tangent` of every member."""
-    return vmap_leading(lambda *a: region_tangent(*a, mode), jnp.shape(aux)[:-1], rigs, drigs, regions, aux)
+    return vmap_leading(
+        lambda r, dr, reg, ax: region_tangent(r, dr, reg, ax, mode), jnp.shape(aux)[:-1], rigs, drigs, regions, aux
+    )
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
