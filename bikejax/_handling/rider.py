@@ -89,7 +89,7 @@ class RiderGains(NamedTuple):
     w_delta: Array
     w_phidot: Array
     admissible: Array
-    count: Array  # type: ignore[assignment]  (shadows tuple.count: a public field name)
+    count: Array  # type: ignore[assignment]  # shadows tuple.count (a public field name)
 
 
 def _ray(zeta: float) -> complex:

@@ -113,7 +113,7 @@ class _State(NamedTuple):
     tangent: Array
     step: Array
     phase: Array
-    count: Array  # type: ignore[assignment]  (shadows tuple.count)
+    count: Array  # type: ignore[assignment]  # shadows tuple.count
     monitor: Array  # c3 at x
     points: Array  # (STEPS, 4): speed, roll, steer, torque
     tip: Array  # (3,)

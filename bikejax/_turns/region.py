@@ -180,7 +180,7 @@ def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Ar
         tip=dturn,
         largest_roll=jnp.where(use_tip, dtip[1], dinterior),
         largest_roll_speed=jnp.where(use_tip, dtip[0], 0.0),
-        closed=np.zeros((), jax.dtypes.float0),  # type: ignore[arg-type]  (the tangent of a bool)
+        closed=np.zeros((), jax.dtypes.float0),  # type: ignore[arg-type]  # the tangent of a bool
     )
 
 

@@ -133,3 +133,9 @@ def test_unknown_mode():
     q, _ = bicycle.reference_state(MB, 1.0)
     with pytest.raises(ValueError, match="mode"):
         bicycle.holonomic_residual(MB, q, mode="pedal")
+
+
+def test_state_iterations_keyword_is_deprecated_and_still_solves_the_pitch():
+    with pytest.warns(DeprecationWarning, match=r"iterations=\) is deprecated since 2026-12-17, 0.2.0"):
+        q, _ = bicycle.state(MB, roll=0.1, steer=0.2, iterations=12)
+    np.testing.assert_allclose(bicycle.holonomic_residual(MB, q), 0.0, atol=1e-12)
