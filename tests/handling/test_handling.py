@@ -119,6 +119,12 @@ def test_gradient_at_an_inadmissible_point_is_zero_and_the_peak_inf():
     assert np.isinf(float(value)) and np.all(np.asarray(gradient) == 0)
 
 
+def test_worst_peak_is_the_p_norm_of_the_peaks(benchmark_quality):
+    """Two equal peaks: (2 h^p)^(1/p) = 2^(1/p) h."""
+    worst = bikejax.worst_peak_hqm(bikejax.benchmark(), [5.0, 5.0], p=40.0)
+    assert float(worst) == pytest.approx(2 ** (1 / 40) * float(benchmark_quality.peak), rel=1e-12)
+
+
 def test_handling_runs_after_x64_was_switched_off_and_on(benchmark_quality):
     """Refused before tracing (`tests/test_hardening.py` checks every entry point), so no
     float32 program is left behind to fail once x64 is back on."""
