@@ -10,6 +10,8 @@ from conftest import REFERENCE
 
 import bikejax
 from bikejax._cli import main
+from bikejax._core.precision import Float64Error
+from bikejax._handling import quality
 
 PUBLISHED_OPTIMUM = {"c": -0.239348, "w": 1.507286, "lam": 0.678171, "rF": 0.187690}
 FREE = ("c", "w", "lam", "rF")
@@ -80,10 +82,57 @@ def test_peak_gradient_matches_central_differences_and_flags_a_batch():
 
 
 def test_bad_input_is_reported():
-    with pytest.raises(ValueError, match="speed must be finite and > 0"):
-        bikejax.rider_gains(bikejax.benchmark(), 0.0)
+    bike = bikejax.benchmark()
+    with pytest.raises(ValueError, match="rider_gains: speed must be > 0"):
+        bikejax.rider_gains(bike, 0.0)
     with pytest.raises(ValueError, match="no admissible rider gains at 1 m/s"):
-        bikejax.handling_quality(bikejax.benchmark(), 1.0)
+        bikejax.handling_quality(bike, 1.0)
+    with pytest.raises(ValueError, match=r"peak_hqm: speed must be <= 30 m/s"):
+        bikejax.peak_hqm(bike, 1e6)
+    for p in (0.0, -1.0, 0.5):
+        with pytest.raises(ValueError, match="worst_peak_hqm: p must be >= 1"):
+            bikejax.worst_peak_hqm(bike, p=p)
+    with pytest.raises(ValueError, match="worst_peak_hqm: speeds must not be empty"):
+        bikejax.worst_peak_hqm(bike, [])
+    with pytest.raises(ValueError, match="worst_peak_hqm: bike must be a single bicycle"):
+        bikejax.worst_peak_hqm(bike.replace(c=np.array([0.08, 0.09])))
+    converted, direct = bikejax.handling_bounds(bikejax.to_multibody(bike)), bikejax.handling_bounds(bike)
+    assert converted.keys() == direct.keys()
+    np.testing.assert_allclose([converted[k] for k in direct], [direct[k] for k in direct], rtol=1e-12)
+
+
+def test_no_recompile_for_numpy_speeds_or_new_frequencies(benchmark_quality):
+    programs = quality._quality._cache_size()
+    q = bikejax.handling_quality(bikejax.benchmark(), np.float64(5.0), np.linspace(0.1, 30.0, 7))
+    assert quality._quality._cache_size() == programs
+    np.testing.assert_allclose(float(q.peak), float(benchmark_quality.peak), rtol=1e-14)
+    assert q.hqm.shape == (7,)
+
+
+def test_gradient_at_an_inadmissible_point_is_zero_and_the_peak_inf():
+    bike = bikejax.benchmark()
+    x0 = jnp.array([float(getattr(bike, n)) for n in FREE])
+    peak = lambda x: bikejax.peak_hqm(bike.replace(**dict(zip(FREE, x))), 1.0)  # noqa: E731
+    value, gradient = jax.value_and_grad(peak)(x0)  # the program of the gradient test above
+    assert np.isinf(float(value)) and np.all(np.asarray(gradient) == 0)
+
+
+def test_worst_peak_is_the_p_norm_of_the_peaks(benchmark_quality):
+    """Two equal peaks: (2 h^p)^(1/p) = 2^(1/p) h."""
+    worst = bikejax.worst_peak_hqm(bikejax.benchmark(), [5.0, 5.0], p=40.0)
+    assert float(worst) == pytest.approx(2 ** (1 / 40) * float(benchmark_quality.peak), rel=1e-12)
+
+
+def test_handling_runs_after_x64_was_switched_off_and_on(benchmark_quality):
+    """Refused before tracing (`tests/test_hardening.py` checks every entry point), so no
+    float32 program is left behind to fail once x64 is back on."""
+    jax.config.update("jax_enable_x64", False)
+    try:
+        with pytest.raises(Float64Error):
+            bikejax.peak_hqm(bikejax.benchmark(), 5.0)
+    finally:
+        jax.config.update("jax_enable_x64", True)
+    assert float(bikejax.handling_quality(bikejax.benchmark(), 5.0).peak) == float(benchmark_quality.peak)
 
 
 def test_handling_level():
@@ -101,3 +150,4 @@ def test_cli_handling_prints_gains_peak_and_level(tmp_path, capsys):
     data = json.loads(out.read_text())
     assert data["gains"]["k_phi"] == pytest.approx(12.672, rel=1e-3) and data["stable"]
     assert main(["handling", "--speed", "0"]) == 2
+    assert main(["handling", "--speed", "1e6"]) == 2  # beyond the rider model's range
