@@ -11,7 +11,6 @@ The published data of Pappalardo et al. (2021) are in `bikejax.pappalardo2021`.
 """
 
 import importlib.metadata
-import warnings
 
 import jax
 
@@ -19,7 +18,11 @@ jax.config.update("jax_enable_x64", True)
 
 from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
+from ._core.batching import batch_sharding as batch_sharding  # noqa: E402
+from ._core.deprecations import Deprecation as _Deprecation  # noqa: E402
+from ._core.deprecations import warn_deprecated as _warn_deprecated  # noqa: E402
 from ._core.results import RESULTS as RESULTS  # noqa: E402
+from ._core.trajectory import Trajectory as Trajectory  # noqa: E402
 from ._handling.quality import LEVELS as LEVELS  # noqa: E402
 from ._handling.quality import HandlingQuality as HandlingQuality  # noqa: E402
 from ._handling.quality import handling_bounds as handling_bounds  # noqa: E402
@@ -31,6 +34,7 @@ from ._handling.rider import RiderGains as RiderGains  # noqa: E402
 from ._handling.rider import closed_loop_matrix as closed_loop_matrix  # noqa: E402
 from ._handling.rider import rider_gains as rider_gains  # noqa: E402
 from ._linear.canonical import canonical as canonical  # noqa: E402
+from ._linear.simulate import simulate_linear as simulate_linear  # noqa: E402
 from ._linear.stability import MODES as MODES  # noqa: E402
 from ._linear.stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
 from ._linear.stability import LinearModel as LinearModel  # noqa: E402
@@ -53,13 +57,14 @@ from ._parameters.multibody import multibody_geometry as multibody_geometry  # n
 from ._parameters.multibody import to_benchmark as to_benchmark  # noqa: E402
 from ._parameters.multibody import to_multibody as to_multibody  # noqa: E402
 from ._parameters.parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
+from ._simulate.arguments import SimulationError as SimulationError  # noqa: E402
 from ._simulate.batch import simulate_batch as simulate_batch  # noqa: E402
 from ._simulate.events import Event as Event  # noqa: E402
 from ._simulate.events import EventState as EventState  # noqa: E402
-from ._simulate.integrate import SimulationError as SimulationError  # noqa: E402
-from ._simulate.integrate import Trajectory as Trajectory  # noqa: E402
 from ._simulate.integrate import simulate as simulate  # noqa: E402
-from ._simulate.integrate import simulate_linear as simulate_linear  # noqa: E402
+from ._simulate.solvers import DOP853 as DOP853  # noqa: E402
+from ._simulate.solvers import RK4 as RK4  # noqa: E402
+from ._simulate.solvers import Tsit5 as Tsit5  # noqa: E402
 from ._studies.design import CONSTRAINTS as CONSTRAINTS  # noqa: E402
 from ._studies.design import OBJECTIVES as OBJECTIVES  # noqa: E402
 from ._studies.design import History as History  # noqa: E402
@@ -83,7 +88,6 @@ from ._studies.influence import influence_index as influence_index  # noqa: E402
 from ._studies.recovery import Recovery as Recovery  # noqa: E402
 from ._studies.recovery import recovered as recovered  # noqa: E402
 from ._studies.recovery import recovery_boundary as recovery_boundary  # noqa: E402
-from ._studies.runner import batch_sharding as batch_sharding  # noqa: E402
 from ._studies.sweep import Sweep as Sweep  # noqa: E402
 from ._studies.sweep import sweep as sweep  # noqa: E402
 from ._studies.tables import write_csv as write_csv  # noqa: E402
@@ -98,16 +102,22 @@ from ._turns.steady import hands_free_turns as hands_free_turns  # noqa: E402
 from ._turns.steady import steady_turn as steady_turn  # noqa: E402
 from ._turns.steady import steady_turn_at_speed as steady_turn_at_speed  # noqa: E402
 
-_MOVED = {name: "pappalardo2021" for name in ("FIGURE_STUDIES", "KAPPA", "TABLE7", "TABLE7_CLASSES", "classify")}
+_SINCE, _REMOVED_IN = "2026-12-17, 0.2.0", "0.3.0"
+_MOVED = {
+    name: _Deprecation(f"bikejax.{name}", f"use bikejax.pappalardo2021.{name}", _SINCE, _REMOVED_IN)
+    for name in ("FIGURE_STUDIES", "KAPPA", "TABLE7", "TABLE7_CLASSES", "classify")
+}
+_SPEARMAN = _Deprecation("bikejax.spearman", "use scipy.stats.spearmanr", _SINCE, _REMOVED_IN)
 
 
 def __getattr__(name: str):
-    """The names that moved to `bikejax.pappalardo2021` still work, with a warning."""
+    """The names that moved to `bikejax.pappalardo2021`, and `spearman`, still work until
+    0.3.0, with a `DeprecationWarning`."""
     if name in _MOVED:
-        warnings.warn(f"bikejax.{name} moved to bikejax.pappalardo2021.{name}", DeprecationWarning, stacklevel=2)
+        _warn_deprecated(_MOVED[name])
         return getattr(pappalardo2021, name)
     if name == "spearman":
-        warnings.warn("bikejax.spearman is deprecated: use scipy.stats.spearmanr", DeprecationWarning, stacklevel=2)
+        _warn_deprecated(_SPEARMAN)
         from ._studies.influence import rank_correlation
 
         return rank_correlation
@@ -116,10 +126,12 @@ def __getattr__(name: str):
 
 __all__ = [
     "CONSTRAINTS",
+    "DOP853",
     "LEVELS",
     "MODES",
     "OBJECTIVES",
     "RESULTS",
+    "RK4",
     "Benchmark",
     "CriticalSpeeds",
     "Elasticities",
@@ -140,6 +152,7 @@ __all__ = [
     "SteadyTurn",
     "Sweep",
     "Trajectory",
+    "Tsit5",
     "TurnCurve",
     "TurnRegion",
     "band_width",

@@ -119,8 +119,10 @@ PUBLIC = {
     "handling_quality", "peak_hqm", "rider_gains", "worst_peak_hqm",
     # the basin of recovery
     "Recovery", "recovered", "recovery_boundary",
-    # the adaptive integrator: user events, batched runs, the throw=True error
+    # the integrators: user events, batched runs, the throw=True error
     "Event", "EventState", "SimulationError", "simulate_batch",
+    # the solvers of simulate
+    "DOP853", "RK4", "Tsit5",
     # steady turns
     "SteadyTurn", "TurnCurve", "TurnRegion", "hands_free_turns", "steady_turn", "steady_turn_at_speed",
     "turn_eigenvalues", "turn_region",

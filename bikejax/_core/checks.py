@@ -8,6 +8,7 @@ instead (each analysis says how).
 
 from __future__ import annotations
 
+import math
 from typing import Any, Literal
 
 import jax
@@ -17,7 +18,16 @@ from jaxtyping import Array
 
 from .precision import as_float64
 
-__all__ = ["MODES", "Mode", "check_mode", "is_traced", "positive_integer", "real_array", "real_scalar"]
+__all__ = [
+    "MODES",
+    "Mode",
+    "check_mode",
+    "fixed_steps",
+    "is_traced",
+    "positive_integer",
+    "real_array",
+    "real_scalar",
+]
 
 Mode = Literal["driven", "coast"]
 """How the rear wheel turns: "driven" (its spin rate relative to the rear frame held
@@ -131,3 +141,34 @@ def positive_integer(caller: str, name: str, value: Any, *, maximum: int | None 
     if maximum is not None and value > maximum:
         raise ValueError(f"{caller}: {name} must be at most {maximum}, got {value!r}")
     return int(value)
+
+
+def fixed_steps(caller: str, t_final: Any, dt: Any, save_every: Any, max_steps: int) -> tuple[int, int]:
+    """(number of saved intervals, steps per save) of a fixed-step run: `t_final` and `dt`
+    concrete numbers (they set the static step count), `t_final` a whole multiple of `dt`
+    of at most `max_steps` steps, `save_every` a positive integer dividing them."""
+    for name, value in (("t_final", t_final), ("dt", dt)):
+        if is_traced(value) or np.ndim(value) != 0 or isinstance(value, (str, bytes, bool, np.bool_)):
+            raise ValueError(
+                f"{caller}: {name} must be a Python number with fixed steps (it sets the number of steps), "
+                f"got {value!r}"
+            )
+        if not math.isfinite(float(value)):
+            raise ValueError(f"{caller}: {name} must be finite, got {value!r}")
+    t, h = float(t_final), float(dt)
+    if h <= 0:
+        raise ValueError(f"{caller}: dt must be > 0, got {dt!r}")
+    if t <= 0:
+        raise ValueError(f"{caller}: t_final must be > 0, got {t_final!r}")
+    n = round(t / h)
+    if n > max_steps:
+        raise ValueError(
+            f"{caller}: t_final / dt = {t / h:.4g} steps exceeds max_steps = {max_steps}: "
+            "raise max_steps, take a larger dt, or integrate adaptively"
+        )
+    if n < 1 or abs(n * h - t) > 1e-9 * max(t, 1.0):
+        raise ValueError(f"{caller}: t_final must be a multiple of dt, got t_final={t_final!r}, dt={dt!r}")
+    every = positive_integer(caller, "save_every", save_every)
+    if n % every:
+        raise ValueError(f"{caller}: save_every must divide the number of steps t_final / dt = {n}, got {every}")
+    return n // every, every

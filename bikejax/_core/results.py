@@ -10,6 +10,9 @@ former string statuses keeps working.
 from __future__ import annotations
 
 import enum
+from typing import Any
+
+import jax.numpy as jnp
 
 __all__ = ["RESULTS"]
 
@@ -20,12 +23,13 @@ _MESSAGES = {
     "max_steps": "the maximum number of steps was reached before the end (raise max_steps)",
     "event": "a user event occurred and ended the run",
     "non_finite": (
-        "a value became NaN or infinite (a run: the state, its derivative or a torque; an optimization: the "
-        "objective or its gradient)"
+        "a value became NaN or infinite (a run: the state, its derivative, a torque or an event condition; an "
+        "optimization: the objective or its gradient)"
     ),
     "step_too_small": "the adaptive step size fell below its minimum (the motion is too violent or singular)",
     "converged": "the gradient norm fell below gtol",
     "stalled": "no step of 2^-30 the proposed one stayed physically valid",
+    "invalid_input": "an argument of this run was not finite or out of range (simulate_batch did not run it)",
 }
 
 
@@ -33,7 +37,8 @@ class RESULTS(enum.IntEnum):
     """Status codes; `RESULTS.<name>.message` says what happened.
 
     Runs (`simulate`): `ok`, `projection_failed`, `fallen`, `max_steps`, `event`,
-    `non_finite`, `step_too_small`. Optimizations (`optimize`): `converged`, `max_steps`,
+    `non_finite`, `step_too_small`; `invalid_input` a member of `simulate_batch` with a bad
+    argument (not run). Optimizations (`optimize`): `converged`, `max_steps`,
     `stalled`, `non_finite`. `ok` and `converged` are the successful ends.
     """
 
@@ -46,10 +51,19 @@ class RESULTS(enum.IntEnum):
     step_too_small = 6
     converged = 7
     stalled = 8
+    invalid_input = 9
 
     @property
     def message(self) -> str:
         return _MESSAGES[self.name]
+
+    @classmethod
+    def where(cls, pred: Any, result: RESULTS | Any, otherwise: RESULTS | Any) -> Any:
+        """`result` where `pred` holds, else `otherwise` (members or int32 status arrays),
+        as an int32 array: traceable, element-wise under `vmap` (diffrax's `RESULTS.where`)."""
+        return jnp.where(pred, jnp.int32(int(result)) if isinstance(result, int) else result, otherwise).astype(
+            jnp.int32
+        )
 
     @property
     def failed(self) -> bool:

@@ -194,12 +194,17 @@ def applied_forces(mb: Multibody, q: Vector24, qdot: Vector24) -> Vector24:
 
 def energy(mb: Multibody, q: Vector24, qdot: Vector24) -> Array:
     """Total energy T + U [J], U = sum m_i g Z_i (Pappalardo et al. 2021, Eq. 27)."""
-    gravity = jnp.stack([0.0, 0.0, -mb.g])
+    return parts_energy(parts(mb), mb.g, q, qdot)
+
+
+def parts_energy(p: Parts, g: ArrayLike, q: Vector24, qdot: Vector24) -> Array:
+    """`energy` from the bodies already derived (`parts`), gravity g [m/s^2]."""
+    gravity = jnp.stack([0.0, 0.0, -jnp.asarray(g, jnp.float64)])
 
     def body_energy(body, qi, vi):
         return mbd.kinetic_energy(body, qi, vi) + mbd.potential_energy(body, qi, gravity)
 
-    return jnp.sum(jax.vmap(body_energy)(parts(mb).bodies, q.reshape(4, 6), qdot.reshape(4, 6)))
+    return jnp.sum(jax.vmap(body_energy)(p.bodies, q.reshape(4, 6), qdot.reshape(4, 6)))
 
 
 def holonomic_residual(
@@ -207,8 +212,15 @@ def holonomic_residual(
 ) -> Array:
     """C(q, t) [m and rad]: 18 entries when `mode="driven"` (rear wheel spinning relative to
     the rear frame at `spin_rate` [rad/s] from angle 0 at t = 0), 17 when coasting."""
+    return parts_holonomic_residual(parts(mb), q, t, mode=mode, spin_rate=spin_rate)
+
+
+def parts_holonomic_residual(
+    p: Parts, q: Vector24, t: ArrayLike = 0.0, *, mode: Mode = "coast", spin_rate: ArrayLike = 0.0
+) -> Array:
+    """`holonomic_residual` from the bodies already derived (`parts`)."""
     _check_mode(mode)
-    return _holonomic(parts(mb), q, spin_rate * t if mode == "driven" else None)
+    return _holonomic(p, q, spin_rate * t if mode == "driven" else None)
 
 
 def velocity_constraint_matrix(mb: Multibody, q: Vector24, *, mode: Mode = "coast") -> Array:
@@ -227,7 +239,19 @@ def velocity_constraint_residual(
 ) -> Array:
     """A qdot + C_t: the time derivative of C(q, t) stacked on D(q) qdot (zero on the
     constraint manifold)."""
-    p = parts(mb)
+    return parts_velocity_constraint_residual(parts(mb), q, qdot, t, mode=mode, spin_rate=spin_rate)
+
+
+def parts_velocity_constraint_residual(
+    p: Parts,
+    q: Vector24,
+    qdot: Vector24,
+    t: ArrayLike = 0.0,
+    *,
+    mode: Mode = "coast",
+    spin_rate: ArrayLike = 0.0,
+) -> Array:
+    """`velocity_constraint_residual` from the bodies already derived (`parts`)."""
     _check_mode(mode)
     rate = spin_rate if mode == "driven" else None
     holonomic = lambda x, s: _holonomic(p, x, None if rate is None else rate * s)  # noqa: E731

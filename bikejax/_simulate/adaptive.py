@@ -26,14 +26,14 @@ import jax.numpy as jnp
 from jaxtyping import Array
 
 from .._core.results import RESULTS
-from . import events as ev
-from .field import PROJECTION_TOL, Drive, project, vector_field
-from .solvers import PIController, error_norm, interpolate, propose_step, rk_stages, step_end
-from .tableaus import Tableau
+from .._core.runge_kutta import error_norm, interpolate, rk_stages, step_end
+from .._core.tableaus import Tableau
+from .controller import PIController, propose_step
+from .field import Drive, vector_field
+from .outcome import RUNNING, select_status, step_outcome
 
 __all__ = ["Run", "integrate_adaptive"]
 
-_RUNNING = -1
 MIN_STEP = 1e-12  # [s] relative to max(1, |t|): smaller proposed steps end the run (step_too_small)
 SAVE_CHUNK = 16  # save times per scan iteration: the loop's output buffer
 
@@ -94,60 +94,33 @@ def integrate_adaptive(
         err = error_norm(tableau, c.y, y1, h, k, controller.rtol, controller.atol)
         field_ok = jnp.all(jnp.isfinite(k[0]))  # f at the (finite) current state
         accept = (err <= 1.0) & field_ok
-        t1 = jnp.where(last, t_final, c.t + h)
-        # events on the dense output before the projection (the pitch off by the local error)
-        g1 = conditions(t1, y1)
-        hit = accept & ev.triggered(c.g, g1)
-        any_hit = jnp.any(hit)
-
-        def g_at(theta):
-            return conditions(c.t + theta * h, interpolate(tableau, c.y, h, k, theta))
-
-        theta = ev.locate(g_at, c.g, g1, hit, h)
-        first = jnp.argmin(jnp.where(hit, theta, jnp.inf))
-        theta_e = jnp.where(any_hit, theta[first], 1.0)
-        t_end = jnp.where(any_hit, c.t + theta_e * h, t1)
-        y_end, gap = project(drive, t_end, jnp.where(any_hit, interpolate(tableau, c.y, h, k, theta_e), y1))
-        projected = gap <= PROJECTION_TOL
-        keep = accept & projected
-        any_hit = any_hit & projected
-
         h_next = propose_step(controller, tableau, h, jnp.where(field_ok, err, jnp.inf), c.err_prev)
         h_next = jnp.where(accept & last, c.h, h_next)  # the final, shortened step does not set the size
         too_small = ~accept & (h_next < MIN_STEP * jnp.maximum(1.0, jnp.abs(c.t)))
-        status = jnp.where(
-            ~field_ok,
-            RESULTS.non_finite,
-            jnp.where(
-                accept & ~projected,
-                RESULTS.projection_failed,
-                jnp.where(
-                    any_hit,
-                    jnp.where(first == 0, RESULTS.fallen, RESULTS.event),
-                    jnp.where(too_small, RESULTS.step_too_small, _RUNNING),
-                ),
-            ),
+        t1 = jnp.where(last, t_final, c.t + h)
+        out = step_outcome(
+            drive, tableau, conditions, c.t, c.y, h, k, t1, y1, c.g, accept, field_ok, too_small=too_small
         )
-        stopped_at = jnp.where(accept, t_end, c.t)
+        stopped = out.status != RUNNING
         return _Carry(
-            t=jnp.where(keep, t_end, c.t),
-            y=jnp.where(keep, y_end, c.y),
+            t=out.t,
+            y=out.y,
             h=h_next,
             err_prev=jnp.where(accept, jnp.maximum(err, 1e-4), c.err_prev),
-            g=jnp.where(keep, g1, c.g),
-            status=status.astype(jnp.int32),
-            event_time=jnp.where(status != _RUNNING, stopped_at, c.event_time),
-            event_index=jnp.where(any_hit, first, c.event_index).astype(jnp.int32),
+            g=out.g,
+            status=out.status,
+            event_time=jnp.where(stopped, out.stopped_at, c.event_time),
+            event_index=jnp.where(out.keep & stopped, out.first, c.event_index).astype(jnp.int32),
             steps=c.steps + accept,
             rejected=c.rejected + ~accept,
-            step_t=jnp.where(keep, c.t, c.step_t),
-            step_h=jnp.where(keep, h, c.step_h),
-            step_y=jnp.where(keep, c.y, c.step_y),
-            step_k=jnp.where(keep, k, c.step_k),
+            step_t=jnp.where(out.keep, c.t, c.step_t),
+            step_h=jnp.where(out.keep, h, c.step_h),
+            step_y=jnp.where(out.keep, c.y, c.step_y),
+            step_k=jnp.where(out.keep, k, c.step_k),
         )
 
     def running(c: _Carry) -> Array:
-        return (c.status == _RUNNING) & (c.t < t_final) & (c.steps + c.rejected < max_steps)
+        return (c.status == RUNNING) & (c.t < t_final) & (c.steps + c.rejected < max_steps)
 
     def dense(t_start: Array, h: Array, y_start: Array, k: Array, ts: Array, t_end: Array, y_end: Array) -> Array:
         """The states at the times `ts` (m,) inside the step [t_start, t_end]: by dense
@@ -182,7 +155,7 @@ def integrate_adaptive(
         h=jnp.minimum(h0, t_final),
         err_prev=jnp.ones(()),
         g=conditions(t0, y0),
-        status=jnp.asarray(_RUNNING, jnp.int32),
+        status=jnp.asarray(RUNNING, jnp.int32),
         event_time=jnp.asarray(jnp.nan),
         event_index=jnp.asarray(-1, jnp.int32),
         steps=jnp.asarray(0, jnp.int32),
@@ -199,12 +172,12 @@ def integrate_adaptive(
     padded = jnp.pad(times, (0, -n_times % SAVE_CHUNK), mode="edge").reshape(-1, SAVE_CHUNK)
     c, (ts, ys) = jax.lax.scan(chunk, init, padded)
     ts, ys = ts.reshape(-1)[: n_times - 1], ys.reshape(-1, y0.shape[0])[: n_times - 1]
-    status = jnp.where(c.status == _RUNNING, jnp.where(c.t >= t_final, RESULTS.ok, RESULTS.max_steps), c.status)
+    status = select_status([(c.status != RUNNING, c.status), (c.t >= t_final, RESULTS.ok)], RESULTS.max_steps)
     event_time = jnp.where(status == RESULTS.max_steps, c.t, c.event_time)
     return Run(
         t=ts,
         y=ys,
-        status=status.astype(jnp.int32),
+        status=status,
         event_time=jnp.where(status == RESULTS.ok, jnp.nan, event_time),
         event_index=c.event_index,
         steps=c.steps,

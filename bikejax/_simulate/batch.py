@@ -1,41 +1,69 @@
 """Many runs at once: `simulate` vmapped in chunks of one shape (one compile, bounded
-memory), placed on devices with the same `sharding=` as the sweeps, results on the host."""
+memory), placed on devices with the same `sharding=` as the sweeps, results on the host
+(`bikejax/_core/batching.py`).
+
+Every member's numbers are checked as `simulate` checks them; a member with a bad one is
+not run and comes back flagged (`RESULTS.invalid_input`, NaN samples), so that one bad
+member does not cost the batch; a bad value shared by the whole batch raises, naming it.
+"""
 
 from __future__ import annotations
 
 import functools
+import math
 from collections.abc import Callable
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec, Sharding
+from jax.sharding import Mesh, Sharding
 
+from .._core.batching import map_chunks
+from .._core.checks import fixed_steps, real_array
+from .._core.precision import as_float64, require_float64
+from .._core.results import RESULTS
+from .._core.trajectory import Trajectory
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_multibody
-from .integrate import CPU_COMPILER_OPTIONS, Trajectory, simulate
+from .deprecated import OLD_KEYWORDS, solver_from_keywords
+from .integrate import CPU_COMPILER_OPTIONS, simulate
+from .solvers import DOP853, MIN_RTOL, RK4, AdaptiveSolver, Solver
 
 __all__ = ["simulate_batch"]
 
+CALLER = "simulate_batch"
 # keyword arguments of `simulate` that may vary within a batch (traced, one value per run)
-BATCHED = (
-    "speed", "t_final", "roll", "steer", "roll_rate", "steer_rate", "rtol", "atol", "dt0", "max_steps",
-    "fall_angle", "roll_torque", "steer_torque",
-)  # fmt: skip
+BATCHED = ("roll", "steer", "roll_rate", "steer_rate", "fall_angle", "roll_torque", "steer_torque")
+
+# the rule each number must meet, as `simulate` and the solvers check it
+_RULES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
+    "speed": (np.isfinite, "finite"),
+    "t_final": (lambda x: np.isfinite(x) & (x > 0), "finite and > 0"),
+    "fall_angle": (lambda x: (x > 0) & (x < math.pi / 2), "in (0, pi/2)"),
+    "rtol": (lambda x: np.isfinite(x) & (x >= MIN_RTOL), f"finite and >= {MIN_RTOL:g}"),
+    "atol": (lambda x: np.isfinite(x) & (x > 0), "finite and > 0"),
+    "dt0": (lambda x: np.isfinite(x) & (x > 0), "finite and > 0"),
+    "max_steps": (lambda x: x >= 1, "a positive integer"),
+}
+_FINITE = (np.isfinite, "finite")
 
 
-def _run_chunk(mb: Multibody, values: dict[str, Any], times: Any, static: tuple) -> Trajectory:
-    """The vmapped runs; `times` the traced save times, or None where `static` holds the
-    number of samples as "saveat" (it sets the output shape)."""
+def _run_chunk(tree: dict[str, Any], times: Any, static: tuple) -> Trajectory:
+    """The vmapped runs of a chunk; `times` the traced save times, or None where `static`
+    holds the number of samples as "saveat" (it sets the output shape)."""
     options = dict(static)
     saveat = options.pop("saveat", times)
+    kind, fixed = options.pop("solver")
 
-    def one(mb, values):
-        values = dict(values)
-        return simulate(mb, values.pop("speed"), values.pop("t_final"), saveat=saveat, **values, **options)
+    def one(member: dict[str, Any]) -> Trajectory:
+        values = dict(member["values"])
+        if kind is RK4:
+            solver, t_final = RK4(*fixed[1:]), fixed[0]
+        else:
+            solver, t_final = kind.tree_unflatten((), member["solver"]), values.pop("t_final")
+        return simulate(member["mb"], values.pop("speed"), t_final, solver=solver, saveat=saveat, **values, **options)
 
-    return jax.vmap(one)(mb, values)
+    return jax.vmap(one)(tree)
 
 
 @functools.cache
@@ -44,20 +72,16 @@ def _compiled() -> Any:
     return jax.jit(_run_chunk, static_argnames=("static",), compiler_options=options)
 
 
-def _place(tree: Any, sharding: Sharding | None) -> Any:
-    if sharding is None:
-        return jax.tree.map(jnp.asarray, tree)
-    return jax.tree.map(lambda x: jax.make_array_from_callback(x.shape, sharding, lambda index, x=x: x[index]), tree)
-
-
-def _to_host(x: Any) -> Any:
-    if x is None:
-        return None
-    if getattr(x, "is_fully_addressable", True):
-        return np.asarray(x)
-    from jax.experimental import multihost_utils
-
-    return np.asarray(multihost_utils.process_allgather(x, tiled=True))
+def _valid(name: str, array: np.ndarray, fall_angle: np.ndarray) -> np.ndarray:
+    """Which members of `array` meet the rule of `name` (ValueError if a shared value does not)."""
+    rule, text = _RULES.get(name, _FINITE)
+    ok = np.asarray(rule(array))
+    if name == "roll":
+        ok = ok & (np.abs(array) < fall_angle)
+        text = "finite with |roll| < fall_angle"
+    if np.ndim(ok) == 0 and not ok:
+        raise ValueError(f"{CALLER}: {name} must be {text}, got {array.item()!r}")
+    return ok
 
 
 def simulate_batch(
@@ -65,65 +89,109 @@ def simulate_batch(
     speed: Any,
     t_final: Any,
     *,
+    solver: Solver | None = None,
     chunk_size: int | None = 1024,
     sharding: Sharding | Mesh | None = None,
     progress: Callable[[int, int], None] | None = None,
     **kwargs: Any,
 ) -> Trajectory:
-    """Adaptive `simulate` runs of a batch: every number among `speed`, `t_final`, `roll`,
-    `steer`, `roll_rate`, `steer_rate`, `rtol`, `atol`, `dt0`, `max_steps`, `fall_angle`
-    and numeric `roll_torque`, `steer_torque` may be an array with one value per run, and
-    `mb` may have array leaves (a batch of bicycles); scalars are shared. The other keyword
-    arguments of `simulate` (mode, method, saveat, events, torque functions, diagnostics)
-    are common to the batch.
+    """`simulate` runs of a batch: `speed`, `t_final`, `roll`, `steer`, `roll_rate`,
+    `steer_rate`, `fall_angle`, numeric `roll_torque`, `steer_torque` and the numbers of an
+    adaptive `solver` (`DOP853(rtol=np.array([...]))`) may be 1-d arrays with one value per
+    run, and `mb` may have array leaves (a batch of bicycles); scalars are shared. The
+    other keyword arguments of `simulate` (mode, saveat, events, torque functions,
+    diagnostics) are common to the batch. Every solver works; with `RK4`, `t_final` is one
+    number (it sets the step count).
 
     The runs go in chunks of `chunk_size` (the last one padded with copies of the first
     run), so that memory stays bounded and every chunk uses one compiled program; each
     chunk is placed with `sharding` (a `Sharding`, e.g. `batch_sharding()`, or a `Mesh`:
     the batch is split over its first axis; padded to a multiple of its devices).
     `progress(done, total)` is called after each chunk. Returns a `Trajectory` of NumPy
-    arrays on the host with a leading batch axis; every run has its own status.
+    arrays on the host with a leading batch axis; every run has its own status. A member
+    with a NaN, infinite or out-of-range number (or bicycle parameter) is not run: its
+    status is `RESULTS.invalid_input` and its samples are NaN.
     """
-    if kwargs.get("dt") is not None:
-        raise ValueError("simulate_batch runs the adaptive integrator: leave dt out (or vmap simulate with dt=)")
+    require_float64(CALLER)
+    old = {k: kwargs.pop(k) for k in OLD_KEYWORDS if k in kwargs}
+    solver = solver_from_keywords(CALLER, solver, (), old)
+    solver = DOP853() if solver is None else solver
+    if not isinstance(solver, (AdaptiveSolver, RK4)):
+        raise ValueError(f"{CALLER}: solver must be bikejax.DOP853(...), bikejax.Tsit5(...) or bikejax.RK4(...)")
     if kwargs.get("throw"):
-        raise ValueError("simulate_batch: throw=True is not supported; check the statuses")
-    if isinstance(sharding, Mesh):
-        sharding = NamedSharding(sharding, PartitionSpec(sharding.axis_names[0]))
-    mb = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), as_multibody(mb))
-    batched = {"speed": speed, "t_final": t_final}
-    batched |= {k: kwargs.pop(k) for k in BATCHED if k in kwargs and not callable(kwargs[k]) and kwargs[k] is not None}
-    batched = {k: np.asarray(v, dtype=np.float64 if k != "max_steps" else np.int64) for k, v in batched.items()}
-    saveat = kwargs.pop("saveat", None)
-    if isinstance(saveat, (int, np.integer)):  # a number of samples sets the output shape: static
-        kwargs["saveat"], saveat = int(saveat), None
-    elif saveat is not None:  # save times are traced
-        saveat = np.asarray(saveat, dtype=np.float64)
-    sizes = {k: v.shape[0] for k, v in batched.items() if v.ndim}
+        raise ValueError(f"{CALLER}: throw=True is not supported; check the statuses")
+    mb = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), as_float64(as_multibody(mb), f"{CALLER}: mb"))
+    numbers = {"speed": speed, "t_final": t_final}
+    numbers |= {k: kwargs.pop(k) for k in BATCHED if k in kwargs and not callable(kwargs[k]) and kwargs[k] is not None}
+    if isinstance(solver, RK4):
+        if np.ndim(t_final):
+            raise ValueError(f"{CALLER}: with RK4, t_final sets the number of steps: one value for the batch")
+        if kwargs.get("saveat") is not None:
+            raise ValueError(f"{CALLER}: saveat is for the adaptive solvers; RK4 saves every save_every-th step")
+        fixed_steps(CALLER, t_final, solver.dt, solver.save_every, solver.max_steps)
+        fixed = (float(numbers.pop("t_final")), float(solver.dt), solver.save_every, solver.unroll, solver.max_steps)
+        leaves: dict[str, Any] = {}
+    else:
+        fixed = ()
+        leaves = dict(zip(solver._leaves, solver.tree_flatten()[0]))
+    arrays = {k: np.asarray(real_array(CALLER, k, v, check_values=False)) for k, v in (numbers | leaves).items()}
+    sizes = {k: v.shape[0] for k, v in arrays.items() if v.ndim}
     sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(mb.names(), jax.tree.leaves(mb)) if np.ndim(v)}
-    if any(np.ndim(v) > 1 for v in batched.values()):
-        raise ValueError("simulate_batch: batched arguments must be 1-d, one value per run")
+    if any(v.ndim > 1 for v in arrays.values()) or any(np.ndim(v) > 1 for v in jax.tree.leaves(mb)):
+        raise ValueError(f"{CALLER}: batched arguments must be 1-d, one value per run")
     if len(set(sizes.values())) > 1:
-        raise ValueError(f"simulate_batch: batched arguments disagree in length: {sizes}")
+        raise ValueError(f"{CALLER}: batched arguments disagree in length: {sizes}")
     n = next(iter(sizes.values()), 1)
-    batched = {k: np.broadcast_to(v, (n,)) for k, v in batched.items()}
-    mb = jax.tree.map(lambda x: np.broadcast_to(x, (n,)), mb)
-    multiple = 1 if sharding is None else sharding.num_devices
-    size = n if chunk_size is None else min(n, int(chunk_size))
-    if size < 1:
-        raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
-    size = -(-size // multiple) * multiple
-    n_chunks = -(-n // size)
-    pad = lambda x: np.concatenate([x, np.repeat(x[:1], n_chunks * size - n, axis=0)])  # noqa: E731
-    batched, mb = jax.tree.map(pad, batched), jax.tree.map(pad, mb)
+    valid = np.ones(n, bool)
+    fall_angle = arrays.get("fall_angle", np.asarray(math.pi / 3))
+    for name, array in arrays.items():
+        valid &= _valid(name, array, fall_angle)
+    for name, leaf in zip(mb.names(), jax.tree.leaves(mb)):
+        valid &= _valid(f"mb.{name}", leaf, fall_angle)
+    if n and not valid.any():
+        raise ValueError(f"{CALLER}: no member has valid arguments (each number must be finite and in range)")
+    first = int(np.argmax(valid)) if n else 0
+
+    def members(x: np.ndarray) -> np.ndarray:  # one value per run; the invalid ones replaced by a valid member's
+        x = np.broadcast_to(x, (n,))
+        return np.where(valid, x, x[first]) if n else x
+
+    arrays = {k: members(v) for k, v in arrays.items()}
+    if "max_steps" in arrays:
+        arrays["max_steps"] = np.minimum(arrays["max_steps"], 2**31 - 1).astype(np.int64)
+    tree = {
+        "mb": jax.tree.map(members, mb),
+        "values": {k: v for k, v in arrays.items() if k not in leaves},
+        "solver": tuple(arrays[k] for k in leaves),
+    }
+    saveat = kwargs.pop("saveat", None)
+    times = None
+    if isinstance(saveat, (int, np.integer)):  # a number of samples sets the output shape: static
+        kwargs["saveat"] = int(saveat)
+    elif saveat is not None:  # save times are traced
+        times = np.asarray(saveat, dtype=np.float64)
+    kwargs["solver"] = (type(solver), fixed)
     static = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in kwargs.items()))
-    parts = []
-    for k in range(n_chunks):
-        chunk = slice(k * size, (k + 1) * size)
-        values = _place({key: v[chunk] for key, v in batched.items()}, sharding)
-        bikes = _place(jax.tree.map(lambda x, chunk=chunk: x[chunk], mb), sharding)
-        run = _compiled()(bikes, values, saveat, static=static)
-        parts.append(jax.tree.map(_to_host, run))
-        if progress is not None:
-            progress(min((k + 1) * size, n), n)
-    return jax.tree.map(lambda *x: np.concatenate(x)[:n], *parts)
+    run = functools.partial(_compiled(), times=times, static=static)
+    out = map_chunks(CALLER, run, tree, chunk_size=chunk_size, sharding=sharding, progress=progress)
+    if valid.all():
+        return out
+    return _flag(out, valid)
+
+
+def _flag(run: Trajectory, valid: np.ndarray) -> Trajectory:
+    """The members not run: status `invalid_input`, NaN samples and event time, no steps."""
+
+    def flag(x: Any) -> Any:
+        if x is None:
+            return None
+        mask = valid.reshape(-1, *([1] * (x.ndim - 1)))
+        return np.where(mask, x, np.nan) if np.issubdtype(x.dtype, np.floating) else x
+
+    out = jax.tree.map(flag, run, is_leaf=lambda x: x is None)
+    return out._replace(
+        status=np.where(valid, run.status, np.int32(RESULTS.invalid_input)),
+        event_index=np.where(valid, run.event_index, -1),
+        steps=np.where(valid, run.steps, 0),
+        rejected=np.where(valid, run.rejected, 0),
+    )

@@ -3,12 +3,9 @@ projection after a step, and the initial state.
 
 The state is an array `y = (x, y, yaw, lean, steer, pitch, rear_spin, front_spin,
 lean_rate, steer_rate[, rear_spin_rate])` (`reduced`'s partitioned coordinates).
-Torques: `roll_torque` acts between the ground and the rear frame about the roll (lean)
+Torques (`bikejax/_core/torques.py`): `roll_torque` acts between the ground and the rear frame about the roll (lean)
 coordinate, `steer_torque` between the rear and front frames about the steer axis
-(Meijaard's T_phi, T_delta). Each is None (zero), a number (traced: changing it does not
-recompile) or a function `f(t, x)` of time [s] and `x = (roll, steer, roll_rate,
-steer_rate)` returning a real scalar [N m] (static: a new function compiles anew; its
-output is checked when traced).
+(Meijaard's T_phi, T_delta).
 """
 
 from __future__ import annotations
@@ -20,11 +17,12 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
+from .._core.checks import Mode
+from .._core.torques import torque_value
 from .._multibody import reduced as reduced
 
 __all__ = ["Drive", "initial_state", "observed", "project", "vector_field"]
 
-Mode = reduced.Mode  # "driven" or "coast"
 
 NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
 INITIAL_NEWTON = 6  # rounds of NEWTON iterations from pitch 0 for the initial conditions (a loop: one trace)
@@ -45,25 +43,6 @@ class Drive(NamedTuple):
 def observed(y: Array) -> Array:
     """`x = (roll, steer, roll_rate, steer_rate)`: what torque functions see."""
     return jnp.stack([y[reduced.LEAN], y[reduced.STEER], y[reduced.LEAN_RATE], y[reduced.STEER_RATE]])
-
-
-def torque_value(name: str, spec: Any, value: Array, t: Array, x: Array) -> Array:
-    """A torque [N m]: `spec` "constant" (the traced `value`) or f(t, x), whose output is
-    checked here, at trace time: a real scalar (a number or a 0-d array)."""
-    if not callable(spec):
-        return value
-    out = spec(t, x)
-    if isinstance(out, (str, bytes)) or out is None:
-        raise TypeError(f"{name}: the torque function must return a real scalar [N m], got {out!r}")
-    try:
-        array = jnp.asarray(out)
-    except TypeError:
-        raise TypeError(f"{name}: the torque function must return a real scalar [N m], got {out!r}") from None
-    if array.shape != ():
-        raise ValueError(f"{name}: the torque function must return a scalar, got shape {array.shape}")
-    if not (jnp.issubdtype(array.dtype, jnp.floating) or jnp.issubdtype(array.dtype, jnp.integer)):
-        raise TypeError(f"{name}: the torque function must return a real number, got dtype {array.dtype}")
-    return array.astype(jnp.float64)
 
 
 def vector_field(drive: Drive) -> Callable[[Array, Array], Array]:

@@ -1,101 +1,173 @@
-"""Explicit Runge-Kutta steps, their error norms and dense output, and the PI step-size
-controller (method: `docs/integrator.md`).
+"""The integrators of `simulate` as objects, in the style of diffrax's solvers.
 
-Everything here acts on a state array `y` (n,) and a right-hand side `f(t, y) -> (n,)`,
-and runs under `jit`, `vmap` and forward-mode differentiation. The stages are one
-`lax.scan` over the rows of the tableau, so the right-hand side is traced (and compiled)
-once per method, whatever its number of stages.
+* `DOP853(rtol, atol, dt0, max_steps)` (the default) and `Tsit5(...)`: adaptive embedded
+  Runge-Kutta pairs (Dormand-Prince 8(5,3), Tsitouras 5(4)) under a PI step-size
+  controller, output at any times by dense output (`saveat`);
+* `RK4(dt, save_every, unroll, max_steps)`: classical RK4 at a fixed step in `lax.scan`,
+  reverse-mode differentiable; the samples are every `save_every`-th step.
+
+Each is a pytree: its numbers (`rtol`, `atol`, `dt0`, `max_steps`; RK4's `dt`) are leaves,
+traced in the compiled run, so changing them does not recompile (RK4's step count,
+`t_final / dt`, is static: `dt` and `t_final` must then be concrete numbers); RK4's
+`save_every`, `unroll` and `max_steps` are static. Arguments are checked at construction
+(concrete values; traced ones pass, and a batch flags bad members). A leaf may be an array
+with one value per run for `simulate_batch`. Method and measurements: `docs/integrator.md`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array
+import numpy as np
 
-from .tableaus import Tableau
+from .._core.checks import is_traced, positive_integer, real_array
+from .._core.tableaus import DOP853 as DOP853_TABLEAU
+from .._core.tableaus import TSIT5 as TSIT5_TABLEAU
+from .._core.tableaus import Tableau
 
-__all__ = ["PIController", "error_norm", "interpolate", "propose_step", "rk_stages"]
+__all__ = ["DEFAULT_MAX_STEPS", "DOP853", "MIN_RTOL", "RK4", "AdaptiveSolver", "Solver", "Tsit5"]
 
-RHS = Callable[[Array, Array], Array]
-
-
-def _combine(weights: Array, k: Array) -> Array:
-    """sum_i weights_i k_i, as a fused multiply-add (a tiny `dot` is slow under vmap on the CPU)."""
-    return jnp.sum(weights[:, None] * k, axis=0)
-
-
-def rk_stages(rhs: RHS, tableau: Tableau, t: Array, y: Array, h: Array) -> Array:
-    """The stage derivatives k (s, n) of one step of size h from (t, y)."""
-    a, c = jnp.asarray(tableau.a), jnp.asarray(tableau.c)
-
-    def stage(k, row):
-        i, a_i, c_i = row
-        k_i = rhs(t + c_i * h, y + h * _combine(a_i, k))
-        return k.at[i].set(k_i), None
-
-    k0 = jnp.zeros((len(tableau.c), y.shape[0]), y.dtype)
-    k, _ = jax.lax.scan(stage, k0, (jnp.arange(len(tableau.c)), a, c))
-    return k
+DEFAULT_MAX_STEPS = 1_000_000
+MIN_RTOL = 1e-14  # float64 round-off: tighter tolerances cannot be met
 
 
-def step_end(tableau: Tableau, y: Array, h: Array, k: Array) -> Array:
-    """The propagated solution y0 + h sum b_i k_i."""
-    return y + h * _combine(jnp.asarray(tableau.b), k)
+def _max_steps(caller: str, value: Any) -> Any:
+    """A positive integer (or an integer array of them, or traced)."""
+    if is_traced(value):
+        return value
+    array = np.asarray(value)
+    if array.ndim == 0:
+        return positive_integer(caller, "max_steps", value)
+    if array.dtype == np.bool_ or not np.issubdtype(array.dtype, np.integer) or not np.all(array >= 1):
+        raise ValueError(f"{caller}: max_steps must be positive integers, got {value!r}")
+    return array
 
 
-def error_norm(tableau: Tableau, y0: Array, y1: Array, h: Array, k: Array, rtol: Array, atol: Array) -> Array:
-    """The scaled local error (accept the step when <= 1): the RMS norm of the error
-    estimate over `atol + rtol max(|y0|, |y1|)` (Hairer et al., *Solving ODEs I*, II.4);
-    for DOP853 Hairer's blend of its fifth- and third-order estimates (II.10). NaN or inf
-    anywhere gives inf (a rejected step)."""
-    scale = atol + rtol * jnp.maximum(jnp.abs(y0), jnp.abs(y1))
-    err = h * _combine(jnp.asarray(tableau.e), k) / scale
-    if tableau.e3 is None:
-        norm = jnp.sqrt(jnp.mean(err**2))
-    else:
-        err3 = h * _combine(jnp.asarray(tableau.e3), k) / scale
-        e5, e3 = jnp.sum(err**2), jnp.sum(err3**2)
-        denominator = e5 + 0.01 * e3
-        safe = jnp.where(denominator > 0, denominator, 1.0)
-        norm = jnp.where(denominator > 0, e5 / jnp.sqrt(safe * y0.shape[0]), 0.0)
-    finite = jnp.isfinite(norm) & jnp.all(jnp.isfinite(y1))
-    return jnp.where(finite, norm, jnp.inf)
+class Solver:
+    """The base of the solver objects: named fields, frozen, a pytree of the `_leaves`
+    (traced) with the `_static` fields as its structure."""
+
+    _leaves: ClassVar[tuple[str, ...]] = ()
+    _static: ClassVar[tuple[str, ...]] = ()
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        raise AttributeError(f"{type(self).__name__} is immutable: make a new one")
+
+    def _set(self, **fields: Any) -> None:
+        for name, value in fields.items():
+            object.__setattr__(self, name, value)
+
+    def tree_flatten(self) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+        return tuple(getattr(self, n) for n in self._leaves), tuple(getattr(self, n) for n in self._static)
+
+    @classmethod
+    def tree_unflatten(cls, static: tuple[Any, ...], leaves: tuple[Any, ...]) -> Any:
+        new = object.__new__(cls)  # no checks: the leaves may be tracers or placeholders
+        new._set(**dict(zip(cls._leaves, leaves)), **dict(zip(cls._static, static)))
+        return new
+
+    def replace(self, **changes: Any) -> Any:
+        """A copy with some fields changed (checked as at construction)."""
+        fields = {n: getattr(self, n) for n in (*self._leaves, *self._static)}
+        return type(self)(**(fields | changes))
+
+    def __repr__(self) -> str:
+        def show(value: Any) -> str:
+            if is_traced(value) or np.ndim(value) or not hasattr(value, "item"):
+                return repr(value)
+            return repr(value.item())
+
+        fields = ", ".join(f"{n}={show(getattr(self, n))}" for n in (*self._leaves, *self._static))
+        return f"{type(self).__name__}({fields})"
 
 
-def interpolate(tableau: Tableau, y0: Array, h: Array, k: Array, theta: Array) -> Array:
-    """The dense output y(t0 + theta h), 0 <= theta <= 1, of a step (`Tableau.p`)."""
-    p = jnp.asarray(tableau.p)
-    powers = theta ** jnp.arange(1, p.shape[1] + 1)
-    return y0 + h * _combine(jnp.sum(p * powers, axis=1), k)
+class AdaptiveSolver(Solver):
+    """An embedded Runge-Kutta pair with error control (`DOP853`, `Tsit5`).
+
+    `rtol`, `atol`: the tolerances on every state component (the scaled error norm of
+    Hairer et al., `docs/integrator.md`; `rtol >= 1e-14`, `atol > 0`); `dt0` [s] the first
+    step to try; `max_steps` the most steps, accepted and rejected (the run stops with
+    `RESULTS.max_steps`)."""
+
+    tableau: ClassVar[Tableau]
+    _leaves = ("rtol", "atol", "dt0", "max_steps")
+    rtol: Any
+    atol: Any
+    dt0: Any
+    max_steps: Any
+
+    def __init__(self, rtol: Any = 1e-8, atol: Any = 1e-10, dt0: Any = 1e-2, max_steps: Any = DEFAULT_MAX_STEPS):
+        caller = type(self).__name__
+        rtol = real_array(caller, "rtol", rtol, positive=True)
+        if not is_traced(rtol) and not np.all(np.asarray(rtol) >= MIN_RTOL):
+            raise ValueError(f"{caller}: rtol must be >= {MIN_RTOL:g} (float64 round-off), got {rtol!r}")
+        self._set(
+            rtol=rtol,
+            atol=real_array(caller, "atol", atol, positive=True),
+            dt0=real_array(caller, "dt0", dt0, positive=True),
+            max_steps=_max_steps(caller, max_steps),
+        )
+
+    def as_arrays(self) -> Any:
+        """A copy with float64 tolerances and first step and an int32 `max_steps` (clipped)."""
+        steps = self.max_steps
+        steps = steps if is_traced(steps) else np.minimum(np.asarray(steps, np.int64), 2**31 - 1)
+        floats = (jnp.asarray(x, jnp.float64) for x in (self.rtol, self.atol, self.dt0))
+        return self.tree_unflatten((), (*floats, jnp.asarray(steps, jnp.int32)))
 
 
-class PIController(NamedTuple):
-    """A PI step-size controller (Gustafsson; Hairer and Wanner, *Solving ODEs II*, IV.2):
-    after a step with scaled error `err`, the next step is `h * safety * err^(-(pcoeff +
-    icoeff) / k) * err_prev^(pcoeff / k)`, the factor clipped to [factor_min, factor_max]
-    (at most 1 after a rejection), k the tableau's `order`. Fields may be traced."""
+@jax.tree_util.register_pytree_node_class
+class DOP853(AdaptiveSolver):
+    """Dormand-Prince 8(5,3) (Hairer et al., *Solving ODEs I*, II.10) with its seventh-order
+    dense output: the default, the cheapest of the pairs at every rtol from 1e-6 down
+    (`docs/integrator.md`). Fields as `AdaptiveSolver`.
 
-    rtol: Array
-    atol: Array
-    pcoeff: float = 0.4
-    icoeff: float = 0.3
-    safety: float = 0.9
-    factor_min: float = 0.2
-    factor_max: float = 10.0
+    !!! example
+        >>> import bikejax
+        >>> bikejax.DOP853(rtol=1e-10, atol=1e-12).rtol.item()
+        1e-10
+    """
+
+    tableau = DOP853_TABLEAU
 
 
-def propose_step(controller: PIController, tableau: Tableau, h: Array, err: Array, err_prev: Array) -> Array:
-    """The next step size after a step of size h with scaled error err (accepted when
-    err <= 1); `err_prev` the error of the last accepted step (1 at the start)."""
-    k = tableau.order
-    safe = jnp.maximum(err, 1e-10)  # a zero error would ask for an infinite step
-    factor = controller.safety * safe ** (-(controller.pcoeff + controller.icoeff) / k)
-    factor = factor * jnp.maximum(err_prev, 1e-10) ** (controller.pcoeff / k)
-    factor = jnp.clip(factor, controller.factor_min, controller.factor_max)
-    factor = jnp.where(err <= 1.0, factor, jnp.minimum(factor, 1.0))
-    factor = jnp.where(jnp.isfinite(err), factor, controller.factor_min)
-    return h * factor
+@jax.tree_util.register_pytree_node_class
+class Tsit5(AdaptiveSolver):
+    """Tsitouras 5(4) (Tsitouras 2011) with its fifth-order dense output: for loose
+    tolerances (rtol about 1e-5 and above). Fields as `AdaptiveSolver`."""
+
+    tableau = TSIT5_TABLEAU
+
+
+@jax.tree_util.register_pytree_node_class
+class RK4(Solver):
+    """Classical fourth-order Runge-Kutta at the fixed step `dt` [s], with its third-order
+    continuous extension for events.
+
+    `t_final` must be a whole multiple of `dt` and both concrete (they set the static step
+    count, at most `max_steps`); the run saves t = 0 and every `save_every`-th step's end;
+    `unroll` is the scan's unroll. Forward- and reverse-mode differentiable.
+
+    !!! example
+        >>> import bikejax
+        >>> bikejax.RK4(dt=1e-3, save_every=10)
+        RK4(dt=0.001, save_every=10, unroll=1, max_steps=1000000)
+    """
+
+    _leaves = ("dt",)
+    _static = ("save_every", "unroll", "max_steps")
+    dt: Any
+    save_every: int
+    unroll: int
+    max_steps: int
+
+    def __init__(self, dt: Any, save_every: int = 1, unroll: int = 1, max_steps: int = DEFAULT_MAX_STEPS):
+        caller = "RK4"
+        self._set(
+            dt=real_array(caller, "dt", dt, positive=True),
+            save_every=positive_integer(caller, "save_every", save_every),
+            unroll=positive_integer(caller, "unroll", unroll),
+            max_steps=positive_integer(caller, "max_steps", max_steps),
+        )

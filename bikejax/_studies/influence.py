@@ -112,7 +112,9 @@ def influence_index(
     base = base_row(mb)
     rows = np.tile(base, (len(names), kappa.size, 1))
     rows[np.arange(len(names)), :, columns] = base[columns][:, None] * kappa[None, :]
-    out = run_variants(type(mb), rows.reshape(-1, base.size), None, sharding, chunk_size, progress)
+    out = run_variants(
+        type(mb), rows.reshape(-1, base.size), None, sharding, chunk_size, progress, caller="influence_index"
+    )
     shaped = {k: v.reshape(len(names), kappa.size) for k, v in out.items()}
     width = band_width(shaped["weave"], shaped["capsize"], shaped["valid"], shaped["stable"])
     n_valid = np.sum(shaped["valid"], axis=1)

@@ -3,14 +3,15 @@
 from __future__ import annotations
 
 import functools
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec, Sharding
+from jax.sharding import Mesh, Sharding
 from jaxtyping import Array, ArrayLike
 
+from .._core.batching import map_chunks
 from .._linear.stability import critical_speeds, eigenvalues
 from .._parameters.multibody import as_benchmark
 from .variants import is_valid, unchecked
@@ -45,27 +46,6 @@ def evaluate_rows(kind: type, rows: Array, speeds: Array | None) -> dict[str, Ar
     return jax.vmap(lambda row: evaluate_variant(kind, row, speeds))(rows)
 
 
-def batch_sharding(devices: Sequence[jax.Device] | None = None) -> NamedSharding:
-    """A sharding of the variant batch over `devices` (default: all devices, over every
-    host under `jax.distributed`): `Mesh(devices, ("batch",))`, `PartitionSpec("batch")`."""
-    mesh = Mesh(np.asarray(jax.devices() if devices is None else devices), ("batch",))
-    return NamedSharding(mesh, PartitionSpec("batch"))
-
-
-def as_sharding(sharding: Sharding | Mesh | None) -> Sharding | None:
-    if isinstance(sharding, Mesh):
-        return NamedSharding(sharding, PartitionSpec(sharding.axis_names[0]))
-    return sharding
-
-
-def to_host(x: Array) -> np.ndarray:
-    if getattr(x, "is_fully_addressable", True):
-        return np.asarray(x)
-    from jax.experimental import multihost_utils
-
-    return np.asarray(multihost_utils.process_allgather(x, tiled=True))
-
-
 def run_variants(
     kind: type,
     rows: np.ndarray,
@@ -73,29 +53,14 @@ def run_variants(
     sharding: Sharding | Mesh | None,
     chunk_size: int | None,
     progress: Callable[[int, int], None] | None,
+    *,
+    caller: str = "sweep",
 ) -> dict[str, np.ndarray]:
     """Evaluate every row in chunks of one shape (one compilation), padded with copies of
-    the first row to a multiple of the device count, placed with `sharding`."""
-    sharding = as_sharding(sharding)
-    n = rows.shape[0]
-    if n == 0:
-        raise ValueError("nothing to evaluate: no variants (empty values)")
-    if chunk_size is not None and (isinstance(chunk_size, bool) or int(chunk_size) != chunk_size or chunk_size < 1):
-        raise ValueError(f"chunk_size must be a positive integer or None, got {chunk_size!r}")
-    multiple = 1 if sharding is None else sharding.num_devices
-    size = n if chunk_size is None else min(n, int(chunk_size))
-    size = -(-size // multiple) * multiple
-    n_chunks = -(-n // size)
-    padded = np.concatenate([rows, np.repeat(rows[:1], n_chunks * size - n, axis=0)])
+    the first row to a multiple of the device count, placed with `sharding`
+    (`bikejax/_core/batching.py`)."""
     grid_speeds = None if speeds is None else jnp.atleast_1d(jnp.asarray(speeds, dtype=jnp.float64))
-    parts = []
-    for k in range(n_chunks):
-        chunk = padded[k * size : (k + 1) * size]
-        if sharding is None:
-            placed = jnp.asarray(chunk)
-        else:
-            placed = jax.make_array_from_callback(chunk.shape, sharding, lambda index, c=chunk: c[index])
-        parts.append({key: to_host(v) for key, v in evaluate_rows(kind, placed, grid_speeds).items()})
-        if progress is not None:
-            progress(min((k + 1) * size, n), n)
-    return {key: np.concatenate([p[key] for p in parts])[:n] for key in parts[0]}
+    return map_chunks(
+        caller, lambda chunk: evaluate_rows(kind, chunk, grid_speeds), rows, chunk_size=chunk_size,
+        sharding=sharding, progress=progress,
+    )  # fmt: skip

@@ -1,0 +1,62 @@
+"""The output of a run: one row per saved sample, for the multibody runs (`simulate`) and
+the linear model's (`simulate_linear`) alike."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+from jaxtyping import Array
+
+from .results import RESULTS
+
+__all__ = ["Trajectory"]
+
+
+class Trajectory(NamedTuple):
+    """A simulated run, one row per saved sample (leading batch axes under vmap).
+
+    Fields: `t` [s]; `q`, `qdot` the 24 coordinates and velocities of `bicycle` (for
+    `simulate_linear`: (roll, steer) and their rates); `roll`, `steer` [rad] and
+    `roll_rate`, `steer_rate` [rad/s] (Meijaard's convention); `speed` [m/s] forward speed
+    of the rear wheel centre along the heading; `heading` [rad] rear frame yaw, positive
+    turning right; `rear_contact`, `front_contact` (n, 2) [m] contact points in the
+    global X (forward), Y (left) axes; `constraint_residual` max |C| and |A q' + C_t| over
+    every constraint (`bicycle` residual functions; 0 for the linear model); `energy` [J]
+    T + U (NaN for the linear model); `status` a `RESULTS` value; `event_time` [s] the
+    located time of an event or fall, or the time of the last state before a failure (NaN
+    when ok); `event_index` the user event that ended the run (its index in `events`, else
+    -1); `steps`, `rejected` accepted and rejected steps. With `diagnostics=False`, `q`,
+    `qdot`, `front_contact`, `constraint_residual` and `energy` are None. A run that
+    stopped early repeats its final state (and time) in the later samples.
+    """
+
+    t: Array
+    q: Array | None
+    qdot: Array | None
+    roll: Array
+    steer: Array
+    roll_rate: Array
+    steer_rate: Array
+    speed: Array
+    heading: Array
+    rear_contact: Array
+    front_contact: Array | None
+    constraint_residual: Array | None
+    energy: Array | None
+    status: Array
+    event_time: Array
+    event_index: Array
+    steps: Array
+    rejected: Array
+
+    @property
+    def result(self) -> RESULTS:
+        """The status as a `RESULTS` member (unbatched trajectories only)."""
+        return RESULTS(int(self.status))
+
+    @property
+    def message(self) -> str:
+        """What the status means, with the event time (unbatched trajectories only)."""
+        result = self.result
+        when = "" if result == RESULTS.ok else f" at t = {float(self.event_time):.6g} s"
+        return f"{result.name}{when}: {result.message}"

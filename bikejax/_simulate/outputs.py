@@ -1,0 +1,81 @@
+"""The per-sample outputs of a multibody run: Meijaard's angles, the speed, heading and
+contact paths, and with the diagnostics the 24 coordinates, the constraint residual and
+the energy.
+
+The bodies (`bicycle.parts`) are derived once per run and passed down to every sample's
+diagnostics (they depend on the bicycle only). Conventions: `bikejax/_simulate/integrate.py`.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from .._core.results import RESULTS
+from .._core.trajectory import Trajectory
+from .._multibody import bicycle as bicycle
+from .._multibody import bodies as mbd
+from .._multibody import reduced as reduced
+from .adaptive import Run
+from .field import Drive, project
+
+__all__ = ["coordinates", "trajectory"]
+
+DIAGNOSTICS_CHUNK = 512  # samples per chunk of the per-sample outputs (bounded memory)
+_EZ = np.array([0.0, 0.0, 1.0])
+
+
+def coordinates(r: reduced.Rig, y: Array, spin_rate: Array, mode: str) -> tuple[Array, Array]:
+    """(q, q') (24 + 24) of a state y (an array), consistent with every constraint but the
+    front contact height, which the pitch of y satisfies."""
+    pdot = reduced.rates(r, tuple(y[i] for i in range(y.shape[0])), spin_rate, mode)
+    return jax.jvp(lambda p: reduced.coordinates(r, p), (y[:8],), (pdot,))
+
+
+def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Array) -> dict[str, Array]:
+    """One sample's outputs (mapped over the saved samples by the caller); with `parts`
+    (the diagnostics) the state is projected first (dense output lies off the constraint
+    by the local error); without, only the pitch would change, which no output shows."""
+    if parts is not None:
+        y, _ = project(drive, t, y)
+    r, mode, spin_rate = drive.rig, drive.mode, drive.spin_rate
+    pdot = reduced.rates(r, tuple(y[i] for i in range(y.shape[0])), spin_rate, mode)
+    yaw = y[reduced.YAW]
+    # the rear wheel centre's velocity along the heading: the contact's, plus the lean's lift turning with the yaw
+    lean = y[reduced.LEAN]
+    rolling = r.radii[0] * (pdot[reduced.PITCH] + pdot[reduced.REAR_SPIN] + pdot[reduced.YAW] * jnp.sin(lean))
+    out = dict(
+        roll=y[reduced.LEAN], steer=y[reduced.STEER], roll_rate=y[reduced.LEAN_RATE],
+        steer_rate=y[reduced.STEER_RATE], speed=rolling, heading=-yaw, rear_contact=y[:2],
+    )  # fmt: skip
+    if parts is not None:
+        q, qdot = coordinates(r, y, spin_rate, mode)
+        front_wheel = bicycle.body(parts, 3)
+        front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ _EZ, r.radii[1], _EZ)
+        drive_args = dict(mode=mode, spin_rate=spin_rate)
+        residual = jnp.maximum(
+            jnp.max(jnp.abs(bicycle.parts_holonomic_residual(parts, q, t, **drive_args))),
+            jnp.max(jnp.abs(bicycle.parts_velocity_constraint_residual(parts, q, qdot, t, **drive_args))),
+        )
+        out |= dict(
+            q=q, qdot=qdot, front_contact=front_contact[:2], constraint_residual=residual,
+            energy=bicycle.parts_energy(parts, g, q, qdot),
+        )  # fmt: skip
+    return out
+
+
+def trajectory(parts: bicycle.Parts | None, g: Array, drive: Drive, run: Run, user_events: int) -> Trajectory:
+    """The `Trajectory` of a driver's `Run`; `parts` the bodies for the diagnostics (None:
+    without them), `g` [m/s^2] gravity."""
+    n = run.t.shape[0]
+    samples = jax.lax.map(
+        lambda ty: _sample(g, parts, drive, ty[1], ty[0]), (run.t, run.y), batch_size=min(n, DIAGNOSTICS_CHUNK)
+    )
+    none = dict.fromkeys(("q", "qdot", "front_contact", "constraint_residual", "energy"))
+    event_index = jnp.where(run.status == RESULTS.event, run.event_index - 1, -1) if user_events else -1
+    return Trajectory(
+        t=run.t, **(none | samples), status=run.status, event_time=run.event_time,
+        event_index=jnp.asarray(event_index, jnp.int32), steps=run.steps, rejected=run.rejected,
+    )  # fmt: skip
