@@ -324,7 +324,10 @@ def _influence(args: argparse.Namespace) -> None:
 
 def _simulate(args: argparse.Namespace) -> None:
     """`bikejax simulate`: a nonlinear run beside the linear model from the same perturbation."""
-    from ._simulate.integrate import DEFAULT_MAX_STEPS, RESULTS, simulate, simulate_linear
+    from ._core.results import RESULTS
+    from ._linear.simulate import simulate_linear
+    from ._simulate.integrate import simulate
+    from ._simulate.solvers import DEFAULT_MAX_STEPS, RK4
 
     bike = bike_from_argument(args.bike)
     positive_integer("--save-every", args.save_every)
@@ -335,9 +338,8 @@ def _simulate(args: argparse.Namespace) -> None:
         )
     common = dict(roll=args.roll, steer=args.steer, roll_rate=args.roll_rate, steer_rate=args.steer_rate)
     torques = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
-    run = simulate(
-        bike, args.speed, args.t_final, args.dt, mode=args.mode, save_every=args.save_every, **common, **torques
-    )
+    solver = RK4(dt=args.dt, save_every=args.save_every)
+    run = simulate(bike, args.speed, args.t_final, solver=solver, mode=args.mode, **common, **torques)
     linear = simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)
     status = RESULTS(int(run.status))
     t, roll, steer = (np.asarray(x) for x in (run.t, run.roll, run.steer))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from jaxtyping import ArrayLike
 
+from .._core.precision import require_float64
 from .._core.trajectory import Trajectory
 from .._parameters.multibody import Multibody
 from .._simulate.batch import simulate_batch
@@ -27,6 +28,7 @@ def simulate_sweep(
     speed 5.5 m/s, initial roll rate 0.5 rad/s, Meijaard's signs). Returns the batched
     trajectory on the host (leading axis: the variants; a variant with a non-finite
     parameter is flagged `RESULTS.invalid_input`)."""
+    require_float64("simulate_sweep")
     rows, _ = variant_rows(mb, {name: values})
     bikes = unchecked(Multibody, list(np.asarray(rows).T))  # one bicycle per row: array leaves
     return simulate_batch(bikes, speed, t_final, roll_rate=roll_rate, solver=RK4(dt=dt))

@@ -22,7 +22,7 @@ import numpy as np
 from jax.sharding import Mesh, Sharding
 from jaxtyping import Array, ArrayLike
 
-from .._core.checks import Mode, check_mode, fixed_steps, positive_integer
+from .._core.checks import Mode, check_mode, fixed_steps, positive_integer, real_scalar
 from .._core.precision import require_float64
 from .._core.results import RESULTS
 from .._core.trajectory import Trajectory
@@ -165,7 +165,8 @@ def _check(speeds, direction, kick_range, rounds, members, t_final, dt, fall_ang
     positive_integer(c, "rounds", rounds)
     if positive_integer(c, "members", members, maximum=MAX_MEMBERS) < 2:
         raise ValueError(f"{c}: members must be at least 2, got {members!r}")
-    fixed_steps(c, t_final, dt, 1, 10**9)
+    real_scalar(c, "t_final", t_final, positive=True)
+    real_scalar(c, "dt", dt, positive=True)
     if not 0 < fall_angle < math.pi / 2:
         raise ValueError(f"{c}: fall_angle must be in (0, pi/2), got {fall_angle!r}")
     if not 0 < decay <= 1:
@@ -232,6 +233,7 @@ def recovery_boundary(
             f"{_CALLER}: t_final must be > {needed:.3g} s (a quarter of the run longer than half the weave period, or "
             f"than its e-folding time where it grows faster, at {at:g} m/s: docs/recovery.md), got {t_final!r}"
         )
+    fixed_steps(_CALLER, t_final, dt, 1, 10**9)
     options = dict(
         fall_angle=float(fall_angle), decay=float(decay), mode=mode, t_final=t_final, dt=dt,
         save_every=_save_every(t_final, dt), chunk_size=chunk_size, sharding=sharding,

@@ -18,9 +18,10 @@ import pytest
 from conftest import load_measured
 
 import bikejax
-from bikejax import RESULTS, to_multibody
+from bikejax import DOP853, RESULTS, RK4, to_multibody
 from bikejax._core.precision import Float32InputWarning, Float64Error
 from bikejax._simulate import integrate
+from bikejax._simulate.arguments import SimulationError
 
 MB = to_multibody(bikejax.benchmark())
 SPEED = 5.0
@@ -32,7 +33,9 @@ _BATCH = jax.tree.map(lambda *x: jnp.stack(x), *_BIKES)
 
 def _fixed(mode):
     run = jax.vmap(
-        lambda m: bikejax.simulate(m, SPEED, 5.0, 1e-3, roll_rate=0.5, mode=mode, save_every=5000, diagnostics=False)
+        lambda m: bikejax.simulate(
+            m, SPEED, 5.0, roll_rate=0.5, mode=mode, solver=RK4(dt=1e-3, save_every=5000), diagnostics=False
+        )
     )(_BATCH)
     assert np.all(np.asarray(run.status) == RESULTS.ok)
     return run
@@ -41,7 +44,9 @@ def _fixed(mode):
 def _adaptive(bikes, rtol, mode="driven", **kwargs):
     """Final states of three runs, one compiled batch per mode (rtol traced)."""
     run = jax.vmap(
-        lambda m, tol: bikejax.simulate(m, SPEED, 5.0, roll_rate=0.5, mode=mode, rtol=tol, atol=tol, saveat=1, **kwargs)
+        lambda m, tol: bikejax.simulate(
+            m, SPEED, 5.0, roll_rate=0.5, mode=mode, solver=DOP853(rtol=tol, atol=tol), saveat=1, **kwargs
+        )
     )(bikes, jnp.asarray(rtol))
     assert np.all(np.asarray(run.status) == RESULTS.ok), run.status
     return run
@@ -74,7 +79,7 @@ def test_error_scales_with_the_tolerance():
 
 def test_coasting_conserves_energy_at_tight_tolerance():
     run = bikejax.simulate(
-        MB, SPEED, 10.0, roll_rate=0.5, mode="coast", rtol=1e-10, atol=1e-12, saveat=11, diagnostics=True
+        MB, SPEED, 10.0, roll_rate=0.5, mode="coast", solver=DOP853(rtol=1e-10, atol=1e-12), saveat=11, diagnostics=True
     )
     assert run.result == RESULTS.ok
     energy = np.asarray(run.energy)
@@ -93,7 +98,7 @@ def fall():
 
 def test_located_fall_time_matches_a_fine_fixed_step_run(fall):
     """RK4 at dt = 0.1 ms, its fall located on its continuous extension."""
-    fixed = bikejax.simulate(MB, 2.0, 2.0, 1e-4, roll=0.05, save_every=20_000, diagnostics=False)
+    fixed = bikejax.simulate(MB, 2.0, 2.0, roll=0.05, solver=RK4(dt=1e-4, save_every=20_000), diagnostics=False)
     assert fall.result == fixed.result == RESULTS.fallen
     assert abs(float(fall.event_time) - float(fixed.event_time)) < 1e-6
     assert abs(abs(float(fall.roll[-1])) - math.pi / 3) < 1e-9  # stopped at the fall, not a step later
@@ -108,11 +113,12 @@ def test_changing_traced_arguments_does_not_recompile(fall):
         dict(t_final=2.0),
         dict(speed=4.0),
         dict(roll_rate=0.3),
-        dict(rtol=1e-6, atol=1e-9),
-        dict(max_steps=50),
+        dict(solver=DOP853(rtol=1e-6, atol=1e-9)),
+        dict(solver=DOP853(max_steps=50)),
+        dict(solver=DOP853(dt0=1e-3)),
         dict(fall_angle=1.0),
         dict(steer_torque=0.2),
-        dict(turn=types.SimpleNamespace(roll=0.01, steer=0.01, spin_rate=15.0, steer_torque=0.0), speed=None),
+        dict(turn=bikejax.steady_turn(MB, 0.05, 0.02), speed=None),
     ):
         args = dict(speed=2.0, t_final=5.0, roll=0.05) | kwargs
         if "turn" in args:
@@ -122,12 +128,12 @@ def test_changing_traced_arguments_does_not_recompile(fall):
 
 
 def test_max_steps_status_and_throw(fall):
-    run = bikejax.simulate(MB, 2.0, 5.0, roll=0.05, max_steps=5)
+    run = bikejax.simulate(MB, 2.0, 5.0, roll=0.05, solver=DOP853(max_steps=5))
     assert run.result == RESULTS.max_steps and int(run.steps) + int(run.rejected) == 5
     assert float(run.event_time) < 5.0 and np.all(np.isfinite(np.asarray(run.roll)))
     assert "max_steps" in run.message
-    with pytest.raises(integrate.SimulationError, match="max_steps at t = .* maximum number of steps"):
-        bikejax.simulate(MB, 2.0, 5.0, roll=0.05, max_steps=5, throw=True)
+    with pytest.raises(SimulationError, match="max_steps at t = .* maximum number of steps"):
+        bikejax.simulate(MB, 2.0, 5.0, roll=0.05, solver=DOP853(max_steps=5), throw=True)
     assert bikejax.simulate(MB, 2.0, 5.0, roll=0.05, throw=True).result == RESULTS.fallen  # an answer
 
 
@@ -151,17 +157,19 @@ def test_batch_members_end_independently_with_user_events(fall):
         bikejax.simulate(MB, 5.0, 1.0, events=[bikejax.Event(lambda t, s: "no", name="bad")])
 
 
-def test_steady_turn_start_holds_the_turn():
-    """turn=: a steady turn reached by a long fixed-step run, restarted exactly there."""
-    settled = bikejax.simulate(MB, SPEED, 50.0, 1e-2, steer_torque=0.1)  # the run of test_integrate
-    turn = types.SimpleNamespace(
-        roll=settled.roll[-1], steer=settled.steer[-1], spin_rate=SPEED / float(MB.R_r), steer_torque=0.1
-    )
+def test_steady_turn_start_holds_the_turn_and_a_turn_of_another_bicycle_is_refused():
+    """turn=: an exact steady turn (`steady_turn`), restarted there, stays put; a turn that
+    does not balance this bicycle (another bicycle's, or made up) is refused."""
+    turn = bikejax.steady_turn(MB, 0.05, 0.02)
     run = bikejax.simulate(MB, None, 5.0, turn=turn)
     assert run.result == RESULTS.ok
-    assert np.ptp(np.asarray(run.roll)) < 1e-4 and np.ptp(np.asarray(run.steer)) < 1e-4
+    assert np.ptp(np.asarray(run.roll)) < 1e-6 and np.ptp(np.asarray(run.steer)) < 1e-6
     with pytest.raises(ValueError, match="leave out roll"):
         bikejax.simulate(MB, None, 5.0, turn=turn, roll=0.1)
+    made_up = types.SimpleNamespace(roll=0.05, steer=0.02, spin_rate=float(turn.spin_rate) * 1.01, steer_torque=0.0)
+    for wrong, bike in ((turn, _BIKES[1]), (made_up, MB)):
+        with pytest.raises(ValueError, match="simulate: turn must balance the bicycle given"):
+            bikejax.simulate(bike, None, 5.0, turn=wrong)
 
 
 @pytest.mark.parametrize(
@@ -177,13 +185,27 @@ def test_torque_functions_are_checked_when_traced(torque, error, message):
         bikejax.simulate(MB, SPEED, 1.0, steer_torque=torque)
 
 
-def test_float64_is_enforced_and_float32_input_warns():
+@pytest.mark.parametrize(
+    "entry",
+    [
+        lambda: bikejax.simulate(MB, SPEED, 1.0),
+        lambda: bikejax.simulate_batch(MB, SPEED, [1.0, 2.0]),
+        lambda: bikejax.simulate_linear(bikejax.benchmark(), SPEED, 1.0),
+        lambda: bikejax.simulate_sweep(MB, "R_r", [0.3, 0.35]),
+        lambda: bikejax.recovery_boundary(MB, [5.0]),
+        lambda: DOP853(rtol=1e-6),
+    ],
+)
+def test_float64_is_enforced_at_every_entry_point(entry):
     jax.config.update("jax_enable_x64", False)
     try:
-        with pytest.raises(Float64Error, match=r'simulate: .*jax.config.update\("jax_enable_x64", True\)'):
-            bikejax.simulate(MB, SPEED, 1.0)
+        with pytest.raises(Float64Error, match=r'jax.config.update\("jax_enable_x64", True\)'):
+            entry()
     finally:
         jax.config.update("jax_enable_x64", True)
+
+
+def test_float32_input_warns():
     with pytest.warns(Float32InputWarning, match="simulate: roll_rate: 1 input.*float32 promoted"):
         bikejax.simulate(MB, 2.0, 5.0, roll=0.05, roll_rate=np.float32(0.1))
 
@@ -191,23 +213,55 @@ def test_float64_is_enforced_and_float32_input_warns():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(t_final=-1.0), "t_final"),
-        (dict(rtol=0.0), "rtol"),
-        (dict(rtol=1e-16), "rtol"),
-        (dict(saveat=[0.0, 2.0]), "saveat"),
-        (dict(saveat=[1.0, 0.5]), "saveat"),
-        (dict(method="rk45"), "method"),
-        (dict(save_every=10), "save_every"),
-        (dict(max_steps=0), "max_steps"),
-        (dict(speed=None), "speed"),
-        (dict(roll_rate="0.1"), "roll_rate"),
-        (dict(dt=1e-4, t_final=1e3), "max_steps"),
+        (dict(t_final=-1.0), "simulate: t_final must be > 0"),
+        (dict(saveat=[0.0, 2.0]), "simulate: saveat must not exceed t_final"),
+        (dict(saveat=[1.0, 0.5]), "simulate: saveat must be"),
+        (dict(speed=None), "simulate: speed"),
+        (dict(roll_rate="0.1"), "simulate: roll_rate must be a real number"),
+        (dict(solver=RK4(dt=1e-4), t_final=1e3), "simulate: t_final / dt = 1e\\+07 steps exceeds max_steps"),
+        (dict(solver=RK4(dt=1e-3), saveat=5), "simulate: saveat is for the adaptive solvers"),
+        (dict(solver="dop853"), "simulate: solver must be"),
+        (dict(solver=DOP853(rtol=np.array([1e-6, 1e-7]))), "simulate: solver.rtol must be a scalar"),
+        (dict(method="rk45"), "simulate: method"),
+        (dict(save_every=10), "simulate: save_every is for fixed steps"),
+        (dict(fall_angle=2.0), "simulate: fall_angle must satisfy"),
     ],
 )
 def test_bad_adaptive_inputs_raise_naming_the_argument(kwargs, message):
     args = dict(speed=SPEED, t_final=1.0) | kwargs
     with pytest.raises(ValueError, match=message):
         bikejax.simulate(MB, args.pop("speed"), args.pop("t_final"), **args)
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: DOP853(rtol=0.0), "DOP853: rtol must be > 0"),
+        (lambda: DOP853(rtol=1e-16), "DOP853: rtol must be >= 1e-14"),
+        (lambda: bikejax.Tsit5(atol=float("nan")), "Tsit5: atol must be finite"),
+        (lambda: DOP853(dt0=-1.0), "DOP853: dt0 must be > 0"),
+        (lambda: DOP853(max_steps=0), "DOP853: max_steps must be a positive integer"),
+        (lambda: DOP853(max_steps=2.5), "DOP853: max_steps must be a positive integer"),
+        (lambda: RK4(dt=True), "RK4: dt must be a real number"),
+        (lambda: RK4(dt=1e-3, save_every=0), "RK4: save_every must be a positive integer"),
+        (lambda: RK4(dt=1e-3, unroll=1.5), "RK4: unroll must be a positive integer"),
+    ],
+)
+def test_solvers_check_their_arguments_at_construction(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def test_solvers_are_pytrees_whose_numbers_are_traced():
+    solver = DOP853(rtol=1e-6, atol=1e-9)
+    leaves, treedef = jax.tree.flatten(solver)
+    assert [float(x) for x in leaves] == [1e-6, 1e-9, 1e-2, 1e6]
+    doubled = jax.tree.unflatten(treedef, [2 * x for x in leaves])
+    assert type(doubled) is DOP853 and float(doubled.rtol) == 2e-6
+    rk4 = RK4(dt=1e-3, save_every=10)
+    assert jax.tree.leaves(rk4) == [rk4.dt] and jax.tree.structure(rk4) != jax.tree.structure(RK4(dt=1e-3))
+    with pytest.raises(AttributeError, match="immutable"):
+        solver.rtol = 1.0
 
 
 def test_simulate_batch_equals_single_runs_with_a_number_of_samples():
@@ -221,3 +275,17 @@ def test_simulate_batch_equals_single_runs_with_a_number_of_samples():
         assert int(batch.status[i]) == int(single.status)
         np.testing.assert_allclose(batch.roll[i], single.roll, rtol=0, atol=1e-12)
     assert [RESULTS(int(s)) for s in batch.status] == [RESULTS.ok, RESULTS.fallen]
+
+
+def test_a_nan_event_condition_stops_the_run_as_non_finite():
+    never = bikejax.Event(lambda t, s: s.x * jnp.nan, name="NaN")
+    run = bikejax.simulate(MB, SPEED, 1.0, saveat=1, events=[never])
+    assert run.result == RESULTS.non_finite and float(run.event_time) == 0.0
+
+
+def test_a_failed_projection_reports_the_time_of_the_last_state():
+    """RK4 at a quarter second from a roll-rate kick of 3 rad/s: the second step lands off
+    the reach of the pitch's Newton iterations."""
+    run = bikejax.simulate(MB, SPEED, 2.0, roll_rate=3.0, solver=RK4(dt=0.25), diagnostics=False)
+    assert run.result == RESULTS.projection_failed
+    assert float(run.event_time) == float(run.t[-1]) == 0.25

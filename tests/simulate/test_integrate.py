@@ -1,4 +1,4 @@
-"""The constraint-projected integrator and the nonlinear runs of seed Section 3.3.
+"""The constraint-projected integrator and the nonlinear runs of Pappalardo et al. 2021, Section 3.3.
 
 Independent truth: the augmented index-1 solve of `_bicycle.accelerations`, the
 constraint residual functions of `_bicycle`, the linear benchmark model, a DOP853
@@ -15,9 +15,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import bikejax
-from bikejax import bicycle, to_multibody
+from bikejax import RK4, bicycle, to_multibody
 from bikejax._multibody import reduced
-from bikejax._simulate import events, field, fixed, integrate
+from bikejax._simulate import events, field, fixed, outputs
 
 BENCH = bikejax.benchmark()
 MB = to_multibody(BENCH)
@@ -30,7 +30,7 @@ SPIN = SPEED / MB.R_r
 @pytest.fixture(scope="module")
 def small_run():
     """Driven, v = 5 m/s, roll rate 1e-4 rad/s, 5 s at 1 ms, every step saved."""
-    return bikejax.simulate(MB, SPEED, 5.0, 1e-3, roll_rate=1e-4)
+    return bikejax.simulate(MB, SPEED, 5.0, roll_rate=1e-4, solver=RK4(dt=1e-3))
 
 
 def _random_state(rng, mode):
@@ -47,7 +47,7 @@ def test_accelerations_equal_the_augmented_index1_solve(mode):
     """q'' of the reduced equations (q' along the state's derivative) equals
     _bicycle.accelerations ([[M, A^T], [A, 0]] by Schur complement)."""
     rng = np.random.default_rng(1)
-    coordinates = lambda y, spin: integrate._coordinates(RIG, y, spin, mode)  # noqa: E731
+    coordinates = lambda y, spin: outputs.coordinates(RIG, y, spin, mode)  # noqa: E731
     derivative = lambda y, spin: reduced.derivative(RIG, tuple(y), spin, (0.0, 0.0), mode)  # noqa: E731
 
     @jax.jit
@@ -106,7 +106,7 @@ def test_constraints_hold_at_every_step_and_drive_is_exact(small_run):
 
 
 def test_coast_conserves_energy_and_speed_is_free():
-    run = bikejax.simulate(MB, SPEED, 10.0, 2e-3, roll_rate=0.5, mode="coast", save_every=50)
+    run = bikejax.simulate(MB, SPEED, 10.0, roll_rate=0.5, mode="coast", solver=RK4(dt=2e-3, save_every=50))
     assert run.result == bikejax.RESULTS.ok
     energy = np.asarray(run.energy)
     drift = np.max(np.abs(energy - energy[0])) / abs(energy[0])
@@ -150,7 +150,7 @@ def test_accuracy_against_tight_reference_and_fourth_order_convergence():
     errors = [np.max(np.abs(_integrate_chained(dt, 1.0) - short)) for dt in dts]
     slope = np.polyfit(np.log(dts), np.log(errors), 1)[0]
     assert 3.6 < slope < 4.4, (errors, slope)
-    run = bikejax.simulate(MB, SPEED, 5.0, 1e-3, roll_rate=0.5, save_every=5000)
+    run = bikejax.simulate(MB, SPEED, 5.0, roll_rate=0.5, solver=RK4(dt=1e-3, save_every=5000))
     accurate = np.max(np.abs(np.array([run.roll[-1], run.steer[-1]]) - reference))
     assert accurate < 1e-7, accurate
 
@@ -159,7 +159,7 @@ def test_accuracy_against_tight_reference_and_fourth_order_convergence():
 
 
 def test_capsizing_run_reports_fallen_and_freezes(small_run):
-    run = bikejax.simulate(MB, 1.0, 5.0, 1e-3, roll=0.05)  # far below the weave speed
+    run = bikejax.simulate(MB, 1.0, 5.0, roll=0.05, solver=RK4(dt=1e-3))  # far below the weave speed
     assert run.result == bikejax.RESULTS.fallen
     assert 0 < float(run.event_time) < 5.0
     after = np.asarray(run.t) >= float(run.event_time)
@@ -169,7 +169,7 @@ def test_capsizing_run_reports_fallen_and_freezes(small_run):
 
 def test_long_turn_with_steer_torque_stays_regular():
     # 5000 steps saved every step: the compiled run of `small_run` (a constant torque is traced)
-    run = bikejax.simulate(MB, SPEED, 50.0, 1e-2, steer_torque=0.1)
+    run = bikejax.simulate(MB, SPEED, 50.0, steer_torque=0.1, solver=RK4(dt=1e-2))
     assert run.result == bikejax.RESULTS.ok
     heading = np.asarray(run.heading)
     assert np.max(np.abs(heading)) > 2 * math.pi  # through 360 degrees
@@ -182,7 +182,7 @@ def test_long_turn_with_steer_torque_stays_regular():
 def test_vmap_over_initial_conditions_and_bicycles(small_run):
     bikes = jax.tree.map(lambda a, b: jnp.stack([a, b]), MB, MB)
     rates = jnp.array([1e-4, 0.3])
-    batch = jax.vmap(lambda mb, r: bikejax.simulate(mb, SPEED, 5.0, 1e-3, roll_rate=r))(bikes, rates)
+    batch = jax.vmap(lambda mb, r: bikejax.simulate(mb, SPEED, 5.0, roll_rate=r, solver=RK4(dt=1e-3)))(bikes, rates)
     assert batch.roll.shape == (2, 5001)
     np.testing.assert_allclose(batch.roll[0], small_run.roll, rtol=0, atol=1e-14)
     assert np.all(np.asarray(batch.status) == 0)
@@ -192,7 +192,7 @@ def test_controller_torque_and_linear_counterpart():
     def controller(t, x):  # a PD roll-to-steer controller
         return 10.0 * x[0] + 2.0 * x[2]
 
-    run = bikejax.simulate(MB, 3.0, 0.5, 1e-3, roll_rate=0.3, steer_torque=controller, save_every=50)
+    run = bikejax.simulate(MB, 3.0, 0.5, roll_rate=0.3, steer_torque=controller, solver=RK4(dt=1e-3, save_every=50))
     linear = bikejax.simulate_linear(BENCH, 3.0, 0.5, 1e-3, roll_rate=0.3, steer_torque=controller, save_every=50)
     assert run.roll.shape == linear.roll.shape == (11,)
     assert np.max(np.abs(np.asarray(run.roll) - np.asarray(linear.roll))) < 2e-3
@@ -204,21 +204,22 @@ def test_controller_torque_and_linear_counterpart():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(roll_rate=float("nan")), "roll_rate"),
-        (dict(speed=float("inf")), "speed"),
-        (dict(dt=0.0), "dt"),
-        (dict(dt=-1e-3), "dt"),
-        (dict(t_final=1.0005), "multiple of dt"),
-        (dict(mode="freewheel"), "mode"),
-        (dict(save_every=3), "save_every"),
-        (dict(roll=1.2), "roll"),
-        (dict(steer_torque="left"), "steer_torque"),
+        (dict(roll_rate=float("nan")), "simulate: roll_rate must be finite"),
+        (dict(speed=float("inf")), "simulate: speed must be finite"),
+        (dict(dt=0.0), "RK4: dt must be > 0"),
+        (dict(dt=-1e-3), "RK4: dt must be > 0"),
+        (dict(t_final=1.0005), "simulate: t_final must be a multiple of dt"),
+        (dict(mode="freewheel"), "simulate: mode"),
+        (dict(save_every=3), "simulate: save_every must divide"),
+        (dict(roll=1.2), "simulate: roll must satisfy"),
+        (dict(steer_torque="left"), "simulate: steer_torque"),
     ],
 )
 def test_bad_inputs_raise_naming_the_argument(kwargs, message):
-    args = dict(speed=SPEED, t_final=1.0, dt=1e-3) | kwargs
+    args = dict(speed=SPEED, t_final=1.0, dt=1e-3, save_every=1) | kwargs
+    solver = dict(dt=args.pop("dt"), save_every=args.pop("save_every"))
     with pytest.raises(ValueError, match=message):
-        bikejax.simulate(MB, args.pop("speed"), args.pop("t_final"), args.pop("dt"), **args)
+        bikejax.simulate(MB, args.pop("speed"), args.pop("t_final"), solver=RK4(**solver), **args)
 
 
 def test_cli_simulate_writes_csv_and_plot(tmp_path, capsys):
@@ -231,8 +232,8 @@ def test_cli_simulate_writes_csv_and_plot(tmp_path, capsys):
     assert "status              ok" in out and "max residual" in out
     assert len(csv_path.read_text().splitlines()) == 5002 and png_path.stat().st_size > 0
     assert main([*argv, "--dt", "0"]) == 2
-    assert "bikejax: error: dt must be > 0" in capsys.readouterr().err
-    # issue 12: a huge t_final is one line naming max_steps (no abort); a fallen run says when it fell
+    assert "bikejax: error: RK4: dt must be > 0" in capsys.readouterr().err
+    # a huge t_final is one line naming max_steps (no abort); a fallen run says when it fell
     assert main([*argv, "--t-final", "1e7"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("bikejax: error: --t-final:") and "more than 1000000" in err[0], err

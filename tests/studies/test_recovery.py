@@ -1,4 +1,4 @@
-"""The basin of recovery (issue 14, item 4): cheap settings, one compiled batch shape.
+"""The basin of recovery: cheap settings, one compiled batch shape.
 
 The benchmark bicycle is self-stable between 4.29 and 6.02 m/s (Meijaard et al. 2007): at
 5 m/s small roll-rate kicks die out and large ones make it fall; at 1 m/s the capsize and
@@ -15,6 +15,7 @@ import pytest
 
 import bikejax
 from bikejax._cli import main
+from bikejax._studies.recovery import MAX_MEMBERS, shortest_run
 
 BIKE = bikejax.benchmark()
 SPEEDS = [1.0, 5.0]  # far below the stable band, inside it
@@ -41,7 +42,7 @@ def test_far_below_the_weave_speed_the_boundary_tends_to_zero(driven):
 def test_more_rounds_only_narrow_the_bracket_and_reuse_one_compiled_batch(driven, caplog):
     with jax.log_compiles(), caplog.at_level(logging.WARNING):
         coarser = [bikejax.recovery_boundary(BIKE, SPEEDS, rounds=r, **RUNS) for r in (1, 2)]
-    assert not [r for r in caplog.records if "_recovered_batch" in r.getMessage()]  # compiled by the fixture
+    assert not [r for r in caplog.records if "_run_chunk" in r.getMessage()]  # compiled by the fixture
     brackets = [(r.lower, r.upper) for r in (*coarser, driven)]
     for (lo, up), (finer_lo, finer_up) in itertools.pairwise(brackets):
         assert np.all(lo <= finer_lo) and np.all(finer_lo < finer_up) and np.all(finer_up <= up)
@@ -50,7 +51,7 @@ def test_more_rounds_only_narrow_the_bracket_and_reuse_one_compiled_batch(driven
 
 def test_single_runs_on_either_side_of_the_boundary(driven):
     def run(kick):
-        return bikejax.simulate(BIKE, 5.0, 6.0, 0.02, roll_rate=float(kick), save_every=2)
+        return bikejax.simulate(BIKE, 5.0, 6.0, roll_rate=float(kick), solver=bikejax.RK4(dt=0.02, save_every=2))
 
     below, above = run(driven.lower[1]), run(driven.upper[1])
     assert bool(bikejax.recovered(below)) and below.result == bikejax.RESULTS.ok
@@ -92,8 +93,25 @@ def test_cli_coasting_writes_json(tmp_path, capsys):
         ({"members": 1}, "members"),
         ({"direction": (0.0, 0.0, 0.0, 0.0)}, "direction"),
         ({"decay": 1.5}, "decay"),
+        ({"members": MAX_MEMBERS + 1}, "recovery_boundary: members must be at most"),
+        ({"t_final": 6.01}, "recovery_boundary: t_final must be a multiple of dt"),
+        # 4 m/s: the weave grows at +0.41 1/s with a period of 2.04 s; 1 s runs read a fraction of a swing
+        ({"t_final": 1.0, "speeds": [3.0, 4.0, 5.0]}, r"recovery_boundary: t_final must be > 4.08 s .* at 4 m/s"),
     ],
 )
 def test_bad_arguments_are_named(change, message):
+    args = {**RUNS, "speeds": SPEEDS, **change}
     with pytest.raises(ValueError, match=message):
-        bikejax.recovery_boundary(BIKE, SPEEDS, **{**RUNS, **change})
+        bikejax.recovery_boundary(BIKE, args.pop("speeds"), **args)
+
+
+def test_the_shortest_run_is_four_half_weave_periods_where_the_weave_does_not_grow_faster():
+    weave = np.asarray(bikejax.eigenvalues(BIKE, [4.0, 1.0]))[:, 0]
+    assert shortest_run(BIKE, [4.0]) == (pytest.approx(4 * np.pi / weave[0].imag), 4.0)
+    assert shortest_run(BIKE, [1.0])[0] == pytest.approx(4 / weave[1].real)  # e-folds
+
+
+def test_cli_refuses_a_run_too_short_naming_t_final(capsys):
+    assert main(["recovery", "--speeds", "4:5:2", "--t-final", "0.001"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "t_final must be > 4.08 s" in err[0], err
