@@ -225,7 +225,7 @@ def load_probe(name: str, text: str | bytes) -> Probe:
 
 
 SIM = (
-    "r = bikejax.simulate(bikejax.benchmark(), 5.0, 0.1, 1e-3, {}); "
+    "r = bikejax.simulate(bikejax.benchmark(), 5.0, 0.1, solver=bikejax.RK4(dt=1e-3), {}); "
     "print('status', bikejax.RESULTS(int(r.status)).name)"
 )
 BATCH = """
@@ -265,7 +265,7 @@ print('distributed initialize ok, devices', len(jax.devices()))
 """
 LONG_RUN = """
 import resource
-run = bikejax.simulate(bikejax.benchmark(), 5.0, 600.0, 1e-3, roll_rate=0.5)
+run = bikejax.simulate(bikejax.benchmark(), 5.0, 600.0, roll_rate=0.5, solver=bikejax.RK4(dt=1e-3))
 result = sum(np.asarray(x).nbytes for x in jax.tree.leaves(run)) / 2**20
 peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(f'peak {peak:.0f} MB for a {result:.0f} MB result:', 'within 2x + 600 MB' if peak < 2 * result + 600 else 'over')

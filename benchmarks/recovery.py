@@ -2,7 +2,7 @@
 
     python benchmarks/recovery.py [--quick] [--json FILE] [--speeds N]
 
-`bikejax.recovery_boundary` at N speeds (every round one vmapped `simulate` call over
+`bikejax.recovery_boundary` at N speeds (every round one `simulate_batch` over
 speeds x members) against the baseline run in the same process: for each speed in turn, a
 plain bisection of single runs (`simulate` and `bikejax.recovered` under one `jax.jit`,
 so that unused outputs are not computed), to the same final bracket width. Figures are
@@ -70,7 +70,9 @@ def main() -> None:
 
     width = float(np.max(result.upper - result.lower))
     single = jax.jit(
-        lambda v, k: bikejax.recovered(bikejax.simulate(mb, v, t_final, dt, roll_rate=k, save_every=save_every))
+        lambda v, k: bikejax.recovered(
+            bikejax.simulate(mb, v, t_final, roll_rate=k, solver=bikejax.RK4(dt=dt, save_every=save_every))
+        )
     )
     figures["baseline: compile [s]"] = compile_time(lambda: single(jnp.float64(5.0), jnp.float64(0.1)))
     loop_speeds = speeds[:: max(1, n // (2 if args.quick else 4))]  # a sample of the speeds, extrapolated

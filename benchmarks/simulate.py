@@ -35,7 +35,8 @@ from scipy.integrate import solve_ivp
 import bikejax
 from bikejax import to_multibody
 from bikejax._multibody import reduced
-from bikejax._simulate import field, solvers, tableaus
+from bikejax._core import runge_kutta, tableaus
+from bikejax._simulate import field
 
 SPEED, T_FINAL, RATE = 5.0, 5.0, 0.5
 
@@ -91,8 +92,8 @@ def rk4_forms(mb, steps, dt):
     for rhs in forms:
 
         def step(y, _, rhs=rhs):
-            k = solvers.rk_stages(rhs, tableaus.RK4, 0.0, y, dt)
-            return solvers.step_end(tableaus.RK4, y, dt, k), None
+            k = runge_kutta.rk_stages(rhs, tableaus.RK4, 0.0, y, dt)
+            return runge_kutta.step_end(tableaus.RK4, y, dt, k), None
 
         run = jax.jit(lambda y0, step=step: jax.lax.scan(step, y0, None, length=steps)[0])
         compile_time(lambda run=run: run(y0))
@@ -129,10 +130,12 @@ def main() -> None:
     figures: dict[str, object] = {"batch": batch}
 
     def adaptive(rtol=1e-8, rate=RATE, method="dop853"):
-        return bikejax.simulate(mb, SPEED, T_FINAL, roll_rate=rate, rtol=rtol, atol=rtol * 1e-2, method=method)
+        solver = {"dop853": bikejax.DOP853, "tsit5": bikejax.Tsit5}[method](rtol=rtol, atol=rtol * 1e-2)
+        return bikejax.simulate(mb, SPEED, T_FINAL, roll_rate=rate, solver=solver)
 
     def rk4(dt=1e-3):
-        return bikejax.simulate(mb, SPEED, T_FINAL, dt, roll_rate=RATE, save_every=round(0.01 / dt), diagnostics=False)
+        solver = bikejax.RK4(dt=dt, save_every=round(0.01 / dt))
+        return bikejax.simulate(mb, SPEED, T_FINAL, roll_rate=RATE, solver=solver, diagnostics=False)
 
     figures["compile: adaptive single [s]"] = compile_time(adaptive)
     figures["compile: rk4 single [s]"] = compile_time(rk4)

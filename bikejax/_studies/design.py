@@ -164,8 +164,9 @@ def roll_steer_gain(bike: Bike, speed: ArrayLike, frequency: ArrayLike = 0.0) ->
 
 def peak_roll(bike: Bike, simulate: Callable[[Bike], ArrayLike]) -> Scalar:
     """max |roll| [rad] over a run: `simulate(bike)` returns the roll angles of a
-    trajectory (any array; e.g. `lambda mb: bikejax.simulate(mb, 5.0, 3.0, 0.01, ...)`
-    followed by picking the roll, after a lateral push as the initial roll rate).
+    trajectory (any array; e.g. `lambda mb: bikejax.simulate(mb, 5.0, 3.0,
+    solver=bikejax.RK4(dt=0.01), ...)` followed by picking the roll, after a lateral push
+    as the initial roll rate).
     Differentiable when `simulate` is (a fixed-step `lax.scan` integrator is)."""
     return jnp.max(jnp.abs(jnp.asarray(simulate(bike))))
 

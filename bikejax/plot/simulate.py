@@ -60,7 +60,7 @@ def ground_track(
 ) -> tuple[Any, Any]:
     """Top view of the rear (solid) and front (thin) contact paths [m] of one or more
     `Trajectory`s, in the global X (forward), Y (left) axes, equal scales (the front path
-    only where the run has it: `simulate(..., diagnostics=True)`, the default with `dt=`).
+    only where the run has it: `simulate(..., diagnostics=True)`, the default with `RK4`).
     Returns `(figure, axes)`."""
     import matplotlib.pyplot as plt
 

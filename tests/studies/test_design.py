@@ -149,7 +149,7 @@ def test_peak_roll_gradient_through_simulate(bikes):
     mb = to_multibody(bikes["benchmark"])
 
     def run(m):
-        return bikejax.simulate(m, 4.0, 1.0, 0.01, roll_rate=0.5).roll  # the call per issue 4
+        return bikejax.simulate(m, 4.0, 1.0, roll_rate=0.5, solver=bikejax.RK4(dt=0.01)).roll
 
     names = ("H_f", "m_2", "I_zz4")
     exact = jax.grad(lambda x: bikejax.peak_roll(mb.replace(**dict(zip(names, x))), run))(

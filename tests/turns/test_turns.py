@@ -186,10 +186,12 @@ def _simulate_turn(turn, i, kick, t_final, *, through_turn=False):
     `simulate`), or by `simulate(..., turn=)` where it exists."""
     one = type(turn)(*(np.asarray(x)[i] for x in turn))
     if through_turn:
-        return bikejax.simulate(BENCH, None, t_final, 1e-3, turn=one, roll_rate=kick, mode="coast", save_every=100)
+        return bikejax.simulate(
+            BENCH, None, t_final, turn=one, roll_rate=kick, mode="coast", solver=bikejax.RK4(dt=1e-3, save_every=100)
+        )
     return bikejax.simulate(
-        BENCH, float(one.speed), t_final, 1e-3, roll=float(one.roll), steer=float(one.steer),
-        roll_rate=kick, steer_torque=float(one.steer_torque), mode="coast", save_every=100,
+        BENCH, float(one.speed), t_final, roll=float(one.roll), steer=float(one.steer), roll_rate=kick,
+        steer_torque=float(one.steer_torque), mode="coast", solver=bikejax.RK4(dt=1e-3, save_every=100),
     )  # fmt: skip
 
 
