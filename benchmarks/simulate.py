@@ -34,8 +34,8 @@ from scipy.integrate import solve_ivp
 
 import bikejax
 from bikejax import to_multibody
-from bikejax._multibody import reduced
 from bikejax._core import runge_kutta, tableaus
+from bikejax._multibody import reduced
 from bikejax._simulate import field
 
 SPEED, T_FINAL, RATE = 5.0, 5.0, 0.5
