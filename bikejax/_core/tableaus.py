@@ -17,6 +17,7 @@ dense output as a matrix `p` (s, degree): on a step from t0 with size h,
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -36,7 +37,7 @@ class Tableau(NamedTuple):
     order: int  # order of the error estimate + 1: the step-size controller's exponent
 
 
-def _dense(polynomials: list[np.ndarray], degree: int) -> np.ndarray:
+def _dense(polynomials: Sequence[Sequence[float] | np.ndarray], degree: int) -> np.ndarray:
     """(s, degree) monomial coefficients theta^1..theta^degree of each stage's weight."""
     out = np.zeros((len(polynomials), degree))
     for i, poly in enumerate(polynomials):

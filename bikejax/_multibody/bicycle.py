@@ -242,16 +242,10 @@ def velocity_constraint_residual(
     return parts_velocity_constraint_residual(parts(mb), q, qdot, t, mode=mode, spin_rate=spin_rate)
 
 
-def parts_velocity_constraint_residual(
-    p: Parts,
-    q: Vector24,
-    qdot: Vector24,
-    t: ArrayLike = 0.0,
-    *,
-    mode: Mode = "coast",
-    spin_rate: ArrayLike = 0.0,
-) -> Array:
-    """`velocity_constraint_residual` from the bodies already derived (`parts`)."""
+def parts_velocity_constraint_residual(p: Parts, q: Vector24, qdot: Vector24, t: ArrayLike = 0.0, **drive) -> Array:
+    """`velocity_constraint_residual` from the bodies already derived (`parts`); `drive`
+    its `mode` and `spin_rate`."""
+    mode, spin_rate = drive.get("mode", "coast"), drive.get("spin_rate", 0.0)
     _check_mode(mode)
     rate = spin_rate if mode == "driven" else None
     holonomic = lambda x, s: _holonomic(p, x, None if rate is None else rate * s)  # noqa: E731

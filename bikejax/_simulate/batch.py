@@ -27,7 +27,7 @@ from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_multibody
 from .deprecated import OLD_KEYWORDS, solver_from_keywords
 from .integrate import CPU_COMPILER_OPTIONS, simulate
-from .solvers import DOP853, MIN_RTOL, RK4, AdaptiveSolver, Solver
+from .solvers import DOP853, RK4, AdaptiveSolver, Solver
 
 __all__ = ["simulate_batch"]
 
@@ -35,15 +35,11 @@ CALLER = "simulate_batch"
 # keyword arguments of `simulate` that may vary within a batch (traced, one value per run)
 BATCHED = ("roll", "steer", "roll_rate", "steer_rate", "fall_angle", "roll_torque", "steer_torque")
 
-# the rule each number must meet, as `simulate` and the solvers check it
+# the rule each number must meet, as `simulate` checks it (the solvers check theirs at construction)
 _RULES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
     "speed": (np.isfinite, "finite"),
     "t_final": (lambda x: np.isfinite(x) & (x > 0), "finite and > 0"),
     "fall_angle": (lambda x: (x > 0) & (x < math.pi / 2), "in (0, pi/2)"),
-    "rtol": (lambda x: np.isfinite(x) & (x >= MIN_RTOL), f"finite and >= {MIN_RTOL:g}"),
-    "atol": (lambda x: np.isfinite(x) & (x > 0), "finite and > 0"),
-    "dt0": (lambda x: np.isfinite(x) & (x > 0), "finite and > 0"),
-    "max_steps": (lambda x: x >= 1, "a positive integer"),
 }
 _FINITE = (np.isfinite, "finite")
 
@@ -110,7 +106,8 @@ def simulate_batch(
     `progress(done, total)` is called after each chunk. Returns a `Trajectory` of NumPy
     arrays on the host with a leading batch axis; every run has its own status. A member
     with a NaN, infinite or out-of-range number (or bicycle parameter) is not run: its
-    status is `RESULTS.invalid_input` and its samples are NaN.
+    status is `RESULTS.invalid_input` and its samples are NaN (a solver refuses bad
+    numbers when it is made).
     """
     require_float64(CALLER)
     old = {k: kwargs.pop(k) for k in OLD_KEYWORDS if k in kwargs}
@@ -133,7 +130,7 @@ def simulate_batch(
         leaves: dict[str, Any] = {}
     else:
         fixed = ()
-        leaves = dict(zip(solver._leaves, solver.tree_flatten()[0]))
+        leaves = dict(zip(solver.leaf_fields, solver.tree_flatten()[0]))
     arrays = {k: np.asarray(real_array(CALLER, k, v, check_values=False)) for k, v in (numbers | leaves).items()}
     sizes = {k: v.shape[0] for k, v in arrays.items() if v.ndim}
     sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(mb.names(), jax.tree.leaves(mb)) if np.ndim(v)}

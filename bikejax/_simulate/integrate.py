@@ -124,7 +124,7 @@ def _call(kind: Literal["adaptive", "fixed"], *args: Any, static: _Static) -> Tr
 
 
 def _scalar_leaves(caller: str, solver: Solver) -> None:
-    for name in solver._leaves:
+    for name in solver.leaf_fields:
         value = getattr(solver, name)
         if not is_traced(value) and np.ndim(value):
             raise ValueError(

@@ -33,6 +33,13 @@ DEFAULT_MAX_STEPS = 1_000_000
 MIN_RTOL = 1e-14  # float64 round-off: tighter tolerances cannot be met
 
 
+def _number(caller: str, name: str, value: Any, **rules: Any) -> Any:
+    """A checked real number (or array of them): NumPy float64 when concrete (so that it
+    stays concrete when the solver is made inside a trace), else the tracer."""
+    checked = real_array(caller, name, value, **rules)
+    return checked if is_traced(value) else np.asarray(value, np.float64)
+
+
 def _max_steps(caller: str, value: Any) -> Any:
     """A positive integer (or an integer array of them, or traced)."""
     if is_traced(value):
@@ -46,11 +53,11 @@ def _max_steps(caller: str, value: Any) -> Any:
 
 
 class Solver:
-    """The base of the solver objects: named fields, frozen, a pytree of the `_leaves`
-    (traced) with the `_static` fields as its structure."""
+    """The base of the solver objects: named fields, frozen, a pytree of the `leaf_fields`
+    (traced) with the `static_fields` fields as its structure."""
 
-    _leaves: ClassVar[tuple[str, ...]] = ()
-    _static: ClassVar[tuple[str, ...]] = ()
+    leaf_fields: ClassVar[tuple[str, ...]] = ()
+    static_fields: ClassVar[tuple[str, ...]] = ()
 
     def __setattr__(self, name: str, value: Any) -> None:
         raise AttributeError(f"{type(self).__name__} is immutable: make a new one")
@@ -60,18 +67,13 @@ class Solver:
             object.__setattr__(self, name, value)
 
     def tree_flatten(self) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
-        return tuple(getattr(self, n) for n in self._leaves), tuple(getattr(self, n) for n in self._static)
+        return tuple(getattr(self, n) for n in self.leaf_fields), tuple(getattr(self, n) for n in self.static_fields)
 
     @classmethod
     def tree_unflatten(cls, static: tuple[Any, ...], leaves: tuple[Any, ...]) -> Any:
         new = object.__new__(cls)  # no checks: the leaves may be tracers or placeholders
-        new._set(**dict(zip(cls._leaves, leaves)), **dict(zip(cls._static, static)))
+        new._set(**dict(zip(cls.leaf_fields, leaves)), **dict(zip(cls.static_fields, static)))
         return new
-
-    def replace(self, **changes: Any) -> Any:
-        """A copy with some fields changed (checked as at construction)."""
-        fields = {n: getattr(self, n) for n in (*self._leaves, *self._static)}
-        return type(self)(**(fields | changes))
 
     def __repr__(self) -> str:
         def show(value: Any) -> str:
@@ -79,7 +81,7 @@ class Solver:
                 return repr(value)
             return repr(value.item())
 
-        fields = ", ".join(f"{n}={show(getattr(self, n))}" for n in (*self._leaves, *self._static))
+        fields = ", ".join(f"{n}={show(getattr(self, n))}" for n in (*self.leaf_fields, *self.static_fields))
         return f"{type(self).__name__}({fields})"
 
 
@@ -92,7 +94,7 @@ class AdaptiveSolver(Solver):
     `RESULTS.max_steps`)."""
 
     tableau: ClassVar[Tableau]
-    _leaves = ("rtol", "atol", "dt0", "max_steps")
+    leaf_fields = ("rtol", "atol", "dt0", "max_steps")
     rtol: Any
     atol: Any
     dt0: Any
@@ -100,13 +102,13 @@ class AdaptiveSolver(Solver):
 
     def __init__(self, rtol: Any = 1e-8, atol: Any = 1e-10, dt0: Any = 1e-2, max_steps: Any = DEFAULT_MAX_STEPS):
         caller = type(self).__name__
-        rtol = real_array(caller, "rtol", rtol, positive=True)
-        if not is_traced(rtol) and not np.all(np.asarray(rtol) >= MIN_RTOL):
+        checked = _number(caller, "rtol", rtol, positive=True)
+        if not is_traced(checked) and not np.all(checked >= MIN_RTOL):
             raise ValueError(f"{caller}: rtol must be >= {MIN_RTOL:g} (float64 round-off), got {rtol!r}")
         self._set(
-            rtol=rtol,
-            atol=real_array(caller, "atol", atol, positive=True),
-            dt0=real_array(caller, "dt0", dt0, positive=True),
+            rtol=checked,
+            atol=_number(caller, "atol", atol, positive=True),
+            dt0=_number(caller, "dt0", dt0, positive=True),
             max_steps=_max_steps(caller, max_steps),
         )
 
@@ -156,8 +158,8 @@ class RK4(Solver):
         RK4(dt=0.001, save_every=10, unroll=1, max_steps=1000000)
     """
 
-    _leaves = ("dt",)
-    _static = ("save_every", "unroll", "max_steps")
+    leaf_fields = ("dt",)
+    static_fields = ("save_every", "unroll", "max_steps")
     dt: Any
     save_every: int
     unroll: int
@@ -166,7 +168,7 @@ class RK4(Solver):
     def __init__(self, dt: Any, save_every: int = 1, unroll: int = 1, max_steps: int = DEFAULT_MAX_STEPS):
         caller = "RK4"
         self._set(
-            dt=real_array(caller, "dt", dt, positive=True),
+            dt=_number(caller, "dt", dt, positive=True),
             save_every=positive_integer(caller, "save_every", save_every),
             unroll=positive_integer(caller, "unroll", unroll),
             max_steps=positive_integer(caller, "max_steps", max_steps),

@@ -34,10 +34,10 @@ def _with_nan_trail(bike):
 
 
 def test_bad_members_are_flagged_and_the_others_run():
-    """A negative t_final, a NaN rtol, max_steps 0, a NaN trail: `invalid_input`, NaN samples."""
-    t_final = np.array([1.5, -1.5, 1.5, 1.5])
-    solver = DOP853(rtol=np.array([1e-8, 1e-8, np.nan, 1e-8]), max_steps=np.array([10**6, 10**6, 10**6, 0]))
-    batch = bikejax.simulate_batch(MB, 2.0, t_final, roll_rate=0.2, saveat=5, chunk_size=1, solver=solver)
+    """A negative t_final, a NaN roll rate, |roll| past the fall angle, a NaN trail:
+    `invalid_input`, NaN samples, no steps; the good member runs as a single run."""
+    t_final, rates, rolls = np.array([1.5, -1.5, 1.5, 1.5]), np.array([0.2, 0.2, np.nan, 0.2]), [0, 0, 0, 1.2]
+    batch = bikejax.simulate_batch(MB, 2.0, t_final, roll_rate=rates, roll=rolls, saveat=5, chunk_size=1)
     assert [RESULTS(int(s)) for s in batch.status] == [RESULTS.ok] + [RESULTS.invalid_input] * 3
     assert np.all(np.isnan(batch.roll[1:])) and np.all(batch.steps[1:] == 0)
     single = bikejax.simulate(MB, 2.0, 1.5, roll_rate=0.2, saveat=5)
@@ -53,7 +53,9 @@ def test_bad_members_are_flagged_and_the_others_run():
         (lambda: bikejax.simulate_batch(MB, np.array([]), 1.0), "simulate_batch: the batch is empty"),
         (lambda: bikejax.simulate_batch(MB, [5.0, 5.0], 1.0, chunk_size=2.5), "simulate_batch: chunk_size"),
         (lambda: bikejax.simulate_batch(MB, [5.0, 5.0], 1.0, chunk_size=True), "simulate_batch: chunk_size"),
-        (lambda: bikejax.simulate_batch(MB, [5.0, np.nan], [1.0, -1.0]), "simulate_batch: no member has valid"),
+        (lambda: bikejax.simulate_batch(MB, [np.nan, 5.0], [1.0, -1.0]), "simulate_batch: no member has valid"),
+        (lambda: DOP853(rtol=np.array([1e-8, np.nan])), "DOP853: rtol must be finite"),
+        (lambda: DOP853(max_steps=np.array([10, 0])), "DOP853: max_steps must be positive integers"),
         (lambda: bikejax.simulate_batch(MB, [5.0] * 2, [1.0] * 3), "simulate_batch: batched arguments disagree"),
     ],
 )
