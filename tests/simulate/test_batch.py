@@ -28,9 +28,10 @@ def test_rk4_batch_equals_single_runs():
 
 
 def _with_nan_trail(bike):
+    """Two bicycles, the second with a NaN `H_f` (the fork geometry that sets the trail)."""
     leaves, treedef = jax.tree.flatten(bike)
     names = type(bike).names()
-    return jax.tree.unflatten(treedef, [np.array([x, np.nan if n == "c" else x]) for n, x in zip(names, leaves)])
+    return jax.tree.unflatten(treedef, [np.array([x, np.nan if n == "H_f" else x]) for n, x in zip(names, leaves)])
 
 
 def test_bad_members_are_flagged_and_the_others_run():
@@ -42,7 +43,7 @@ def test_bad_members_are_flagged_and_the_others_run():
     assert np.all(np.isnan(batch.roll[1:])) and np.all(batch.steps[1:] == 0)
     single = bikejax.simulate(MB, 2.0, 1.5, roll_rate=0.2, saveat=5)
     np.testing.assert_allclose(batch.roll[0], single.roll, rtol=0, atol=1e-12)
-    bikes = bikejax.simulate_batch(_with_nan_trail(BENCH), 2.0, 1.5, roll_rate=0.2, saveat=5, chunk_size=1)
+    bikes = bikejax.simulate_batch(_with_nan_trail(MB), 2.0, 1.5, roll_rate=0.2, saveat=5, chunk_size=1)
     assert [RESULTS(int(s)) for s in bikes.status] == [RESULTS.ok, RESULTS.invalid_input]
 
 

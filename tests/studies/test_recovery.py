@@ -113,5 +113,5 @@ def test_the_shortest_run_is_four_half_weave_periods_where_the_weave_does_not_gr
 
 def test_cli_refuses_a_run_too_short_naming_t_final(capsys):
     assert main(["recovery", "--speeds", "4:5:2", "--t-final", "0.001"]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "t_final must be > 4.08 s" in err[0], err
+    errors = [line for line in capsys.readouterr().err.splitlines() if line.startswith("bikejax: error:")]
+    assert len(errors) == 1 and "recovery_boundary: t_final must be > 4.08 s" in errors[0], errors
