@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
-from .._core.checks import is_traced
+from .._core.checks import Mode, is_traced
 from .._core.results import RESULTS
 from .._core.trajectory import Trajectory
 from .._multibody import reduced as reduced
@@ -64,7 +64,7 @@ def save_times(caller: str, saveat: Any, t_final: Array) -> Array:
 
 
 @functools.partial(jax.jit, static_argnames=("mode",))
-def _turn_residual(r: reduced.Rig, roll: Array, steer: Array, spin_rate: Array, steer_torque: Array, mode: str):
+def _turn_residual(r: reduced.Rig, roll: Array, steer: Array, spin_rate: Array, steer_torque: Array, mode: Mode):
     """The roll and steer (and coasting, rear spin) accelerations at a turn's state with its
     torque, relative to g / R_r + spin_rate^2 (a steady turn: 0)."""
     zero = jnp.zeros((), jnp.float64)
@@ -87,7 +87,7 @@ def from_turn(caller: str, turn: Any, given: dict[str, Any]) -> dict[str, Any]:
     return dict(roll=turn.roll, steer=turn.steer, spin_rate=turn.spin_rate, steer_torque=turn.steer_torque)
 
 
-def check_turn(caller: str, r: reduced.Rig, start: dict[str, Any], mode: str) -> None:
+def check_turn(caller: str, r: reduced.Rig, start: dict[str, Any], mode: Mode) -> None:
     """ValueError unless the turn balances this bicycle: its state derivative (with its
     steer torque) vanishes to `TURN_TOL` of its scale (checked when concrete)."""
     values = (start["roll"], start["steer"], start["spin_rate"], start["steer_torque"])

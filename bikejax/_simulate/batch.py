@@ -126,7 +126,13 @@ def simulate_batch(
         if kwargs.get("saveat") is not None:
             raise ValueError(f"{CALLER}: saveat is for the adaptive solvers; RK4 saves every save_every-th step")
         fixed_steps(CALLER, t_final, solver.dt, solver.save_every, solver.max_steps)
-        fixed = (float(numbers.pop("t_final")), float(solver.dt), solver.save_every, solver.unroll, solver.max_steps)
+        fixed: tuple[Any, ...] = (
+            float(numbers.pop("t_final")),
+            float(solver.dt),
+            solver.save_every,
+            solver.unroll,
+            solver.max_steps,
+        )
         leaves: dict[str, Any] = {}
     else:
         fixed = ()

@@ -37,6 +37,7 @@ def solver_from_keywords(caller: str, solver: Solver | None, positional: tuple, 
         return solver
     if solver is not None:
         raise ValueError(f"{caller}: pass either solver= or the deprecated keywords {', '.join(keywords)}, not both")
+    cls: type[Solver]
     if keywords.get("dt") is not None:
         cls = RK4
         fields = {k: keywords[k] for k in _FIELDS[RK4] if keywords.get(k) is not None}

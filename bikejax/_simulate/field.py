@@ -35,7 +35,7 @@ class Drive(NamedTuple):
     rig: reduced.Rig
     spin_rate: Array  # [rad/s] rear-wheel spin relative to the frame (held in mode "driven")
     torques: Array  # (2,) constant roll and steer torques [N m] where the specs say "constant"
-    mode: str
+    mode: Mode
     roll_torque: Any  # "constant" or f(t, x)
     steer_torque: Any
 

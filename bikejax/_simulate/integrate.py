@@ -59,7 +59,7 @@ __all__ = ["CPU_COMPILER_OPTIONS", "compiled", "simulate"]
 class _Static(NamedTuple):
     """What may trigger a compile: everything else is traced."""
 
-    mode: str
+    mode: Mode
     roll_torque: Any  # "constant" or f(t, x)
     steer_torque: Any
     events: tuple[Event, ...]
@@ -109,7 +109,7 @@ def compiled(kind: Literal["adaptive", "fixed"], nested: bool = False) -> Any:
     """The jitted run of a kind (made on first use: the backend decides the options; a
     jit nested in the caller's `jit` or `vmap` takes none)."""
     run = {"adaptive": _adaptive_run, "fixed": _fixed_run}[kind]
-    options = CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" and not nested else None
+    options: dict[str, Any] | None = CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" and not nested else None
     return jax.jit(run, static_argnames=("static",), compiler_options=options)
 
 

@@ -27,7 +27,7 @@ __all__ = ["RUNNING", "Outcome", "select_status", "step_outcome"]
 RUNNING = -1  # the status of a run that goes on
 
 
-def select_status(cases: Sequence[tuple[Any, RESULTS]], otherwise: Any) -> Array:
+def select_status(cases: Sequence[tuple[Any, Any]], otherwise: Any) -> Array:
     """The status of the first case whose condition holds, else `otherwise` (int32)."""
     status = otherwise
     for condition, result in reversed(cases):

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array
 
+from .._core.checks import Mode
 from .._core.results import RESULTS
 from .._core.trajectory import Trajectory
 from .._multibody import bicycle as bicycle
@@ -27,7 +28,7 @@ DIAGNOSTICS_CHUNK = 512  # samples per chunk of the per-sample outputs (bounded 
 _EZ = np.array([0.0, 0.0, 1.0])
 
 
-def coordinates(r: reduced.Rig, y: Array, spin_rate: Array, mode: str) -> tuple[Array, Array]:
+def coordinates(r: reduced.Rig, y: Array, spin_rate: Array, mode: Mode) -> tuple[Array, Array]:
     """(q, q') (24 + 24) of a state y (an array), consistent with every constraint but the
     front contact height, which the pitch of y satisfies."""
     pdot = reduced.rates(r, tuple(y[i] for i in range(y.shape[0])), spin_rate, mode)
@@ -53,11 +54,13 @@ def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Ar
     if parts is not None:
         q, qdot = coordinates(r, y, spin_rate, mode)
         front_wheel = bicycle.body(parts, 3)
-        front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ _EZ, r.radii[1], _EZ)
-        drive_args = dict(mode=mode, spin_rate=spin_rate)
+        up = jnp.asarray(_EZ)
+        front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ up, r.radii[1], up)
         residual = jnp.maximum(
-            jnp.max(jnp.abs(bicycle.parts_holonomic_residual(parts, q, t, **drive_args))),
-            jnp.max(jnp.abs(bicycle.parts_velocity_constraint_residual(parts, q, qdot, t, **drive_args))),
+            jnp.max(jnp.abs(bicycle.parts_holonomic_residual(parts, q, t, mode=mode, spin_rate=spin_rate))),
+            jnp.max(
+                jnp.abs(bicycle.parts_velocity_constraint_residual(parts, q, qdot, t, mode=mode, spin_rate=spin_rate))
+            ),
         )
         out |= dict(
             q=q, qdot=qdot, front_contact=front_contact[:2], constraint_residual=residual,

@@ -52,13 +52,13 @@ class Recovery(NamedTuple):
     `kick_max` recovered (the boundary is only known to exceed it); `direction` (4,).
     """
 
-    speed: Array
-    boundary: Array
-    lower: Array
-    upper: Array
-    none_recover: Array
-    all_recover: Array
-    direction: Array
+    speed: np.ndarray
+    boundary: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    none_recover: np.ndarray
+    all_recover: np.ndarray
+    direction: np.ndarray
 
     def rows(self) -> list[dict[str, Any]]:
         """One dict per speed (for `write_csv` / `write_json`)."""
@@ -177,7 +177,7 @@ def recovery_boundary(
     bike: Multibody | Benchmark,
     speeds: ArrayLike,
     *,
-    direction: ArrayLike = ROLL_RATE_KICK,
+    direction: ArrayLike | tuple[float, ...] = ROLL_RATE_KICK,
     kick_range: tuple[float, float] = (0.01, 5.0),
     rounds: int = 8,
     members: int = 3,
@@ -234,7 +234,7 @@ def recovery_boundary(
             f"than its e-folding time where it grows faster, at {at:g} m/s: docs/recovery.md), got {t_final!r}"
         )
     fixed_steps(_CALLER, t_final, dt, 1, 10**9)
-    options = dict(
+    options: dict[str, Any] = dict(
         fall_angle=float(fall_angle), decay=float(decay), mode=mode, t_final=t_final, dt=dt,
         save_every=_save_every(t_final, dt), chunk_size=chunk_size, sharding=sharding,
     )  # fmt: skip
@@ -247,7 +247,7 @@ def recovery_boundary(
             kicks = _members(lower, upper, members)
         recovered = _recovered_batch(mb, grid_speeds, np.asarray(kicks), direction, **options)
         if k == 0:
-            none_recover, all_recover = ~recovered[:, 0], recovered.all(axis=1)
+            none_recover, all_recover = ~recovered[:, 0], np.asarray(recovered.all(axis=1))
         lower, upper = _narrow(lower, upper, kicks, recovered)
         if progress is not None:
             progress(k + 1, rounds)
