@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Literal, NamedTuple
 
 import jax
@@ -108,7 +108,7 @@ CPU_COMPILER_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
 def compiled(kind: Literal["adaptive", "fixed"], nested: bool = False) -> Any:
     """The jitted run of a kind (made on first use: the backend decides the options; a
     jit nested in the caller's `jit` or `vmap` takes none)."""
-    run = {"adaptive": _adaptive_run, "fixed": _fixed_run}[kind]
+    run: Callable[..., Any] = _adaptive_run if kind == "adaptive" else _fixed_run
     options: dict[str, Any] | None = CPU_COMPILER_OPTIONS if jax.default_backend() == "cpu" and not nested else None
     return jax.jit(run, static_argnames=("static",), compiler_options=options)
 
