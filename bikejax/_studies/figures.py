@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-import numpy as np
-from jaxtyping import ArrayLike
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, ArrayLike
 
 from .._core.precision import require_float64
 from .._core.trajectory import Trajectory
@@ -30,5 +31,12 @@ def simulate_sweep(
     parameter is flagged `RESULTS.invalid_input`)."""
     require_float64("simulate_sweep")
     rows, _ = variant_rows(mb, {name: values})
-    bikes = unchecked(Multibody, list(np.asarray(rows).T))  # one bicycle per row: array leaves
+    bikes = _variants(jnp.asarray(rows))  # one bicycle per row: array leaves
     return simulate_batch(bikes, speed, t_final, roll_rate=roll_rate, solver=RK4(dt=dt))
+
+
+@jax.jit
+def _variants(rows: Array) -> Multibody:
+    """The variants as one batched Multibody, as the paper sets them (traced: no validity
+    check, as in the sweeps; simulate_batch flags non-finite members)."""
+    return jax.vmap(lambda row: unchecked(Multibody, list(row)))(rows)
