@@ -13,7 +13,6 @@ The published data of Pappalardo et al. 2021 are in `bikejax.pappalardo2021`.
 """
 
 import importlib.metadata
-import warnings
 
 import jax
 
@@ -23,9 +22,13 @@ from . import handling as handling  # noqa: E402
 from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
 from . import turns as turns  # noqa: E402
+from ._core.batching import batch_sharding as batch_sharding  # noqa: E402
+from ._core.deprecations import Deprecation as _Deprecation  # noqa: E402
+from ._core.deprecations import warn_deprecated as _warn_deprecated  # noqa: E402
 from ._core.precision import Float32InputWarning as Float32InputWarning  # noqa: E402
 from ._core.precision import Float64Error as Float64Error  # noqa: E402
 from ._core.results import RESULTS as RESULTS  # noqa: E402
+from ._core.trajectory import Trajectory as Trajectory  # noqa: E402
 from ._handling.quality import LEVELS as LEVELS  # noqa: E402
 from ._handling.quality import HandlingQuality as HandlingQuality  # noqa: E402
 from ._handling.quality import handling_bounds as handling_bounds  # noqa: E402
@@ -37,6 +40,7 @@ from ._handling.rider import RiderGains as RiderGains  # noqa: E402
 from ._handling.rider import closed_loop_matrix as closed_loop_matrix  # noqa: E402
 from ._handling.rider import rider_gains as rider_gains  # noqa: E402
 from ._linear.canonical import canonical as canonical  # noqa: E402
+from ._linear.simulate import simulate_linear as simulate_linear  # noqa: E402
 from ._linear.stability import MODES as MODES  # noqa: E402
 from ._linear.stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
 from ._linear.stability import LinearModel as LinearModel  # noqa: E402
@@ -62,13 +66,14 @@ from ._parameters.multibody import multibody_geometry as multibody_geometry  # n
 from ._parameters.multibody import to_benchmark as to_benchmark  # noqa: E402
 from ._parameters.multibody import to_multibody as to_multibody  # noqa: E402
 from ._parameters.parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
+from ._simulate.arguments import SimulationError as SimulationError  # noqa: E402
 from ._simulate.batch import simulate_batch as simulate_batch  # noqa: E402
 from ._simulate.events import Event as Event  # noqa: E402
 from ._simulate.events import EventState as EventState  # noqa: E402
-from ._simulate.integrate import SimulationError as SimulationError  # noqa: E402
-from ._simulate.integrate import Trajectory as Trajectory  # noqa: E402
 from ._simulate.integrate import simulate as simulate  # noqa: E402
-from ._simulate.integrate import simulate_linear as simulate_linear  # noqa: E402
+from ._simulate.solvers import DOP853 as DOP853  # noqa: E402
+from ._simulate.solvers import RK4 as RK4  # noqa: E402
+from ._simulate.solvers import Tsit5 as Tsit5  # noqa: E402
 from ._studies.figures import simulate_sweep as simulate_sweep  # noqa: E402
 from ._studies.fit import Fit as Fit  # noqa: E402
 from ._studies.fit import fit as fit  # noqa: E402
@@ -98,7 +103,6 @@ from ._studies.optimize import physical_range as physical_range  # noqa: E402
 from ._studies.recovery import Recovery as Recovery  # noqa: E402
 from ._studies.recovery import recovered as recovered  # noqa: E402
 from ._studies.recovery import recovery_boundary as recovery_boundary  # noqa: E402
-from ._studies.runner import batch_sharding as batch_sharding  # noqa: E402
 from ._studies.sweep import Sweep as Sweep  # noqa: E402
 from ._studies.sweep import sweep as sweep  # noqa: E402
 from ._studies.tables import write_csv as write_csv  # noqa: E402
@@ -113,16 +117,22 @@ from ._turns.steady import hands_free_turns as hands_free_turns  # noqa: E402
 from ._turns.steady import steady_turn as steady_turn  # noqa: E402
 from ._turns.steady import steady_turn_at_speed as steady_turn_at_speed  # noqa: E402
 
-_MOVED = {name: "pappalardo2021" for name in ("FIGURE_STUDIES", "KAPPA", "TABLE7", "TABLE7_CLASSES", "classify")}
+_SINCE, _REMOVED_IN = "2026-12-17, 0.2.0", "0.3.0"
+_MOVED = {
+    name: _Deprecation(f"bikejax.{name}", f"use bikejax.pappalardo2021.{name}", _SINCE, _REMOVED_IN)
+    for name in ("FIGURE_STUDIES", "KAPPA", "TABLE7", "TABLE7_CLASSES", "classify")
+}
+_SPEARMAN = _Deprecation("bikejax.spearman", "use scipy.stats.spearmanr", _SINCE, _REMOVED_IN)
 
 
 def __getattr__(name: str):
-    """The names that moved to `bikejax.pappalardo2021` still work, with a warning."""
+    """The names that moved to `bikejax.pappalardo2021`, and `spearman`, still work until
+    0.3.0, with a `DeprecationWarning`."""
     if name in _MOVED:
-        warnings.warn(f"bikejax.{name} moved to bikejax.pappalardo2021.{name}", DeprecationWarning, stacklevel=2)
+        _warn_deprecated(_MOVED[name])
         return getattr(pappalardo2021, name)
     if name == "spearman":
-        warnings.warn("bikejax.spearman is deprecated: use scipy.stats.spearmanr", DeprecationWarning, stacklevel=2)
+        _warn_deprecated(_SPEARMAN)
         from ._studies.influence import rank_correlation
 
         return rank_correlation
@@ -131,11 +141,13 @@ def __getattr__(name: str):
 
 __all__ = [
     "CONSTRAINTS",
+    "DOP853",
     "KOOIJMAN2008",
     "LEVELS",
     "MODES",
     "OBJECTIVES",
     "RESULTS",
+    "RK4",
     "Benchmark",
     "CriticalSpeeds",
     "Elasticities",
@@ -161,6 +173,7 @@ __all__ = [
     "SteadyTurn",
     "Sweep",
     "Trajectory",
+    "Tsit5",
     "TurnCurve",
     "TurnRegion",
     "band_width",

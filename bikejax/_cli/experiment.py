@@ -9,6 +9,9 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import shutil
+import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +29,7 @@ __all__ = [
     "add_all_bikes_argument",
     "add_animate_argument",
     "all_bikes_command",
+    "check_animation",
     "write_animation",
 ]
 
@@ -41,18 +45,30 @@ def add_animate_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def check_animation(path: str | Path, *, fps: float = 25.0, slow_motion: float = 1.0) -> Path:
+    """The `--animate` file and options, checked before the run (ValueError naming the option)."""
+    path = Path(path)
+    if path.suffix.lower() not in ANIMATION_SUFFIXES:
+        raise ValueError(f"--animate must be a file ending in .gif or .mp4, got {path.name!r}")
+    for option, value in (("--fps", fps), ("--slow-motion", slow_motion)):
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"{option} must be a finite number > 0, got {value!r}")
+    return path
+
+
 def write_animation(
     run: Any, bike: Benchmark | Multibody, path: str | Path, *, fps: float = 25.0, slow_motion: float = 1.0
 ) -> Path:
     """Animate `run` of `bike` (`bikejax.plot.animate`, the view following the bicycle) into
-    `path` (.gif by Pillow, .mp4 by ffmpeg); prints and returns the path."""
-    path = Path(path)
-    if path.suffix.lower() not in ANIMATION_SUFFIXES:
-        raise ValueError(f"--animate: the file must end in .gif or .mp4, got {path.name!r}")
-    for option, value in (("--fps", fps), ("--slow-motion", slow_motion)):
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"{option} must be a finite number > 0, got {value!r}")
-    save_animation(animate(run, bike, fps=fps, slow_motion=slow_motion), path, fps=fps)
+    `path` (.gif by Pillow, .mp4 by ffmpeg), written whole or not at all; prints and returns the path."""
+    path = check_animation(path, fps=fps, slow_motion=slow_motion)
+    folder = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
+    try:
+        part = folder / path.name
+        save_animation(animate(run, bike, fps=fps, slow_motion=slow_motion), part, fps=fps)
+        os.replace(part, path)
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
     print(f"wrote {path}")
     return path
 

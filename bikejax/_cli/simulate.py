@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from .arguments import CommandError, add_bike_argument, bike_from_argument, integer_in
+from .experiment import add_animate_argument, check_animation, write_animation
 from .output import add_outputs, save_plot, write_output
 
 __all__ = ["add_parser", "run"]
@@ -38,15 +39,20 @@ def add_parser(commands: Any) -> None:
     )  # fmt: skip
     parser.add_argument("--save-every", type=int, default=10, help="keep every N-th step (default: 10)")
     add_outputs(parser, plot="roll, steer and the ground track", csv="the saved samples")
+    add_animate_argument(parser)
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> None:
     from .._core.results import RESULTS
-    from .._simulate.integrate import DEFAULT_MAX_STEPS, simulate, simulate_linear
+    from .._linear.simulate import simulate_linear
+    from .._simulate.integrate import simulate
+    from .._simulate.solvers import DEFAULT_MAX_STEPS, RK4
 
     bike = bike_from_argument(args.bike)
     integer_in("--save-every", args.save_every)
+    if args.animate:
+        check_animation(args.animate, fps=args.fps, slow_motion=args.slow_motion)
     if args.dt > 0 and args.t_final / args.dt > DEFAULT_MAX_STEPS:  # else simulate names the bad --dt
         raise CommandError(
             f"--t-final must take at most {DEFAULT_MAX_STEPS} steps of --dt, got {args.t_final:g} s at --dt "
@@ -55,9 +61,8 @@ def run(args: argparse.Namespace) -> None:
         )
     common = dict(roll=args.roll, steer=args.steer, roll_rate=args.roll_rate, steer_rate=args.steer_rate)
     torques = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
-    run = simulate(
-        bike, args.speed, args.t_final, args.dt, mode=args.mode, save_every=args.save_every, **common, **torques
-    )
+    solver = RK4(dt=args.dt, save_every=args.save_every)
+    run = simulate(bike, args.speed, args.t_final, solver=solver, mode=args.mode, **common, **torques)
     linear = simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)
     status = RESULTS(int(run.status))
     t, roll, steer = (np.asarray(x) for x in (run.t, run.roll, run.steer))
@@ -98,6 +103,8 @@ def run(args: argparse.Namespace) -> None:
         write_output(args, "csv", write_csv)
     if args.plot:
         save_plot(args, lambda: _plot(run, linear, args))
+    if args.animate:
+        write_animation(run, bike, args.animate, fps=args.fps, slow_motion=args.slow_motion)
 
 
 def _plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:

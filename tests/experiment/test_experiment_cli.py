@@ -30,7 +30,7 @@ def test_animate_options_and_their_checks(tmp_path):
     args = parser.parse_args(["--animate", "run.gif", "--slow-motion", "2"])
     assert (args.animate, args.fps, args.slow_motion) == ("run.gif", 25.0, 2.0)
     run = bikejax.plot.mode_run(bikejax.benchmark(), 5.0, duration=0.2, samples=3)
-    with pytest.raises(ValueError, match="must end in .gif or .mp4"):
+    with pytest.raises(ValueError, match="--animate must be a file ending in .gif or .mp4"):
         write_animation(run, bikejax.benchmark(), tmp_path / "run.avi")
     with pytest.raises(ValueError, match="--fps must be"):
         write_animation(run, bikejax.benchmark(), tmp_path / "run.gif", fps=0.0)
