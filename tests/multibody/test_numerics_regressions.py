@@ -100,7 +100,10 @@ CASES = {
         _designs,
     ),
 }
-EXEMPT = {"_step": "the optimizer's gradient norm for its stopping test; never differentiated"}
+EXEMPT = {
+    "_step": "the optimizer's gradient norm for its stopping test; never differentiated",
+    "error_norm": "the adaptive integrator's step-size control (moved to _core with the RK code); never differentiated",
+}
 SUSPECT = {"hypot", "sqrt", "rsqrt", "cbrt", "arctan2", "norm"}
 
 
