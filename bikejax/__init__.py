@@ -19,6 +19,8 @@ jax.config.update("jax_enable_x64", True)
 
 from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
+from ._core.cache import cache_setting as _cache_setting  # noqa: E402
+from ._core.cache import enable_compilation_cache as enable_compilation_cache  # noqa: E402
 from ._core.results import RESULTS as RESULTS  # noqa: E402
 from ._handling.quality import LEVELS as LEVELS  # noqa: E402
 from ._handling.quality import HandlingQuality as HandlingQuality  # noqa: E402
@@ -98,6 +100,9 @@ from ._turns.steady import hands_free_turns as hands_free_turns  # noqa: E402
 from ._turns.steady import steady_turn as steady_turn  # noqa: E402
 from ._turns.steady import steady_turn_at_speed as steady_turn_at_speed  # noqa: E402
 
+if _cache_setting(default=False) is not None:  # BIKEJAX_COMPILATION_CACHE=1 or a directory: opt in
+    enable_compilation_cache()
+
 _MOVED = {name: "pappalardo2021" for name in ("FIGURE_STUDIES", "KAPPA", "TABLE7", "TABLE7_CLASSES", "classify")}
 
 
@@ -152,6 +157,7 @@ __all__ = [
     "critical_speeds",
     "eigenvalues",
     "elasticities",
+    "enable_compilation_cache",
     "grid",
     "handling_bounds",
     "handling_level",

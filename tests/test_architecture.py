@@ -124,6 +124,8 @@ PUBLIC = {
     # steady turns
     "SteadyTurn", "TurnCurve", "TurnRegion", "hands_free_turns", "steady_turn", "steady_turn_at_speed",
     "turn_eigenvalues", "turn_region",
+    # the persistent compilation cache
+    "enable_compilation_cache",
 }  # fmt: skip
 
 
