@@ -55,7 +55,7 @@ def test_the_environment_variable_names_the_directory_or_turns_it_off(monkeypatc
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     paths = {"default": tmp_path / "bikejax" / "jax", "~/elsewhere": tmp_path / "home" / "elsewhere", None: None}
     assert cache.cache_setting(default) == paths[expected]
-    if expected is None:
+    if value in ("0", "off"):
         assert cache.enable_compilation_cache() is None  # changes nothing
         assert not (tmp_path / "bikejax").exists()
 
