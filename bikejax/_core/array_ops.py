@@ -3,10 +3,12 @@
 The same names and signatures as `tuple_ops` (see there and `docs/equations_of_motion.md`).
 Every op broadcasts over leading axes, so a collection is a stacked array and `each` applies
 its function once to the stacks (the four bodies are one operation). Each op is element-wise
-products and a sum (a cross product is a contraction with the Levi-Civita symbol; no
-`dot_general` on (3,) arrays, each a kernel of its own), so a graph written with these has a
-few times fewer operations than with tuples and XLA compiles its reverse pass in seconds.
-Constants are NumPy arrays (no device allocation at import).
+products and a sum (no `dot_general` on (3,) arrays, each a kernel of its own); the cross
+product is its six products written out, and the small solves are Cramer's rule
+(`tuple_ops.solve`: the rows are scalars in both backends, no LAPACK call). A graph written
+with these has a few times fewer operations than with tuples and XLA compiles its reverse
+pass in seconds; `docs/equations_of_motion.md` gives the measured choices. Constants are
+NumPy arrays (no device allocation at import).
 """
 
 from __future__ import annotations
@@ -23,10 +25,10 @@ from .rotations import axis_rotation as axis_rotation
 from .rotations import rot_x as rot_x
 from .rotations import rot_y as rot_y
 from .rotations import rot_z as rot_z
+from .tuple_ops import solve as solve  # rows of scalars in both backends: Cramer's rule
 
 ZERO = np.zeros(3)
 EZ = np.array([0.0, 0.0, 1.0])
-_LEVI_CIVITA = np.fromfunction(lambda i, j, k: (i - j) * (j - k) * (k - i) / 2, (3, 3, 3))  # eps_ijk
 
 
 def vec(array: ArrayLike) -> Array:
@@ -57,8 +59,12 @@ def dot(a: ArrayLike, b: ArrayLike) -> Array:
 
 
 def cross(a: ArrayLike, b: ArrayLike) -> Array:
-    """`a x b` = eps_ijk a_j b_k."""
-    return jnp.sum(_LEVI_CIVITA * a[..., None, :, None] * b[..., None, None, :], axis=(-2, -1))
+    """`a x b`, its six products written out (a Levi-Civita contraction ran twice as slowly
+    under `vmap`: `docs/equations_of_motion.md`)."""
+    a, b = jnp.asarray(a), jnp.asarray(b)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return jnp.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def column(m: Array, j: int) -> Array:
@@ -117,9 +123,3 @@ def total(collection: Array) -> Array:
 
 
 combine = weighted_sum  # weighted sums of collections: the same contraction
-
-
-def solve(a: tuple[tuple[ArrayLike, ...], ...], b: tuple[ArrayLike, ...]) -> tuple[Array, ...]:
-    """Solve a 2x2 or 3x3 system (rows of scalars `a`, scalars `b`) by LU decomposition."""
-    x = jnp.linalg.solve(jnp.stack([jnp.stack(jnp.broadcast_arrays(*row)) for row in a]), jnp.stack(b))
-    return tuple(x[i] for i in range(len(b)))

@@ -103,7 +103,7 @@ def test_tuple_and_array_forms_of_the_one_source_agree(mode):
 
 def test_reverse_pass_is_that_of_the_array_form():
     """XLA compiles the reverse pass of the tuple form pathologically slowly, so the
-    derivative's custom JVP is the array form's: its transposed linearization has 1560
+    derivative's custom JVP is the array form's: its transposed linearization has 2233
     operations (a deterministic stand-in for compile time); without the custom JVP, that
     of the tuple form has 6797."""
     y = jnp.zeros(10).at[reduced.LEAN_RATE].set(0.5)
