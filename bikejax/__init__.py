@@ -23,6 +23,8 @@ from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
 from . import turns as turns  # noqa: E402
 from ._core.batching import batch_sharding as batch_sharding  # noqa: E402
+from ._core.cache import cache_setting as _cache_setting  # noqa: E402
+from ._core.cache import enable_compilation_cache as enable_compilation_cache  # noqa: E402
 from ._core.deprecations import Deprecation as _Deprecation  # noqa: E402
 from ._core.deprecations import warn_deprecated as _warn_deprecated  # noqa: E402
 from ._core.precision import Float32InputWarning as Float32InputWarning  # noqa: E402
@@ -117,6 +119,9 @@ from ._turns.steady import hands_free_turns as hands_free_turns  # noqa: E402
 from ._turns.steady import steady_turn as steady_turn  # noqa: E402
 from ._turns.steady import steady_turn_at_speed as steady_turn_at_speed  # noqa: E402
 
+if _cache_setting(default=False) is not None:  # BIKEJAX_COMPILATION_CACHE=1 or a directory: opt in
+    enable_compilation_cache()
+
 _SINCE, _REMOVED_IN = "2026-12-17, 0.2.0", "0.3.0"
 _MOVED = {
     name: _Deprecation(f"bikejax.{name}", f"use bikejax.pappalardo2021.{name}", _SINCE, _REMOVED_IN)
@@ -186,6 +191,7 @@ __all__ = [
     "critical_speeds",
     "eigenvalues",
     "elasticities",
+    "enable_compilation_cache",
     "fit",
     "grid",
     "handling",

@@ -133,6 +133,8 @@ PUBLIC = {
     "measured_speeds", "with_rider",
     # float64 at the entry points; the public modules of the domains
     "Float32InputWarning", "Float64Error", "handling", "turns",
+    # the persistent compilation cache
+    "enable_compilation_cache",
 }  # fmt: skip
 
 

@@ -125,7 +125,7 @@ def test_turns_roll_is_in_radians_or_degrees_and_a_left_turn_is_mirrored(text, r
 
 def test_compiled_programs_are_kept_between_runs(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "JAX_COMPILATION_CACHE_DIR"} | {
-        "BIKEJAX_CACHE_DIR": str(tmp_path)
+        "BIKEJAX_COMPILATION_CACHE": str(tmp_path)
     }
     code = "import jax; from bikejax._cli import main; main(['stability']); print(jax.config.jax_compilation_cache_dir)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)

@@ -5,8 +5,9 @@
 Every command prints its main figures and writes files on request (`-` for `--json` or
 `--csv`: standard output, the report then on standard error). Errors are one line on
 standard error, `bikejax: error: ...`, with exit status 2. Compiled programs are kept
-between runs (some compile for minutes): in $BIKEJAX_CACHE_DIR, by default
-~/.cache/bikejax (an empty value keeps none; a cache given to JAX itself is used as it is).
+between runs (some compile for minutes) by `enable_compilation_cache`, in
+~/.cache/bikejax/jax by default ($BIKEJAX_COMPILATION_CACHE=0 keeps none, a directory moves
+it; a cache given to JAX itself is used as it is).
 """
 
 from __future__ import annotations
@@ -14,13 +15,13 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.metadata
-import os
 import sys
 import warnings
 from collections.abc import Sequence
 
 import jax
 
+from .._core.cache import enable_compilation_cache
 from .._core.precision import Float64Error, require_float64
 from . import handling, influence, optimize, recovery, simulate, stability, turns
 from .arguments import CommandError
@@ -47,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Bicycles: 'benchmark' (Meijaard et al. 2007), 'riderless' (Kooijman et al. 2008), or the path "
         "of a BicycleParameters <Name>Benchmark.txt or YAML parameter set. Units SI, angles in rad (in degrees "
         "where an option takes a deg suffix). 'bikejax COMMAND --help' describes a command. Compiled programs are "
-        "kept between runs in $BIKEJAX_CACHE_DIR (default ~/.cache/bikejax; empty: none).",
+        "kept between runs in ~/.cache/bikejax/jax ($BIKEJAX_COMPILATION_CACHE=0: none; a directory: there).",
     )
     parser.add_argument("--version", action="version", version=f"bikejax {_version()}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
@@ -57,15 +58,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _keep_compiled_programs() -> None:
-    """A persistent compilation cache in $BIKEJAX_CACHE_DIR (default ~/.cache/bikejax; "" for
-    none), unless JAX was given one."""
-    if jax.config.jax_compilation_cache_dir:
-        return
-    default = os.path.join(os.environ.get("XDG_CACHE_HOME") or os.path.join("~", ".cache"), "bikejax")
-    folder = os.environ.get("BIKEJAX_CACHE_DIR", default)
-    if folder:
-        jax.config.update("jax_compilation_cache_dir", os.path.expanduser(folder))
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    """The persistent compilation cache, on by default for the command line
+    (`enable_compilation_cache`), unless JAX was given one."""
+    if not jax.config.jax_compilation_cache_dir:  # type: ignore[attr-defined]
+        enable_compilation_cache()
 
 
 def _out_of_memory(error: BaseException) -> bool:
