@@ -34,7 +34,12 @@ def ydata(line):
 def test_plot_functions_are_all_tested():
     tested = {name.removeprefix("test_") for name in globals() if name.startswith("test_")}
     functions = {name for name in bikejax.plot.__all__ if callable(getattr(bikejax.plot, name))}
-    assert functions - tested == {"recovery_map"}  # drawn and checked in tests/studies/test_recovery.py
+    elsewhere = {
+        "recovery_map",  # drawn and checked in tests/studies/test_recovery.py
+        # drawn and checked in tests/experiment/test_animate.py
+        "Frames", "animate", "animation_frames", "mode_run", "save_animation",
+    }  # fmt: skip
+    assert functions - tested == elsewhere
 
 
 def test_stability_map():
