@@ -66,7 +66,7 @@ class Grid(NamedTuple):
 
     start: float
     stop: float
-    count: int
+    count: int  # type: ignore[assignment]  # shadows tuple.count, as the grid's size
 
     def values(self, begin: int = 0, end: int | None = None) -> np.ndarray:
         """`np.linspace(start, stop, count)[begin:end]`, bit for bit, without the rest."""
@@ -85,11 +85,11 @@ class Grid(NamedTuple):
 def parse_grid(text: str, option: str, example: str, *, max_count: int) -> Grid:
     """'start:stop:count' -> a `Grid` of at least 2 and at most `max_count` finite values."""
     try:
-        start, stop, count_text = text.split(":")
-        start, stop, count = float(start), float(stop), float(count_text)
-        if not count.is_integer():
+        start_text, stop_text, count_text = text.split(":")
+        start, stop, count_value = float(start_text), float(stop_text), float(count_text)
+        if not count_value.is_integer():
             raise ValueError
-        count = int(count)
+        count = int(count_value)
     except (ValueError, OverflowError):
         raise CommandError(f"{option} must be start:stop:count such as {example}, got {text!r}") from None
     if not (np.isfinite(start) and np.isfinite(stop)):

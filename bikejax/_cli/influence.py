@@ -6,6 +6,8 @@ import argparse
 import sys
 from typing import Any
 
+import numpy as np
+
 from .arguments import add_bike_argument, bike_from_argument, integer_in, kappa_grid
 from .output import add_outputs, save_plot, write_tables
 
@@ -67,7 +69,7 @@ def run(args: argparse.Namespace) -> None:
     paper = sorted(TABLE7, key=lambda n: -TABLE7[n])[:6]
     print(f"top 6    {' '.join(ours)} (paper: {' '.join(paper)}; {len(set(ours) & set(paper))} shared)")
     agree = sum(c == TABLE7_CLASSES[n] for n, c in zip(result.names, result.classes))
-    rho = rank_correlation(result.index, [TABLE7[n] for n in result.names])
+    rho = rank_correlation(result.index, np.array([TABLE7[n] for n in result.names]))
     print(f"Spearman rank correlation with Pappalardo et al. 2021, Table 7: {rho:.3f}; classes agree for {agree}/28")
     write_tables(args, result)
     if args.plot:

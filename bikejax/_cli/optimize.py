@@ -10,6 +10,7 @@ import numpy as np
 
 from .._core.results import RESULTS
 from .._linear.stability import critical_speeds
+from .._parameters.multibody import as_benchmark
 from .._studies.objectives import OBJECTIVES
 from .._studies.optimize import CONSTRAINTS
 from .arguments import CommandError, add_bike_argument, bike_from_argument, finite, integer_in
@@ -114,4 +115,4 @@ def run(args: argparse.Namespace) -> None:
         weave, capsize = (float(x) for x in critical_speeds(b))
         print(f"{label:<6}     weave {weave:.6g} m/s, capsize {capsize:.6g} m/s")
     description = f"bikejax optimize --objective {args.objective} --free {args.free}"
-    write_output(args, "output", lambda path: save(result.bike, path, description=description))
+    write_output(args, "output", lambda path: save(as_benchmark(result.bike), path, description=description))

@@ -10,6 +10,7 @@ output; the command's report then goes to standard error.
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import shutil
 import tempfile
@@ -127,6 +128,7 @@ def write_tables(args: argparse.Namespace, result: Any) -> None:
     """Write a study's rows (`_studies.tables`) to `--json` and `--csv` where asked."""
     from .._studies.tables import write_csv, write_json
 
-    for attribute, write in (("json", write_json), ("csv", write_csv)):
+    writers: dict[str, Callable[[Any, Path], None]] = {"json": write_json, "csv": write_csv}
+    for attribute, write in writers.items():
         if getattr(args, attribute, None):
-            write_output(args, attribute, lambda path, write=write: write(result, path))
+            write_output(args, attribute, functools.partial(write, result))

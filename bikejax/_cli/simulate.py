@@ -59,8 +59,10 @@ def run(args: argparse.Namespace) -> None:
             f"{args.dt:g} s: {args.t_final / args.dt:.4g} steps, more than {DEFAULT_MAX_STEPS}; shorten --t-final "
             "or take a larger --dt"
         )
-    common = dict(roll=args.roll, steer=args.steer, roll_rate=args.roll_rate, steer_rate=args.steer_rate)
-    torques = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
+    common: dict[str, Any] = dict(
+        roll=args.roll, steer=args.steer, roll_rate=args.roll_rate, steer_rate=args.steer_rate
+    )
+    torques: dict[str, Any] = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
     solver = RK4(dt=args.dt, save_every=args.save_every)
     run = simulate(bike, args.speed, args.t_final, solver=solver, mode=args.mode, **common, **torques)
     linear = simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)

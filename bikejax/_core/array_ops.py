@@ -41,20 +41,20 @@ def mat(array: ArrayLike) -> Array:
     return jnp.asarray(array)
 
 
-def add(*vectors: ArrayLike) -> Array:
+def add(*vectors: Array) -> Array:
     return functools.reduce(operator.add, vectors)
 
 
-def sub(a: ArrayLike, b: ArrayLike) -> Array:
+def sub(a: Array, b: Array) -> Array:
     return a - b
 
 
-def scale(s: ArrayLike, a: ArrayLike) -> Array:
+def scale(s: Array, a: Array) -> Array:
     """`s a`; a collection of scalars scales a collection of vectors item by item."""
     return s * a if np.ndim(s) == 0 else jnp.expand_dims(s, -1) * a
 
 
-def dot(a: ArrayLike, b: ArrayLike) -> Array:
+def dot(a: Array, b: Array) -> Array:
     return jnp.sum(a * b, axis=-1)
 
 
@@ -75,11 +75,11 @@ def transpose(m: Array) -> Array:
     return jnp.swapaxes(m, -1, -2)
 
 
-def matvec(m: ArrayLike, v: ArrayLike) -> Array:
+def matvec(m: Array, v: Array) -> Array:
     return jnp.sum(m * v[..., None, :], axis=-1)
 
 
-def matmul(a: ArrayLike, b: ArrayLike) -> Array:
+def matmul(a: Array, b: Array) -> Array:
     return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
 
 

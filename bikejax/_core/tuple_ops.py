@@ -19,6 +19,7 @@ are right-handed.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import jax.numpy as jnp
@@ -46,7 +47,7 @@ def mat(array: Any) -> Mat:
 
 
 def add(*vectors: Vec) -> Vec:
-    return tuple(sum(components[1:], components[0]) for components in zip(*vectors))  # type: ignore[return-value]
+    return tuple(sum(components[1:], components[0]) for components in zip(*vectors))
 
 
 def sub(a: Vec, b: Vec) -> Vec:
@@ -126,7 +127,7 @@ def axis_rotation(axis: Vec, angle: Scalar) -> Mat:
     )
 
 
-def weighted_sum(weights: tuple[Scalar, ...], vectors: list[Vec]) -> Vec:
+def weighted_sum(weights: tuple[Scalar, ...], vectors: Sequence[Vec]) -> Vec:
     """sum w v over the weights and vectors, skipping structural zeros (the Python weights
     0.0 and the vectors `ZERO`) and unit weights, so that no operation computes them."""
     kept = [scale(w, v) for w, v in zip(weights, vectors) if v is not ZERO]
@@ -159,7 +160,7 @@ def total(collection: tuple[Scalar, ...]) -> Scalar:
     return sum(collection[1:], collection[0])
 
 
-def combine(weights: tuple[Scalar, ...], collections: list[tuple[Vec, ...]]) -> tuple[Vec, ...]:
+def combine(weights: tuple[Scalar, ...], collections: Sequence[tuple[Vec, ...]]) -> tuple[Vec, ...]:
     """The weighted sum of collections of the same length, item by item."""
     return tuple(weighted_sum(weights, items) for items in zip(*collections))
 

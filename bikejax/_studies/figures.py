@@ -39,4 +39,4 @@ def simulate_sweep(
 def _variants(rows: Array) -> Multibody:
     """The variants as one batched Multibody, as the paper sets them (traced: no validity
     check, as in the sweeps; simulate_batch flags non-finite members)."""
-    return jax.vmap(lambda row: unchecked(Multibody, list(row)))(rows)
+    return jax.vmap(lambda row: unchecked(Multibody, list(row)))(rows)  # type: ignore[return-value]

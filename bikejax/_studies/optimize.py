@@ -14,7 +14,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -133,7 +133,7 @@ def _transform(
 class _Assembly(NamedTuple):
     """How free values become a whole bicycle (static: kind and constraints)."""
 
-    kind: type
+    kind: type[Bike]
     constraints: tuple[str, ...]
 
     def __call__(self, bike: Bike, values: Mapping) -> Bike:
@@ -242,6 +242,7 @@ def optimize(
     if steps < 0:
         raise ValueError(f"optimize: steps must be >= 0, got {steps}")
     bike = as_float64(bike, "optimize: bike")
+    limits: Any  # the bounds as NumPy, then on the device
     transform, limits = _transform(bike, free, bounds or {})
     setup = _Setup(
         objective, _DEFAULT_OPTIMIZER if optimizer is None else optimizer, transform,

@@ -85,7 +85,7 @@ def sweep(
     """
     changes = {name: values} if isinstance(name, str) else dict(name)
     bike, changes, speeds = as_float64((bike, changes, speeds), "sweep: bike, values, speeds")
-    rows, swept = variant_rows(bike, changes)
+    rows, swept = variant_rows(bike, changes)  # type: ignore[arg-type]
     if rows.shape[0] == 0:
         raise ValueError(f"sweep: nothing to evaluate, no values given for {', '.join(swept)}")
     out = run_variants(type(bike), rows, speeds, sharding, chunk_size, progress)

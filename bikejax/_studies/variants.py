@@ -31,7 +31,7 @@ def base_row(bike: Bike) -> np.ndarray:
     return np.array(leaves)
 
 
-def check_names(kind: type, names: Sequence[str]) -> list[int]:
+def check_names(kind: type[Bike], names: Sequence[str]) -> list[int]:
     fields = kind.names()
     unknown = [n for n in names if n not in fields]
     if unknown:
@@ -70,7 +70,7 @@ def grid(axes: Mapping[str, ArrayLike]) -> dict[str, np.ndarray]:
     return {n: m.ravel() for n, m in zip(axes, mesh)}
 
 
-def unchecked(kind: type, values: Sequence[Array]) -> Bike:
+def unchecked(kind: type[Bike], values: Sequence[Array]) -> Bike:
     """A parameter set from traced values (inside jit no validation runs)."""
     fields = dict(zip(kind.names(), values))
     return kind(**fields | kind.validity.tie(fields))

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from jaxtyping import ArrayLike
 
+from .._core.checks import Mode
 from .._turns.eigen import turn_eigenvalues
 from .._turns.region import turn_region
 from .._turns.steady import steady_turn_at_speed
@@ -58,7 +59,7 @@ def turn_eigenvalue_curves(
     rolls: Sequence[float] = (0.0, 0.0873, 0.1745, 0.2618),
     speeds: ArrayLike | None = None,
     *,
-    mode: str = "coast",
+    mode: Mode = "coast",
     ax: Any | None = None,
     title: str | None = None,
 ) -> tuple[Any, Any]:
@@ -68,7 +69,7 @@ def turn_eigenvalue_curves(
     import matplotlib.pyplot as plt
 
     speeds = np.linspace(2.0, 10.0, 96) if speeds is None else np.asarray(speeds, float)
-    rolls = np.asarray(rolls, float)
+    rolls = np.asarray(rolls, float)  # type: ignore[assignment]
     grid_v, grid_roll = np.meshgrid(speeds, rolls, indexing="ij")
     values = np.asarray(turn_eigenvalues(bike, steady_turn_at_speed(bike, grid_v, grid_roll), mode))
     fig, ax = figure_axes(ax, (7.0, 4.8))
@@ -92,7 +93,7 @@ def turn_region_map(
     bikes: Any,
     labels: Sequence[str] | None = None,
     *,
-    mode: str = "coast",
+    mode: Mode = "coast",
     ax: Any | None = None,
     title: str | None = None,
 ) -> tuple[Any, Any]:
