@@ -58,6 +58,7 @@ def test_errors_are_one_line_with_exit_code_2(argv, message, capsys):
     assert err[-1].startswith("bikejax: error:") and message in err[-1]
 
 
+@pytest.mark.slow
 def test_console_script_help_describes_every_command_and_the_version():
     def run(*argv):
         return subprocess.run([sys.executable, "-m", "bikejax._cli", *argv], capture_output=True, text=True, check=True)

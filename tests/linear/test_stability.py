@@ -211,6 +211,7 @@ def test_eigenvalues_equal_lapack_at_rest_and_for_negative_trail():
         assert error < 1e-11, (c, error)
 
 
+@pytest.mark.slow
 def test_eigenvalues_of_random_bicycles_equal_lapack():
     bikes = random_bikes(200, seed=2)
     batch = jax.tree.map(lambda *x: jnp.asarray(x), *bikes)

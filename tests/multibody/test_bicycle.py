@@ -64,6 +64,7 @@ def test_basu_mandal_state_is_consistent():
             assert float(ours[key][name]) == pytest.approx(value, abs=1e-12), (key, name)
 
 
+@pytest.mark.slow
 def test_basu_mandal_accelerations_to_1e_10():
     data, q, qdot = _basu_mandal()
     qdd, _ = accelerations(MB, q, qdot, mode="coast")
@@ -72,6 +73,7 @@ def test_basu_mandal_accelerations_to_1e_10():
     assert max(errors.values()) < 1e-10, errors
 
 
+@pytest.mark.slow
 def test_reference_configuration_satisfies_constraints():
     q, qdot = bicycle.reference_state(MB, 4.0)
     for mode, rows in (("driven", 18), ("coast", 17)):

@@ -59,6 +59,7 @@ def test_measured_bicycles_equal_canonical(measured_bikes):
     assert bikejax.linearize._cache_size() == before
 
 
+@pytest.mark.slow
 def test_batched_linearize_calls_no_lapack(measured_bikes):
     """jaxlib 0.10.2's batched LAPACK calls deadlock XLA's CPU thread pool when as many run at
     once as it has threads (docs/xla_notes.md): the batched linearization must have none."""

@@ -198,6 +198,7 @@ def _shipped(name: str) -> bikejax.Benchmark:
         return bikejax.load(path, strict=False)
 
 
+@pytest.mark.slow
 def test_forward_tilted_and_reversed_geometries_convert_and_linearize():
     """Steer axes tilted forward (lam < 0: BicycleParameters' optimized designs), a front
     axle whose foot on the steer axis lies above C (L_f < 0: extendedoptc's 1 m rear

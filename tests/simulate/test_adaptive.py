@@ -66,6 +66,7 @@ def test_adaptive_at_tight_tolerance_matches_rk4_on_three_bicycles(mode):
     assert np.all(np.asarray(adaptive.steps) < 5000 / 5)  # far fewer steps than RK4
 
 
+@pytest.mark.slow
 def test_error_scales_with_the_tolerance():
     reference = _angles(_fixed("driven"))[:, 0]
     same = jax.tree.map(lambda x: jnp.stack([x] * 3), MB)
@@ -108,6 +109,7 @@ def test_located_fall_time_matches_a_fine_fixed_step_run(fall):
     assert np.all(np.asarray(fall.t)[after] == float(fall.event_time))  # later samples repeat it
 
 
+@pytest.mark.slow
 def test_changing_traced_arguments_does_not_recompile(fall):
     run = integrate.compiled("adaptive")
     before = run._cache_size()

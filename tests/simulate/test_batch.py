@@ -15,6 +15,7 @@ BENCH = bikejax.benchmark()
 MB = to_multibody(BENCH)
 
 
+@pytest.mark.slow
 def test_rk4_batch_equals_single_runs():
     rates = [0.2, 0.5]
     batch = bikejax.simulate_batch(MB, 5.0, 1.0, roll_rate=rates, solver=RK4(dt=0.01))
@@ -34,6 +35,7 @@ def _with_nan_trail(bike):
     return jax.tree.unflatten(treedef, [np.array([x, np.nan if n == "H_f" else x]) for n, x in zip(names, leaves)])
 
 
+@pytest.mark.slow
 def test_bad_members_are_flagged_and_the_others_run():
     """A negative t_final, a NaN roll rate, |roll| past the fall angle, a NaN trail:
     `invalid_input`, NaN samples, no steps; the good member runs as a single run."""

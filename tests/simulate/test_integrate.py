@@ -89,6 +89,7 @@ def test_scalar_and_array_forms_agree_and_the_jvp_matches_differences(mode):
         assert np.max(np.abs(jvp - difference)) < 1e-6 * np.max(np.abs(jvp))
 
 
+@pytest.mark.slow
 def test_small_perturbation_matches_linear_model(small_run):
     linear = bikejax.simulate_linear(BENCH, SPEED, 5.0, 1e-3, roll_rate=1e-4)
     assert small_run.result == bikejax.RESULTS.ok

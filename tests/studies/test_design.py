@@ -96,6 +96,7 @@ def test_band_width_near_and_across_the_edge(bikes):
         assert_gradient_matches(bikejax.band_width, near, 1e-6)
 
 
+@pytest.mark.slow
 def test_band_width_is_defined_without_crossings(bikes):
     no_weave = bikes["benchmark"].replace(c=-0.02)
     assert np.isnan(float(bikejax.critical_speeds(no_weave).weave))

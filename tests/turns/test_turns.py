@@ -156,6 +156,7 @@ def test_gradients_of_the_torque_and_the_speed_match_central_differences(turns):
             np.testing.assert_allclose(getattr(tangent, field), difference, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_bad_input_raises_for_one_turn_and_is_flagged_in_a_batch():
     with pytest.raises(ValueError, match="roll"):
         bikejax.steady_turn(BENCH, math.pi / 2, 0.1)
@@ -174,6 +175,7 @@ def test_bad_input_raises_for_one_turn_and_is_flagged_in_a_batch():
     assert np.all(np.isnan(np.asarray(turn.speed[:4]))) and np.all(np.asarray(turn.exists[4:]))
 
 
+@pytest.mark.slow
 def test_straight_running_and_a_missing_hands_free_turn_are_no_turns():
     """Steer 0 or pi (to rounding) is straight running: no speed is determined, so no turn
     (not 1.9e9 m/s); a hands-free turn that does not exist has NaN fields."""
