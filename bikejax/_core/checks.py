@@ -73,6 +73,24 @@ def _check_values(
         raise ValueError(f"{caller}: {name} must satisfy |{name}| < {below:.6g}, got {value!r}")
 
 
+def _concrete(caller: str, name: str, value: Any, what: str) -> tuple[Any, np.ndarray | None]:
+    """(the value promoted to float64, its NumPy array or None when traced), refusing
+    non-numbers and non-real dtypes (ValueError: "<caller>: <name> must be <what>")."""
+    _refuse_non_numbers(caller, name, value)
+    value = as_float64(value, f"{caller}: {name}", stacklevel=5)
+    if is_traced(value):
+        return value, None
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{caller}: {name} must be {what}, got {value!r}") from None
+    if array.dtype == np.bool_ or not (
+        np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
+    ):
+        raise ValueError(f"{caller}: {name} must be {what}, got {value!r} (dtype {array.dtype})")
+    return value, array
+
+
 def real_scalar(
     caller: str,
     name: str,
@@ -88,17 +106,10 @@ def real_scalar(
     and if asked `> 0`, `>= 0` or `|value| < below`; narrower floats are promoted with a
     `Float32InputWarning`. Traced values pass unchecked.
     """
-    _refuse_non_numbers(caller, name, value)
-    value = as_float64(value, f"{caller}: {name}", stacklevel=4)
-    if not is_traced(value):
-        try:
-            array = np.asarray(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{caller}: {name} must be a real number, got {value!r}") from None
+    value, array = _concrete(caller, name, value, "a real number")
+    if array is not None:
         if array.ndim:
             raise ValueError(f"{caller}: {name} must be a scalar, got shape {array.shape}")
-        if not (np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)):
-            raise ValueError(f"{caller}: {name} must be a real number, got {value!r} (dtype {array.dtype})")
         _check_values(caller, name, value, array, positive=positive, nonnegative=nonnegative, below=below)
     return jnp.asarray(value, jnp.float64)
 
@@ -116,19 +127,9 @@ def real_array(
     """A float64 array of any shape from real numbers (the rules of `real_scalar`, applied
     to every element when `check_values`; a batch that flags bad members passes False and
     keeps only the type check)."""
-    _refuse_non_numbers(caller, name, value)
-    value = as_float64(value, f"{caller}: {name}", stacklevel=4)
-    if not is_traced(value):
-        try:
-            array = np.asarray(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"{caller}: {name} must be a number or an array of numbers, got {value!r}") from None
-        if array.dtype == np.bool_ or not (
-            np.issubdtype(array.dtype, np.floating) or np.issubdtype(array.dtype, np.integer)
-        ):
-            raise ValueError(f"{caller}: {name} must be real numbers, got {value!r} (dtype {array.dtype})")
-        if check_values:
-            _check_values(caller, name, value, array, positive=positive, nonnegative=nonnegative, below=below)
+    value, array = _concrete(caller, name, value, "a number or an array of real numbers")
+    if array is not None and check_values:
+        _check_values(caller, name, value, array, positive=positive, nonnegative=nonnegative, below=below)
     return jnp.asarray(value, jnp.float64)
 
 
