@@ -4,9 +4,10 @@
 
 Timed: `bikejax.plot.animate` plus `save_animation` to a GIF, first in a fresh process (with
 the compile of the frame geometry) and again (compiled); the simulation is timed apart.
-Baseline, in the same run: matplotlib and Pillow writing a GIF of as many frames of a static
-3-D axes of the same size (the floor of rendering and encoding that any 3-D animation pays).
-The ratio is the animation's time over that floor. `--quick`: a 1 s run (26 frames).
+Baseline, in the same run: matplotlib's own `PillowWriter` writing a GIF of as many frames of
+a static 3-D axes of the same size (what any 3-D animation written the standard way pays;
+`save_animation` grabs the drawn canvas instead of rendering each frame again by `savefig`).
+The ratio is the animation's time over that baseline. `--quick`: a 1 s run (26 frames).
 """
 
 from __future__ import annotations

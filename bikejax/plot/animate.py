@@ -320,10 +320,35 @@ def animate(
     return animation
 
 
+def _canvas_gif_writer(rate: float) -> Any:
+    """A Pillow GIF writer that grabs each frame from the figure's drawn canvas (about twice
+    as fast as matplotlib's `PillowWriter`, which renders every frame again through
+    `savefig`); opaque frames only, as `animate` draws them."""
+    from matplotlib.animation import PillowWriter
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from PIL import Image
+
+    class CanvasGifWriter(PillowWriter):
+        def setup(self, fig: Any, outfile: Any, dpi: Any = None) -> None:
+            super().setup(fig, outfile, dpi=fig.dpi)
+            self.canvas = FigureCanvasAgg(fig)  # the figure is closed (off screen): draw it by Agg
+            self.images: list[Any] = []
+
+        def grab_frame(self, **savefig_kwargs: Any) -> None:
+            self.canvas.draw()
+            self.images.append(Image.fromarray(np.asarray(self.canvas.buffer_rgba())).convert("RGB"))
+
+        def finish(self) -> None:
+            duration = int(1000 / self.fps)
+            self.images[0].save(self.outfile, save_all=True, append_images=self.images[1:], duration=duration, loop=0)
+
+    return CanvasGifWriter(fps=rate)  # type: ignore[arg-type]  # stubs say int; any rate works
+
+
 def save_animation(animation: Any, path: str | Path, *, fps: float | None = None) -> Path:
     """Write `animation` to `path`: `.gif` by Pillow, `.mp4` by ffmpeg (ValueError if absent).
     `fps` defaults to the animation's own frame rate. Returns the path."""
-    from matplotlib.animation import FFMpegWriter, PillowWriter
+    from matplotlib.animation import FFMpegWriter
 
     path = Path(path)
     rate = (
@@ -333,7 +358,7 @@ def save_animation(animation: Any, path: str | Path, *, fps: float | None = None
     )
     suffix = path.suffix.lower()
     if suffix == ".gif":
-        writer: Any = PillowWriter(fps=rate)  # type: ignore[arg-type]  # stubs say int; any rate works
+        writer: Any = _canvas_gif_writer(rate)
     elif suffix == ".mp4":
         if shutil.which("ffmpeg") is None:
             raise ValueError("save_animation: writing .mp4 needs ffmpeg on the PATH; write a .gif instead")
