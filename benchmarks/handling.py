@@ -26,7 +26,6 @@ from _timing import best_time, compile_time, parser, report
 from scipy.optimize import fsolve
 
 import bikejax
-from bikejax._studies import design as _design
 
 FREE = ("c", "w", "lam", "rF")
 WN, ZN = 30.0, 0.707
@@ -103,15 +102,7 @@ def main() -> None:
     figures["speedup_batched_vs_baseline"] = (n_batch / t_batch) * t_base
     figures["baseline_benchmark_peak_grid"] = published_method(bike)
 
-    # the optimizer, counting the objective-only evaluations of its domain check
-    counter = {"n": 0}
-    finite = _design._finite
-
-    def counted(*a, **k):
-        counter["n"] += 1
-        return finite(*a, **k)
-
-    _design._finite = counted
+    # the optimizer: one value-and-gradient evaluation per point (its value is the domain check)
     objective, _ = bikejax.named_objective("handling", speed=5.0)
     optimizer = optax.adam(0.05)
     run = lambda s: bikejax.optimize(  # noqa: E731
@@ -120,15 +111,12 @@ def main() -> None:
     start = time.perf_counter()
     run(2)
     figures["optimize_compile_s"] = time.perf_counter() - start
-    counter["n"] = 0
     start = time.perf_counter()
     result = run(n_steps)
     figures["optimize_steps_per_s"] = result.steps / (time.perf_counter() - start)
-    _design._finite = finite
     figures["optimize_steps"] = result.steps
     figures["optimize_status"] = result.status
     figures["optimize_value_and_gradient_evaluations"] = len(result.history.objective)
-    figures["optimize_objective_only_evaluations"] = counter["n"]
     figures["optimized_peak_hqm_5ms"] = result.value
     for name in FREE:
         figures[f"optimized_{name}"] = float(getattr(result.bike, name))
