@@ -9,9 +9,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +19,7 @@ from .._parameters.multibody import Multibody
 from .._studies.measured import measured_bicycles, measured_speeds
 from .._studies.tables import write_csv
 from ..plot.animate import animate, save_animation
-from .output import write_output
+from .output import write_output, write_whole
 
 __all__ = [
     "ANIMATION_SUFFIXES",
@@ -62,13 +59,8 @@ def write_animation(
     """Animate `run` of `bike` (`bikejax.plot.animate`, the view following the bicycle) into
     `path` (.gif by Pillow, .mp4 by ffmpeg), written whole or not at all; prints and returns the path."""
     path = check_animation(path, fps=fps, slow_motion=slow_motion)
-    folder = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-    try:
-        part = folder / path.name
-        save_animation(animate(run, bike, fps=fps, slow_motion=slow_motion), part, fps=fps)
-        os.replace(part, path)
-    finally:
-        shutil.rmtree(folder, ignore_errors=True)
+    animation = animate(run, bike, fps=fps, slow_motion=slow_motion)
+    write_whole(path, lambda part: save_animation(animation, part, fps=fps))
     print(f"wrote {path}")
     return path
 

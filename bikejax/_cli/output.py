@@ -20,7 +20,16 @@ from typing import Any
 
 from .arguments import CommandError
 
-__all__ = ["OUTPUTS", "STDOUT", "add_outputs", "check_outputs", "save_plot", "write_output", "write_tables"]
+__all__ = [
+    "OUTPUTS",
+    "STDOUT",
+    "add_outputs",
+    "check_outputs",
+    "save_plot",
+    "write_output",
+    "write_tables",
+    "write_whole",
+]
 
 OUTPUTS = {"plot": "--plot", "json": "--json", "csv": "--csv", "output": "--output"}  # attribute -> option
 STDOUT = "-"  # the file name of standard output
@@ -95,17 +104,28 @@ def write_output(args: argparse.Namespace, attribute: str, write: Callable[[Path
     (nothing is left behind on an error or an interrupt); `-` copies it to standard
     output (`args.stdout`)."""
     text = getattr(args, attribute)
-    streamed, target = text == STDOUT, Path(text)
-    folder = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=None if streamed else target.parent))
+    if text != STDOUT:
+        write_whole(Path(text), write)
+        print(f"wrote {text}")
+        return
+    folder = Path(tempfile.mkdtemp(prefix=".stdout."))
+    try:
+        write(folder / "stdout")
+        args.stdout.write((folder / "stdout").read_text())
+        args.stdout.flush()
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def write_whole(target: Path, write: Callable[[Path], Any]) -> None:
+    """`write(path)` on a temporary path of the same name in a fresh directory beside
+    `target`, renamed onto it when complete: an error or an interrupt leaves nothing behind
+    (and an existing file as it was)."""
+    folder = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     try:
         part = folder / target.name
         write(part)
-        if streamed:
-            args.stdout.write(part.read_text())
-            args.stdout.flush()
-        else:
-            os.replace(part, target)
-            print(f"wrote {text}")
+        os.replace(part, target)
     finally:
         shutil.rmtree(folder, ignore_errors=True)
 
