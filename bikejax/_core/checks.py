@@ -19,7 +19,7 @@ from jaxtyping import Array
 from .precision import as_float64
 
 __all__ = [
-    "MODES",
+    "DRIVE_MODES",
     "Mode",
     "check_mode",
     "fixed_steps",
@@ -33,7 +33,7 @@ Mode = Literal["driven", "coast"]
 """How the rear wheel turns: "driven" (its spin rate relative to the rear frame held
 constant) or "coast" (free, an extra degree of freedom)."""
 
-MODES: tuple[str, ...] = ("driven", "coast")
+DRIVE_MODES: tuple[str, ...] = ("driven", "coast")
 
 
 def is_traced(value: Any) -> bool:
@@ -43,7 +43,7 @@ def is_traced(value: Any) -> bool:
 
 def check_mode(caller: str, mode: Any) -> Mode:
     """`mode` if it is "driven" or "coast", else ValueError naming the caller."""
-    if not isinstance(mode, str) or mode not in MODES:
+    if not isinstance(mode, str) or mode not in DRIVE_MODES:
         raise ValueError(f"{caller}: mode must be 'driven' or 'coast', got {mode!r}")
     return mode  # type: ignore[return-value]
 
