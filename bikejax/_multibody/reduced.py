@@ -88,6 +88,7 @@ class Rig(NamedTuple):
     head_to_g3: Array  # front frame mass centre from C
     g3_to_front_axle: Array  # front axle from the front frame mass centre
     g: Array  # [m/s^2]
+    steer_inertia: Array | float = 0.0  # [kg m^2] added to the steer rate's generalized mass (a part's, e.g. the arms')
 
 
 def rig(mb: Multibody) -> Rig:
@@ -289,6 +290,8 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     # M_kl: the power of column k against the momenta of column l
     momenta = [(ops.each(ops.scale, mass, v), ops.each(ops.matvec, inertia, w)) for v, w in columns]
     reduced_mass = tuple(tuple(power(ck, *momentum) for momentum in momenta) for ck in columns)
+    steer_row = (reduced_mass[1][0], reduced_mass[1][1] + r.steer_inertia, *reduced_mass[1][2:])
+    reduced_mass = (reduced_mass[0], steer_row, *reduced_mass[2:])
     generalized = tuple(power(ck, force, torque) for ck in columns)
     return angle_rates, reduced_mass, generalized
 
