@@ -18,6 +18,7 @@ nav:
   - Methods:
       - Linear stability: linear_stability.md
       - The multibody bicycle: multibody.md
+      - A bicycle composed of parts: composition.md
       - Equations of motion: equations_of_motion.md
       - The integrator: integrator.md
       - Steady turns: steady_turns.md

@@ -51,6 +51,9 @@ from ._linear.stability import critical_speeds as critical_speeds  # noqa: E402
 from ._linear.stability import eigenvalues as eigenvalues  # noqa: E402
 from ._linear.stability import linear_model as linear_model  # noqa: E402
 from ._linear.stability import state_matrix as state_matrix  # noqa: E402
+from ._linear.system import LinearSystem as LinearSystem  # noqa: E402
+from ._linear.system import linear_system as linear_system  # noqa: E402
+from ._linear.system import state_space as state_space  # noqa: E402
 from ._multibody import bicycle as bicycle  # noqa: E402  (the multibody model functions)
 from ._multibody.linearize import LinearizedDAE as LinearizedDAE  # noqa: E402
 from ._multibody.linearize import linearize as linearize  # noqa: E402
@@ -58,6 +61,8 @@ from ._multibody.linearize import linearized_dae as linearized_dae  # noqa: E402
 from ._parameters.benchmark import Benchmark as Benchmark  # noqa: E402
 from ._parameters.benchmark import benchmark as benchmark  # noqa: E402
 from ._parameters.benchmark import riderless as riderless  # noqa: E402
+from ._parameters.composed import SLOTS as SLOTS  # noqa: E402
+from ._parameters.composed import Bicycle as Bicycle  # noqa: E402
 from ._parameters.io import load as load  # noqa: E402
 from ._parameters.io import save as save  # noqa: E402
 from ._parameters.kooijman2008 import KOOIJMAN2008 as KOOIJMAN2008  # noqa: E402
@@ -153,7 +158,9 @@ __all__ = [
     "OBJECTIVES",
     "RESULTS",
     "RK4",
+    "SLOTS",
     "Benchmark",
+    "Bicycle",
     "CriticalSpeeds",
     "Elasticities",
     "Event",
@@ -167,6 +174,7 @@ __all__ = [
     "InvalidParameterError",
     "Kooijman2008",
     "LinearModel",
+    "LinearSystem",
     "LinearizedDAE",
     "MeasuredSpeeds",
     "Multibody",
@@ -202,6 +210,7 @@ __all__ = [
     "influence_index",
     "kooijman2008",
     "linear_model",
+    "linear_system",
     "linearize",
     "linearized_dae",
     "load",
@@ -227,6 +236,7 @@ __all__ = [
     "simulate_sweep",
     "stability_margin",
     "state_matrix",
+    "state_space",
     "steady_turn",
     "steady_turn_at_speed",
     "sweep",

@@ -135,6 +135,8 @@ PUBLIC = {
     "Float32InputWarning", "Float64Error", "handling", "turns",
     # the persistent compilation cache
     "enable_compilation_cache",
+    # a bicycle composed of parts, and the linear model of any composition
+    "Bicycle", "LinearSystem", "SLOTS", "linear_system", "state_space",
 }  # fmt: skip
 
 

@@ -48,10 +48,10 @@ class CriticalSpeeds(NamedTuple):
     capsize: Float[Array, "*batch"]
 
 
-Bicycle = Benchmark | Multibody | LinearModel
+LinearInput = Benchmark | Multibody | LinearModel
 
 
-def linear_model(bike: Bicycle) -> LinearModel:
+def linear_model(bike: LinearInput) -> LinearModel:
     """The linear model of a bicycle: the closed form (`canonical`) of a `Benchmark` or of
     a `Multibody` through its exact conversion `to_benchmark`, or a `LinearModel` as is.
 
@@ -97,7 +97,7 @@ class _SpeedPolynomials(NamedTuple):
     a0_2: Array
 
 
-def _speed_polynomials(bike: Bicycle) -> _SpeedPolynomials:
+def _speed_polynomials(bike: LinearInput) -> _SpeedPolynomials:
     """The coefficients of a bicycle, element-wise from `canonical_entries` for a
     `Benchmark` or `Multibody` (a cheaper gradient) and from a `LinearModel`'s matrices."""
     if isinstance(bike, Multibody):
@@ -123,7 +123,7 @@ def _speed_polynomials(bike: Bicycle) -> _SpeedPolynomials:
     )
 
 
-def characteristic_polynomial(bike: Bicycle, speeds: ArrayLike) -> Float[Array, "*batch n 5"]:
+def characteristic_polynomial(bike: LinearInput, speeds: ArrayLike) -> Float[Array, "*batch n 5"]:
     """Coefficients (a4, a3, a2, a1, a0) of det(M s^2 + v C1 s + g K0 + v^2 K2) at each speed."""
     bike, speeds = as_float64((bike, speeds), "characteristic_polynomial: bike, speeds")
     c = _speed_polynomials(bike)
@@ -138,7 +138,7 @@ def characteristic_polynomial(bike: Bicycle, speeds: ArrayLike) -> Float[Array, 
     )
 
 
-def state_matrix(bike: Bicycle, speed: ArrayLike) -> Float[Array, "*batch 4 4"]:
+def state_matrix(bike: LinearInput, speed: ArrayLike) -> Float[Array, "*batch 4 4"]:
     """The 4x4 matrix A of x' = A x, x = (roll, steer, roll rate, steer rate), at `speed` [m/s]."""
     bike, speed = as_float64((bike, speed), "state_matrix: bike, speed")
     M, C1, K0, K2, g = linear_model(bike)
@@ -262,7 +262,7 @@ def quartic_mode_roots(coefficients: Array) -> Complex[Array, "... 4"]:
 
 
 @jax.jit
-def _eigenvalues(bike: Bicycle, speeds: Array) -> Array:
+def _eigenvalues(bike: LinearInput, speeds: Array) -> Array:
     # riding backwards: p(s; -v) = p(-s; v) (a3 and a1 are odd in v), so the roots at -v are
     # minus those at |v|, each with the same mode shape q (time reversal of the same motion)
     backward = speeds < 0
@@ -272,7 +272,7 @@ def _eigenvalues(bike: Bicycle, speeds: Array) -> Array:
     return jnp.where(backward[:, None], reversed_roots, roots)
 
 
-def eigenvalues(bike: Bicycle, speeds: ArrayLike) -> Complex[Array, "*batch n 4"]:
+def eigenvalues(bike: LinearInput, speeds: ArrayLike) -> Complex[Array, "*batch n 4"]:
     """Eigenvalues [1/s] of the linear model at each speed [m/s], columns by mode.
 
     Returns complex128 of shape `(*batch, len(speeds), 4)`; columns follow `MODES`
@@ -319,7 +319,7 @@ def _hurwitz_quadratic(c: _SpeedPolynomials) -> tuple[Array, Array, Array]:
 
 
 @jax.jit
-def _critical_speeds(bike: Bicycle) -> CriticalSpeeds:
+def _critical_speeds(bike: LinearInput) -> CriticalSpeeds:
     c = _speed_polynomials(bike)
     h = _hurwitz_quadratic(c)
     w_weave, w_capsize = _critical_roots(h, (c.a0_2, c.a0_1, c.a0_0), c.a1_0, c.a1_1, c.a3_0)
@@ -376,7 +376,7 @@ def _safe_sqrt_nan(w: Array) -> Array:
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, w, 1.0)), jnp.nan)
 
 
-def critical_speeds(bike: Bicycle) -> CriticalSpeeds:
+def critical_speeds(bike: LinearInput) -> CriticalSpeeds:
     """Weave and capsize speeds [m/s], exact (roots of the characteristic polynomial).
 
     `weave`: the lowest speed at which the weave pair turns stable; `capsize`: the lowest
