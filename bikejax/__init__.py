@@ -64,10 +64,20 @@ from ._parameters.benchmark import riderless as riderless  # noqa: E402
 from ._parameters.composed import SLOTS as SLOTS  # noqa: E402
 from ._parameters.composed import Bicycle as Bicycle  # noqa: E402
 from ._parameters.io import load as load  # noqa: E402
+from ._parameters.io import load_bicycle as load_bicycle  # noqa: E402
 from ._parameters.io import save as save  # noqa: E402
 from ._parameters.kooijman2008 import KOOIJMAN2008 as KOOIJMAN2008  # noqa: E402
 from ._parameters.kooijman2008 import Kooijman2008 as Kooijman2008  # noqa: E402
 from ._parameters.kooijman2008 import kooijman2008 as kooijman2008  # noqa: E402
+from ._parameters.leaning_rider import LeaningRider as LeaningRider  # noqa: E402
+from ._parameters.leaning_rider import rigid_rider as rigid_rider  # noqa: E402
+from ._parameters.leaning_rider import split_rider as split_rider  # noqa: E402
+from ._parameters.moore2012 import Moore2012 as Moore2012  # noqa: E402
+from ._parameters.moore2012 import MooreRiderLean2012 as MooreRiderLean2012  # noqa: E402
+from ._parameters.moore2012 import benchmark_to_moore2012 as benchmark_to_moore2012  # noqa: E402
+from ._parameters.moore2012 import moore2012_to_benchmark as moore2012_to_benchmark  # noqa: E402
+from ._parameters.moore2012 import rider_lean_from_bicycle as rider_lean_from_bicycle  # noqa: E402
+from ._parameters.moore2012 import rider_lean_to_bicycle as rider_lean_to_bicycle  # noqa: E402
 from ._parameters.multibody import Multibody as Multibody  # noqa: E402
 from ._parameters.multibody import multibody_geometry as multibody_geometry  # noqa: E402
 from ._parameters.multibody import to_benchmark as to_benchmark  # noqa: E402
@@ -173,10 +183,13 @@ __all__ = [
     "InfluenceIndex",
     "InvalidParameterError",
     "Kooijman2008",
+    "LeaningRider",
     "LinearModel",
     "LinearSystem",
     "LinearizedDAE",
     "MeasuredSpeeds",
+    "Moore2012",
+    "MooreRiderLean2012",
     "Multibody",
     "Objective",
     "OptimizeResult",
@@ -192,6 +205,7 @@ __all__ = [
     "band_width",
     "batch_sharding",
     "benchmark",
+    "benchmark_to_moore2012",
     "bicycle",
     "canonical",
     "characteristic_polynomial",
@@ -214,8 +228,10 @@ __all__ = [
     "linearize",
     "linearized_dae",
     "load",
+    "load_bicycle",
     "measured_bicycles",
     "measured_speeds",
+    "moore2012_to_benchmark",
     "multibody_geometry",
     "named_objective",
     "optimize",
@@ -227,13 +243,17 @@ __all__ = [
     "recovered",
     "recovery_boundary",
     "rider_gains",
+    "rider_lean_from_bicycle",
+    "rider_lean_to_bicycle",
     "riderless",
+    "rigid_rider",
     "roll_steer_gain",
     "save",
     "simulate",
     "simulate_batch",
     "simulate_linear",
     "simulate_sweep",
+    "split_rider",
     "stability_margin",
     "state_matrix",
     "state_space",

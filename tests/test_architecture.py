@@ -137,6 +137,9 @@ PUBLIC = {
     "enable_compilation_cache",
     # a bicycle composed of parts, and the linear model of any composition
     "Bicycle", "LinearSystem", "SLOTS", "linear_system", "state_space",
+    # the leaning rider and Moore's (2012) parameter sets
+    "LeaningRider", "Moore2012", "MooreRiderLean2012", "benchmark_to_moore2012", "load_bicycle",
+    "moore2012_to_benchmark", "rider_lean_from_bicycle", "rider_lean_to_bicycle", "rigid_rider", "split_rider",
 }  # fmt: skip
 
 

@@ -7,7 +7,9 @@
   `rider`, `description` keys), or a flat `name: value` mapping. A value may be a number,
   a string such as `0.08+/-0.001`, or a mapping `{value: 0.08, std: 0.001}`. The
   parameterization is `benchmark` (Meijaard 2007) or `principal` (Moore 2019, converted
-  exactly by `principal.principal_to_benchmark`); a file without a `parameterization`
+  exactly by `principal.principal_to_benchmark`), `Moore2012` (converted exactly by
+  `moore2012.moore2012_to_benchmark`) or `MooreRiderLean2012` (a bicycle with a leaning
+  rider: `load_bicycle` reads it as a `Bicycle`); a file without a `parameterization`
   key is read as whichever set of names it holds.
 
 Entries that are not parameters of the set (a speed `v`, `IRzz`, `yB`, the extra bodies
@@ -29,14 +31,42 @@ import numpy as np
 import yaml
 
 from .benchmark import Benchmark
+from .composed import Bicycle
+from .moore2012 import (
+    MOORE2012_TIED,
+    Moore2012,
+    MooreRiderLean2012,
+    check_tied,
+    moore2012_to_benchmark,
+    rider_lean_to_bicycle,
+)
 from .principal import PRINCIPAL, PRINCIPAL_TIED, principal_to_benchmark
 from .validity import InvalidParameterError, lenient_triangle_inequality
 
-__all__ = ["load", "read_values", "save"]
+__all__ = ["load", "load_bicycle", "read_values", "save"]
 
 _YAML_SUFFIXES = (".yml", ".yaml")
 _PARAMETERIZATIONS = {"benchmark": "benchmark", "meijaard2007": "benchmark", "principal": "principal"}
-_PARAMETERIZATIONS["moore2019"] = "principal"
+_PARAMETERIZATIONS |= {"moore2019": "principal", "moore2012": "moore2012", "mooreriderlean2012": "mooreriderlean2012"}
+# Each parameterization: (the names it needs, the further names it accepts, its builder from numbers).
+_KINDS: dict[str, tuple[tuple[str, ...], tuple[str, ...], Any]] = {
+    "benchmark": (Benchmark.names(), (), Benchmark.from_dict),
+    "principal": (PRINCIPAL, tuple(PRINCIPAL_TIED), principal_to_benchmark),
+    "moore2012": (Moore2012.names(), tuple(MOORE2012_TIED), lambda v: moore2012_to_benchmark(_moore(Moore2012, v))),
+    "mooreriderlean2012": (
+        MooreRiderLean2012.names(),
+        tuple(MOORE2012_TIED),
+        lambda v: rider_lean_to_bicycle(_moore(MooreRiderLean2012, v)),
+    ),
+}
+
+
+def _moore(kind: Any, values: dict[str, float]) -> Any:
+    """A Moore (2012) set from a file's numbers, its tied entries checked and dropped."""
+    check_tied(values, kind.__name__)
+    return kind.from_dict({n: values[n] for n in kind.names()})
+
+
 _METADATA = ("parameterization", "parameters", "rider", "description")
 
 
@@ -136,6 +166,8 @@ def _parameterization(kind: str | None, entries: Mapping[Any, Any]) -> str:
         return kind
     if all(n in entries for n in Benchmark.names()):
         return "benchmark"
+    if all(n in entries for n in Moore2012.names()):
+        return "mooreriderlean2012" if all(n in entries for n in MooreRiderLean2012.names()) else "moore2012"
     principal_only = set(PRINCIPAL) - set(Benchmark.names())
     return "principal" if "mB" not in entries and principal_only & set(entries) else "benchmark"
 
@@ -145,28 +177,42 @@ def load(path: str | os.PathLike, *, strict: bool = True) -> Benchmark:
 
     With `strict=False` the inertia tolerances (`validity.py`: a broken triangle
     inequality, as some measured bicycles have within measurement error, or a zero
-    principal moment) give a warning instead of an error.
+    principal moment) give a warning instead of an error. A leaning-rider file
+    (`MooreRiderLean2012`) is a composed bicycle: read it with `load_bicycle`.
     """
-    path = Path(path)
+    bike = _load(Path(path), strict)
+    if not isinstance(bike, Benchmark):
+        raise InvalidParameterError(f"{path}: a bicycle with a leaning rider; read it with load_bicycle")
+    return bike
+
+
+def load_bicycle(path: str | os.PathLike, *, strict: bool = True) -> Bicycle:
+    """Read a `Bicycle` from any file `load` reads (every slot empty) or from a
+    BicycleParameters `MooreRiderLean2012` YAML file (the base with the lower body and a
+    `LeaningRider`: `moore2012.rider_lean_to_bicycle`). `strict` as in `load`."""
+    bike = _load(Path(path), strict)
+    return bike if isinstance(bike, Bicycle) else Bicycle(bike)
+
+
+def _load(path: Path, strict: bool) -> Benchmark | Bicycle:
     text = _text(path)
     if path.suffix.lower() in _YAML_SUFFIXES:
         kind, entries = _read_yaml(path, text)
         kind = _parameterization(kind, entries)
     else:
         kind, entries = "benchmark", _read_text(path, text)
-    names = Benchmark.names() if kind == "benchmark" else PRINCIPAL
-    used = set(names) | (set(PRINCIPAL_TIED) if kind == "principal" else set())
+    names, tied, build = _KINDS[kind]
+    used = set(names) | set(tied)
     ignored = sorted(str(n) for n in entries if n not in used)
     if ignored:
         warnings.warn(
             f"{path.name}: ignoring entries that are not {kind} parameters: {', '.join(ignored)}",
-            stacklevel=2,
+            stacklevel=3,
         )
     missing = [n for n in names if n not in entries]
     if missing:
         raise InvalidParameterError(f"{path}: missing {kind} parameter(s) {', '.join(missing)}")
     values = {n: _number(n, entries[n], path) for n in sorted(used & set(entries), key=str)}
-    build = Benchmark.from_dict if kind == "benchmark" else principal_to_benchmark
     if strict:
         return build(values)
     with lenient_triangle_inequality():

@@ -224,7 +224,7 @@ def test_a_directory_is_named_as_such(tmp_path):
         ("values: [1, 2]\n", "'values' must be a mapping"),
         ("- w\n- c\n", "expected a mapping .* got list"),
         ("values:\n  w: [1\n", r"line \d+: not valid YAML"),
-        ("parameterization: moore2012\nvalues:\n  w: 1.0\n", "unsupported parameterization 'moore2012'"),
+        ("parameterization: Meijaard2007WithFeedback\nvalues:\n  w: 1.0\n", "unsupported parameterization 'Meij"),
         ("values:\n" + _yaml({**BENCHMARK, "w": True}), "cannot read the value of 'w': True"),
         ("values:\n" + _yaml(BENCHMARK).replace("  c: 0.08", "  c: {mean: 0.08}"), "value of 'c'"),
     ],
