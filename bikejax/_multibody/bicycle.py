@@ -32,6 +32,16 @@ Constraints, in the order of Pappalardo et al.'s Eqs. 38 and 43:
 So 18 holonomic (17 in mode "coast") and 4 nonholonomic constraints, 24 - 22 = 2 degrees
 of freedom of velocity when driven (roll and steer rates), 3 when coasting.
 
+A leaning rider (a `Bicycle` whose rider slot holds a `LeaningRider`) adds, by the same method,
+a body and a joint: body 5, the upper body (coordinates q[24:30], body axes those of the
+wheels in the reference configuration), and after C6 the revolute joint C7 between the rear
+frame and the upper body at the lean axis (a line along X through the hinge point
+(0, 0, -axis_z) of the reference configuration). The lean angle is the rotation of the upper
+body relative to the rear frame about that axis (`lean_angle`, positive to the right), and
+the passive torque -(stiffness lean + damping lean rate) is a generalized force
+`-(k lean + c lean') d(lean)/dq` (`lean_torque_force`), its spring energy k lean^2 / 2 in
+`energy`. So 30 coordinates, 5 more constraints, one more degree of freedom.
+
 Functions for an integrator on the index-1 form `[[M, A^T], [A, 0]] [qdd; nu] =
 [Q_b; gamma]` with projection onto the constraints; all are pure, take `mb` first, accept
 traced inputs and use `mode` ("driven" or "coast") as a static option:
@@ -45,7 +55,10 @@ traced inputs and use `mode` ("driven" or "coast") as a static option:
   q, mode=)` A = [C_q; D]; `velocity_constraint_residual(mb, q, qdot, t, mode=, spin_rate=)`
   = A qdot + C_t; `constraint_acceleration_term(mb, q, qdot, mode=)` gamma = -(dA/dt) qdot.
 * `accelerations(mb, q, qdot, mode=)` -> (qdd, nu).
-* `roll_steer(mb, q)` (roll, steer) in Meijaard's convention; `energy(mb, q, qdot)` T + U.
+* `roll_steer(mb, q)` (roll, steer[, lean]) in Meijaard's convention; `energy(mb, q, qdot)` T + U.
+
+Every function taking `mb` also takes a `Bicycle` (its base as a `Multibody`, and a
+`LeaningRider` in the rider slot as above); other parts are not in this model yet.
 
 Conventions for roll and steer (Pappalardo et al. 2021, Eqs. 48-53, which give the same angles with steer of
 opposite sign and unsigned arctangents): roll is the lean angle of the rear frame (positive
@@ -67,8 +80,11 @@ from jaxtyping import Array, ArrayLike, Float
 from .._core import rotations
 from .._core.checks import Mode, check_mode
 from .._core.deprecations import Deprecation, warn_deprecated
+from .._parameters.composed import Bicycle, base_of, parts_of
+from .._parameters.leaning_rider import LeaningRider
 from .._parameters.multibody import (
     Multibody,
+    as_multibody,
     inertia_tensors,
     joint_points,
     mass_centres,
@@ -85,6 +101,8 @@ __all__ = [
     "constraint_acceleration_term",
     "energy",
     "holonomic_residual",
+    "lean_angle",
+    "lean_torque_force",
     "mass_matrix",
     "reference_state",
     "roll_steer",
@@ -104,18 +122,63 @@ ITERATIONS_DEPRECATION = Deprecation(
 )
 
 _EX, _EY, _EZ = np.eye(3)
+_FLIP = np.diag([1.0, -1.0, -1.0])  # Meijaard's axes from ours and back
+_UPRIGHT = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # the wheels' reference attitude
 _UP = _EZ
 _HORIZONTAL = np.stack([_EX, _EY])
 _ZERO3 = np.zeros(3)
 
 
-class Parts(NamedTuple):
-    """The bicycle's bodies and joint data in body axes (derived from a Multibody)."""
+Model = Multibody | Bicycle
 
-    bodies: mbd.RigidBody  # the four bodies stacked (leading axis 4)
+
+class Lean(NamedTuple):
+    """The lean joint C7 (rear frame i, upper body j) and its passive torque, from a `LeaningRider`."""
+
+    local_frame: Array  # the hinge point in rear-frame axes, from its mass centre
+    normals_frame: Array  # (2, 3) rear-frame vectors normal to the lean axis
+    local_upper: Array  # the hinge point in upper-body axes, from its mass centre
+    axis_upper: Array  # the lean axis in upper-body axes
+    stiffness: Array  # [N m/rad]
+    damping: Array  # [N m s/rad]
+
+
+class Parts(NamedTuple):
+    """The bicycle's bodies and joint data in body axes (derived from a Multibody, and a
+    leaning rider's upper body and joint when there is one)."""
+
+    bodies: mbd.RigidBody  # the bodies stacked (leading axis 4, or 5 with a leaning rider)
     radii: Array  # (R_r, R_f)
     joints: tuple[Array, ...]  # the three revolute joints stacked (see _holonomic)
     steer_axis: Array  # steer axis (down) in global axes, reference configuration
+    lean: Lean | None = None  # the lean joint, with a leaning rider
+
+
+def multibody_of(model: Model) -> Multibody:
+    """The base of a model as a `Multibody`."""
+    return as_multibody(base_of(model))
+
+
+def _rider(model: Model) -> LeaningRider | None:
+    """The model's leaning rider, if any; raises for parts this model does not hold."""
+    extra = parts_of(model)
+    unsupported = {slot: part for slot, part in extra.items() if not isinstance(part, LeaningRider)}
+    if unsupported:
+        slot, part = next(iter(unsupported.items()))
+        raise NotImplementedError(f"bicycle: the {slot} part {type(part).__name__} is not in the multibody model yet")
+    return extra.get("rider")
+
+
+def _upper_centre(rider: LeaningRider) -> Array:
+    """The upper body's reference mass centre in global axes (Meijaard's z flipped)."""
+    return jnp.stack([jnp.asarray(rider.x, jnp.float64), 0.0, -jnp.asarray(rider.z, jnp.float64)])
+
+
+def _centres(model: Model) -> Array:
+    """Reference mass centres (global axes) of every body, (4 or 5, 3)."""
+    centres = mass_centres(multibody_of(model))
+    rider = _rider(model)
+    return centres if rider is None else jnp.concatenate([centres, _upper_centre(rider)[None]])
 
 
 # Revolute joints C3, C4, C5: (body i with the normals, body j with the axis) (Pappalardo et al. 2021, Table 2).
@@ -123,7 +186,8 @@ _JOINT_I, _JOINT_J = np.array([1, 1, 2]), np.array([0, 2, 3])
 _WHEELS = np.array([0, 3])
 
 
-def parts(mb: Multibody) -> Parts:
+def parts(model: Model) -> Parts:
+    mb = multibody_of(model)
     axes = reference_orientations(mb.beta, mb.epsilon)
     centres = mass_centres(mb)
     masses = jnp.stack([jnp.asarray(m, jnp.float64) for m in (mb.m_1, mb.m_2, mb.m_3, mb.m_4)])
@@ -133,12 +197,37 @@ def parts(mb: Multibody) -> Parts:
     steer_normals = jnp.stack([jnp.stack([jnp.cos(gamma), jnp.sin(gamma), 0.0]), _EZ])
     local_i = jnp.stack([axes[1].T @ (b - centres[1]), axes[1].T @ (c - centres[1]), axes[2].T @ (e - centres[2])])
     local_j = jnp.stack([_ZERO3, axes[2].T @ (c - centres[2]), _ZERO3])  # wheel centres at mass centres
-    return Parts(
+    whipple = Parts(
         bodies=mbd.RigidBody(masses, inertia_tensors(mb), axes),
         radii=jnp.stack([jnp.asarray(mb.R_r, jnp.float64), jnp.asarray(mb.R_f, jnp.float64)]),
         joints=(local_i, jnp.stack([wheel_normals, steer_normals, wheel_normals]), local_j, jnp.stack([_EZ, _EX, _EZ])),
         steer_axis=jnp.stack([jnp.sin(mb.epsilon), 0.0, -jnp.cos(mb.epsilon)]),
     )
+    rider = _rider(model)
+    return whipple if rider is None else _with_upper_body(whipple, centres[1], rider)
+
+
+def _with_upper_body(p: Parts, frame_centre: Array, rider: LeaningRider) -> Parts:
+    """`p` with the upper body (body 5) and the lean joint C7 (module docstring)."""
+    orientation = jnp.asarray(_UPRIGHT)
+    xx, yy, zz, xz = rider.Ixx, rider.Iyy, rider.Izz, rider.Ixz
+    meijaard = jnp.array([[xx, 0.0, xz], [0.0, yy, 0.0], [xz, 0.0, zz]], dtype=jnp.float64)
+    flip = jnp.asarray(_FLIP)
+    inertia = orientation.T @ flip @ meijaard @ flip @ orientation
+    centre = _upper_centre(rider)
+    hinge = jnp.stack([0.0, 0.0, -jnp.asarray(rider.axis_z, jnp.float64)])
+    frame_axes = p.bodies.orientation[1]
+    upper = mbd.RigidBody(jnp.asarray(rider.mass, jnp.float64), inertia, orientation)
+    lean = Lean(
+        local_frame=frame_axes.T @ (hinge - frame_centre),
+        normals_frame=jnp.stack([frame_axes.T @ _EY, frame_axes.T @ _EZ]),
+        local_upper=orientation.T @ (hinge - centre),
+        axis_upper=orientation.T @ _EX,
+        stiffness=jnp.asarray(rider.stiffness, jnp.float64),
+        damping=jnp.asarray(rider.damping, jnp.float64),
+    )
+    bodies = jax.tree.map(lambda stack, one: jnp.concatenate([stack, one[None]]), p.bodies, upper)
+    return p._replace(bodies=bodies, lean=lean)
 
 
 def body(p: Parts, index) -> mbd.RigidBody:
@@ -149,7 +238,7 @@ def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
     """C(q) in the order of Pappalardo et al. 2021, Eq. 38; the drive row C2 only when `drive_angle` is given.
 
     The two wheel contacts and the three joints are each evaluated by one `vmap`."""
-    qs = q.reshape(4, 6)
+    qs = q.reshape(-1, 6)
     height = jax.vmap(mbd.disc_height, in_axes=(0, 0, None, 0, None))
     contacts = height(body(p, _WHEELS), qs[_WHEELS], jnp.asarray(_EZ), p.radii, jnp.asarray(_UP))
     local_i, normals_i, local_j, axis_j = p.joints
@@ -157,7 +246,16 @@ def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
         body(p, _JOINT_I), qs[_JOINT_I], local_i, normals_i, body(p, _JOINT_J), qs[_JOINT_J], local_j, axis_j
     )
     drive = [] if drive_angle is None else [mbd.prescribed_rotation(qs[0], qs[1], drive_angle)[None]]
-    return jnp.concatenate([contacts[:1], *drive, joints.reshape(15), contacts[1:]])
+    rows = [contacts[:1], *drive, joints.reshape(15), contacts[1:]]
+    if p.lean is not None:  # C7, the lean joint
+        lean = p.lean
+        rows.append(
+            mbd.revolute(
+                body(p, 1), qs[1], lean.local_frame, lean.normals_frame, body(p, 4), qs[4], lean.local_upper,
+                lean.axis_upper,
+            )
+        )  # fmt: skip
+    return jnp.concatenate(rows)
 
 
 def _nonholonomic(p: Parts, q: Vector24, qdot: Vector24) -> Array:
@@ -165,7 +263,7 @@ def _nonholonomic(p: Parts, q: Vector24, qdot: Vector24) -> Array:
     slip = jax.vmap(mbd.disc_slip, in_axes=(0, 0, 0, None, 0, None))
     wheels = body(p, _WHEELS)
     axle, horizontal = jnp.asarray(_EZ), jnp.asarray(_HORIZONTAL)
-    return slip(wheels, q.reshape(4, 6)[_WHEELS], qdot.reshape(4, 6)[_WHEELS], axle, p.radii, horizontal).reshape(4)
+    return slip(wheels, q.reshape(-1, 6)[_WHEELS], qdot.reshape(-1, 6)[_WHEELS], axle, p.radii, horizontal).reshape(4)
 
 
 def constraint_functions(p: Parts, mode: Mode) -> tuple[mbd.Holonomic, mbd.Nonholonomic]:
@@ -175,8 +273,8 @@ def constraint_functions(p: Parts, mode: Mode) -> tuple[mbd.Holonomic, mbd.Nonho
     return (lambda q: _holonomic(p, q, drive)), (lambda q, qdot: _nonholonomic(p, q, qdot))
 
 
-def mass_blocks(p: Parts, q: Vector24) -> Float[Array, "4 6 6"]:
-    return jax.vmap(mbd.mass_matrix)(p.bodies, q.reshape(4, 6))
+def mass_blocks(p: Parts, q: Vector24) -> Float[Array, "n 6 6"]:
+    return jax.vmap(mbd.mass_matrix)(p.bodies, q.reshape(-1, 6))
 
 
 def _applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: Value) -> Vector24:
@@ -185,22 +283,44 @@ def _applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: Value) -> Vector24
     def body_forces(body, qi, vi):
         return mbd.quadratic_velocity(body, qi, vi) + mbd.gravity_force(body, qi, gravity)
 
-    return jax.vmap(body_forces)(p.bodies, q.reshape(4, 6), qdot.reshape(4, 6)).reshape(24)
+    forces = jax.vmap(body_forces)(p.bodies, q.reshape(-1, 6), qdot.reshape(-1, 6)).reshape(-1)
+    return forces if p.lean is None else forces + lean_torque_force(p, q, qdot)
 
 
-def mass_matrix(mb: Multibody, q: Vector24) -> Float[Array, "24 24"]:
+def lean_angle(q: Array) -> Array:
+    """The lean angle [rad] of the upper body (body 5) relative to the rear frame about the
+    lean axis (X in the reference configuration), positive to the right, from
+    Q = R_2^T R_5 = Rot(X, lean): atan2(X . vee(Q), (tr Q - 1) / 2)."""
+    qs = q.reshape(-1, 6)
+    relative = rotations.rotation(qs[1, 3:]).T @ rotations.rotation(qs[4, 3:])
+    return jnp.arctan2(mbd.vee(relative)[0], 0.5 * (jnp.trace(relative) - 1.0))
+
+
+def lean_torque_force(p: Parts, q: Array, qdot: Array) -> Array:
+    """The generalized force of the passive lean torque, -(k lean + c lean') d(lean)/dq (the
+    torque on the upper body and its reaction on the rear frame)."""
+    lean = p.lean
+    if lean is None:
+        raise ValueError("lean_torque_force: the bicycle has no leaning rider")
+    angle, gradient = jax.value_and_grad(lean_angle)(q)
+    return -(lean.stiffness * angle + lean.damping * (gradient @ qdot)) * gradient
+
+
+def mass_matrix(mb: Model, q: Vector24) -> Float[Array, "24 24"]:
     """System mass matrix (Pappalardo et al. 2021, Eq. 28) [kg, kg m, kg m^2], block diagonal, by autodiff."""
     return mbd.block_diagonal(mass_blocks(parts(mb), q))
 
 
-def applied_forces(mb: Multibody, q: Vector24, qdot: Vector24) -> Vector24:
-    """Q_b = Q_v + Q_e (Pappalardo et al. 2021, Eq. 26): quadratic velocity vector plus gravity (-Z, mb.g)."""
-    return _applied_forces(parts(mb), q, qdot, mb.g)
+def applied_forces(mb: Model, q: Vector24, qdot: Vector24) -> Vector24:
+    """Q_b = Q_v + Q_e (Pappalardo et al. 2021, Eq. 26): quadratic velocity vector plus gravity (-Z, mb.g)
+    (and the passive lean torque with a leaning rider)."""
+    return _applied_forces(parts(mb), q, qdot, multibody_of(mb).g)
 
 
-def energy(mb: Multibody, q: Vector24, qdot: Vector24) -> Array:
-    """Total energy T + U [J], U = sum m_i g Z_i (Pappalardo et al. 2021, Eq. 27)."""
-    return parts_energy(parts(mb), mb.g, q, qdot)
+def energy(mb: Model, q: Vector24, qdot: Vector24) -> Array:
+    """Total energy T + U [J], U = sum m_i g Z_i (Pappalardo et al. 2021, Eq. 27), plus the lean
+    spring's k lean^2 / 2 with a leaning rider."""
+    return parts_energy(parts(mb), multibody_of(mb).g, q, qdot)
 
 
 def parts_energy(p: Parts, g: ArrayLike, q: Vector24, qdot: Vector24) -> Array:
@@ -210,11 +330,12 @@ def parts_energy(p: Parts, g: ArrayLike, q: Vector24, qdot: Vector24) -> Array:
     def body_energy(body, qi, vi):
         return mbd.kinetic_energy(body, qi, vi) + mbd.potential_energy(body, qi, gravity)
 
-    return jnp.sum(jax.vmap(body_energy)(p.bodies, q.reshape(4, 6), qdot.reshape(4, 6)))
+    total = jnp.sum(jax.vmap(body_energy)(p.bodies, q.reshape(-1, 6), qdot.reshape(-1, 6)))
+    return total if p.lean is None else total + 0.5 * p.lean.stiffness * lean_angle(q) ** 2
 
 
 def holonomic_residual(
-    mb: Multibody, q: Vector24, t: ArrayLike = 0.0, *, mode: Mode = "coast", spin_rate: ArrayLike = 0.0
+    mb: Model, q: Vector24, t: ArrayLike = 0.0, *, mode: Mode = "coast", spin_rate: ArrayLike = 0.0
 ) -> Array:
     """C(q, t) [m and rad]: 18 entries when `mode="driven"` (rear wheel spinning relative to
     the rear frame at `spin_rate` [rad/s] from angle 0 at t = 0), 17 when coasting."""
@@ -229,14 +350,14 @@ def parts_holonomic_residual(
     return _holonomic(p, q, spin_rate * t if mode == "driven" else None)
 
 
-def velocity_constraint_matrix(mb: Multibody, q: Vector24, *, mode: Mode = "coast") -> Array:
+def velocity_constraint_matrix(mb: Model, q: Vector24, *, mode: Mode = "coast") -> Array:
     """A = [C_q; D] (22 x 24 driven, 21 x 24 coasting), both blocks by `jax.jacfwd`."""
     holonomic, nonholonomic = constraint_functions(parts(mb), mode)
     return mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
 
 
 def velocity_constraint_residual(
-    mb: Multibody,
+    mb: Model,
     q: Vector24,
     qdot: Vector24,
     t: ArrayLike = 0.0,
@@ -260,14 +381,14 @@ def parts_velocity_constraint_residual(p: Parts, q: Vector24, qdot: Vector24, t:
     return jnp.concatenate([dc, _nonholonomic(p, q, qdot)])
 
 
-def constraint_acceleration_term(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> Array:
+def constraint_acceleration_term(mb: Model, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> Array:
     """gamma = -(dA/dt) qdot, so that the constraints hold at acceleration level as
     A qdd = gamma (the drive is linear in t, so it adds no term)."""
     holonomic, nonholonomic = constraint_functions(parts(mb), mode)
     return mbd.constraint_acceleration_term(holonomic, nonholonomic, q, qdot)
 
 
-def accelerations(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> tuple[Array, Array]:
+def accelerations(mb: Model, q: Vector24, qdot: Vector24, *, mode: Mode = "coast") -> tuple[Array, Array]:
     """(qdd, nu) of the index-1 equations `M qdd + A^T nu = Q_b`, `A qdd = gamma`.
 
     nu are the Lagrange multipliers in the order of A's rows [N, N m, m/s-conjugates].
@@ -276,32 +397,47 @@ def accelerations(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "c
     holonomic, nonholonomic = constraint_functions(p, mode)
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     gamma = mbd.constraint_acceleration_term(holonomic, nonholonomic, q, qdot)
-    return mbd.index1_accelerations(mass_blocks(p, q), a, _applied_forces(p, q, qdot, mb.g), gamma)
+    return mbd.index1_accelerations(mass_blocks(p, q), a, _applied_forces(p, q, qdot, multibody_of(mb).g), gamma)
 
 
-def roll_steer(mb: Multibody, q: Vector24) -> Vector2:
-    """(roll, steer) [rad] in Meijaard's convention (both positive to the right).
+def roll_steer(mb: Model, q: Vector24) -> Array:
+    """(roll, steer) [rad] in Meijaard's convention (both positive to the right), then the
+    `lean_angle` when q holds a leaning rider's upper body (30 coordinates).
 
     Roll: lean angle of the rear frame. Steer: angle of the front frame's rotation relative
     to the rear frame about the downward steer axis s, from Q = R_2^T R_3 = Rot(s, steer):
     atan2(s . vee(Q), (tr Q - 1) / 2).
     """
-    qs = q.reshape(4, 6)
+    qs = q.reshape(-1, 6)
     relative = rotations.rotation(qs[1, 3:]).T @ rotations.rotation(qs[2, 3:])
-    axis = jnp.stack([jnp.sin(mb.epsilon), 0.0, -jnp.cos(mb.epsilon)])
+    epsilon = multibody_of(mb).epsilon
+    axis = jnp.stack([jnp.sin(epsilon), 0.0, -jnp.cos(epsilon)])
     steer = jnp.arctan2(axis @ mbd.vee(relative), 0.5 * (jnp.trace(relative) - 1.0))
-    return jnp.stack([qs[1, 4], steer])
+    angles = [qs[1, 4], steer] + ([lean_angle(q)] if qs.shape[0] > 4 else [])
+    return jnp.stack(angles)
 
 
-def reference_state(mb: Multibody, speed: ArrayLike) -> tuple[Vector24, Vector24]:
+def _upper_body_coordinates(p: Parts, rider: LeaningRider, q: Array, lean: ArrayLike) -> Array:
+    """The upper body's 6 coordinates at lean angle `lean` on the rear frame at q[6:12]:
+    attitude R_2 Rot(X, lean) (`lean_angle`), mass centre turned with it about the hinge."""
+    frame = q[6:12]
+    turn = rotations.rotation(frame[3:]) @ rotations.rotation(jnp.stack([0.0, jnp.asarray(lean, jnp.float64), 0.0]))
+    hinge = mbd.point(body(p, 1), frame, jnp.asarray(p.lean.local_frame))  # type: ignore[union-attr]
+    offset = _upper_centre(rider) - jnp.stack([0.0, 0.0, -jnp.asarray(rider.axis_z, jnp.float64)])
+    return jnp.concatenate([hinge + turn @ offset, mbd.rotation_angles(turn)])
+
+
+def reference_state(mb: Model, speed: ArrayLike) -> tuple[Vector24, Vector24]:
     """(q, qdot) of upright straight running along +X at `speed` [m/s] through the
     reference configuration at t = 0 (Pappalardo et al. 2021, Table 1, run forward)."""
-    centres = mass_centres(mb)
-    q = jnp.concatenate([centres, jnp.zeros((4, 3))], axis=1).reshape(24)
+    centres = _centres(mb)
+    n = centres.shape[0]
+    q = jnp.concatenate([centres, jnp.zeros((n, 3))], axis=1).reshape(6 * n)
     v = jnp.asarray(speed, jnp.float64)
     zero = jnp.zeros_like(v)
-    spins = (v / mb.R_r, zero, zero, v / mb.R_f)
-    qdot = jnp.stack([jnp.stack([v, zero, zero, zero, zero, s]) for s in spins]).reshape(24)
+    base = multibody_of(mb)
+    spins = (v / base.R_r, zero, zero, v / base.R_f, zero)[:n]
+    qdot = jnp.stack([jnp.stack([v, zero, zero, zero, zero, s]) for s in spins]).reshape(6 * n)
     return q, qdot
 
 
@@ -318,6 +454,8 @@ def state(
     y: ArrayLike = 0.0,
     rear_spin: ArrayLike = 0.0,
     front_spin: ArrayLike = 0.0,
+    lean: ArrayLike = 0.0,
+    lean_rate: ArrayLike = 0.0,
     iterations: int | None = None,
 ) -> tuple[Vector24, Vector24]:
     """(q, qdot) satisfying every constraint, from Meijaard-convention angles.
@@ -328,10 +466,12 @@ def state(
     rolling forward (the opposite of Meijaard's right-handed wheel rates); `x`, `y` [m]:
     rear contact point (our axes, Y left); `rear_spin`, `front_spin` [rad]: wheel rotations
     relative to their frames. The rear frame's pitch solves the front contact condition
-    (`_multibody.pitch.upright_pitch`). Returns coordinates in our axes.
+    (`_multibody.pitch.upright_pitch`). With a leaning rider, `lean` [rad] and `lean_rate`
+    [rad/s] place the upper body (`lean_angle`); without one they must be left at zero.
+    Returns coordinates in our axes.
     """
     p = parts(mb)
-    r = reduced.rig(mb)
+    r = reduced.rig(multibody_of(mb))
     zero = jnp.zeros((), jnp.float64)
     if iterations is None:
         pitch, _ = upright_pitch(r, zero + roll, zero + steer)
@@ -340,9 +480,14 @@ def state(
         pitch, _ = reduced.solve_pitch(r, zero + roll, zero + steer, zero, iterations)
     coordinates = (x, y, -yaw, roll, steer, pitch, rear_spin, front_spin)
     q = reduced.coordinates(r, jnp.stack([jnp.asarray(a, jnp.float64) for a in coordinates]))
+    lean_rates = []
+    rider = _rider(mb)
+    if rider is not None:
+        q = jnp.concatenate([q, _upper_body_coordinates(p, rider, q, lean)])
+        lean_rates = [lean_rate]
     holonomic, nonholonomic = constraint_functions(p, "coast")
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
-    spin = jnp.zeros(24).at[5].set(1.0).at[11].set(-1.0)
+    spin = jnp.zeros(q.shape[0]).at[5].set(1.0).at[11].set(-1.0)
     rows = jnp.concatenate([a, jax.jacfwd(lambda x_: roll_steer(mb, x_))(q), spin[None]])
-    rates = jnp.stack([roll_rate, steer_rate, rear_spin_rate]).astype(jnp.float64)
+    rates = jnp.stack([roll_rate, steer_rate, *lean_rates, rear_spin_rate]).astype(jnp.float64)
     return q, jnp.linalg.solve(rows, jnp.concatenate([jnp.zeros(a.shape[0]), rates]))

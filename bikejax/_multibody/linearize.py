@@ -42,6 +42,8 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._core import small_linalg
 from .._linear.stability import LinearModel
+from .._linear.system import LinearSystem
+from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody
 from . import bicycle as bicycle
 from . import bodies as mbd
@@ -93,7 +95,7 @@ class _Forces(NamedTuple):
     quadratic: Array  # Q_v
     gravity: Array  # Q_e for g = 1
     quadratic_q: Array  # dQ_v/dq
-    quadratic_qdot: Array  # dQ_v/dqdot
+    quadratic_qdot: Array  # dQ_v/dqdot, and of the passive lean torque
     gravity_q: Array  # dQ_e/dq for g = 1
 
 
@@ -110,13 +112,23 @@ def _forces(p: bicycle.Parts, q: Array, qdot: Array) -> _Forces:
         (dv_dq, dv_dqdot), (dg_dq, _) = jax.jacfwd(f, argnums=(0, 1))(qi, vi)
         return values, dv_dq, dv_dqdot, dg_dq
 
-    (quadratic, gravity), dv_dq, dv_dqdot, dg_dq = jax.vmap(body)(p.bodies, q.reshape(4, 6), qdot.reshape(4, 6))
-    return _Forces(
-        quadratic.reshape(24),
-        gravity.reshape(24),
+    (quadratic, gravity), dv_dq, dv_dqdot, dg_dq = jax.vmap(body)(p.bodies, q.reshape(-1, 6), qdot.reshape(-1, 6))
+    forces = _Forces(
+        quadratic.reshape(-1),
+        gravity.reshape(-1),
         mbd.block_diagonal(dv_dq),
         mbd.block_diagonal(dv_dqdot),
         mbd.block_diagonal(dg_dq),
+    )
+    if p.lean is None:
+        return forces
+    # the passive lean torque couples the rear frame and the upper body: its Jacobians whole
+    lean = bicycle.lean_torque_force(p, q, qdot)
+    lean_q, lean_qdot = jax.jacfwd(lambda x, v: bicycle.lean_torque_force(p, x, v), argnums=(0, 1))(q, qdot)
+    return forces._replace(
+        quadratic=forces.quadratic + lean,
+        quadratic_q=forces.quadratic_q + lean_q,
+        quadratic_qdot=forces.quadratic_qdot + lean_qdot,
     )
 
 
@@ -197,16 +209,28 @@ def linearized_dae(mb: Multibody, speed: ArrayLike) -> LinearizedDAE:
 
 
 @jax.jit
-def linearize(mb: Multibody) -> LinearModel:
+def linearize(mb: Multibody | Bicycle) -> LinearModel | LinearSystem:
     """The `LinearModel` (M, C1, K0, K2, g) of the multibody bicycle in Meijaard's form (see `canonical`):
 
         M q'' + v C1 q' + (g K0 + v^2 K2) q = f,   q = (roll, steer), both positive right,
 
     by exact linearization of the DAE (`jax.jacfwd`/`jax.jvp` through the constraints,
     module docstring). Units as `canonical`. Batch with `jax.vmap(linearize)(batched_mb)`.
+
+    For a `Bicycle` it is the `LinearSystem` (M, C0, C1, K, K0, K2, F, g) of `linear_system`'s
+    form; with a leaning rider q = (roll, steer, lean) and the passive lean torque's
+    damping and stiffness in C0 and K (evaluated at v = g = 0); F = I, since the inputs are
+    the generalized forces of the roll, steer and lean torques.
     """
+    base = bicycle.multibody_of(mb)
     p = bicycle.parts(mb)
     s = _static(p, mb, bicycle.reference_state(mb, 0.0)[0])
-    points = jnp.array([[1.0, 0.0], [0.0, 1.0]])  # (v, g): speed terms, then gravity terms
+    g = jnp.asarray(base.g, jnp.float64)
+    if not isinstance(mb, Bicycle):
+        points = jnp.array([[1.0, 0.0], [0.0, 1.0]])  # (v, g): speed terms, then gravity terms
+        mass, c, k = jax.vmap(lambda vg: _reduced(p, mb, s, vg[0], vg[1]))(points)
+        return LinearModel(mass[0], c[0], k[1], k[0], g)
+    points = jnp.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])  # and the terms of neither
     mass, c, k = jax.vmap(lambda vg: _reduced(p, mb, s, vg[0], vg[1]))(points)
-    return LinearModel(mass[0], c[0], k[1], k[0], jnp.asarray(mb.g, jnp.float64))
+    n = mass.shape[-1]
+    return LinearSystem(mass[0], c[2], c[0] - c[2], k[2], k[1] - k[2], k[0] - k[2], jnp.eye(n), g)
