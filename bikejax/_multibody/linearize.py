@@ -81,7 +81,7 @@ class _Static(NamedTuple):
     inverse: Array  # B^-1, B = [A; rho_q]
 
 
-def _static(p: bicycle.Parts, mb: Multibody, q: Array) -> _Static:
+def _static(p: bicycle.Parts, mb: bicycle.Model, q: Array) -> _Static:
     holonomic, nonholonomic = bicycle.constraint_functions(p, "driven")
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     rho_q = jax.jacfwd(lambda x: bicycle.roll_steer(mb, x))(q)
@@ -145,7 +145,7 @@ def _reactions(p: bicycle.Parts, nu: Array):
     return reactions
 
 
-def _rates(p: bicycle.Parts, mb: Multibody, qdot: Array):
+def _rates(p: bicycle.Parts, mb: bicycle.Model, qdot: Array):
     """x -> [A(x) qdot; rho_q(x) qdot]: velocity constraints and (roll, steer) rates."""
     holonomic, nonholonomic = bicycle.constraint_functions(p, "driven")
 
@@ -162,7 +162,7 @@ def _directional(f, q: Array, directions: Array) -> Array:
     return jax.vmap(lambda d: jax.jvp(f, (q,), (d,))[1], in_axes=1, out_axes=1)(directions)
 
 
-def _reduced(p: bicycle.Parts, mb: Multibody, s: _Static, speed: ArrayLike, g: ArrayLike):
+def _reduced(p: bicycle.Parts, mb: bicycle.Model, s: _Static, speed: ArrayLike, g: ArrayLike):
     """(M_r, C_r, K_r) in (roll, steer) at one (speed, g), matrix free: every Jacobian is
     applied to the 2 columns of N (or of W N) only (module docstring)."""
     q, qdot = bicycle.reference_state(mb, speed)

@@ -33,7 +33,7 @@ from .benchmark import Benchmark
 from .composed import Bicycle, base_of
 from .multibody import Multibody, as_benchmark
 from .parameter_set import ParameterSet, Value, parameter_set
-from .validity import Condition, Validity, lenient_triangle_inequality
+from .validity import Validity, lenient_triangle_inequality, nonnegative
 
 __all__ = ["DE_LORENZO", "LeaningRider", "rigid_rider", "split_rider"]
 
@@ -57,9 +57,7 @@ VALIDITY = Validity(
     positive=("mass",),
     intervals={},
     inertias={"the upper body (Ixx, Iyy, Izz, Ixz)": ("Ixx", "Iyy", "Izz", 0.0, "Ixz", 0.0)},
-    joint=tuple(
-        Condition((name,), "must be >= 0", lambda v, xp, name=name: v[name] >= 0) for name in ("stiffness", "damping")
-    ),
+    joint=nonnegative("stiffness", "damping"),
 )
 """The leaning rider's validity rules (`validity.py`)."""
 

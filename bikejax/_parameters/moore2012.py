@@ -17,8 +17,8 @@ centre (negative: above); G's mass centre at `l5` forward and `l6` below a point
 above the rear contact; `mg`; `ig11 ig22 ig33 ig31` about G's mass centre in Meijaard's axes
 (G's axes at zero lean); the passive lean stiffness `k9` and damping `c9`.
 
-The benchmark set follows as BicycleParameters computes the reverse (`dtk.bicycle.
-benchmark_to_moore`): w = (d1 + d3) cos(lam) + d2 sin(lam), c = rf tan(lam) - d3 / cos(lam),
+The benchmark set follows as BicycleParameters computes the reverse
+(`dtk.bicycle.benchmark_to_moore`): w = (d1 + d3) cos(lam) + d2 sin(lam), c = rf tan(lam) - d3 / cos(lam),
 the mass centres and the inertias rotated back from the c axes to Meijaard's.
 """
 
@@ -36,7 +36,7 @@ from .composed import Bicycle
 from .leaning_rider import LeaningRider
 from .multibody import Multibody, as_benchmark
 from .parameter_set import ParameterSet, Value, parameter_set
-from .validity import Condition, InvalidParameterError, Validity, lenient_triangle_inequality
+from .validity import Condition, InvalidParameterError, Validity, lenient_triangle_inequality, nonnegative
 
 __all__ = [
     "MOORE2012_TIED",
@@ -122,7 +122,7 @@ _GEOMETRY = (
     Condition(("d1", "d2", "d3"), "must give a steer axis tilt -pi/2 < lam < pi/2", _tilt_inside),
     Condition(("d1", "d2", "d3"), "must give a positive wheelbase", lambda v, xp: _wheelbase(v, xp) > 0),
 )
-_INERTIAS = {
+_INERTIAS: dict[str, tuple[str | float, ...]] = {
     "the rear frame (ic11, ic22, ic33, ic31)": ("ic11", "ic22", "ic33", 0.0, "ic31", 0.0),
     "the rear wheel (id11, id22)": ("id11", "id22", "id11", 0.0, 0.0, 0.0),
     "the front frame (ie11, ie22, ie33, ie31)": ("ie11", "ie22", "ie33", 0.0, "ie31", 0.0),
@@ -137,7 +137,7 @@ RIDER_LEAN_VALIDITY = Validity(
     positive=(*_POSITIVE, "mg"),
     intervals={},
     inertias=_INERTIAS | {"the upper body (ig11, ig22, ig33, ig31)": ("ig11", "ig22", "ig33", 0.0, "ig31", 0.0)},
-    joint=_GEOMETRY + tuple(Condition((n,), "must be >= 0", lambda v, xp, n=n: v[n] >= 0) for n in ("k9", "c9")),
+    joint=_GEOMETRY + nonnegative("k9", "c9"),
 )
 """The rules of `MooreRiderLean2012`: those of `Moore2012`, the upper body's, k9, c9 >= 0."""
 
@@ -254,7 +254,7 @@ def check_tied(values: Mapping[str, float], where: str) -> None:
         )
 
 
-def _tilted(lam: Array, xx: Any, yy: Any, zz: Any, xz: Any, *, back: bool) -> tuple[Array, ...]:
+def _tilted(lam: Any, xx: Any, yy: Any, zz: Any, xz: Any, *, back: bool) -> tuple[Array, ...]:
     """(11, 22, 33, 31) of a symmetric tensor turned from Meijaard's axes into the c axes
     (R I R^T with R = y_rot(lam), rows c1 = (cos, 0, -sin), c3 = (sin, 0, cos)), or back."""
     c, s = jnp.cos(lam), jnp.sin(lam)
@@ -296,7 +296,7 @@ def _benchmark(v: dict[str, Array], lam: Array, w: Array, IB: tuple[Array, ...],
     )  # fmt: skip
 
 
-def _moore_values(bike: Benchmark | Multibody) -> dict[str, Array]:
+def _moore_values(bike: Benchmark | Multibody) -> dict[str, Any]:
     b = as_benchmark(bike)
     c, s = jnp.cos(b.lam), jnp.sin(b.lam)
     d1 = c * (b.c + b.w - b.rR * jnp.tan(b.lam))

@@ -37,7 +37,14 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["Condition", "InvalidParameterError", "Validity", "lenient_triangle_inequality", "principal_minors"]
+__all__ = [
+    "Condition",
+    "InvalidParameterError",
+    "Validity",
+    "lenient_triangle_inequality",
+    "nonnegative",
+    "principal_minors",
+]
 
 _STRICT = contextvars.ContextVar("strict_inertia_tolerances", default=True)
 
@@ -64,6 +71,18 @@ class Condition(NamedTuple):
     holds: Callable[[Values, Any], Any]
     tolerance: bool = False
     measure: Callable[[Values, Any], Any] | None = None
+
+
+def nonnegative(*names: str) -> tuple[Condition, ...]:
+    """One condition "<name> must be >= 0" per field (a stiffness, a damping)."""
+
+    def condition(name: str) -> Condition:
+        def holds(v: Values, xp: Any) -> Any:
+            return v[name] >= 0
+
+        return Condition((name,), "must be >= 0", holds)
+
+    return tuple(condition(n) for n in names)
 
 
 def _value(values: Values, entry: Entry, like: str) -> Any:
