@@ -24,6 +24,7 @@ the mass centres and the inertias rotated back from the c axes to Meijaard's.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -142,12 +143,9 @@ RIDER_LEAN_VALIDITY = Validity(
 """The rules of `MooreRiderLean2012`: those of `Moore2012`, the upper body's, k9, c9 >= 0."""
 
 
-@parameter_set
-class Moore2012(ParameterSet):
-    """The 26 parameters of Moore's (2012) Whipple-Carvallo bicycle (module docstring), names
-    as BicycleParameters' `Moore2012ParameterSet` (whose speed `v` is not a parameter here).
-    `moore2012_to_benchmark` converts exactly; `load` reads its YAML files as a `Benchmark`.
-    """
+@dataclasses.dataclass(frozen=True, repr=False)
+class _Whipple2012(ParameterSet):
+    """The fields both of Moore's sets share (module docstring); never built on its own."""
 
     rr: Value
     rf: Value
@@ -175,6 +173,14 @@ class Moore2012(ParameterSet):
     if11: Value
     if22: Value
     g: Value
+
+
+@parameter_set
+class Moore2012(_Whipple2012):
+    """The 26 parameters of Moore's (2012) Whipple-Carvallo bicycle (module docstring), names
+    as BicycleParameters' `Moore2012ParameterSet` (whose speed `v` is not a parameter here).
+    `moore2012_to_benchmark` converts exactly; `load` reads its YAML files as a `Benchmark`.
+    """
 
     units = {name: unit for name, (unit, _) in _WHIPPLE.items()}
     descriptions = {name: text for name, (_, text) in _WHIPPLE.items()}
@@ -182,39 +188,13 @@ class Moore2012(ParameterSet):
 
 
 @parameter_set
-class MooreRiderLean2012(ParameterSet):
+class MooreRiderLean2012(_Whipple2012):
     """The 36 parameters of Moore's (2012) bicycle with a leaning rider (module docstring),
     names as BicycleParameters' `MooreRiderLean2012ParameterSet`: those of `Moore2012` (C
     the rear frame with the lower body) and d4, l5, l6, mg, ig11, ig22, ig33, ig31, k9, c9.
     `rider_lean_to_bicycle` gives the composed `Bicycle` (base and `LeaningRider`).
     """
 
-    rr: Value
-    rf: Value
-    d1: Value
-    d2: Value
-    d3: Value
-    l1: Value
-    l2: Value
-    l3: Value
-    l4: Value
-    mc: Value
-    md: Value
-    me: Value
-    mf: Value
-    ic11: Value
-    ic22: Value
-    ic33: Value
-    ic31: Value
-    id11: Value
-    id22: Value
-    ie11: Value
-    ie22: Value
-    ie33: Value
-    ie31: Value
-    if11: Value
-    if22: Value
-    g: Value
     d4: Value
     l5: Value
     l6: Value
