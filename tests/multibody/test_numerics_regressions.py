@@ -66,6 +66,21 @@ def _disc(x):  # the rear wheel at attitude x[:3] (its axle is the body z axis),
     return jnp.concatenate([contact, mbd.disc_height(wheel, q, axle, 0.3, up)[None]])
 
 
+LEANING = bikejax.split_rider(
+    BENCH, bikejax.LeaningRider(mass=50.0, x=0.3, z=-1.1, Ixx=1.5, Iyy=1.5, Izz=0.6, Ixz=0.3, axis_z=-0.95)
+)
+Q_LEANING, _ = bicycle.reference_state(LEANING, 0.0)
+MOORE = bikejax.benchmark_to_moore2012(BENCH)
+GEOMETRY = ("rr", "rf", "d1", "d2", "d3")
+
+
+def _moore_geometry(x):
+    bench = bikejax.moore2012_to_benchmark(
+        MOORE.replace(**{n: getattr(MOORE, n) + x[k] for k, n in enumerate(GEOMETRY)})
+    )
+    return jnp.stack([bench.w, bench.c, bench.lam])
+
+
 # name: (function of a flat vector, the functions it reaches, sampler (rng, n) -> (n, d))
 CASES = {
     "rotation_angles": (
@@ -88,6 +103,8 @@ CASES = {
         {"roll_steer"},
         _around_zero(24, 0.3),
     ),
+    "lean_angle": (lambda x: bicycle.lean_angle(Q_LEANING + x), {"lean_angle"}, _around_zero(30, 0.3)),
+    "steer_axis_tilt": (_moore_geometry, {"steer_axis_tilt"}, _around_zero(5, 0.02)),
     "disc": (_disc, {"disc_height", "disc_contact_point"}, _around_zero(6, 0.8)),
     "eigenvalues": (
         _eigenvalues,
@@ -103,6 +120,7 @@ CASES = {
 EXEMPT = {
     "_step": "the optimizer's gradient norm for its stopping test; never differentiated",
     "error_norm": "the adaptive integrator's step-size control (moved to _core with the RK code); never differentiated",
+    "_closes": "a validity rule of Moore's geometry (a boolean); never differentiated",
 }
 SUSPECT = {"hypot", "sqrt", "rsqrt", "cbrt", "arctan2", "norm"}
 
