@@ -74,3 +74,16 @@ def test_the_lean_mode_is_a_fast_inverted_pendulum_that_de_lorenzos_values_stabi
     held = browser_jason.replace(rider=browser_jason.rider.replace(stiffness=128.0, damping=50.0))
     stable = [v for v in speeds if eigenvalues(held, v).real.max() < 0]
     assert stable == [5.0, 6.0]  # the stable speed range restored (Moore 2012, "Leaning rider extension")
+
+
+def test_a_batch_of_stiffnesses_is_bicycleparameters_gallery_sweep(browser_jason):
+    # BicycleParameters' gallery: the lean stiffness from 0 to 300 N m/rad at 5.5 m/s, damping 50
+    stiffness = np.linspace(0.0, 300.0, 7)
+    bike = browser_jason.replace(rider=browser_jason.rider.replace(stiffness=stiffness, damping=50.0))
+    A, B = bikejax.state_space(bike, 5.5)
+    theirs = MooreRiderLean2012Model(MooreRiderLean2012ParameterSet(dict(mooreriderlean2012_browser_jason)))
+    A_bp, B_bp = theirs.form_state_space_matrices(v=5.5, k9=stiffness, c9=50.0)
+    A_bp, B_bp = A_bp[:, ROLL_STEER_LEAN][:, :, ROLL_STEER_LEAN], B_bp[:, ROLL_STEER_LEAN]
+    assert A.shape == (7, 6, 6) and B.shape == (7, 6, 3)
+    np.testing.assert_allclose(A, A_bp, rtol=0, atol=1e-10 * np.abs(A_bp).max())
+    np.testing.assert_allclose(B, B_bp, rtol=0, atol=1e-10 * np.abs(B_bp).max())

@@ -62,6 +62,8 @@ def test_rider_lean_yaml_that_bicycleparameters_writes_loads_as_a_composed_bicyc
     assert_same(bikejax.rider_lean_from_bicycle(bike), bikejax.MooreRiderLean2012(**BROWSER_JASON), rtol=1e-14)
     with pytest.warns(UserWarning), pytest.raises(InvalidParameterError, match="read it with load_bicycle"):
         bikejax.load(tmp_path / "lean.yml")
+    plain = bikejax.load_bicycle(DATA / "BenchmarkBenchmark.txt", strict=False)  # any other file: every slot empty
+    assert plain.parts() == {} and plain.base.mB == 85.0
 
 
 def test_the_shipped_browser_jason_file_is_bicycleparameters_set():
