@@ -112,7 +112,6 @@ __all__ = [
 ]
 
 Vector24 = Float[Array, "24"]
-Vector2 = Float[Array, "2"]
 
 ITERATIONS_DEPRECATION = Deprecation(
     old="bicycle.state(..., iterations=)",
