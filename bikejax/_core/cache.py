@@ -48,9 +48,12 @@ def enable_compilation_cache(
     """Turn JAX's persistent compilation cache on, in `path` (default: the environment
     variable `BIKEJAX_COMPILATION_CACHE` if it names a directory, else
     `default_cache_directory()`), for programs that took at least `min_compile_time` [s] to
-    compile. Returns the directory, or None (and changes nothing) when the environment
-    variable is `0`. Call it before the first compile: JAX reads the setting when it first
-    uses the cache. Turn it off again with `jax.config.update("jax_compilation_cache_dir", None)`.
+    compile. Returns the directory, or None (and changes nothing) when `path` is None and
+    the environment variable is `0`. Call it before the first compile: JAX opens the cache
+    at the first compile after a directory is set and keeps it for the rest of the process
+    (setting `jax_compilation_cache_dir` to None later does not close it). To keep a process
+    off the cache, set the variable to `0` or call `jax.config.update(
+    "jax_enable_compilation_cache", False)` before its first compile.
     """
     if not isinstance(min_compile_time, (int, float)) or not min_compile_time >= 0:
         raise ValueError(
