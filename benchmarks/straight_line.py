@@ -37,7 +37,6 @@ ANGLES = ("yaw", "lean", "steer", "pitch", "rear_spin", "front_spin")
 POSE_ANGLES = ANGLES[:4]  # the points and axes depend on these; the spins turn the wheels' inertia only
 DEPENDENT = (0, 3, 5)  # yaw, pitch, front spin among the six angle rates
 INDEPENDENT = (1, 2, 4)  # lean, steer, rear spin
-BODIES = ("rear_wheel", "rear_frame", "front_frame", "front_wheel")
 
 
 def _symbols(sp: Any, symmetric: bool) -> dict[str, Any]:
