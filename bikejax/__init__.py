@@ -7,8 +7,8 @@ Importing starts no JAX backend and allocates nothing on a device.
 Data flows one way: parameters (`Benchmark`, `Multibody`) -> models (`canonical`, the
 multibody `bicycle` and its `linearize`) -> analysis (`eigenvalues`, `critical_speeds`,
 `simulate`, `sweep`, `influence_index`, `optimize`) -> `plot` and the `bikejax` command.
-The domains also have their own public modules: `bikejax.turns`, `bikejax.handling` and
-`bikejax.plot`.
+The domains also have their own public modules: `bikejax.turns`, `bikejax.handling`,
+`bikejax.control` and `bikejax.plot`.
 The published data of Pappalardo et al. 2021 are in `bikejax.pappalardo2021`.
 """
 
@@ -18,6 +18,7 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from . import control as control  # noqa: E402
 from . import handling as handling  # noqa: E402
 from . import pappalardo2021 as pappalardo2021  # noqa: E402
 from . import plot as plot  # noqa: E402
@@ -123,6 +124,17 @@ from ._turns.steady import SteadyTurn as SteadyTurn  # noqa: E402
 from ._turns.steady import hands_free_turns as hands_free_turns  # noqa: E402
 from ._turns.steady import steady_turn as steady_turn  # noqa: E402
 from ._turns.steady import steady_turn_at_speed as steady_turn_at_speed  # noqa: E402
+from .control import INPUTS as INPUTS  # noqa: E402
+from .control import LQR as LQR  # noqa: E402
+from .control import SENSORS as SENSORS  # noqa: E402
+from .control import BalanceAssist as BalanceAssist  # noqa: E402
+from .control import Controllability as Controllability  # noqa: E402
+from .control import LQRResult as LQRResult  # noqa: E402
+from .control import Rider as Rider  # noqa: E402
+from .control import StateFeedback as StateFeedback  # noqa: E402
+from .control import controllability as controllability  # noqa: E402
+from .control import lqr as lqr  # noqa: E402
+from .control import observability as observability  # noqa: E402
 
 if _cache_setting(default=False) is not None:  # BIKEJAX_COMPILATION_CACHE=1 or a directory: opt in
     enable_compilation_cache()
@@ -253,6 +265,7 @@ __all__ = [
     "write_csv",
     "write_json",
 ]
+__all__ += ["control", *control.__all__]  # controllers, LQR, controllability (bikejax.control)
 
 try:
     __version__ = importlib.metadata.version("bikejax")

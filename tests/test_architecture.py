@@ -24,10 +24,12 @@ LAYERS = {
     "_simulate": 4,
     "_turns": 4,
     "_handling": 4,
+    "_control": 5,
     "_studies": 5,
     "plot": 6,
     "turns": 6,
     "handling": 6,
+    "control": 6,
     "_cli": 7,
     "__init__": 8,
 }
@@ -137,6 +139,9 @@ PUBLIC = {
     "enable_compilation_cache",
     # a bicycle composed of parts, and the linear model of any composition
     "Bicycle", "LinearSystem", "SLOTS", "linear_system", "state_space",
+    # control: controllers as parts, LQR, controllability
+    "control", "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "Rider",
+    "StateFeedback", "controllability", "lqr", "observability",
 }  # fmt: skip
 
 
@@ -145,7 +150,7 @@ def test_public_namespace_is_pinned():
     assert all(hasattr(bikejax, n) for n in bikejax.__all__)
 
 
-@pytest.mark.parametrize("module", [bikejax.turns, bikejax.handling, bikejax.plot])
+@pytest.mark.parametrize("module", [bikejax.turns, bikejax.handling, bikejax.control, bikejax.plot])
 def test_domain_modules_export_what_the_flat_namespace_has(module):
     assert module.__all__ and all(hasattr(module, n) for n in module.__all__)
     flat = [n for n in module.__all__ if hasattr(bikejax, n)]

@@ -153,9 +153,7 @@ def _finish(result: Controllability, valid: Array, traced: bool) -> Controllabil
     if traced:
         return result
     keep = np.asarray(valid)
-    return result._replace(
-        speeds=result.speeds[keep], eigenvalues=result.eigenvalues[keep], stable=result.stable[keep]
-    )
+    return result._replace(speeds=result.speeds[keep], eigenvalues=result.eigenvalues[keep], stable=result.stable[keep])
 
 
 def _grid(caller: str, speeds: ArrayLike) -> Array:

@@ -12,7 +12,13 @@ from jaxtyping import Array
 
 from .checks import real_scalar
 
-__all__ = ["Torque", "torque_spec", "torque_value"]
+__all__ = ["CONTROL_STATE", "Torque", "torque_spec", "torque_value"]
+
+CONTROL_STATE: tuple[str, ...] = ("roll", "steer", "roll_rate", "steer_rate", "heading", "forward", "lateral", "speed")
+"""The bicycle's state as a controller sees it in a nonlinear run: roll, steer [rad] and their
+rates [rad/s] (the `x` of the torque functions), the heading [rad] (rear frame yaw), the rear
+contact's forward and lateral position [m] and the forward speed [m/s] (R_r times the rear
+wheel's spin rate); Meijaard's conventions, angles and lateral position positive to the right."""
 
 Torque = float | Any | None
 

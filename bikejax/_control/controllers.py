@@ -1,0 +1,312 @@
+"""Controllers as parts of a composed bicycle (`Bicycle(bike, controller=...)`, slot
+"controller"), for the linear closed loop and for `simulate`.
+
+Each controller is a pytree whose numbers are traced leaves (changing a gain compiles
+nothing; gradients flow to it) and implements two hooks (`docs/composition.md`):
+
+* `state_space_terms(bicycle, speed, A, B) -> (A, B)`: the linear closed loop, with the
+  controller's own states appended after the bicycle's where it has any; B keeps the
+  external torque inputs (which add to the controller's, as in BicycleParameters'
+  `Meijaard2007WithFeedbackModel`: `x' = (A - B K) x + B u`);
+* for the nonlinear runs: `bind(bike, speed)` (the law of one run: gains of a schedule
+  evaluated at its speed), then `init(bike, speed) -> z0`, `rates(t, x, z) -> z'` and
+  `torques(t, x, z) -> (roll torque, steer torque)` [N m], x the bicycle's state as
+  `CONTROL_STATE` (Meijaard's conventions: angles positive to the right).
+
+`StateFeedback(K)`: u = -K x on (roll, steer, roll rate, steer rate). `BalanceAssist`:
+T_steer = gain (v0 - v) roll_rate below v0. `LQR(Q, R)`: the regulator of `lqr` at each
+speed. `Rider(gains)`: the compensatory rider model of Hess, Moore and Hubbard (2012)
+(`RiderGains`), with its neuromuscular filter as controller states.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, ClassVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array
+
+from .._core.checks import is_traced
+from .._core.torques import CONTROL_STATE
+from .._handling.rider import NEUROMUSCULAR, RiderGains, rider_choice
+from .._linear.system import state_space
+from .._parameters.benchmark import Benchmark
+from .._parameters.composed import base_of
+from .._parameters.multibody import as_benchmark
+from .._parameters.parameter_set import ParameterSet, parameter_set
+from .._parameters.validity import InvalidParameterError, Validity
+from .riccati import input_columns, regulator
+
+__all__ = ["LQR", "BalanceAssist", "Rider", "StateFeedback"]
+
+ROLL, STEER, ROLL_RATE, _, HEADING, _, LATERAL, SPEED = range(len(CONTROL_STATE))  # CONTROL_STATE's order
+
+
+def _each(fn: Callable[..., Any], batch: tuple[int, ...], *trees: Any) -> Any:
+    """`fn` member by member over `batch` (every leaf broadcast to it in front)."""
+    spread = [jax.tree.map(lambda x: jnp.broadcast_to(x, (*batch, *jnp.shape(x)[len(batch) :])), t) for t in trees]
+    size = int(np.prod(batch))
+    flat = [jax.tree.map(lambda x: x.reshape(size, *x.shape[len(batch) :]), t) for t in spread]
+    out = jax.vmap(fn)(*flat)
+    return jax.tree.map(lambda x: x.reshape(*batch, *x.shape[1:]), out)
+
+
+def _torque_pair(u: Array, columns: tuple[int, ...]) -> tuple[Array, Array]:
+    """(roll, steer) torques [N m] of the controller's inputs in `columns` of (roll, steer)."""
+    full = jnp.zeros(2).at[jnp.array(columns)].set(u)
+    return full[0], full[1]
+
+
+# --- full-state feedback -------------------------------------------------------------------
+
+
+@jax.tree_util.register_pytree_node_class
+@dataclasses.dataclass(frozen=True)
+class StateFeedback:
+    """u = -K x on x = (roll, steer, roll rate, steer rate) [rad, rad/s]; `K` (m x 4) [N m/rad,
+    N m s/rad], its rows the `inputs` (default roll and steer torque for two rows, steer
+    torque for one): BicycleParameters' `Meijaard2007WithFeedbackModel` convention, the eight
+    gains kTphi_phi, kTphi_del, kTphi_phid, kTphi_deld, kTdel_phi, ..., kTdel_deld row by row."""
+
+    K: Any
+    inputs: tuple[str, ...] = ()
+    slot: ClassVar[str] = "controller"
+
+    def __post_init__(self) -> None:
+        K = self.K if is_traced(self.K) else jnp.asarray(np.asarray(self.K, dtype=np.float64))
+        if K.ndim < 2 or K.shape[-1] != 4 or K.shape[-2] not in (1, 2):
+            raise InvalidParameterError(f"StateFeedback: K must be 1x4 or 2x4 (inputs x states), got shape {K.shape}")
+        if not is_traced(K) and not np.all(np.isfinite(np.asarray(K))):
+            raise InvalidParameterError("StateFeedback: K must be finite")
+        inputs = tuple(self.inputs) or (("roll", "steer") if K.shape[-2] == 2 else ("steer",))
+        input_columns("StateFeedback", inputs, 2)
+        if len(inputs) != K.shape[-2]:
+            raise InvalidParameterError(f"StateFeedback: inputs {inputs} must name the {K.shape[-2]} rows of K")
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "inputs", inputs)
+
+    def tree_flatten(self) -> tuple[tuple[Any], tuple[str, ...]]:
+        return (self.K,), self.inputs
+
+    @classmethod
+    def tree_unflatten(cls, inputs: tuple[str, ...], leaves: Any) -> StateFeedback:
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "K", leaves[0])
+        object.__setattr__(obj, "inputs", inputs)
+        return obj
+
+    def state_space_terms(self, bicycle: Any, speed: Array, A: Array, B: Array) -> tuple[Array, Array]:
+        columns = list(input_columns("StateFeedback", self.inputs, B.shape[-1]))
+        n = A.shape[-1]
+        K = jnp.zeros((*self.K.shape[:-1], n)).at[..., :4].set(self.K)
+        return A - B[..., columns] @ K, B
+
+    def bind(self, bike: Any, speed: Array) -> StateFeedback:
+        return self
+
+    def init(self, bike: Any, speed: Array) -> Array:
+        return jnp.zeros(0)
+
+    def rates(self, t: Array, x: Array, z: Array) -> Array:
+        return z
+
+    def torques(self, t: Array, x: Array, z: Array) -> tuple[Array, Array]:
+        return _torque_pair(-self.K @ x[:4], input_columns("StateFeedback", self.inputs, 2))
+
+
+# --- balance assist ------------------------------------------------------------------------
+
+
+@parameter_set
+class BalanceAssist(ParameterSet):
+    """The balance-assist law `T_steer = gain (v0 - v) roll_rate` below the speed `v0`, zero
+    above (the TU Delft balance-assist bicycle's law); v [m/s] the forward speed."""
+
+    gain: Any = 8.0
+    v0: Any = 5.0
+    slot: ClassVar[str] = "controller"
+    units: ClassVar[dict[str, str]] = {"gain": "N m s", "v0": "m/s"}
+    descriptions: ClassVar[dict[str, str]] = {
+        "gain": "steer torque per roll rate and per m/s below v0",
+        "v0": "speed above which the assist is off",
+    }
+    validity: ClassVar[Validity] = Validity(positive=("v0",), intervals={}, inertias={})
+
+    def _factor(self, speed: Array) -> Array:
+        return self.gain * jnp.maximum(self.v0 - speed, 0.0)
+
+    def state_space_terms(self, bicycle: Any, speed: Array, A: Array, B: Array) -> tuple[Array, Array]:
+        k = jnp.asarray(self._factor(speed))[..., None]
+        return A.at[..., :, ROLL_RATE].add(B[..., :, 1] * k), B
+
+    def bind(self, bike: Any, speed: Array) -> BalanceAssist:
+        return self
+
+    def init(self, bike: Any, speed: Array) -> Array:
+        return jnp.zeros(0)
+
+    def rates(self, t: Array, x: Array, z: Array) -> Array:
+        return z
+
+    def torques(self, t: Array, x: Array, z: Array) -> tuple[Array, Array]:
+        return jnp.zeros(()), self._factor(x[SPEED]) * x[ROLL_RATE]
+
+
+# --- LQR -----------------------------------------------------------------------------------
+
+
+@jax.tree_util.register_pytree_node_class
+@dataclasses.dataclass(frozen=True)
+class LQR:
+    """The linear-quadratic regulator of `lqr` as a gain schedule: at each speed the gains
+    `K(v)` of `Q` (4x4) and `R` (m x m) for the named `inputs` (default the steer torque),
+    u = -K(v) x. In `simulate` the gains are those at the run's speed."""
+
+    Q: Any = None
+    R: Any = None
+    inputs: tuple[str, ...] = ("steer",)
+    slot: ClassVar[str] = "controller"
+
+    def __post_init__(self) -> None:
+        inputs = (self.inputs,) if isinstance(self.inputs, str) else tuple(self.inputs)
+        input_columns("LQR", inputs, 2)
+        Q = jnp.eye(4) if self.Q is None else jnp.asarray(self.Q, jnp.float64)
+        R = jnp.eye(len(inputs)) if self.R is None else jnp.asarray(self.R, jnp.float64)
+        if Q.shape != (4, 4) or R.shape != (len(inputs), len(inputs)):
+            m = len(inputs)
+            raise InvalidParameterError(f"LQR: Q must be 4x4 and R {m}x{m}, got {Q.shape} and {R.shape}")
+        for name, value in (("Q", Q), ("R", R)):
+            if not is_traced(value) and not np.all(np.isfinite(np.asarray(value))):
+                raise InvalidParameterError(f"LQR: {name} must be finite")
+        object.__setattr__(self, "Q", Q)
+        object.__setattr__(self, "R", R)
+        object.__setattr__(self, "inputs", inputs)
+
+    def tree_flatten(self) -> tuple[tuple[Any, Any], tuple[str, ...]]:
+        return (self.Q, self.R), self.inputs
+
+    @classmethod
+    def tree_unflatten(cls, inputs: tuple[str, ...], leaves: Any) -> LQR:
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "Q", leaves[0])
+        object.__setattr__(obj, "R", leaves[1])
+        object.__setattr__(obj, "inputs", inputs)
+        return obj
+
+    def gains(self, A: Array, B: Array) -> Array:
+        """K (m x 4) of the plant (A, B) (one member)."""
+        columns = list(input_columns("LQR", self.inputs, B.shape[-1]))
+        return regulator(A, B[:, columns], self.Q, self.R)[0]
+
+    def state_space_terms(self, bicycle: Any, speed: Array, A: Array, B: Array) -> tuple[Array, Array]:
+        if A.shape[-1] != 4:
+            raise NotImplementedError("LQR: the regulator is for the four states of the Whipple bicycle")
+        columns = list(input_columns("LQR", self.inputs, B.shape[-1]))
+        K = _each(self.gains, A.shape[:-2], A, B)
+        return A - B[..., columns] @ K, B
+
+    def bind(self, bike: Any, speed: Array) -> StateFeedback:
+        A, B = state_space(base_of(bike), speed)
+        return StateFeedback(self.gains(A, B), self.inputs)
+
+
+# --- the rider model -----------------------------------------------------------------------
+
+
+@jax.tree_util.register_pytree_node_class
+@dataclasses.dataclass(frozen=True)
+class Rider:
+    """The compensatory rider model of Hess, Moore and Hubbard (2012): five nested loops on
+    steer, roll rate, roll, heading and lateral position, through the neuromuscular filter
+    `G_nm = w_nm^2 / (s^2 + 2 z_nm w_nm s + w_nm^2)` (`bikejax/_handling/rider.py`):
+
+        T_steer = G_nm k_delta [k_phidot (k_phi (k_psi (k_y (y_c - y) - psi) - phi) - phi') - delta].
+
+    `gains`: a `RiderGains` (fixed gains, e.g. `rider_gains(bike, speed)`), or None for the
+    published rules' gains at each speed (a schedule). Controller states (T, T') [N m, N m/s],
+    and in the linear model the heading psi [rad] and the front contact's lateral position
+    y [m] (`psi' = (v delta + c delta') cos(lam) / w`, `y' = v (psi + delta cos(lam))`) after
+    the bicycle's. In `simulate`, y is the front contact's lateral position to first order
+    in the steer (`y_rear + w sin(psi) - c cos(lam) sin(delta)`) and `reference(t)` the lane
+    command y_c [m] (a static function; None: 0)."""
+
+    gains: Any = None
+    reference: Any = None
+    geometry: Any = None  # (w, c, lam) of the bound bicycle (set by `bind`)
+    slot: ClassVar[str] = "controller"
+
+    def tree_flatten(self) -> tuple[tuple[Any, Any], Any]:
+        return (self.gains, self.geometry), self.reference
+
+    @classmethod
+    def tree_unflatten(cls, reference: Any, leaves: Any) -> Rider:
+        obj = object.__new__(cls)
+        object.__setattr__(obj, "gains", leaves[0])
+        object.__setattr__(obj, "geometry", leaves[1])
+        object.__setattr__(obj, "reference", reference)
+        return obj
+
+    def __post_init__(self) -> None:
+        if self.gains is not None and not isinstance(self.gains, RiderGains):
+            raise InvalidParameterError(f"Rider: gains must be a RiderGains or None, got {type(self.gains).__name__}")
+        if self.reference is not None and not callable(self.reference):
+            raise InvalidParameterError("Rider: reference must be None or a function of time t -> y_c [m]")
+
+    def _gains_at(self, bench: Benchmark, speed: Array) -> RiderGains:
+        if self.gains is not None:
+            return self.gains
+        return rider_choice(bench, speed)[1]
+
+    def state_space_terms(self, bicycle: Any, speed: Array, A: Array, B: Array) -> tuple[Array, Array]:
+        if A.shape[-1] != 4:
+            raise NotImplementedError("Rider: the rider model is for the four states of the Whipple bicycle")
+        bench = as_benchmark(base_of(bicycle))
+        batch = A.shape[:-2]
+        return _each(lambda b, v, a, bb: self._closed_loop(b, v, a, bb), batch, bench, jnp.asarray(speed), A, B)
+
+    def _closed_loop(self, bench: Benchmark, v: Array, A: Array, B: Array) -> tuple[Array, Array]:
+        """The 8-state loop (phi, delta, phi', delta', T, T', psi, y) of one member."""
+        wn, zn = NEUROMUSCULAR
+        g = self._gains_at(bench, v)
+        cos = jnp.cos(bench.lam)
+        kpp = g.k_delta * g.k_phidot * g.k_phi
+        kpsi = kpp * g.k_psi
+        row = jnp.stack([-kpp, -g.k_delta, -g.k_delta * g.k_phidot, 0.0, 0.0, 0.0, -kpsi, -kpsi * g.k_y])
+        out = jnp.zeros((8, 8)).at[:4, :4].set(A).at[:4, 4].set(B[:, 1]).at[4, 5].set(1.0)
+        out = out.at[5].set(wn * wn * row).at[5, 4].add(-wn * wn).at[5, 5].add(-2 * zn * wn)
+        out = out.at[6, 1].set(v * cos / bench.w).at[6, 3].set(bench.c * cos / bench.w)
+        out = out.at[7, 6].set(v).at[7, 1].set(v * cos)
+        return out, jnp.zeros((8, B.shape[-1])).at[:4].set(B)
+
+    def bind(self, bike: Any, speed: Array) -> Rider:
+        bench = as_benchmark(base_of(bike))
+        geometry = jnp.stack([jnp.asarray(bench.w), jnp.asarray(bench.c), jnp.asarray(bench.lam)])
+        bound = Rider(self._gains_at(bench, speed), self.reference)
+        object.__setattr__(bound, "geometry", geometry)
+        return bound
+
+    def init(self, bike: Any, speed: Array) -> Array:
+        return jnp.zeros(2)
+
+    def lateral(self, x: Array) -> Array:
+        """The front contact's lateral position [m] (positive right) to first order in the steer."""
+        w, c, lam = self.geometry[0], self.geometry[1], self.geometry[2]
+        return x[LATERAL] + w * jnp.sin(x[HEADING]) - c * jnp.cos(lam) * jnp.sin(x[STEER])
+
+    def command(self, t: Array, x: Array, z: Array) -> Array:
+        """The rider's steer torque command before the neuromuscular filter [N m]."""
+        g = self.gains
+        target = jnp.zeros(()) if self.reference is None else jnp.asarray(self.reference(t), jnp.float64)
+        heading = g.k_psi * (g.k_y * (target - self.lateral(x)) - x[HEADING])
+        return g.k_delta * (g.k_phidot * (g.k_phi * (heading - x[ROLL]) - x[ROLL_RATE]) - x[STEER])
+
+    def rates(self, t: Array, x: Array, z: Array) -> Array:
+        wn, zn = NEUROMUSCULAR
+        return jnp.stack([z[1], wn * wn * (self.command(t, x, z) - z[0]) - 2 * zn * wn * z[1]])
+
+    def torques(self, t: Array, x: Array, z: Array) -> tuple[Array, Array]:
+        return jnp.zeros(()), z[0]

@@ -1,0 +1,15 @@
+"""Control of the bicycle: the linear-quadratic regulator, lost controllability and
+observability, controllers as parts of a composed bicycle (`Bicycle(bike,
+controller=...)`): full-state feedback, balance assist, LQR and the rider model.
+
+The same names are in `bikejax` itself. Method: `docs/control.md`.
+"""
+
+from ._control.controllability import SENSORS, Controllability, controllability, observability
+from ._control.controllers import LQR, BalanceAssist, Rider, StateFeedback
+from ._control.riccati import INPUTS, LQRResult, lqr
+
+__all__ = [
+    "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "Rider", "StateFeedback",
+    "controllability", "lqr", "observability",
+]  # fmt: skip
