@@ -23,6 +23,7 @@ nav:
       - The integrator: integrator.md
       - Steady turns: steady_turns.md
       - Handling: handling.md
+      - Control: control.md
       - The basin of recovery: recovery.md
       - The Kooijman 2008 experiment and fitting: experiment.md
       - Parametric studies: studies.md

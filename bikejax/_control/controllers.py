@@ -99,6 +99,11 @@ class StateFeedback:
         object.__setattr__(obj, "inputs", inputs)
         return obj
 
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        """The leading axes of a batch of gains (`simulate_batch`: one set per run)."""
+        return tuple(self.K.shape[:-2])
+
     def state_space_terms(self, bicycle: Any, speed: Array, A: Array, B: Array) -> tuple[Array, Array]:
         columns = list(input_columns("StateFeedback", self.inputs, B.shape[-1]))
         n = A.shape[-1]
@@ -135,6 +140,10 @@ class BalanceAssist(ParameterSet):
         "v0": "speed above which the assist is off",
     }
     validity: ClassVar[Validity] = Validity(positive=("v0",), intervals={}, inertias={})
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return tuple(np.broadcast_shapes(np.shape(self.gain), np.shape(self.v0)))
 
     def _factor(self, speed: Array) -> Array:
         return self.gain * jnp.maximum(self.v0 - speed, 0.0)
@@ -197,6 +206,10 @@ class LQR:
         object.__setattr__(obj, "inputs", inputs)
         return obj
 
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return tuple(self.Q.shape[:-2])
+
     def gains(self, A: Array, B: Array) -> Array:
         """K (m x 4) of the plant (A, B) (one member)."""
         columns = list(input_columns("LQR", self.inputs, B.shape[-1]))
@@ -255,6 +268,10 @@ class Rider:
             raise InvalidParameterError(f"Rider: gains must be a RiderGains or None, got {type(self.gains).__name__}")
         if self.reference is not None and not callable(self.reference):
             raise InvalidParameterError("Rider: reference must be None or a function of time t -> y_c [m]")
+
+    @property
+    def batch_shape(self) -> tuple[int, ...]:
+        return () if self.gains is None else tuple(np.shape(self.gains.k_delta))
 
     def _gains_at(self, bench: Benchmark, speed: Array) -> RiderGains:
         if self.gains is not None:

@@ -28,6 +28,7 @@ class Trajectory(NamedTuple):
     -1); `steps`, `rejected` accepted and rejected steps. With `diagnostics=False`, `q`,
     `qdot`, `front_contact`, `constraint_residual` and `energy` are None. A run that
     stopped early repeats its final state (and time) in the later samples.
+    `controller_state` (n, nz) the states of a controller in the loop (None without one).
     """
 
     t: Array
@@ -48,6 +49,7 @@ class Trajectory(NamedTuple):
     event_index: Array
     steps: Array
     rejected: Array
+    controller_state: Array | None = None
 
     @property
     def result(self) -> RESULTS:

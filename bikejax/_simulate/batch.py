@@ -24,6 +24,7 @@ from .._core.precision import as_float64, require_float64
 from .._core.results import RESULTS
 from .._core.trajectory import Trajectory
 from .._parameters.benchmark import Benchmark
+from .._parameters.composed import Bicycle, base_of, parts_of
 from .._parameters.multibody import Multibody, as_multibody
 from .deprecated import OLD_KEYWORDS, solver_from_keywords
 from .integrate import CPU_COMPILER_OPTIONS, simulate
@@ -57,7 +58,8 @@ def _run_chunk(tree: dict[str, Any], times: Any, static: tuple) -> Trajectory:
             solver, t_final = RK4(*fixed[1:]), fixed[0]
         else:
             solver, t_final = kind.tree_unflatten((), member["solver"]), values.pop("t_final")
-        return simulate(member["mb"], values.pop("speed"), t_final, solver=solver, saveat=saveat, **values, **options)
+        model = member["mb"] if member["controller"] is None else Bicycle(member["mb"], controller=member["controller"])
+        return simulate(model, values.pop("speed"), t_final, solver=solver, saveat=saveat, **values, **options)
 
     return jax.vmap(one)(tree)
 
@@ -81,7 +83,7 @@ def _valid(name: str, array: np.ndarray, fall_angle: np.ndarray) -> np.ndarray:
 
 
 def simulate_batch(
-    mb: Multibody | Benchmark,
+    mb: Multibody | Benchmark | Bicycle,
     speed: Any,
     t_final: Any,
     *,
@@ -117,6 +119,10 @@ def simulate_batch(
         raise ValueError(f"{CALLER}: solver must be bikejax.DOP853(...), bikejax.Tsit5(...) or bikejax.RK4(...)")
     if kwargs.get("throw"):
         raise ValueError(f"{CALLER}: throw=True is not supported; check the statuses")
+    law = parts_of(mb).get("controller")
+    if set(parts_of(mb)) - {"controller"}:
+        simulate(mb, 1.0, 1.0)  # raises, naming the part the nonlinear model lacks
+    mb = base_of(mb)
     mb = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), as_float64(as_multibody(mb), f"{CALLER}: mb"))
     numbers = {"speed": speed, "t_final": t_final}
     numbers |= {k: kwargs.pop(k) for k in BATCHED if k in kwargs and not callable(kwargs[k]) and kwargs[k] is not None}
@@ -140,6 +146,9 @@ def simulate_batch(
     arrays = {k: np.asarray(real_array(CALLER, k, v, check_values=False)) for k, v in (numbers | leaves).items()}
     sizes = {k: v.shape[0] for k, v in arrays.items() if v.ndim}
     sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(mb.names(), jax.tree.leaves(mb)) if np.ndim(v)}
+    batched_law = law is not None and bool(getattr(law, "batch_shape", ()))
+    if batched_law:
+        sizes["controller"] = law.batch_shape[0]
     if any(v.ndim > 1 for v in arrays.values()) or any(np.ndim(v) > 1 for v in jax.tree.leaves(mb)):
         raise ValueError(f"{CALLER}: batched arguments must be 1-d, one value per run")
     if len(set(sizes.values())) > 1:
@@ -166,6 +175,7 @@ def simulate_batch(
         "mb": jax.tree.map(members, mb),
         "values": {k: v for k, v in arrays.items() if k not in leaves},
         "solver": tuple(arrays[k] for k in leaves),
+        "controller": None if law is None else jax.tree.map(lambda x: _per_run(x, n, first, valid, batched_law), law),
     }
     saveat = kwargs.pop("saveat", None)
     times = None
@@ -180,6 +190,15 @@ def simulate_batch(
     if valid.all():
         return out
     return _flag(out, valid)
+
+
+def _per_run(leaf: Any, n: int, first: int, valid: np.ndarray, batched: bool) -> np.ndarray:
+    """A controller leaf with one value per run: batched (n first: the controller's
+    `batch_shape`) or shared."""
+    x = np.asarray(leaf, dtype=np.float64)
+    if batched:
+        return np.where(valid.reshape(-1, *([1] * (x.ndim - 1))), x, x[first])
+    return np.broadcast_to(x, (n, *x.shape))
 
 
 def _flag(run: Trajectory, valid: np.ndarray) -> Trajectory:

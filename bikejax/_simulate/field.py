@@ -21,7 +21,7 @@ from .._core.torques import torque_value
 from .._multibody import reduced as reduced
 from .._multibody.pitch import upright_pitch
 
-__all__ = ["Drive", "initial_state", "observed", "project", "vector_field"]
+__all__ = ["Drive", "control_state", "initial_state", "observed", "project", "vector_field"]
 
 
 NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
@@ -37,6 +37,7 @@ class Drive(NamedTuple):
     mode: Mode
     roll_torque: Any  # "constant" or f(t, x)
     steer_torque: Any
+    controller: Any = None  # a bound controller (`bikejax/_control/controllers.py`): its states follow the bicycle's
 
 
 def observed(y: Array) -> Array:
@@ -44,16 +45,31 @@ def observed(y: Array) -> Array:
     return jnp.stack([y[reduced.LEAN], y[reduced.STEER], y[reduced.LEAN_RATE], y[reduced.STEER_RATE]])
 
 
+def control_state(drive: Drive, y: Array) -> Array:
+    """The bicycle's state as a controller sees it (`CONTROL_STATE`, Meijaard's conventions)."""
+    spin = y[reduced.REAR_SPIN_RATE] if drive.mode == "coast" else drive.spin_rate
+    return jnp.stack(
+        [*observed(y), -y[reduced.YAW], y[reduced.X], -y[reduced.Y], drive.rig.radii[0] * spin * jnp.ones(())]
+    )
+
+
 def vector_field(drive: Drive) -> Callable[[Array, Array], Array]:
-    """f(t, y) = y' (an array) of the equations of motion (`reduced.derivative`)."""
+    """f(t, y) = y' (an array) of the equations of motion (`reduced.derivative`), with a
+    controller's state rates after the bicycle's and its torques added to the others."""
+    n = reduced.state_size(drive.mode)
 
     def rhs(t: Array, y: Array) -> Array:
         x = observed(y)
-        tau = (
-            torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x),
-            torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x),
-        )
-        return reduced.derivative(drive.rig, tuple(y[i] for i in range(y.shape[0])), drive.spin_rate, tau, drive.mode)
+        roll = torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x)
+        steer = torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x)
+        rates = y[n:]
+        if drive.controller is not None:
+            state, z = control_state(drive, y), y[n:]
+            roll_c, steer_c = drive.controller.torques(t, state, z)
+            roll, steer = roll + roll_c, steer + steer_c
+            rates = jnp.asarray(drive.controller.rates(t, state, z), jnp.float64).reshape(z.shape)
+        q = tuple(y[i] for i in range(n))
+        return jnp.concatenate([reduced.derivative(drive.rig, q, drive.spin_rate, (roll, steer), drive.mode), rates])
 
     return rhs
 

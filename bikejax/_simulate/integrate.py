@@ -42,6 +42,7 @@ from .._core.trajectory import Trajectory
 from .._multibody import bicycle as bicycle
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
+from .._parameters.composed import Bicycle, base_of, parts_of
 from .._parameters.multibody import Multibody, as_multibody
 from .adaptive import integrate_adaptive
 from .arguments import check_turn, from_turn, raise_on_failure, save_times
@@ -69,34 +70,51 @@ class _Static(NamedTuple):
     unroll: int = 1
 
 
-def _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, static: _Static):
-    """The run's data, derived from the bicycle once: the rig, the drive, the initial state
-    and (with the diagnostics) the bodies."""
+def _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static: _Static):
+    """The run's data, derived from the bicycle once: the rig, the drive (with the
+    controller bound to the run's speed), the initial state (the controller's after the
+    bicycle's), the event functions of the bicycle's state and (with the diagnostics) the bodies."""
     r = reduced.rig(mb)
-    drive = Drive(r, spin_rate, torques, static.mode, static.roll_torque, static.steer_torque)
+    speed = spin_rate * mb.R_r
+    law = None if law is None else law.bind(mb, speed)
+    drive = Drive(r, spin_rate, torques, static.mode, static.roll_torque, static.steer_torque, law)
     y0 = initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, static.mode)
+    if law is not None:
+        y0 = jnp.concatenate([y0, jnp.asarray(law.init(mb, speed), jnp.float64).reshape(-1)])
     parts = bicycle.parts(mb) if static.diagnostics else None
     return drive, y0, parts
 
 
+def _bicycle_conditions(conditions: Callable[[Any, Any], Any], mode: Mode) -> Callable[[Any, Any], Any]:
+    n = reduced.state_size(mode)
+    return lambda t, y: conditions(t, y[:n])
+
+
+def _output(parts, mb, drive: Drive, run: Any, static: _Static) -> Trajectory:
+    """The trajectory, the bicycle's state and the controller's apart."""
+    n = reduced.state_size(static.mode)
+    out = trajectory(parts, mb.g, drive, run._replace(y=run.y[:, :n]), len(static.events))
+    return out if drive.controller is None else out._replace(controller_state=run.y[:, n:])
+
+
 def _adaptive_run(
-    mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, t_final, solver: AdaptiveSolver, fall_angle, save_t,
-    static: _Static,
+    mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, t_final, solver: AdaptiveSolver, fall_angle,
+    save_t, static: _Static,
 ):  # fmt: skip
-    drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, static)
-    conditions = event_functions(fall_angle, static.events, spin_rate)
+    drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static)
+    conditions = _bicycle_conditions(event_functions(fall_angle, static.events, spin_rate), static.mode)
     controller = PIController(solver.rtol, solver.atol)
     run = integrate_adaptive(
         drive, solver.tableau, y0, t_final, controller, solver.max_steps, solver.dt0, conditions, save_t
     )
-    return trajectory(parts, mb.g, drive, run, len(static.events))
+    return _output(parts, mb, drive, run, static)
 
 
-def _fixed_run(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, dt, fall_angle, static: _Static):
-    drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, static)
-    conditions = event_functions(fall_angle, static.events, spin_rate)
+def _fixed_run(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, dt, fall_angle, static: _Static):
+    drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static)
+    conditions = _bicycle_conditions(event_functions(fall_angle, static.events, spin_rate), static.mode)
     run = integrate_fixed(drive, y0, dt, static.n_save, static.save_every, conditions, static.unroll)
-    return trajectory(parts, mb.g, drive, run, len(static.events))
+    return _output(parts, mb, drive, run, static)
 
 
 # XLA's CPU fusion emitters compile the scalar-form right-hand side about 1.8x slower for
@@ -133,8 +151,21 @@ def _scalar_leaves(caller: str, solver: Solver) -> None:
             )
 
 
+def _controller(caller: str, model: Any) -> Any:
+    """The controller of a composed bicycle (None without one); other parts are refused."""
+    parts = parts_of(model)
+    for slot, part in parts.items():
+        if slot != "controller":
+            raise NotImplementedError(
+                f"{caller}: the {slot} part {type(part).__name__} is not in the nonlinear model yet (only a controller)"
+            )
+        if not hasattr(part, "bind"):
+            raise TypeError(f"{caller}: the controller {type(part).__name__} has no bind hook (docs/control.md)")
+    return parts.get("controller")
+
+
 def simulate(
-    mb: Multibody | Benchmark,
+    mb: Multibody | Benchmark | Bicycle,
     speed: ArrayLike | None,
     t_final: ArrayLike,
     *args: Any,
@@ -159,7 +190,10 @@ def simulate(
 
     **Arguments:**
 
-    - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`).
+    - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
+      of one with a controller (`bikejax.control`): the closed loop, the controller's
+      states integrated with the bicycle's under the same error control, its torques
+      added to `roll_torque` and `steer_torque`; `Trajectory.controller_state` holds them.
     - `speed` [m/s]: sets the rear-wheel spin rate relative to the rear frame to
       `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
     - `t_final` [s]: the run's end (traced with the adaptive solvers; with `RK4` a
@@ -219,7 +253,8 @@ def simulate(
         )
     _scalar_leaves(caller, solver)
     mode = check_mode(caller, mode)
-    mb = as_float64(as_multibody(mb), f"{caller}: mb")
+    law = _controller(caller, mb)
+    mb = as_float64(as_multibody(base_of(mb)), f"{caller}: mb")
     start = None
     if turn is not None:
         start = from_turn(caller, turn, dict(speed=speed, roll=roll, steer=steer, steer_torque=steer_torque))
@@ -251,7 +286,7 @@ def simulate(
     if not isinstance(diagnostics, bool):
         raise ValueError(f"{caller}: diagnostics must be None, True or False, got {diagnostics!r}")
     common = dict(mode=mode, roll_torque=roll_spec, steer_torque=steer_spec, events=events, diagnostics=diagnostics)
-    args = (mb, *values.values(), spin_rate, torques)
+    args = (mb, *values.values(), spin_rate, torques, law)
     if isinstance(solver, RK4):
         if saveat is not None:
             raise ValueError(f"{caller}: saveat is for the adaptive solvers; RK4 saves every save_every-th step")

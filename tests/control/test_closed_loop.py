@@ -1,0 +1,50 @@
+"""Controllers in the loop of the nonlinear bicycle (`simulate`, `simulate_batch`)."""
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+import bikejax
+from bikejax._simulate.integrate import compiled
+from bikejax.control import Rider, StateFeedback
+
+K = np.array([[0.0, 0.0, 0.0, 0.0], [20.0, 2.0, 5.0, 0.5]])
+
+
+@pytest.mark.slow
+def test_rider_on_the_nonlinear_bicycle_agrees_with_the_linear_loop():
+    """The relative error falls as the amplitude squared: the bicycle's mirror symmetry
+    leaves no second-order term in the roll, so the error is of third order."""
+    bike, v = bikejax.benchmark(), 5.0
+    rider = Rider(bikejax.rider_gains(bike, v))
+    A, _ = bikejax.state_space(bikejax.Bicycle(bike, controller=rider), v)
+    times = np.linspace(0.0, 3.0, 31)
+    errors = []
+    for kick in (0.02, 0.04):
+        run = bikejax.simulate(bikejax.Bicycle(bike, controller=rider), v, 3.0, roll_rate=kick, saveat=times)
+        assert run.result == bikejax.RESULTS.ok
+        x0 = np.zeros(8)
+        x0[2] = kick
+        linear = np.array([scipy.linalg.expm(np.asarray(A) * t) @ x0 for t in times])
+        np.testing.assert_allclose(run.controller_state[:, 0], linear[:, 4], atol=0.05 * np.abs(linear[:, 4]).max())
+        errors.append(np.abs(run.roll - linear[:, 0]).max() / kick)
+    assert errors[0] < 1e-3
+    assert errors[1] / errors[0] == pytest.approx(4.0, rel=0.1)  # relative error ~ amplitude^2
+
+
+@pytest.mark.slow
+def test_gains_are_traced_and_batched():
+    bike = bikejax.benchmark()
+    before = None
+    runs = []
+    for scale in (1.0, 1.5):
+        runs.append(bikejax.simulate(bikejax.Bicycle(bike, controller=StateFeedback(scale * K)), 3.0, 2.0,
+                                     roll_rate=0.3, saveat=5))  # fmt: skip
+        size = compiled("adaptive")._cache_size()
+        before = size if before is None else before
+    assert compiled("adaptive")._cache_size() == before  # new gains, no new compile
+    assert not np.allclose(runs[0].roll, runs[1].roll)
+    batch = bikejax.simulate_batch(
+        bikejax.Bicycle(bike, controller=StateFeedback(np.stack([K, 1.5 * K]))), 3.0, 2.0, roll_rate=0.3, saveat=5
+    )
+    np.testing.assert_allclose(batch.roll, np.stack([runs[0].roll, runs[1].roll]), rtol=1e-9, atol=1e-12)
