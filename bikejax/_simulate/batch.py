@@ -122,8 +122,8 @@ def simulate_batch(
     law = parts_of(mb).get("controller")
     if set(parts_of(mb)) - {"controller"}:
         simulate(mb, 1.0, 1.0)  # raises, naming the part the nonlinear model lacks
-    mb = base_of(mb)
-    mb = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), as_float64(as_multibody(mb), f"{CALLER}: mb"))
+    base = as_float64(as_multibody(base_of(mb)), f"{CALLER}: mb")
+    bikes: Multibody = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), base)
     numbers = {"speed": speed, "t_final": t_final}
     numbers |= {k: kwargs.pop(k) for k in BATCHED if k in kwargs and not callable(kwargs[k]) and kwargs[k] is not None}
     if isinstance(solver, RK4):
@@ -145,11 +145,12 @@ def simulate_batch(
         leaves = dict(zip(solver.leaf_fields, solver.tree_flatten()[0]))
     arrays = {k: np.asarray(real_array(CALLER, k, v, check_values=False)) for k, v in (numbers | leaves).items()}
     sizes = {k: v.shape[0] for k, v in arrays.items() if v.ndim}
-    sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(mb.names(), jax.tree.leaves(mb)) if np.ndim(v)}
-    batched_law = law is not None and bool(getattr(law, "batch_shape", ()))
+    sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(bikes.names(), jax.tree.leaves(bikes)) if np.ndim(v)}
+    law_batch: tuple[int, ...] = () if law is None else tuple(getattr(law, "batch_shape", ()))
+    batched_law = bool(law_batch)
     if batched_law:
-        sizes["controller"] = law.batch_shape[0]
-    if any(v.ndim > 1 for v in arrays.values()) or any(np.ndim(v) > 1 for v in jax.tree.leaves(mb)):
+        sizes["controller"] = law_batch[0]
+    if any(v.ndim > 1 for v in arrays.values()) or any(np.ndim(v) > 1 for v in jax.tree.leaves(bikes)):
         raise ValueError(f"{CALLER}: batched arguments must be 1-d, one value per run")
     if len(set(sizes.values())) > 1:
         raise ValueError(f"{CALLER}: batched arguments disagree in length: {sizes}")
@@ -158,7 +159,7 @@ def simulate_batch(
     fall_angle = arrays.get("fall_angle", np.asarray(math.pi / 3))
     for name, array in arrays.items():
         valid &= _valid(name, array, fall_angle)
-    for name, leaf in zip(mb.names(), jax.tree.leaves(mb)):
+    for name, leaf in zip(bikes.names(), jax.tree.leaves(bikes)):
         valid &= _valid(f"mb.{name}", leaf, fall_angle)
     if n and not valid.any():
         raise ValueError(f"{CALLER}: no member has valid arguments (each number must be finite and in range)")
@@ -172,7 +173,7 @@ def simulate_batch(
     if "max_steps" in arrays:
         arrays["max_steps"] = np.minimum(arrays["max_steps"], 2**31 - 1).astype(np.int64)
     tree = {
-        "mb": jax.tree.map(members, mb),
+        "mb": jax.tree.map(members, bikes),
         "values": {k: v for k, v in arrays.items() if k not in leaves},
         "solver": tuple(arrays[k] for k in leaves),
         "controller": None if law is None else jax.tree.map(lambda x: _per_run(x, n, first, valid, batched_law), law),
