@@ -132,6 +132,7 @@ from .control import Controllability as Controllability  # noqa: E402
 from .control import LQRResult as LQRResult  # noqa: E402
 from .control import Rider as Rider  # noqa: E402
 from .control import StateFeedback as StateFeedback  # noqa: E402
+from .control import closed_loop_cost as closed_loop_cost  # noqa: E402
 from .control import controllability as controllability  # noqa: E402
 from .control import lqr as lqr  # noqa: E402
 from .control import observability as observability  # noqa: E402

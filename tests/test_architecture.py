@@ -141,7 +141,7 @@ PUBLIC = {
     "Bicycle", "LinearSystem", "SLOTS", "linear_system", "state_space",
     # control: controllers as parts, LQR, controllability
     "control", "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "Rider",
-    "StateFeedback", "controllability", "lqr", "observability",
+    "StateFeedback", "closed_loop_cost", "controllability", "lqr", "observability",
 }  # fmt: skip
 
 

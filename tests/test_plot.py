@@ -207,3 +207,20 @@ def test_turn_region_map(monkeypatch):
         f"benchmark: {n}" for n in ("weave Hopf", "capsize fold", "Bogdanov-Takens")
     ]
     assert ax.get_xlabel() == "speed of the rear contact [m/s]" and ax.get_ylabel() == "roll [deg]"
+
+
+def test_closed_loop_eigenvalues():
+    K = np.array([[0.0, 0.0, 0.0, 0.0], [20.0, 2.0, 5.0, 0.5]])
+    model = bikejax.Bicycle(BIKE, controller=bikejax.StateFeedback(K))
+    speeds = np.linspace(1.0, 6.0, 6)
+    _, ax = bikejax.plot.closed_loop_eigenvalues(model, speeds)
+    eig = np.sort_complex(np.linalg.eigvals(np.asarray(bikejax.state_space(model, speeds)[0])))
+    np.testing.assert_allclose(ydata(ax.lines[0]), eig[:, 0].real, rtol=1e-12)
+    assert ax.get_xlabel() == "speed v [m/s]"
+
+
+def test_controllability_map():
+    _, ax = bikejax.plot.controllability_map(BIKE, np.linspace(0.0, 3.0, 31))
+    legend = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert len(legend) == 2 and legend[0].startswith("0.02508 m/s") and "unstable" in legend[0]
+    assert legend[1].startswith("1.411 m/s") and "(stable)" in legend[1]

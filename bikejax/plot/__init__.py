@@ -1,5 +1,6 @@
 """Plots with matplotlib: the stability map of Pappalardo et al. 2021, Figures 3 and 4, and
-the handling plots (`hqm_curve`, `peak_hqm_curve`, `bicycle_side_view`).
+the handling plots (`hqm_curve`, `peak_hqm_curve`, `bicycle_side_view`), the control plots
+(`closed_loop_eigenvalues`, `controllability_map`).
 
 fig, ax = bikejax.plot.stability_map(bikejax.benchmark())
 fig.savefig("map.png")
@@ -15,6 +16,7 @@ from jaxtyping import ArrayLike
 from .._linear.stability import critical_speeds, eigenvalues
 from ._layout import figure_axes
 from .animate import Frames, animate, animation_frames, mode_run, save_animation
+from .control import closed_loop_eigenvalues, controllability_map
 from .handling import bicycle_side_view, hqm_curve, peak_hqm_curve
 from .recovery import recovery_map
 from .simulate import ground_track, roll_steer_history
@@ -22,7 +24,8 @@ from .sweep import critical_speed_curves, influence_bars, trajectory_panels
 from .turns import turn_eigenvalue_curves, turn_region_map, turn_torque_map
 
 __all__ = [
-    "MODE_COLORS", "Frames", "animate", "animation_frames", "bicycle_side_view", "critical_speed_curves",
+    "MODE_COLORS", "Frames", "animate", "animation_frames", "bicycle_side_view", "closed_loop_eigenvalues",
+    "controllability_map", "critical_speed_curves",
     "ground_track", "hqm_curve", "influence_bars", "mode_run", "peak_hqm_curve", "recovery_map",
     "roll_steer_history", "save_animation", "stability_map", "trajectory_panels", "turn_eigenvalue_curves",
     "turn_region_map", "turn_torque_map",
