@@ -131,3 +131,12 @@ def test_compiled_programs_are_kept_between_runs(tmp_path):
     code = "import jax; from bikejax._cli import main; main(['stability']); print(jax.config.jax_compilation_cache_dir)"
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     assert result.stdout.splitlines()[-1] == str(tmp_path)
+
+
+@pytest.mark.slow
+def test_simulate_with_a_controller_in_the_loop(capsys):
+    args = ["simulate", "--controller", "assist", "--speed", "3", "--t-final", "2", "--dt", "0.01"]
+    args += ["--roll-rate", "0.5"]
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "controller assist" in out and "status              ok" in out and "linear" not in out

@@ -12,7 +12,9 @@ from .arguments import CommandError, add_bike_argument, bike_from_argument, inte
 from .experiment import add_animate_argument, check_animation, write_animation
 from .output import add_outputs, save_plot, write_output
 
-__all__ = ["add_parser", "run"]
+__all__ = ["CONTROLLERS", "add_parser", "run"]
+
+CONTROLLERS = ("none", "lqr", "rider", "assist")
 
 
 def add_parser(commands: Any) -> None:
@@ -36,6 +38,12 @@ def add_parser(commands: Any) -> None:
     parser.add_argument(
         "--mode", choices=("driven", "coast"), default="driven",
         help="driven: rear-wheel spin rate held; coast: free (default: driven)",
+    )  # fmt: skip
+    parser.add_argument(
+        "--controller", choices=CONTROLLERS, default="none",
+        help="a controller in the loop (docs/control.md): lqr (steer-torque LQR, Q and R identities), rider (the "
+        "rider model with the published gains at --speed), assist (balance assist, gain 8 N m s below 5 m/s); "
+        "the linear model is then not run (default: none)",
     )  # fmt: skip
     parser.add_argument("--save-every", type=int, default=10, help="keep every N-th step (default: 10)")
     add_outputs(parser, plot="roll, steer and the ground track", csv="the saved samples")
@@ -64,11 +72,16 @@ def run(args: argparse.Namespace) -> None:
     )
     torques: dict[str, Any] = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
     solver = RK4(dt=args.dt, save_every=args.save_every)
-    run = simulate(bike, args.speed, args.t_final, solver=solver, mode=args.mode, **common, **torques)
-    linear = simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)
+    model = _closed_loop(bike, args.controller)
+    run = simulate(model, args.speed, args.t_final, solver=solver, mode=args.mode, **common, **torques)
+    linear = (
+        simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)
+        if args.controller == "none"
+        else None
+    )
     status = RESULTS(int(run.status))
     t, roll, steer = (np.asarray(x) for x in (run.t, run.roll, run.steer))
-    print(f"bicycle             {args.bike}")
+    print(f"bicycle             {args.bike}" + ("" if linear is not None else f", controller {args.controller}"))
     if status is RESULTS.ok:
         print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
         print(f"status              {status.name}")
@@ -78,10 +91,12 @@ def run(args: argparse.Namespace) -> None:
             f"mode                {args.mode}, v = {args.speed:g} m/s, stopped at t = {stop:.4g} of {args.t_final:g} s"
         )
         print(f"status              {status.name} at t = {stop:.4g} s: {status.message}")
-    print(f"max |roll|          {np.max(np.abs(roll)):.6g} rad (linear {np.max(np.abs(np.asarray(linear.roll))):.6g})")
-    print(
-        f"max |steer|         {np.max(np.abs(steer)):.6g} rad (linear {np.max(np.abs(np.asarray(linear.steer))):.6g})"
-    )
+
+    def beside(name: str) -> str:
+        return "" if linear is None else f" (linear {np.max(np.abs(np.asarray(getattr(linear, name)))):.6g})"
+
+    print(f"max |roll|          {np.max(np.abs(roll)):.6g} rad" + beside("roll"))
+    print(f"max |steer|         {np.max(np.abs(steer)):.6g} rad" + beside("steer"))
     print(f"final roll, steer   {roll[-1]:.6g}, {steer[-1]:.6g} rad; heading {float(run.heading[-1]):.6g} rad")
     print(f"final speed         {float(run.speed[-1]):.9g} m/s")
     print(f"max residual        {float(np.max(np.asarray(run.constraint_residual))):.3g}")
@@ -93,7 +108,8 @@ def run(args: argparse.Namespace) -> None:
         rear, front = np.asarray(run.rear_contact), np.asarray(run.front_contact)
         extra = {"rear_x": rear[:, 0], "rear_y": rear[:, 1], "front_x": front[:, 0], "front_y": front[:, 1]}
         extra |= {"constraint_residual": np.asarray(run.constraint_residual), "energy": energy}
-        extra |= {"linear_roll": np.asarray(linear.roll), "linear_steer": np.asarray(linear.steer)}
+        if linear is not None:
+            extra |= {"linear_roll": np.asarray(linear.roll), "linear_steer": np.asarray(linear.steer)}
 
         def write_csv(path):
             with open(path, "w", newline="") as handle:
@@ -109,7 +125,7 @@ def run(args: argparse.Namespace) -> None:
         write_animation(run, bike, args.animate, fps=args.fps, slow_motion=args.slow_motion)
 
 
-def _plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
+def _plot(run: Any, linear: Any | None, args: argparse.Namespace) -> Any:
     import matplotlib.pyplot as plt
 
     from ..plot.simulate import ground_track, roll_steer_history
@@ -119,5 +135,17 @@ def _plot(run: Any, linear: Any, args: argparse.Namespace) -> Any:
     axes = (fig.add_subplot(grid[0, 0]), fig.add_subplot(grid[1, 0]))
     axes[1].sharex(axes[0])
     roll_steer_history(run, linear, axes=axes, title=f"{args.bike}, v = {args.speed:g} m/s, {args.mode}")
-    ground_track(run, linear, labels=("nonlinear", "linear"), ax=fig.add_subplot(grid[:, 1]), title="ground track")
+    runs, labels = ((run,), ("nonlinear",)) if linear is None else ((run, linear), ("nonlinear", "linear"))
+    ground_track(*runs, labels=labels, ax=fig.add_subplot(grid[:, 1]), title="ground track")
     return fig
+
+
+def _closed_loop(bike: Any, controller: str) -> Any:
+    """The bicycle with the named controller in its loop (the bare bicycle for "none")."""
+    from .._control.controllers import LQR, BalanceAssist, Rider
+    from .._parameters.composed import Bicycle
+
+    if controller == "none":
+        return bike
+    law = {"lqr": LQR, "rider": Rider, "assist": BalanceAssist}[controller]()
+    return Bicycle(bike, controller=law)

@@ -61,12 +61,26 @@ def _torque_pair(u: Array, columns: tuple[int, ...]) -> tuple[Array, Array]:
     return full[0], full[1]
 
 
+class Stateless:
+    """The nonlinear-run hooks of a controller without states whose law does not depend on
+    the run (no schedule to bind): itself, no states."""
+
+    def bind(self, bike: Any, speed: Array) -> Any:
+        return self
+
+    def init(self, bike: Any, speed: Array) -> Array:
+        return jnp.zeros(0)
+
+    def rates(self, t: Array, x: Array, z: Array) -> Array:
+        return z
+
+
 # --- full-state feedback -------------------------------------------------------------------
 
 
 @jax.tree_util.register_pytree_node_class
 @dataclasses.dataclass(frozen=True)
-class StateFeedback:
+class StateFeedback(Stateless):
     """u = -K x on x = (roll, steer, roll rate, steer rate) [rad, rad/s]; `K` (m x 4) [N m/rad,
     N m s/rad], its rows the `inputs` (default roll and steer torque for two rows, steer
     torque for one): BicycleParameters' `Meijaard2007WithFeedbackModel` convention, the eight
@@ -110,15 +124,6 @@ class StateFeedback:
         K = jnp.zeros((*self.K.shape[:-1], n)).at[..., :4].set(self.K)
         return A - B[..., columns] @ K, B
 
-    def bind(self, bike: Any, speed: Array) -> StateFeedback:
-        return self
-
-    def init(self, bike: Any, speed: Array) -> Array:
-        return jnp.zeros(0)
-
-    def rates(self, t: Array, x: Array, z: Array) -> Array:
-        return z
-
     def torques(self, t: Array, x: Array, z: Array) -> tuple[Array, Array]:
         return _torque_pair(-self.K @ x[:4], input_columns("StateFeedback", self.inputs, 2))
 
@@ -127,7 +132,7 @@ class StateFeedback:
 
 
 @parameter_set
-class BalanceAssist(ParameterSet):
+class BalanceAssist(Stateless, ParameterSet):
     """The balance-assist law `T_steer = gain (v0 - v) roll_rate` below the speed `v0`, zero
     above (the TU Delft balance-assist bicycle's law); v [m/s] the forward speed."""
 
@@ -151,15 +156,6 @@ class BalanceAssist(ParameterSet):
     def state_space_terms(self, bicycle: Any, speed: Array, A: Array, B: Array) -> tuple[Array, Array]:
         k = jnp.asarray(self._factor(speed))[..., None]
         return A.at[..., :, ROLL_RATE].add(B[..., :, 1] * k), B
-
-    def bind(self, bike: Any, speed: Array) -> BalanceAssist:
-        return self
-
-    def init(self, bike: Any, speed: Array) -> Array:
-        return jnp.zeros(0)
-
-    def rates(self, t: Array, x: Array, z: Array) -> Array:
-        return z
 
     def torques(self, t: Array, x: Array, z: Array) -> tuple[Array, Array]:
         return jnp.zeros(()), self._factor(x[SPEED]) * x[ROLL_RATE]
