@@ -24,10 +24,10 @@ from .._core.precision import as_float64, require_float64
 from .._core.results import RESULTS
 from .._core.trajectory import Trajectory
 from .._parameters.benchmark import Benchmark
-from .._parameters.composed import Bicycle, base_of, parts_of
+from .._parameters.composed import Bicycle, base_of
 from .._parameters.multibody import Multibody, as_multibody
 from .deprecated import OLD_KEYWORDS, solver_from_keywords
-from .integrate import CPU_COMPILER_OPTIONS, simulate
+from .integrate import CPU_COMPILER_OPTIONS, controller_of, simulate
 from .solvers import DOP853, RK4, AdaptiveSolver, Solver
 
 __all__ = ["simulate_batch"]
@@ -119,9 +119,7 @@ def simulate_batch(
         raise ValueError(f"{CALLER}: solver must be bikejax.DOP853(...), bikejax.Tsit5(...) or bikejax.RK4(...)")
     if kwargs.get("throw"):
         raise ValueError(f"{CALLER}: throw=True is not supported; check the statuses")
-    law = parts_of(mb).get("controller")
-    if set(parts_of(mb)) - {"controller"}:
-        simulate(mb, 1.0, 1.0)  # raises, naming the part the nonlinear model lacks
+    law = controller_of(CALLER, mb)
     base = as_float64(as_multibody(base_of(mb)), f"{CALLER}: mb")
     bikes: Multibody = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), base)
     numbers = {"speed": speed, "t_final": t_final}

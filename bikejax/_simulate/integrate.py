@@ -54,7 +54,7 @@ from .fixed import integrate_fixed
 from .outputs import trajectory
 from .solvers import DOP853, RK4, AdaptiveSolver, Solver
 
-__all__ = ["CPU_COMPILER_OPTIONS", "compiled", "simulate"]
+__all__ = ["CPU_COMPILER_OPTIONS", "compiled", "controller_of", "simulate"]
 
 
 class _Static(NamedTuple):
@@ -151,7 +151,7 @@ def _scalar_leaves(caller: str, solver: Solver) -> None:
             )
 
 
-def _controller(caller: str, model: Any) -> Any:
+def controller_of(caller: str, model: Any) -> Any:
     """The controller of a composed bicycle (None without one); other parts are refused."""
     parts = parts_of(model)
     for slot, part in parts.items():
@@ -253,7 +253,7 @@ def simulate(
         )
     _scalar_leaves(caller, solver)
     mode = check_mode(caller, mode)
-    law = _controller(caller, mb)
+    law = controller_of(caller, mb)
     mb = as_float64(as_multibody(base_of(mb)), f"{caller}: mb")
     start = None
     if turn is not None:
