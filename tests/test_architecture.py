@@ -24,10 +24,12 @@ LAYERS = {
     "_simulate": 4,
     "_turns": 4,
     "_handling": 4,
+    "_control": 5,
     "_studies": 5,
     "plot": 6,
     "turns": 6,
     "handling": 6,
+    "control": 6,
     "_cli": 7,
     "__init__": 8,
 }
@@ -140,6 +142,9 @@ PUBLIC = {
     # the leaning rider and Moore's (2012) parameter sets
     "LeaningRider", "Moore2012", "MooreRiderLean2012", "benchmark_to_moore2012", "load_bicycle",
     "moore2012_to_benchmark", "rider_lean_from_bicycle", "rider_lean_to_bicycle", "rigid_rider", "split_rider",
+    # control: controllers as parts, LQR, controllability
+    "control", "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "Rider",
+    "StateFeedback", "closed_loop_cost", "controllability", "lqr", "observability",
 }  # fmt: skip
 
 
@@ -148,7 +153,7 @@ def test_public_namespace_is_pinned():
     assert all(hasattr(bikejax, n) for n in bikejax.__all__)
 
 
-@pytest.mark.parametrize("module", [bikejax.turns, bikejax.handling, bikejax.plot])
+@pytest.mark.parametrize("module", [bikejax.turns, bikejax.handling, bikejax.control, bikejax.plot])
 def test_domain_modules_export_what_the_flat_namespace_has(module):
     assert module.__all__ and all(hasattr(module, n) for n in module.__all__)
     flat = [n for n in module.__all__ if hasattr(bikejax, n)]
