@@ -4,7 +4,7 @@
 
     python benchmarks/control.py [--quick] [--json FILE] [--batch N]
 
-Each run: the benchmark bicycle at 5 m/s with `Rider(rider_gains(bike, 5))`, 3 s from a
+Each run: the benchmark bicycle at 5 m/s with `RiderController(rider_gains(bike, 5))`, 3 s from a
 roll-rate kick (one per run, 0 to 0.5 rad/s), DOP853 at the default tolerances, 31 samples.
 Figures after compilation (the compile times are printed too); the loop is timed on
 min(N, 64) runs and scaled to N.
@@ -19,7 +19,7 @@ import numpy as np
 from _timing import best_time, compile_time, parser, report
 
 import bikejax
-from bikejax.control import Rider
+from bikejax.control import RiderController
 
 SPEED, T_FINAL, SAMPLES = 5.0, 3.0, 31
 
@@ -30,7 +30,7 @@ def main() -> None:
     args = p.parse_args()
     n = args.batch or (64 if args.quick else 1024)
     bike = bikejax.benchmark()
-    loop_model = bikejax.Bicycle(bike, controller=Rider(bikejax.rider_gains(bike, SPEED)))
+    loop_model = bikejax.Bicycle(bike, controller=RiderController(bikejax.rider_gains(bike, SPEED)))
     kicks = np.linspace(0.0, 0.5, n)
 
     def batch():

@@ -140,7 +140,7 @@ from .control import SENSORS as SENSORS  # noqa: E402
 from .control import BalanceAssist as BalanceAssist  # noqa: E402
 from .control import Controllability as Controllability  # noqa: E402
 from .control import LQRResult as LQRResult  # noqa: E402
-from .control import Rider as Rider  # noqa: E402
+from .control import RiderController as RiderController  # noqa: E402
 from .control import StateFeedback as StateFeedback  # noqa: E402
 from .control import closed_loop_cost as closed_loop_cost  # noqa: E402
 from .control import controllability as controllability  # noqa: E402

@@ -6,11 +6,11 @@ The same names are in `bikejax` itself. Method: `docs/control.md`.
 """
 
 from ._control.controllability import SENSORS, Controllability, controllability, observability
-from ._control.controllers import LQR, BalanceAssist, Rider, StateFeedback
+from ._control.controllers import LQR, BalanceAssist, RiderController, StateFeedback
 from ._control.design import closed_loop_cost
 from ._control.riccati import INPUTS, LQRResult, lqr
 
 __all__ = [
-    "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "Rider", "StateFeedback",
+    "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "RiderController", "StateFeedback",
     "closed_loop_cost", "controllability", "lqr", "observability",
 ]  # fmt: skip

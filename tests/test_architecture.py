@@ -143,7 +143,7 @@ PUBLIC = {
     "LeaningRider", "Moore2012", "MooreRiderLean2012", "benchmark_to_moore2012", "load_bicycle",
     "moore2012_to_benchmark", "rider_lean_from_bicycle", "rider_lean_to_bicycle", "rigid_rider", "split_rider",
     # control: controllers as parts, LQR, controllability
-    "control", "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "Rider",
+    "control", "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "RiderController",
     "StateFeedback", "closed_loop_cost", "controllability", "lqr", "observability",
 }  # fmt: skip
 

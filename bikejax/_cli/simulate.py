@@ -142,10 +142,10 @@ def _plot(run: Any, linear: Any | None, args: argparse.Namespace) -> Any:
 
 def _closed_loop(bike: Any, controller: str) -> Any:
     """The bicycle with the named controller in its loop (the bare bicycle for "none")."""
-    from .._control.controllers import LQR, BalanceAssist, Rider
+    from .._control.controllers import LQR, BalanceAssist, RiderController
     from .._parameters.composed import Bicycle
 
     if controller == "none":
         return bike
-    law = {"lqr": LQR, "rider": Rider, "assist": BalanceAssist}[controller]()
+    law = {"lqr": LQR, "rider": RiderController, "assist": BalanceAssist}[controller]()
     return Bicycle(bike, controller=law)

@@ -15,7 +15,7 @@ nothing; gradients flow to it) and implements two hooks (`docs/composition.md`):
 
 `StateFeedback(K)`: u = -K x on (roll, steer, roll rate, steer rate). `BalanceAssist`:
 T_steer = gain (v0 - v) roll_rate below v0. `LQR(Q, R)`: the regulator of `lqr` at each
-speed. `Rider(gains)`: the compensatory rider model of Hess, Moore and Hubbard (2012)
+speed. `RiderController(gains)`: the compensatory rider model of Hess, Moore and Hubbard (2012)
 (`RiderGains`), with its neuromuscular filter as controller states.
 """
 
@@ -41,7 +41,7 @@ from .._parameters.parameter_set import ParameterSet, parameter_set
 from .._parameters.validity import InvalidParameterError, Validity
 from .riccati import input_columns, regulator
 
-__all__ = ["LQR", "BalanceAssist", "Rider", "StateFeedback"]
+__all__ = ["LQR", "BalanceAssist", "RiderController", "StateFeedback"]
 
 ROLL, STEER, ROLL_RATE, _, HEADING, _, LATERAL, SPEED = range(len(CONTROL_STATE))  # CONTROL_STATE's order
 
@@ -228,7 +228,7 @@ class LQR:
 
 @jax.tree_util.register_pytree_node_class
 @dataclasses.dataclass(frozen=True)
-class Rider:
+class RiderController:
     """The compensatory rider model of Hess, Moore and Hubbard (2012): five nested loops on
     steer, roll rate, roll, heading and lateral position, through the neuromuscular filter
     `G_nm = w_nm^2 / (s^2 + 2 z_nm w_nm s + w_nm^2)` (`bikejax/_handling/rider.py`):
@@ -252,7 +252,7 @@ class Rider:
         return (self.gains, self.geometry), self.reference
 
     @classmethod
-    def tree_unflatten(cls, reference: Any, leaves: Any) -> Rider:
+    def tree_unflatten(cls, reference: Any, leaves: Any) -> RiderController:
         obj = object.__new__(cls)
         object.__setattr__(obj, "gains", leaves[0])
         object.__setattr__(obj, "geometry", leaves[1])
@@ -261,9 +261,11 @@ class Rider:
 
     def __post_init__(self) -> None:
         if self.gains is not None and not isinstance(self.gains, RiderGains):
-            raise InvalidParameterError(f"Rider: gains must be a RiderGains or None, got {type(self.gains).__name__}")
+            raise InvalidParameterError(
+                f"RiderController: gains must be a RiderGains or None, got {type(self.gains).__name__}"
+            )
         if self.reference is not None and not callable(self.reference):
-            raise InvalidParameterError("Rider: reference must be None or a function of time t -> y_c [m]")
+            raise InvalidParameterError("RiderController: reference must be None or a function of time t -> y_c [m]")
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -276,7 +278,7 @@ class Rider:
 
     def state_space_terms(self, bicycle: Any, speed: Array, A: Array, B: Array) -> tuple[Array, Array]:
         if A.shape[-1] != 4:
-            raise NotImplementedError("Rider: the rider model is for the four states of the Whipple bicycle")
+            raise NotImplementedError("RiderController: the rider model is for the four states of the Whipple bicycle")
         bench = as_benchmark(base_of(bicycle))
         batch = A.shape[:-2]
         return _each(lambda b, v, a, bb: self._closed_loop(b, v, a, bb), batch, bench, jnp.asarray(speed), A, B)
@@ -295,10 +297,10 @@ class Rider:
         out = out.at[7, 6].set(v).at[7, 1].set(v * cos)
         return out, jnp.zeros((8, B.shape[-1])).at[:4].set(B)
 
-    def bind(self, bike: Any, speed: Array) -> Rider:
+    def bind(self, bike: Any, speed: Array) -> RiderController:
         bench = as_benchmark(base_of(bike))
         geometry = jnp.stack([jnp.asarray(bench.w), jnp.asarray(bench.c), jnp.asarray(bench.lam)])
-        bound = Rider(self._gains_at(bench, speed), self.reference)
+        bound = RiderController(self._gains_at(bench, speed), self.reference)
         object.__setattr__(bound, "geometry", geometry)
         return bound
 

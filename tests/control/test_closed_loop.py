@@ -6,7 +6,7 @@ import scipy.linalg
 
 import bikejax
 from bikejax._simulate.integrate import compiled
-from bikejax.control import Rider, StateFeedback
+from bikejax.control import RiderController, StateFeedback
 
 K = np.array([[0.0, 0.0, 0.0, 0.0], [20.0, 2.0, 5.0, 0.5]])
 
@@ -16,7 +16,7 @@ def test_rider_on_the_nonlinear_bicycle_agrees_with_the_linear_loop():
     """The relative error falls as the amplitude squared: the bicycle's mirror symmetry
     leaves no second-order term in the roll, so the error is of third order."""
     bike, v = bikejax.benchmark(), 5.0
-    rider = Rider(bikejax.rider_gains(bike, v))
+    rider = RiderController(bikejax.rider_gains(bike, v))
     A, _ = bikejax.state_space(bikejax.Bicycle(bike, controller=rider), v)
     times = np.linspace(0.0, 3.0, 31)
     errors = []

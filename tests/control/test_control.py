@@ -11,7 +11,7 @@ from bicycleparameters.models import Meijaard2007WithFeedbackModel
 from bicycleparameters.parameter_sets import Meijaard2007WithFeedbackParameterSet
 
 import bikejax
-from bikejax.control import LQR, BalanceAssist, Rider, StateFeedback, controllability, lqr, observability
+from bikejax.control import LQR, BalanceAssist, RiderController, StateFeedback, controllability, lqr, observability
 
 GAINS = ("kTphi_phi", "kTphi_del", "kTphi_phid", "kTphi_deld", "kTdel_phi", "kTdel_del", "kTdel_phid", "kTdel_deld")
 Q = np.diag([10.0, 2.0, 1.0, 0.5])
@@ -167,8 +167,8 @@ def test_lqr_part_is_the_regulator_at_each_speed():
 def test_rider_part_is_the_handling_closed_loop():
     bike = bikejax.benchmark()
     gains = bikejax.rider_gains(bike, 5.0)
-    A, B = bikejax.state_space(bikejax.Bicycle(bike, controller=Rider(gains)), 5.0)
+    A, B = bikejax.state_space(bikejax.Bicycle(bike, controller=RiderController(gains)), 5.0)
     np.testing.assert_allclose(A, bikejax.closed_loop_matrix(bike, 5.0, gains), rtol=1e-13, atol=1e-12)
     assert B.shape == (8, 2)
-    scheduled, _ = bikejax.state_space(bikejax.Bicycle(bike, controller=Rider()), np.array([3.0, 5.0]))
+    scheduled, _ = bikejax.state_space(bikejax.Bicycle(bike, controller=RiderController()), np.array([3.0, 5.0]))
     np.testing.assert_allclose(scheduled[1], A, rtol=1e-10, atol=1e-10)
