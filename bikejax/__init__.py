@@ -58,6 +58,8 @@ from ._multibody import bicycle as bicycle  # noqa: E402  (the multibody model f
 from ._multibody.linearize import LinearizedDAE as LinearizedDAE  # noqa: E402
 from ._multibody.linearize import linearize as linearize  # noqa: E402
 from ._multibody.linearize import linearized_dae as linearized_dae  # noqa: E402
+from ._multibody.slip import STATES as SLIP_STATES  # noqa: E402
+from ._multibody.slip import Tyres as Tyres  # noqa: E402
 from ._parameters.benchmark import Benchmark as Benchmark  # noqa: E402
 from ._parameters.benchmark import benchmark as benchmark  # noqa: E402
 from ._parameters.benchmark import riderless as riderless  # noqa: E402
@@ -73,6 +75,10 @@ from ._parameters.multibody import multibody_geometry as multibody_geometry  # n
 from ._parameters.multibody import to_benchmark as to_benchmark  # noqa: E402
 from ._parameters.multibody import to_multibody as to_multibody  # noqa: E402
 from ._parameters.parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
+from ._parameters.tyres import SCHWALBE_T03_PRESSURES as SCHWALBE_T03_PRESSURES  # noqa: E402
+from ._parameters.tyres import LinearTyre as LinearTyre  # noqa: E402
+from ._parameters.tyres import MagicFormula89 as MagicFormula89  # noqa: E402
+from ._parameters.tyres import schwalbe_t03 as schwalbe_t03  # noqa: E402
 from ._simulate.arguments import SimulationError as SimulationError  # noqa: E402
 from ._simulate.batch import simulate_batch as simulate_batch  # noqa: E402
 from ._simulate.events import Event as Event  # noqa: E402
@@ -158,6 +164,8 @@ __all__ = [
     "OBJECTIVES",
     "RESULTS",
     "RK4",
+    "SCHWALBE_T03_PRESSURES",
+    "SLIP_STATES",
     "SLOTS",
     "Benchmark",
     "Bicycle",
@@ -175,7 +183,9 @@ __all__ = [
     "Kooijman2008",
     "LinearModel",
     "LinearSystem",
+    "LinearTyre",
     "LinearizedDAE",
+    "MagicFormula89",
     "MeasuredSpeeds",
     "Multibody",
     "Objective",
@@ -189,6 +199,7 @@ __all__ = [
     "Tsit5",
     "TurnCurve",
     "TurnRegion",
+    "Tyres",
     "band_width",
     "batch_sharding",
     "benchmark",
@@ -230,6 +241,7 @@ __all__ = [
     "riderless",
     "roll_steer_gain",
     "save",
+    "schwalbe_t03",
     "simulate",
     "simulate_batch",
     "simulate_linear",

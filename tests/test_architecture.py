@@ -137,6 +137,8 @@ PUBLIC = {
     "enable_compilation_cache",
     # a bicycle composed of parts, and the linear model of any composition
     "Bicycle", "LinearSystem", "SLOTS", "linear_system", "state_space",
+    # tyres: the laws, the measured Schwalbe T03, the slipping-tyre part
+    "LinearTyre", "MagicFormula89", "SCHWALBE_T03_PRESSURES", "SLIP_STATES", "Tyres", "schwalbe_t03",
 }  # fmt: skip
 
 
