@@ -179,7 +179,8 @@ def mass_blocks(p: Parts, q: Vector24) -> Float[Array, "4 6 6"]:
     return jax.vmap(mbd.mass_matrix)(p.bodies, q.reshape(4, 6))
 
 
-def _applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: Value) -> Vector24:
+def parts_applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: Value) -> Vector24:
+    """`applied_forces` from the bodies already derived (`parts`), gravity g [m/s^2]."""
     gravity = jnp.stack([0.0, 0.0, -g])
 
     def body_forces(body, qi, vi):
@@ -195,7 +196,7 @@ def mass_matrix(mb: Multibody, q: Vector24) -> Float[Array, "24 24"]:
 
 def applied_forces(mb: Multibody, q: Vector24, qdot: Vector24) -> Vector24:
     """Q_b = Q_v + Q_e (Pappalardo et al. 2021, Eq. 26): quadratic velocity vector plus gravity (-Z, mb.g)."""
-    return _applied_forces(parts(mb), q, qdot, mb.g)
+    return parts_applied_forces(parts(mb), q, qdot, mb.g)
 
 
 def energy(mb: Multibody, q: Vector24, qdot: Vector24) -> Array:
@@ -276,7 +277,7 @@ def accelerations(mb: Multibody, q: Vector24, qdot: Vector24, *, mode: Mode = "c
     holonomic, nonholonomic = constraint_functions(p, mode)
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     gamma = mbd.constraint_acceleration_term(holonomic, nonholonomic, q, qdot)
-    return mbd.index1_accelerations(mass_blocks(p, q), a, _applied_forces(p, q, qdot, mb.g), gamma)
+    return mbd.index1_accelerations(mass_blocks(p, q), a, parts_applied_forces(p, q, qdot, mb.g), gamma)
 
 
 def roll_steer(mb: Multibody, q: Vector24) -> Vector2:

@@ -149,6 +149,8 @@ def normal_loads(model: Benchmark | Multibody | Bicycle) -> Array:
 
 
 def _reduced(p: bicycle.Parts, mb: Multibody, speed: ArrayLike, g: ArrayLike):
+    """(M_r, C_r, K_r, G, S, T at this speed, Gamma) in q_r at one (speed, g) (module
+    docstring): the reduction of `_multibody/linearize.py` with dense Jacobians."""
     q, qdot = bicycle.reference_state(mb, speed)
     holonomic, nonholonomic = _constraints(p)
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
@@ -164,13 +166,13 @@ def _reduced(p: bicycle.Parts, mb: Multibody, speed: ArrayLike, g: ArrayLike):
 
     w = -inverse @ jax.jacfwd(rates)(q)
     mass = mbd.block_diagonal(bicycle.mass_blocks(p, q))
-    quadratic = lambda x, v: _applied(p, x, v, g)  # noqa: E731
-    f0 = quadratic(q, qdot)
+    applied = lambda x, v: bicycle.parts_applied_forces(p, x, v, g)  # noqa: E731
+    f0 = applied(q, qdot)
     nu = (f0 @ inverse)[:n]  # B^T nu = Q_b at q'' = 0
     reactions = jax.jacfwd(lambda x: jax.grad(lambda y: nu[:-2] @ holonomic(y))(x))(q)
     reactions = reactions + jax.jacfwd(lambda x: jax.grad(lambda u: nu[-2:] @ nonholonomic(x, u))(jnp.zeros(24)))(q)
-    stiffness = reactions - jax.jacfwd(quadratic, argnums=0)(q, qdot)
-    damping = -jax.jacfwd(quadratic, argnums=1)(q, qdot)
+    stiffness = reactions - jax.jacfwd(applied, argnums=0)(q, qdot)
+    damping = -jax.jacfwd(applied, argnums=1)(q, qdot)
     wn = w @ basis
     M = basis.T @ mass @ basis
     C = basis.T @ (mass @ wn + damping @ basis)
@@ -182,16 +184,6 @@ def _reduced(p: bicycle.Parts, mb: Multibody, speed: ArrayLike, g: ArrayLike):
     camber = jax.jacfwd(lambda x: kinematics(x, qdot)[:, 3])(q)
     generalized = basis.T @ jnp.concatenate([lateral_qdot, yaw_qdot]).T
     return M, C, K, generalized, lateral_qdot @ basis, (lateral_qdot @ w + lateral_q) @ basis, camber @ basis
-
-
-def _applied(p: bicycle.Parts, q: Array, qdot: Array, g: ArrayLike) -> Array:
-    """Q_b = quadratic velocity vector + gravity g [m/s^2] along -Z (`bicycle.applied_forces`)."""
-    gravity = jnp.stack([0.0, 0.0, -jnp.asarray(g, jnp.float64)])
-
-    def body_forces(body, qi, vi):
-        return mbd.quadratic_velocity(body, qi, vi) + mbd.gravity_force(body, qi, gravity)
-
-    return jax.vmap(body_forces)(p.bodies, q.reshape(4, 6), qdot.reshape(4, 6)).reshape(24)
 
 
 @jax.jit

@@ -142,7 +142,7 @@ jax.tree_util.register_pytree_node(
 def _unchecked(cls: type, names: tuple[str, ...], leaves: Any) -> Any:
     """An instance of `cls` with `names` set to `leaves`, without the boundary checks
     (pytree operations and traced values, like `parameter_set`)."""
-    obj = object.__new__(cls)
+    obj: Any = object.__new__(cls)
     for name, leaf in zip(names, leaves):
         object.__setattr__(obj, name, leaf)
     return obj
@@ -195,12 +195,13 @@ class LinearTyre(ParameterSet):
 
     def lateral_force(self, F_z: ArrayLike, slip: ArrayLike, camber: ArrayLike) -> Array:
         """Steady F_y [N] = (cornering slip + camber camber) F_z."""
-        return (self.cornering * jnp.asarray(slip) + self.camber * jnp.asarray(camber)) * jnp.asarray(F_z)
+        cornering, camber_coefficient = jnp.asarray(self.cornering), jnp.asarray(self.camber)
+        return (cornering * jnp.asarray(slip) + camber_coefficient * jnp.asarray(camber)) * jnp.asarray(F_z)
 
     def aligning_moment(self, F_z: ArrayLike, slip: ArrayLike, camber: ArrayLike) -> Array:
         """Steady M_z [N m] = -aligning slip F_z (camber gives no moment in this law)."""
         del camber
-        return -self.aligning * jnp.asarray(slip) * jnp.asarray(F_z)
+        return -jnp.asarray(self.aligning) * jnp.asarray(slip) * jnp.asarray(F_z)
 
     def linearized(self, F_z: ArrayLike) -> LinearTyre:
         """This law itself (already linear and normalised by the load)."""
