@@ -79,6 +79,9 @@ from ._parameters.tyres import SCHWALBE_T03_PRESSURES as SCHWALBE_T03_PRESSURES 
 from ._parameters.tyres import LinearTyre as LinearTyre  # noqa: E402
 from ._parameters.tyres import MagicFormula89 as MagicFormula89  # noqa: E402
 from ._parameters.tyres import schwalbe_t03 as schwalbe_t03  # noqa: E402
+from ._parameters.wheels import OBD_CROWNS as OBD_CROWNS  # noqa: E402
+from ._parameters.wheels import ToroidalWheels as ToroidalWheels  # noqa: E402
+from ._parameters.wheels import toroidal_benchmark as toroidal_benchmark  # noqa: E402
 from ._simulate.arguments import SimulationError as SimulationError  # noqa: E402
 from ._simulate.batch import simulate_batch as simulate_batch  # noqa: E402
 from ._simulate.events import Event as Event  # noqa: E402
@@ -161,6 +164,7 @@ __all__ = [
     "KOOIJMAN2008",
     "LEVELS",
     "MODES",
+    "OBD_CROWNS",
     "OBJECTIVES",
     "RESULTS",
     "RK4",
@@ -195,6 +199,7 @@ __all__ = [
     "SimulationError",
     "SteadyTurn",
     "Sweep",
+    "ToroidalWheels",
     "Trajectory",
     "Tsit5",
     "TurnCurve",
@@ -254,6 +259,7 @@ __all__ = [
     "sweep",
     "to_benchmark",
     "to_multibody",
+    "toroidal_benchmark",
     "turn_eigenvalues",
     "turn_region",
     "turns",

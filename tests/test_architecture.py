@@ -139,6 +139,8 @@ PUBLIC = {
     "Bicycle", "LinearSystem", "SLOTS", "linear_system", "state_space",
     # tyres: the laws, the measured Schwalbe T03, the slipping-tyre part
     "LinearTyre", "MagicFormula89", "SCHWALBE_T03_PRESSURES", "SLIP_STATES", "Tyres", "schwalbe_t03",
+    # toroidal crowns
+    "OBD_CROWNS", "ToroidalWheels", "toroidal_benchmark",
 }  # fmt: skip
 
 

@@ -73,7 +73,8 @@ def linear_system(model: Model) -> LinearSystem:
 
     The base's matrices are the closed form (`canonical`; a `Multibody` through its exact
     conversion); each part in `SLOTS` order adds its `linear_terms`. Parts that act only
-    on the first-order form (`state_space_terms`) are skipped here.
+    on the first-order form (`state_space_terms`) are skipped here; a part whose terms
+    depend on the bicycle it is on gives them by `linear_terms_on(bicycle, system)`.
     """
     model = as_float64(model, "linear_system: model")
     bike = as_bicycle(model)
@@ -81,6 +82,8 @@ def linear_system(model: Model) -> LinearSystem:
     for part in bike.parts().values():
         if hasattr(part, "linear_terms"):
             system = part.linear_terms(system)
+        elif hasattr(part, "linear_terms_on"):
+            system = part.linear_terms_on(bike, system)
         elif not hasattr(part, "state_space_terms"):
             raise _unsupported(part, "linear_system")
     return system

@@ -114,6 +114,7 @@ class Parts(NamedTuple):
 
     bodies: mbd.RigidBody  # the four bodies stacked (leading axis 4)
     radii: Array  # (R_r, R_f)
+    crowns: Array  # toroidal crown radii (t_R, t_F), zero for knife edges
     joints: tuple[Array, ...]  # the three revolute joints stacked (see _holonomic)
     steer_axis: Array  # steer axis (down) in global axes, reference configuration
 
@@ -123,7 +124,8 @@ _JOINT_I, _JOINT_J = np.array([1, 1, 2]), np.array([0, 2, 3])
 _WHEELS = np.array([0, 3])
 
 
-def parts(mb: Multibody) -> Parts:
+def parts(mb: Multibody, crowns: ArrayLike | tuple[float, float] = (0.0, 0.0)) -> Parts:
+    """The bodies and joints of `mb`, with the wheels' toroidal `crowns` (t_R, t_F) [m]."""
     axes = reference_orientations(mb.beta, mb.epsilon)
     centres = mass_centres(mb)
     masses = jnp.stack([jnp.asarray(m, jnp.float64) for m in (mb.m_1, mb.m_2, mb.m_3, mb.m_4)])
@@ -136,6 +138,7 @@ def parts(mb: Multibody) -> Parts:
     return Parts(
         bodies=mbd.RigidBody(masses, inertia_tensors(mb), axes),
         radii=jnp.stack([jnp.asarray(mb.R_r, jnp.float64), jnp.asarray(mb.R_f, jnp.float64)]),
+        crowns=jnp.asarray(crowns, jnp.float64),
         joints=(local_i, jnp.stack([wheel_normals, steer_normals, wheel_normals]), local_j, jnp.stack([_EZ, _EX, _EZ])),
         steer_axis=jnp.stack([jnp.sin(mb.epsilon), 0.0, -jnp.cos(mb.epsilon)]),
     )
@@ -150,8 +153,8 @@ def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
 
     The two wheel contacts and the three joints are each evaluated by one `vmap`."""
     qs = q.reshape(4, 6)
-    height = jax.vmap(mbd.disc_height, in_axes=(0, 0, None, 0, None))
-    contacts = height(body(p, _WHEELS), qs[_WHEELS], jnp.asarray(_EZ), p.radii, jnp.asarray(_UP))
+    height = jax.vmap(mbd.disc_height, in_axes=(0, 0, None, 0, None, 0))
+    contacts = height(body(p, _WHEELS), qs[_WHEELS], jnp.asarray(_EZ), p.radii, jnp.asarray(_UP), p.crowns)
     local_i, normals_i, local_j, axis_j = p.joints
     joints = jax.vmap(mbd.revolute)(
         body(p, _JOINT_I), qs[_JOINT_I], local_i, normals_i, body(p, _JOINT_J), qs[_JOINT_J], local_j, axis_j
@@ -162,10 +165,11 @@ def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
 
 def _nonholonomic(p: Parts, q: Vector24, qdot: Vector24) -> Array:
     """D(q) qdot (Pappalardo et al. 2021, Eq. 43): X, Y slip velocities of the rear, then the front contact."""
-    slip = jax.vmap(mbd.disc_slip, in_axes=(0, 0, 0, None, 0, None))
+    slip = jax.vmap(mbd.disc_slip, in_axes=(0, 0, 0, None, 0, None, 0))
     wheels = body(p, _WHEELS)
     axle, horizontal = jnp.asarray(_EZ), jnp.asarray(_HORIZONTAL)
-    return slip(wheels, q.reshape(4, 6)[_WHEELS], qdot.reshape(4, 6)[_WHEELS], axle, p.radii, horizontal).reshape(4)
+    qs, vs = q.reshape(4, 6)[_WHEELS], qdot.reshape(4, 6)[_WHEELS]
+    return slip(wheels, qs, vs, axle, p.radii, horizontal, p.crowns).reshape(4)
 
 
 def constraint_functions(p: Parts, mode: Mode) -> tuple[mbd.Holonomic, mbd.Nonholonomic]:

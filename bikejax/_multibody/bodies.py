@@ -32,7 +32,9 @@ autodiff in `velocity_constraint_matrix` and `constraint_acceleration_term`):
   form constrains an absolute angle.
 * knife-edge disc on the ground plane (departure from Eqs. 31, 37, 40, 42, which hold only
   at zero heading): the contact point is the lowest rim point
-  `P = c - r unit(up - (up.a) a)` for centre c, axle unit vector a, radius r;
+  `P = c - r unit(up - (up.a) a)` for centre c, axle unit vector a, radius r (with a
+  toroidal crown of radius t: `P = c - (r - t) unit(up - (up.a) a) - t up`, below the
+  centre of the crown circle; t = 0 is the knife edge);
   `disc_height` is the holonomic condition `up . P = 0`, exact for any attitude, and
   `disc_slip` gives the two horizontal components of the velocity of the disc's material
   point at P (rolling without slipping: both zero). The vertical component is the time
@@ -201,21 +203,29 @@ def prescribed_rotation(q_i: Coordinates, q_j: Coordinates, angle: ArrayLike) ->
     return q_i[5] - q_j[5] - angle
 
 
-def disc_contact_point(centre: Vector3, axle: Vector3, radius: ArrayLike, up: Vector3) -> Vector3:
-    """Lowest rim point of a knife-edge disc: `c - r unit(up - (up . a) a)`.
+def disc_contact_point(
+    centre: Vector3, axle: Vector3, radius: ArrayLike, up: Vector3, crown: float | Array = 0.0
+) -> Vector3:
+    """Lowest point of a disc with a toroidal crown: `c - (r - t) unit(up - (up . a) a) - t up`,
+    the point below the centre of the crown circle (radius `crown` t, in the plane through
+    the axle and up); `radius` r is the distance from the centre to that point when the
+    axle is horizontal, and t = 0 is the knife edge exactly.
 
     `axle` must be a unit vector; singular only when the disc lies flat (a parallel to up).
     """
     towards_up = up - (up @ axle) * axle
-    return centre - radius * towards_up / jnp.sqrt(towards_up @ towards_up)
+    return centre - (jnp.asarray(radius) - crown) * towards_up / jnp.sqrt(towards_up @ towards_up) - crown * up
 
 
-def disc_height(body: RigidBody, q: Coordinates, axle: Vector3, radius: ArrayLike, up: Vector3) -> Array:
+def disc_height(
+    body: RigidBody, q: Coordinates, axle: Vector3, radius: ArrayLike, up: Vector3, crown: float | Array = 0.0
+) -> Array:
     """Holonomic contact condition: height of the disc's lowest point above the plane
     through the origin normal to `up` [m] (`axle` in body axes; disc centred at the mass
-    centre). Exact for any attitude (replaces Pappalardo et al.'s Eqs. 31 and 37)."""
+    centre; `crown` as `disc_contact_point`). Exact for any attitude (replaces Pappalardo
+    et al.'s Eqs. 31 and 37)."""
     a = attitude(body, q[3:]) @ axle
-    return up @ q[:3] - radius * jnp.sqrt(1.0 - (up @ a) ** 2)
+    return up @ q[:3] - (jnp.asarray(radius) - crown) * jnp.sqrt(1.0 - (up @ a) ** 2) - crown
 
 
 def disc_slip(
@@ -225,13 +235,14 @@ def disc_slip(
     axle: Vector3,
     radius: ArrayLike,
     horizontal: Float[Array, "2 3"],
+    crown: float | Array = 0.0,
 ) -> Vector2:
     """Velocity [m/s] of the disc's material point at the contact along the two
     `horizontal` unit vectors (no slip: both zero). Linear in `qdot`. Generalizes the
-    Pappalardo et al.'s Eqs. 39-42 to any attitude."""
+    Pappalardo et al.'s Eqs. 39-42 to any attitude; `crown` as `disc_contact_point`."""
     a = attitude(body, q[3:])
     up = jnp.cross(horizontal[0], horizontal[1])
-    contact = disc_contact_point(q[:3], a @ axle, radius, up)
+    contact = disc_contact_point(q[:3], a @ axle, radius, up, crown)
     omega = a @ angular_velocity(body, q[3:], qdot[3:])
     return horizontal @ (qdot[:3] + jnp.cross(omega, contact - q[:3]))
 

@@ -42,11 +42,14 @@ from jaxtyping import Array, ArrayLike, Float
 
 from .._core import small_linalg
 from .._linear.stability import LinearModel
-from .._parameters.multibody import Multibody
+from .._parameters.benchmark import Benchmark
+from .._parameters.composed import Bicycle
+from .._parameters.multibody import Multibody, to_multibody
+from .._parameters.wheels import ToroidalWheels
 from . import bicycle as bicycle
 from . import bodies as mbd
 
-__all__ = ["LinearizedDAE", "linearize", "linearized_dae"]
+__all__ = ["LinearizedDAE", "crowned", "linearize", "linearized_dae"]
 
 Matrix2 = Float[Array, "2 2"]
 Vector24 = Float[Array, "24"]
@@ -196,16 +199,41 @@ def linearized_dae(mb: Multibody, speed: ArrayLike) -> LinearizedDAE:
     )
 
 
+def crowned(model: Multibody | Benchmark | Bicycle, caller: str) -> tuple[Multibody, Array]:
+    """(the multibody base, its crown radii (t_R, t_F)) of a bicycle whose only part, if any,
+    is `ToroidalWheels` in the wheels slot; a `Benchmark` base converts exactly."""
+    if not isinstance(model, Bicycle):
+        base, crowns = model, jnp.zeros(2)
+    else:
+        others = [slot for slot in model.parts() if slot != "wheels"]
+        if others:
+            raise NotImplementedError(f"{caller}: the {', '.join(others)} part(s) are not in the multibody model yet")
+        wheels = model.wheels
+        if wheels is None:
+            crowns = jnp.zeros(2)
+        elif isinstance(wheels, ToroidalWheels):
+            crowns = jnp.stack([jnp.asarray(wheels.rear, jnp.float64), jnp.asarray(wheels.front, jnp.float64)])
+        else:
+            raise NotImplementedError(
+                f"{caller}: the wheels part {type(wheels).__name__} is not in the multibody model"
+            )
+        base = model.base
+    return (to_multibody(base) if isinstance(base, Benchmark) else base), crowns
+
+
 @jax.jit
-def linearize(mb: Multibody) -> LinearModel:
+def linearize(model: Multibody | Bicycle) -> LinearModel:
     """The `LinearModel` (M, C1, K0, K2, g) of the multibody bicycle in Meijaard's form (see `canonical`):
 
         M q'' + v C1 q' + (g K0 + v^2 K2) q = f,   q = (roll, steer), both positive right,
 
     by exact linearization of the DAE (`jax.jacfwd`/`jax.jvp` through the constraints,
     module docstring). Units as `canonical`. Batch with `jax.vmap(linearize)(batched_mb)`.
+    A `Bicycle` whose only part is `ToroidalWheels` gives the model with toroidal crowns
+    (its base a `Multibody` or a `Benchmark`, converted exactly).
     """
-    p = bicycle.parts(mb)
+    mb, crowns = crowned(model, "linearize")
+    p = bicycle.parts(mb, crowns)
     s = _static(p, mb, bicycle.reference_state(mb, 0.0)[0])
     points = jnp.array([[1.0, 0.0], [0.0, 1.0]])  # (v, g): speed terms, then gravity terms
     mass, c, k = jax.vmap(lambda vg: _reduced(p, mb, s, vg[0], vg[1]))(points)

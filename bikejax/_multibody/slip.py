@@ -50,12 +50,13 @@ from jaxtyping import Array, ArrayLike, Float
 from .._core import small_linalg
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle, base_of
-from .._parameters.multibody import Multibody, to_benchmark, to_multibody
+from .._parameters.multibody import Multibody, to_multibody
 from .._parameters.tyres import LinearTyre, MagicFormula89
+from .._parameters.wheels import static_loads
 from . import bicycle
 from . import bodies as mbd
 
-__all__ = ["STATES", "SlipModel", "Tyres", "normal_loads", "slip_model", "slip_state_space"]
+__all__ = ["STATES", "SlipModel", "Tyres", "slip_model", "slip_state_space", "wheel_kinematics"]
 
 STATES: tuple[str, ...] = (
     "roll",
@@ -95,7 +96,7 @@ class SlipModel(NamedTuple):
     g: Float[Array, ""]
 
 
-def _wheel_kinematics(p: bicycle.Parts, q: Array, qdot: Array) -> Array:
+def wheel_kinematics(p: bicycle.Parts, q: Array, qdot: Array) -> Array:
     """Per wheel (rear, front), in Meijaard's axes: (forward velocity of the material
     contact point, its lateral velocity v_y, the wheel's yaw rate w_z about down, camber,
     the wheel centre's forward speed); shape (2, 5)."""
@@ -133,22 +134,10 @@ def _constraints(p: bicycle.Parts):
     """(holonomic(q), nonholonomic(q, qdot)): the driven bicycle's holonomic constraints
     and the longitudinal no-slip condition of each wheel."""
     holonomic, _ = bicycle.constraint_functions(p, "driven")
-    return holonomic, lambda q, qdot: _wheel_kinematics(p, q, qdot)[:, 0]
+    return holonomic, lambda q, qdot: wheel_kinematics(p, q, qdot)[:, 0]
 
 
-def normal_loads(model: Benchmark | Multibody | Bicycle) -> Array:
-    """Static normal loads (rear, front) [N] of upright straight running: the total weight
-    split by the mass centre's position along the wheelbase."""
-    base = base_of(model)
-    bench = to_benchmark(base) if isinstance(base, Multibody) else base
-    masses = (bench.mR, bench.mB, bench.mH, bench.mF)
-    x = (0.0, bench.xB, bench.xH, bench.w)
-    mass = sum(masses)
-    front = bench.g * sum(m * xi for m, xi in zip(masses, x)) / bench.w
-    return jnp.stack([bench.g * mass - front, front]).astype(jnp.float64)
-
-
-def _reduced(p: bicycle.Parts, mb: Multibody, speed: ArrayLike, g: ArrayLike):
+def _reduced(p: bicycle.Parts, mb: Multibody, speed: ArrayLike, g: Array):
     """(M_r, C_r, K_r, G, S, T at this speed, Gamma) in q_r at one (speed, g) (module
     docstring): the reduction of `_multibody/linearize.py` with dense Jacobians."""
     q, qdot = bicycle.reference_state(mb, speed)
@@ -177,7 +166,7 @@ def _reduced(p: bicycle.Parts, mb: Multibody, speed: ArrayLike, g: ArrayLike):
     M = basis.T @ mass @ basis
     C = basis.T @ (mass @ wn + damping @ basis)
     K = basis.T @ (mass @ w @ wn + damping @ wn + stiffness @ basis)
-    kinematics = lambda x, v: _wheel_kinematics(p, x, v)  # noqa: E731
+    kinematics = lambda x, v: wheel_kinematics(p, x, v)  # noqa: E731
     lateral_qdot = jax.jacfwd(lambda v: kinematics(q, v)[:, 1])(qdot)
     lateral_q = jax.jacfwd(lambda x: kinematics(x, qdot)[:, 1])(q)
     yaw_qdot = jax.jacfwd(lambda v: kinematics(q, v)[:, 2])(qdot)
@@ -196,7 +185,7 @@ def slip_model(model: Benchmark | Multibody | Bicycle) -> SlipModel:
     points = jnp.array([[1.0, 0.0], [0.0, 1.0]])  # (v, g): speed terms, then gravity terms
     M, C, K, forces, slip_rate, slip_angle, camber = jax.vmap(lambda vg: _reduced(p, mb, vg[0], vg[1]))(points)
     return SlipModel(
-        M[0], C[0], K[1], K[0], forces[0], slip_rate[0], slip_angle[0], camber[0], normal_loads(mb), jnp.asarray(mb.g)
+        M[0], C[0], K[1], K[0], forces[0], slip_rate[0], slip_angle[0], camber[0], static_loads(mb), jnp.asarray(mb.g)
     )
 
 
@@ -268,7 +257,7 @@ class Tyres:
 
     def linear_laws(self, model: Benchmark | Multibody | Bicycle) -> tuple[LinearTyre, LinearTyre]:
         """The linear laws (rear, front) at the static normal loads of `model`."""
-        loads = normal_loads(model)
+        loads = static_loads(model)
         return self.rear.linearized(loads[0]), self.front.linearized(loads[1])
 
     def state_space_terms(self, bike: Bicycle, speed: Array, A: Array, B: Array) -> tuple[Array, Array]:

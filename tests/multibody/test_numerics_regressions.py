@@ -20,11 +20,12 @@ import bikejax
 from bikejax import bicycle
 from bikejax._core import rotations
 from bikejax._multibody import bodies as mbd
-from bikejax._multibody import reduced
+from bikejax._multibody import reduced, slip
 
 MB = bikejax.to_multibody(bikejax.benchmark())
 RIG = reduced.rig(MB)
 Q0, _ = bicycle.reference_state(MB, 0.0)
+QDOT5 = bicycle.reference_state(MB, 5.0)[1]
 BENCH = bikejax.benchmark()
 DESIGN = ("c", "lam", "mB", "xB", "zB", "IFyy")  # benchmark parameters varied below
 
@@ -89,6 +90,11 @@ CASES = {
         _around_zero(24, 0.3),
     ),
     "disc": (_disc, {"disc_height", "disc_contact_point"}, _around_zero(6, 0.8)),
+    "wheel_kinematics": (
+        lambda x: slip.wheel_kinematics(bicycle.parts(MB), Q0 + x, QDOT5).ravel(),
+        {"wheel_kinematics"},
+        _around_zero(24, 0.3),
+    ),
     "eigenvalues": (
         _eigenvalues,
         {"_quartic_mode_roots", "_largest_cubic_root", "_safe_sqrt"},

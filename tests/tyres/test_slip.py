@@ -9,6 +9,7 @@ import scipy.optimize
 
 import bikejax
 from bikejax._multibody import slip
+from bikejax._parameters.wheels import static_loads
 
 KICKPLATE = bikejax.LinearTyre(cornering=11.46, camber=0.573, aligning=0.0, relaxation=0.175)
 
@@ -90,7 +91,7 @@ def test_stiff_tyres_converge_to_the_whipple_model_at_first_order():
 
 def test_magic_formula_part_linearizes_at_the_static_loads():
     bench = bikejax.benchmark()
-    loads = np.asarray(slip.normal_loads(bench))
+    loads = np.asarray(static_loads(bench))
     mass = bench.mR + bench.mB + bench.mH + bench.mF
     assert loads.sum() == pytest.approx(mass * bench.g, rel=1e-14)
     moment = bench.g * (bench.mB * bench.xB + bench.mH * bench.xH + bench.mF * bench.w)

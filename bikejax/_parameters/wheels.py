@@ -1,0 +1,85 @@
+"""Wheels with toroidal crowns: the part for the `wheels` slot of a `Bicycle` (`docs/tyres.md`).
+
+A toroidal tyre's surface is a tube of radius t (the crown radius) about a circle in the
+wheel plane. The wheel radii `R_r`, `R_f` (`rR`, `rF` of a `Benchmark`) stay the distance from
+the wheel centre to the contact point when the wheel is upright, so the crown circle's radius
+is R - t, and t = 0 is the knife-edge wheel exactly. The contact point lies on the ground
+below the crown circle's centre (`bodies.disc_contact_point`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax.numpy as jnp
+from jaxtyping import Array
+
+from .benchmark import Benchmark, benchmark
+from .composed import Bicycle, base_of
+from .multibody import Multibody, to_benchmark
+from .parameter_set import ParameterSet, Value, parameter_set
+from .validity import Condition, Validity
+
+__all__ = ["OBD_CROWNS", "ToroidalWheels", "static_loads", "toroidal_benchmark"]
+
+
+def static_loads(model: Benchmark | Multibody | Bicycle) -> Array:
+    """Normal loads (rear, front) [N] of upright straight running: the total weight split
+    by the mass centre's position along the wheelbase (the rigid contacts' vertical forces)."""
+    base = base_of(model)
+    bench = to_benchmark(base) if isinstance(base, Multibody) else base
+    masses = (bench.mR, bench.mB, bench.mH, bench.mF)
+    front = bench.g * (bench.mB * bench.xB + bench.mH * bench.xH + bench.mF * bench.w) / bench.w
+    return jnp.stack([bench.g * sum(masses) - front, front]).astype(jnp.float64)
+
+
+def _nonnegative(name: str) -> Condition:
+    return Condition((name,), "must be >= 0", lambda v, xp: v[name] >= 0)
+
+
+@parameter_set
+class ToroidalWheels(ParameterSet):
+    """Toroidal crowns on both wheels (slot `wheels`): `rear` t_R and `front` t_F, the crown
+    (transverse) radii [m], >= 0 and smaller than the wheel radii (module docstring).
+
+        bike = bikejax.Bicycle(bikejax.to_multibody(bikejax.benchmark()), wheels=bikejax.ToroidalWheels(0.0115, 0.0125))
+        bikejax.linearize(bike)  # the linear model with crowns (M, C1, K0, K2)
+    """
+
+    rear: Value
+    front: Value
+
+    slot = "wheels"
+    units = {"rear": "m", "front": "m"}
+    descriptions = {"rear": "rear crown radius t_R", "front": "front crown radius t_F"}
+    validity = Validity(positive=(), intervals={}, inertias={}, joint=(_nonnegative("rear"), _nonnegative("front")))
+
+    def linear_terms_on(self, bicycle: Bicycle, system: Any) -> Any:
+        """The crowns in the linear model, exact (`docs/tyres.md`): each contact point moves
+        sideways by t gamma as its wheel cambers by gamma, so its normal load F_z adds the
+        potential F_z t gamma^2 / 2, with the cambers gamma_R = roll and gamma_F = roll +
+        sin(lam) steer; that is all that changes (M, C1 and K2 stay):
+
+            K0 += (F_zR / g) t_R [[1, 0], [0, 0]] + (F_zF / g) t_F [[1, s], [s, s^2]],  s = sin(lam).
+        """
+        base = base_of(bicycle)
+        lam = base.epsilon if isinstance(base, Multibody) else base.lam
+        loads = static_loads(base) / base.g
+        s = jnp.sin(jnp.asarray(lam, jnp.float64))
+        rear = loads[0] * self.rear
+        front = loads[1] * self.front
+        crown = jnp.stack([jnp.stack([rear + front, front * s]), jnp.stack([front * s, front * s * s])])
+        n = system.coordinates
+        K0 = system.K0 + jnp.zeros((n, n)).at[:2, :2].set(crown)
+        return system._replace(K0=K0)
+
+
+OBD_CROWNS: tuple[float, float] = (0.0115, 0.0125)
+"""Crown radii (rear, front) [m] of hazelnusse/OBD's toroidal benchmark bicycle."""
+
+
+def toroidal_benchmark() -> tuple[Benchmark, ToroidalWheels]:
+    """The benchmark bicycle (Meijaard et al. 2007) and the crowns of hazelnusse/OBD's toroidal
+    benchmark, t_R = 0.0115 m and t_F = 0.0125 m. OBD reads its wheel radii 0.3 and 0.35 m as
+    the crown circles' radii; here they stay the outer radii (`docs/tyres.md`)."""
+    return benchmark(), ToroidalWheels(rear=OBD_CROWNS[0], front=OBD_CROWNS[1])
