@@ -50,11 +50,12 @@ from jaxtyping import Array, ArrayLike, Float
 from .._core import small_linalg
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle, base_of
-from .._parameters.multibody import Multibody, to_multibody
+from .._parameters.multibody import Multibody
 from .._parameters.tyres import LinearTyre, MagicFormula89
-from .._parameters.wheels import static_loads
+from .._parameters.wheels import ToroidalWheels, static_loads
 from . import bicycle
 from . import bodies as mbd
+from .linearize import crowned
 
 __all__ = ["STATES", "SlipModel", "Tyres", "slip_model", "slip_state_space", "wheel_kinematics"]
 
@@ -105,10 +106,10 @@ def wheel_kinematics(p: bicycle.Parts, q: Array, qdot: Array) -> Array:
 
     def one(index: int) -> Array:
         body = bicycle.body(p, index)
-        radius = p.radii[0 if index == 0 else 1]
+        wheel = 0 if index == 0 else 1
         attitude = mbd.attitude(body, qs[index, 3:])
         axle = attitude @ jnp.asarray(_AXLE)
-        contact = mbd.disc_contact_point(qs[index, :3], axle, radius, up)
+        contact = mbd.disc_contact_point(qs[index, :3], axle, p.radii[wheel], up, p.crowns[wheel])
         omega = attitude @ mbd.angular_velocity(body, qs[index, 3:], vs[index, 3:])
         material = vs[index, :3] + jnp.cross(omega, contact - qs[index, :3])
         forward = jnp.cross(up, axle)
@@ -126,7 +127,7 @@ def _coordinates(p: bicycle.Parts, mb: Multibody, q: Array) -> Array:
     qs = q.reshape(4, 6)
     up = jnp.asarray(_UP)
     axle = mbd.attitude(bicycle.body(p, 0), qs[0, 3:]) @ jnp.asarray(_AXLE)
-    contact = mbd.disc_contact_point(qs[0, :3], axle, p.radii[0], up)
+    contact = mbd.disc_contact_point(qs[0, :3], axle, p.radii[0], up, p.crowns[0])
     return jnp.concatenate([bicycle.roll_steer(mb, q), jnp.stack([-contact[1], -qs[1, 3]])])
 
 
@@ -177,11 +178,11 @@ def _reduced(p: bicycle.Parts, mb: Multibody, speed: ArrayLike, g: Array):
 
 @jax.jit
 def slip_model(model: Benchmark | Multibody | Bicycle) -> SlipModel:
-    """The `SlipModel` of a bicycle's base by exact linearization (module docstring):
-    the speed terms at (v, g) = (1, 0), the gravity terms at (0, 1)."""
-    base = base_of(model)
-    mb = to_multibody(base) if isinstance(base, Benchmark) else base
-    p = bicycle.parts(mb)
+    """The `SlipModel` of a bicycle's base, with the crowns of its `ToroidalWheels` if it
+    has them (its only part), by exact linearization (module docstring): the speed terms at
+    (v, g) = (1, 0), the gravity terms at (0, 1)."""
+    mb, crowns = crowned(model, "slip_model")
+    p = bicycle.parts(mb, crowns)
     points = jnp.array([[1.0, 0.0], [0.0, 1.0]])  # (v, g): speed terms, then gravity terms
     M, C, K, forces, slip_rate, slip_angle, camber = jax.vmap(lambda vg: _reduced(p, mb, vg[0], vg[1]))(points)
     return SlipModel(
@@ -227,8 +228,9 @@ def slip_state_space(
 ) -> tuple[Array, Array]:
     """(A, B) of `x' = A x + B u` of the bicycle's base on tyres with the linear laws
     `rear`, `front` at `speed` [m/s] (any shape, nonzero), states `STATES`, inputs (roll
-    torque, steer torque) [N m]."""
-    s = slip_model(base_of(model))
+    torque, steer torque) [N m]. Its `ToroidalWheels`, if any, enter the contact geometry."""
+    base, wheels = base_of(model), (model.wheels if isinstance(model, Bicycle) else None)
+    s = slip_model(base if wheels is None else Bicycle(base, wheels=wheels))
     assemble = jnp.vectorize(lambda v: _assemble(s, rear, front, v), signature="()->(n,n),(n,m)")
     return assemble(jnp.asarray(speed, jnp.float64))
 
@@ -241,6 +243,7 @@ class Tyres:
     constraints replaced by the tyre forces of the laws `rear` and `front` (a `LinearTyre`
     or a `MagicFormula89`, linearized at the static normal load for the linear model;
     `front` defaults to `rear`). Its states and signs: `STATES` and the module docstring.
+    It combines with `ToroidalWheels` in the wheels slot, not yet with other parts.
 
         bike = bikejax.Bicycle(bikejax.benchmark(), tyres=bikejax.Tyres(bikejax.schwalbe_t03(400)))
         A, B = bikejax.state_space(bike, 5.0)  # 10 x 10, 10 x 2
@@ -264,7 +267,9 @@ class Tyres:
         """The first-order model with slip (`slip_state_space`), in place of the no-slip
         one (`A`, `B`)."""
         del A, B
-        others = [slot for slot in bike.parts() if slot not in ("tyres", "controller")]
+        others = [slot for slot in bike.parts() if slot not in ("wheels", "tyres", "controller")]
+        if bike.wheels is not None and not isinstance(bike.wheels, ToroidalWheels):
+            others.append("wheels")
         if others:
             raise NotImplementedError(
                 f"state_space: the tyres part Tyres does not yet combine with the {', '.join(others)} part(s)"

@@ -24,17 +24,20 @@ def stiffened(k: float) -> bikejax.LinearTyre:
     return KICKPLATE.replace(cornering=KICKPLATE.cornering * k, relaxation=KICKPLATE.relaxation / k)
 
 
-def test_no_slip_projection_is_the_whipple_model(model):
-    """Imposing v_y = S q' + v T q = 0 at both contacts on the slip model's equations (the
-    lateral forces are then constraint forces, and drop out of the admissible directions)
-    gives the benchmark's canonical matrices."""
+def no_slip_projection(model):
+    """(M, C1, K0, K2) of the slip model with v_y = S q' + v T q = 0 imposed at both contacts
+    (the lateral forces are then constraint forces, and drop out of the admissible directions)."""
     select = np.eye(4)[:2]
     inverse = np.linalg.inv(np.concatenate([np.asarray(model.slip_rate), select]))
     N = inverse[:, 2:]  # q' = N (roll, steer)' + v W q
     W = -inverse[:, :2] @ np.asarray(model.slip_angle)
     M, C1, K0, K2 = (np.asarray(x) for x in model[:4])
     np.testing.assert_allclose(N.T @ np.asarray(model.forces)[:, :2], 0.0, atol=1e-12)  # F_y: no work
-    projected = (N.T @ M @ N, N.T @ (M @ W + C1) @ N, N.T @ K0 @ N, N.T @ (M @ W @ W + C1 @ W + K2) @ N)
+    return N.T @ M @ N, N.T @ (M @ W + C1) @ N, N.T @ K0 @ N, N.T @ (M @ W @ W + C1 @ W + K2) @ N
+
+
+def test_no_slip_projection_is_the_whipple_model(model):
+    projected = no_slip_projection(model)
     for name, ours, theirs in zip(("M", "C1", "K0", "K2"), projected, bikejax.canonical(bikejax.benchmark())):
         np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12, err_msg=name)
 
@@ -132,3 +135,17 @@ def test_other_parts_are_refused_with_tyres():
     bike = bikejax.Bicycle(bikejax.benchmark(), wheels=Wheels(), tyres=bikejax.Tyres(KICKPLATE))
     with pytest.raises(NotImplementedError, match="does not yet combine with the wheels part"):
         bikejax.state_space(bike, 5.0)
+
+
+@pytest.mark.slow
+def test_slip_on_toroidal_wheels_projects_onto_the_crowned_model():
+    """The slip model with crowns (the contact point and its material velocity from the torus)
+    reduces, with the lateral no-slip constraints imposed, to the closed-form crowned model."""
+    bench, wheels = bikejax.toroidal_benchmark()
+    crowned = bikejax.Bicycle(bench, wheels=wheels)
+    projected = no_slip_projection(slip.slip_model(crowned))
+    system = bikejax.linear_system(crowned)
+    for name, ours, theirs in zip(("M", "C1", "K0", "K2"), projected, (system.M, system.C1, system.K0, system.K2)):
+        np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-12, err_msg=name)
+    A, _ = bikejax.state_space(bikejax.Bicycle(bench, wheels=wheels, tyres=bikejax.Tyres(KICKPLATE)), 5.0)
+    assert A.shape == (10, 10)
