@@ -231,8 +231,14 @@ def slip_state_space(
     torque, steer torque) [N m]. Its `ToroidalWheels`, if any, enter the contact geometry."""
     base, wheels = base_of(model), (model.wheels if isinstance(model, Bicycle) else None)
     s = slip_model(base if wheels is None else Bicycle(base, wheels=wheels))
+    return _assemble_speeds(s, rear, front, jnp.asarray(speed, jnp.float64))
+
+
+@jax.jit
+def _assemble_speeds(s: SlipModel, rear: LinearTyre, front: LinearTyre, speed: Array) -> tuple[Array, Array]:
+    """`_assemble` at every speed of an array of any shape."""
     assemble = jnp.vectorize(lambda v: _assemble(s, rear, front, v), signature="()->(n,n),(n,m)")
-    return assemble(jnp.asarray(speed, jnp.float64))
+    return assemble(speed)
 
 
 Law = LinearTyre | MagicFormula89

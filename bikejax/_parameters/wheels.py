@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from typing import Any
 
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array
 
@@ -62,16 +63,20 @@ class ToroidalWheels(ParameterSet):
 
             K0 += (F_zR / g) t_R [[1, 0], [0, 0]] + (F_zF / g) t_F [[1, s], [s, s^2]],  s = sin(lam).
         """
-        base = base_of(bicycle)
-        lam = base.epsilon if isinstance(base, Multibody) else base.lam
-        loads = static_loads(base) / base.g
-        s = jnp.sin(jnp.asarray(lam, jnp.float64))
-        rear = loads[0] * self.rear
-        front = loads[1] * self.front
-        crown = jnp.stack([jnp.stack([rear + front, front * s]), jnp.stack([front * s, front * s * s])])
         n = system.coordinates
-        K0 = system.K0 + jnp.zeros((n, n)).at[:2, :2].set(crown)
+        K0 = system.K0 + jnp.zeros((n, n)).at[:2, :2].set(_crown_stiffness(base_of(bicycle), self))
         return system._replace(K0=K0)
+
+
+@jax.jit
+def _crown_stiffness(base: Benchmark | Multibody, wheels: ToroidalWheels) -> Array:
+    """The crowns' 2 x 2 addition to K0 (`ToroidalWheels.linear_terms_on`)."""
+    lam = base.epsilon if isinstance(base, Multibody) else base.lam
+    loads = static_loads(base) / base.g
+    s = jnp.sin(jnp.asarray(lam, jnp.float64))
+    rear = loads[0] * wheels.rear
+    front = loads[1] * wheels.front
+    return jnp.stack([jnp.stack([rear + front, front * s]), jnp.stack([front * s, front * s * s])])
 
 
 OBD_CROWNS: tuple[float, float] = (0.0115, 0.0125)
