@@ -72,18 +72,16 @@ def linear_system(model: Model) -> LinearSystem:
     """The second-order linear model of a bicycle and its parts (module docstring).
 
     The base's matrices are the closed form (`canonical`; a `Multibody` through its exact
-    conversion); each part in `SLOTS` order adds its `linear_terms`. Parts that act only
-    on the first-order form (`state_space_terms`) are skipped here; a part whose terms
-    depend on the bicycle it is on gives them by `linear_terms_on(bicycle, system)`.
+    conversion); each part in `SLOTS` order adds its `linear_terms(system, bicycle)` (the
+    bicycle for the base's geometry a part's terms depend on). Parts that act only
+    on the first-order form (`state_space_terms`) are skipped here.
     """
     model = as_float64(model, "linear_system: model")
     bike = as_bicycle(model)
     system = _whipple(bike.base)
     for part in bike.parts().values():
         if hasattr(part, "linear_terms"):
-            system = part.linear_terms(system)
-        elif hasattr(part, "linear_terms_on"):
-            system = part.linear_terms_on(bike, system)
+            system = part.linear_terms(system, bike)
         elif not hasattr(part, "state_space_terms"):
             raise _unsupported(part, "linear_system")
     return system

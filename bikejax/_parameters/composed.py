@@ -11,7 +11,7 @@ part. A bare `Benchmark` or `Multibody` is a valid model everywhere, and
 A part is a pytree with its own parameters, units and validity rules (usually a
 `ParameterSet`), and a class attribute `slot` naming the slot it fills. The models ask
 the parts for their contributions through hooks (`docs/composition.md` gives the
-contract): `linear_terms(system) -> system` adds to the second-order linear model
+contract): `linear_terms(system, bicycle) -> system` adds to the second-order linear model
 (`bikejax/_linear/system.py`), `state_space_terms(bicycle, speed, A, B) -> (A, B)`
 changes its first-order form (added states, a closed loop). A model that a part does not
 yet support raises a clear error naming the part.

@@ -55,7 +55,7 @@ class ToroidalWheels(ParameterSet):
     descriptions = {"rear": "rear crown radius t_R", "front": "front crown radius t_F"}
     validity = Validity(positive=(), intervals={}, inertias={}, joint=(_nonnegative("rear"), _nonnegative("front")))
 
-    def linear_terms_on(self, bicycle: Bicycle, system: Any) -> Any:
+    def linear_terms(self, system: Any, bicycle: Bicycle) -> Any:
         """The crowns in the linear model, exact (`docs/tyres.md`): each contact point moves
         sideways by t gamma as its wheel cambers by gamma, so its normal load F_z adds the
         potential F_z t gamma^2 / 2, with the cambers gamma_R = roll and gamma_F = roll +
@@ -70,7 +70,7 @@ class ToroidalWheels(ParameterSet):
 
 @jax.jit
 def _crown_stiffness(base: Benchmark | Multibody, wheels: ToroidalWheels) -> Array:
-    """The crowns' 2 x 2 addition to K0 (`ToroidalWheels.linear_terms_on`)."""
+    """The crowns' 2 x 2 addition to K0 (`ToroidalWheels.linear_terms`)."""
     lam = base.epsilon if isinstance(base, Multibody) else base.lam
     loads = static_loads(base) / base.g
     s = jnp.sin(jnp.asarray(lam, jnp.float64))

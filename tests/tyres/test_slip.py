@@ -129,7 +129,7 @@ def test_other_parts_are_refused_with_tyres():
     class Wheels:
         slot = "wheels"
 
-        def linear_terms(self, system):
+        def linear_terms(self, system, bicycle):
             return system
 
     bike = bikejax.Bicycle(bikejax.benchmark(), wheels=Wheels(), tyres=bikejax.Tyres(KICKPLATE))
