@@ -20,6 +20,7 @@ nav:
       - The multibody bicycle: multibody.md
       - A bicycle composed of parts: composition.md
       - The leaning rider: rider.md
+      - Tyres: tyres.md
       - Equations of motion: equations_of_motion.md
       - The integrator: integrator.md
       - Steady turns: steady_turns.md

@@ -59,6 +59,8 @@ from ._multibody import bicycle as bicycle  # noqa: E402  (the multibody model f
 from ._multibody.linearize import LinearizedDAE as LinearizedDAE  # noqa: E402
 from ._multibody.linearize import linearize as linearize  # noqa: E402
 from ._multibody.linearize import linearized_dae as linearized_dae  # noqa: E402
+from ._multibody.slip import STATES as SLIP_STATES  # noqa: E402
+from ._multibody.slip import Tyres as Tyres  # noqa: E402
 from ._parameters.benchmark import Benchmark as Benchmark  # noqa: E402
 from ._parameters.benchmark import benchmark as benchmark  # noqa: E402
 from ._parameters.benchmark import riderless as riderless  # noqa: E402
@@ -84,6 +86,13 @@ from ._parameters.multibody import multibody_geometry as multibody_geometry  # n
 from ._parameters.multibody import to_benchmark as to_benchmark  # noqa: E402
 from ._parameters.multibody import to_multibody as to_multibody  # noqa: E402
 from ._parameters.parameter_set import InvalidParameterError as InvalidParameterError  # noqa: E402
+from ._parameters.tyres import SCHWALBE_T03_PRESSURES as SCHWALBE_T03_PRESSURES  # noqa: E402
+from ._parameters.tyres import LinearTyre as LinearTyre  # noqa: E402
+from ._parameters.tyres import MagicFormula89 as MagicFormula89  # noqa: E402
+from ._parameters.tyres import schwalbe_t03 as schwalbe_t03  # noqa: E402
+from ._parameters.wheels import OBD_CROWNS as OBD_CROWNS  # noqa: E402
+from ._parameters.wheels import ToroidalWheels as ToroidalWheels  # noqa: E402
+from ._parameters.wheels import toroidal_benchmark as toroidal_benchmark  # noqa: E402
 from ._simulate.arguments import SimulationError as SimulationError  # noqa: E402
 from ._simulate.batch import simulate_batch as simulate_batch  # noqa: E402
 from ._simulate.events import Event as Event  # noqa: E402
@@ -178,9 +187,12 @@ __all__ = [
     "KOOIJMAN2008",
     "LEVELS",
     "MODES",
+    "OBD_CROWNS",
     "OBJECTIVES",
     "RESULTS",
     "RK4",
+    "SCHWALBE_T03_PRESSURES",
+    "SLIP_STATES",
     "SLOTS",
     "Benchmark",
     "Bicycle",
@@ -199,7 +211,9 @@ __all__ = [
     "LeaningRider",
     "LinearModel",
     "LinearSystem",
+    "LinearTyre",
     "LinearizedDAE",
+    "MagicFormula89",
     "MeasuredSpeeds",
     "Moore2012",
     "MooreRiderLean2012",
@@ -211,10 +225,12 @@ __all__ = [
     "SimulationError",
     "SteadyTurn",
     "Sweep",
+    "ToroidalWheels",
     "Trajectory",
     "Tsit5",
     "TurnCurve",
     "TurnRegion",
+    "Tyres",
     "band_width",
     "batch_sharding",
     "benchmark",
@@ -262,6 +278,7 @@ __all__ = [
     "rigid_rider",
     "roll_steer_gain",
     "save",
+    "schwalbe_t03",
     "simulate",
     "simulate_batch",
     "simulate_linear",
@@ -275,6 +292,7 @@ __all__ = [
     "sweep",
     "to_benchmark",
     "to_multibody",
+    "toroidal_benchmark",
     "turn_eigenvalues",
     "turn_region",
     "turns",

@@ -91,6 +91,7 @@ from .._parameters.multibody import (
     reference_orientations,
 )
 from .._parameters.parameter_set import Value
+from .._parameters.wheels import ToroidalWheels
 from . import bodies as mbd
 from . import reduced as reduced
 from .pitch import upright_pitch
@@ -148,6 +149,7 @@ class Parts(NamedTuple):
 
     bodies: mbd.RigidBody  # the bodies stacked (leading axis 4, or 5 with a leaning rider)
     radii: Array  # (R_r, R_f)
+    crowns: Array  # toroidal crown radii (t_R, t_F), zero for knife edges
     joints: tuple[Array, ...]  # the three revolute joints stacked (see _holonomic)
     steer_axis: Array  # steer axis (down) in global axes, reference configuration
     lean: Lean | None = None  # the lean joint, with a leaning rider
@@ -161,11 +163,20 @@ def multibody_of(model: Model) -> Multibody:
 def _rider(model: Model) -> LeaningRider | None:
     """The model's leaning rider, if any; raises for parts this model does not hold."""
     extra = parts_of(model)
-    unsupported = {slot: part for slot, part in extra.items() if not isinstance(part, LeaningRider)}
+    held = {"rider": LeaningRider, "wheels": ToroidalWheels}
+    unsupported = {slot: part for slot, part in extra.items() if not isinstance(part, held.get(slot, ()))}
     if unsupported:
         slot, part = next(iter(unsupported.items()))
         raise NotImplementedError(f"bicycle: the {slot} part {type(part).__name__} is not in the multibody model yet")
     return extra.get("rider")
+
+
+def _crowns(model: Model) -> Array:
+    """The wheels' crown radii (t_R, t_F) [m]: a `ToroidalWheels` part's, or zero."""
+    wheels = parts_of(model).get("wheels")
+    if wheels is None:
+        return jnp.zeros(2)
+    return jnp.stack([jnp.asarray(wheels.rear, jnp.float64), jnp.asarray(wheels.front, jnp.float64)])
 
 
 def _upper_centre(rider: LeaningRider) -> Array:
@@ -186,7 +197,11 @@ _WHEELS = np.array([0, 3])
 
 
 def parts(model: Model) -> Parts:
+    """The bodies and joints of a model: the base's four bodies, the wheels' toroidal crowns
+    (t_R, t_F) [m] from a `ToroidalWheels` part (zero: knife edges), and a leaning rider's
+    upper body and lean joint."""
     mb = multibody_of(model)
+    crowns = _crowns(model)
     axes = reference_orientations(mb.beta, mb.epsilon)
     centres = mass_centres(mb)
     masses = jnp.stack([jnp.asarray(m, jnp.float64) for m in (mb.m_1, mb.m_2, mb.m_3, mb.m_4)])
@@ -199,6 +214,7 @@ def parts(model: Model) -> Parts:
     whipple = Parts(
         bodies=mbd.RigidBody(masses, inertia_tensors(mb), axes),
         radii=jnp.stack([jnp.asarray(mb.R_r, jnp.float64), jnp.asarray(mb.R_f, jnp.float64)]),
+        crowns=jnp.asarray(crowns, jnp.float64),
         joints=(local_i, jnp.stack([wheel_normals, steer_normals, wheel_normals]), local_j, jnp.stack([_EZ, _EX, _EZ])),
         steer_axis=jnp.stack([jnp.sin(mb.epsilon), 0.0, -jnp.cos(mb.epsilon)]),
     )
@@ -238,8 +254,8 @@ def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
 
     The two wheel contacts and the three joints are each evaluated by one `vmap`."""
     qs = q.reshape(-1, 6)
-    height = jax.vmap(mbd.disc_height, in_axes=(0, 0, None, 0, None))
-    contacts = height(body(p, _WHEELS), qs[_WHEELS], jnp.asarray(_EZ), p.radii, jnp.asarray(_UP))
+    height = jax.vmap(mbd.disc_height, in_axes=(0, 0, None, 0, None, 0))
+    contacts = height(body(p, _WHEELS), qs[_WHEELS], jnp.asarray(_EZ), p.radii, jnp.asarray(_UP), p.crowns)
     local_i, normals_i, local_j, axis_j = p.joints
     joints = jax.vmap(mbd.revolute)(
         body(p, _JOINT_I), qs[_JOINT_I], local_i, normals_i, body(p, _JOINT_J), qs[_JOINT_J], local_j, axis_j
@@ -259,10 +275,11 @@ def _holonomic(p: Parts, q: Vector24, drive_angle: ArrayLike | None) -> Array:
 
 def _nonholonomic(p: Parts, q: Vector24, qdot: Vector24) -> Array:
     """D(q) qdot (Pappalardo et al. 2021, Eq. 43): X, Y slip velocities of the rear, then the front contact."""
-    slip = jax.vmap(mbd.disc_slip, in_axes=(0, 0, 0, None, 0, None))
+    slip = jax.vmap(mbd.disc_slip, in_axes=(0, 0, 0, None, 0, None, 0))
     wheels = body(p, _WHEELS)
     axle, horizontal = jnp.asarray(_EZ), jnp.asarray(_HORIZONTAL)
-    return slip(wheels, q.reshape(-1, 6)[_WHEELS], qdot.reshape(-1, 6)[_WHEELS], axle, p.radii, horizontal).reshape(4)
+    qs, vs = q.reshape(-1, 6)[_WHEELS], qdot.reshape(-1, 6)[_WHEELS]
+    return slip(wheels, qs, vs, axle, p.radii, horizontal, p.crowns).reshape(4)
 
 
 def constraint_functions(p: Parts, mode: Mode) -> tuple[mbd.Holonomic, mbd.Nonholonomic]:
@@ -276,7 +293,8 @@ def mass_blocks(p: Parts, q: Vector24) -> Float[Array, "n 6 6"]:
     return jax.vmap(mbd.mass_matrix)(p.bodies, q.reshape(-1, 6))
 
 
-def _applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: Value) -> Vector24:
+def parts_applied_forces(p: Parts, q: Vector24, qdot: Vector24, g: Value) -> Vector24:
+    """`applied_forces` from the bodies already derived (`parts`), gravity g [m/s^2]."""
     gravity = jnp.stack([0.0, 0.0, -g])
 
     def body_forces(body, qi, vi):
@@ -313,7 +331,7 @@ def mass_matrix(mb: Model, q: Vector24) -> Float[Array, "24 24"]:
 def applied_forces(mb: Model, q: Vector24, qdot: Vector24) -> Vector24:
     """Q_b = Q_v + Q_e (Pappalardo et al. 2021, Eq. 26): quadratic velocity vector plus gravity (-Z, mb.g)
     (and the passive lean torque with a leaning rider)."""
-    return _applied_forces(parts(mb), q, qdot, multibody_of(mb).g)
+    return parts_applied_forces(parts(mb), q, qdot, multibody_of(mb).g)
 
 
 def energy(mb: Model, q: Vector24, qdot: Vector24) -> Array:
@@ -396,7 +414,7 @@ def accelerations(mb: Model, q: Vector24, qdot: Vector24, *, mode: Mode = "coast
     holonomic, nonholonomic = constraint_functions(p, mode)
     a = mbd.velocity_constraint_matrix(holonomic, nonholonomic, q)
     gamma = mbd.constraint_acceleration_term(holonomic, nonholonomic, q, qdot)
-    return mbd.index1_accelerations(mass_blocks(p, q), a, _applied_forces(p, q, qdot, multibody_of(mb).g), gamma)
+    return mbd.index1_accelerations(mass_blocks(p, q), a, parts_applied_forces(p, q, qdot, multibody_of(mb).g), gamma)
 
 
 def roll_steer(mb: Model, q: Vector24) -> Array:
