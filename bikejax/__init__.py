@@ -42,6 +42,7 @@ from ._handling.rider import RiderGains as RiderGains  # noqa: E402
 from ._handling.rider import closed_loop_matrix as closed_loop_matrix  # noqa: E402
 from ._handling.rider import rider_gains as rider_gains  # noqa: E402
 from ._linear.canonical import canonical as canonical  # noqa: E402
+from ._linear.general import closing_value as closing_value  # noqa: E402
 from ._linear.simulate import simulate_linear as simulate_linear  # noqa: E402
 from ._linear.stability import MODES as MODES  # noqa: E402
 from ._linear.stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
@@ -58,11 +59,14 @@ from ._multibody import bicycle as bicycle  # noqa: E402  (the multibody model f
 from ._multibody.linearize import LinearizedDAE as LinearizedDAE  # noqa: E402
 from ._multibody.linearize import linearize as linearize  # noqa: E402
 from ._multibody.linearize import linearized_dae as linearized_dae  # noqa: E402
+from ._parameters.arms import LITERATURE_ARMS as LITERATURE_ARMS  # noqa: E402
+from ._parameters.arms import PassiveArms as PassiveArms  # noqa: E402
 from ._parameters.benchmark import Benchmark as Benchmark  # noqa: E402
 from ._parameters.benchmark import benchmark as benchmark  # noqa: E402
 from ._parameters.benchmark import riderless as riderless  # noqa: E402
 from ._parameters.composed import SLOTS as SLOTS  # noqa: E402
 from ._parameters.composed import Bicycle as Bicycle  # noqa: E402
+from ._parameters.composed import parameter_names as parameter_names  # noqa: E402
 from ._parameters.io import load as load  # noqa: E402
 from ._parameters.io import save as save  # noqa: E402
 from ._parameters.kooijman2008 import KOOIJMAN2008 as KOOIJMAN2008  # noqa: E402
@@ -154,6 +158,7 @@ __all__ = [
     "DOP853",
     "KOOIJMAN2008",
     "LEVELS",
+    "LITERATURE_ARMS",
     "MODES",
     "OBJECTIVES",
     "RESULTS",
@@ -180,6 +185,7 @@ __all__ = [
     "Multibody",
     "Objective",
     "OptimizeResult",
+    "PassiveArms",
     "Recovery",
     "RiderGains",
     "SimulationError",
@@ -196,6 +202,7 @@ __all__ = [
     "canonical",
     "characteristic_polynomial",
     "closed_loop_matrix",
+    "closing_value",
     "critical_speeds",
     "eigenvalues",
     "elasticities",
@@ -220,6 +227,7 @@ __all__ = [
     "named_objective",
     "optimize",
     "pappalardo2021",
+    "parameter_names",
     "peak_hqm",
     "peak_roll",
     "physical_range",

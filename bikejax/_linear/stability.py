@@ -13,8 +13,11 @@ from jaxtyping import Array, ArrayLike, Complex, Float
 
 from .._core.precision import as_float64
 from .._parameters.benchmark import Benchmark
+from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody, to_benchmark
 from .canonical import Entries, canonical, canonical_entries
+from .general import composed_characteristic_polynomial, composed_eigenvalues, stable_range
+from .system import state_space
 
 __all__ = [
     "MODES",
@@ -48,7 +51,15 @@ class CriticalSpeeds(NamedTuple):
     capsize: Float[Array, "*batch"]
 
 
-LinearInput = Benchmark | Multibody | LinearModel
+LinearInput = Benchmark | Multibody | LinearModel | Bicycle
+
+
+def _split(bike: LinearInput) -> tuple[Benchmark | Multibody | LinearModel | None, Bicycle | None]:
+    """(the bare model, None), or (None, the composed bicycle) for a `Bicycle` with parts:
+    a `Bicycle` with every slot empty is its base, on the closed forms bit for bit."""
+    if isinstance(bike, Bicycle):
+        return (None, bike) if bike.parts() else (bike.base, None)
+    return bike, None
 
 
 def linear_model(bike: LinearInput) -> LinearModel:
@@ -60,6 +71,13 @@ def linear_model(bike: LinearInput) -> LinearModel:
     seconds where the conversion takes microseconds.
     """
     bike = as_float64(bike, "linear_model: bike")
+    if isinstance(bike, Bicycle):
+        if bike.parts():
+            raise TypeError(
+                f"linear_model: a Bicycle with parts ({', '.join(bike.parts())}) has terms a LinearModel does not "
+                "hold; use linear_system"
+            )
+        return linear_model(bike.base)
     if isinstance(bike, LinearModel):
         return bike
     if isinstance(bike, Benchmark):
@@ -124,8 +142,15 @@ def _speed_polynomials(bike: LinearInput) -> _SpeedPolynomials:
 
 
 def characteristic_polynomial(bike: LinearInput, speeds: ArrayLike) -> Float[Array, "*batch n 5"]:
-    """Coefficients (a4, a3, a2, a1, a0) of det(M s^2 + v C1 s + g K0 + v^2 K2) at each speed."""
+    """Coefficients (a4, a3, a2, a1, a0) of det(M s^2 + v C1 s + g K0 + v^2 K2) at each speed.
+
+    A `Bicycle` with parts: det(M) det(s I - A(v)) (`state_space`), highest power first, of
+    degree N, the size of its state."""
     bike, speeds = as_float64((bike, speeds), "characteristic_polynomial: bike, speeds")
+    bare, composed = _split(bike)
+    if composed is not None:
+        return composed_characteristic_polynomial(composed, jnp.atleast_1d(jnp.asarray(speeds, jnp.float64)))
+    bike = bare
     c = _speed_polynomials(bike)
     v = jnp.asarray(speeds, dtype=jnp.float64)
     c = jax.tree.map(lambda x: x[..., None], c)  # broadcast bicycles against speeds
@@ -139,8 +164,13 @@ def characteristic_polynomial(bike: LinearInput, speeds: ArrayLike) -> Float[Arr
 
 
 def state_matrix(bike: LinearInput, speed: ArrayLike) -> Float[Array, "*batch 4 4"]:
-    """The 4x4 matrix A of x' = A x, x = (roll, steer, roll rate, steer rate), at `speed` [m/s]."""
+    """The 4x4 matrix A of x' = A x, x = (roll, steer, roll rate, steer rate), at `speed` [m/s]
+    (a `Bicycle` with parts: the N x N A of `state_space`)."""
     bike, speed = as_float64((bike, speed), "state_matrix: bike, speed")
+    bare, composed = _split(bike)
+    if composed is not None:
+        return state_space(composed, speed)[0]
+    bike = bare
     M, C1, K0, K2, g = linear_model(bike)
     v = jnp.asarray(speed, dtype=jnp.float64)
     K = g[..., None, None] * K0 + (v * v)[..., None, None] * K2
@@ -281,12 +311,25 @@ def eigenvalues(bike: LinearInput, speeds: ArrayLike) -> Complex[Array, "*batch 
     p(s; -v) = p(-s; v)), in the column of the mode with the same shape, so that every
     forward-stable mode is unstable backwards. Jitted; compiles once per shape of the
     bicycle batch and of `speeds`.
+
+    A `Bicycle` with parts: shape `(*batch, len(speeds), N)`, N the size of its state
+    (`state_space`), the first four columns by `MODES` and the parts' modes after them
+    (`mode_labels`); a negative speed is solved as it is (parts such as damping break the
+    time reversal).
     """
     bike, speeds = as_float64((bike, speeds), "eigenvalues: bike, speeds")
     speeds = jnp.atleast_1d(jnp.asarray(speeds, dtype=jnp.float64))
     if speeds.ndim != 1:
         raise ValueError(f"speeds must be a 1-D array, got shape {speeds.shape}")
-    return _eigenvalues(bike, speeds)
+    bare, composed = _split(bike)
+    if composed is not None:
+        return _composed_eigenvalues(composed, speeds)
+    return _eigenvalues(bare, speeds)
+
+
+@jax.jit
+def _composed_eigenvalues(bike: Bicycle, speeds: Array) -> Array:
+    return composed_eigenvalues(bike, speeds, _quartic_mode_roots)
 
 
 # --- critical speeds ------------------------------------------------------------------
@@ -388,5 +431,19 @@ def critical_speeds(bike: LinearInput) -> CriticalSpeeds:
     zero derivative); works on batched bicycles. For a batch, one `jax.grad` of a summed
     scalar objective is the cheapest derivative, and per-bicycle Jacobians cost half as
     much by `jax.vmap(jax.jacfwd(...))` as by `jax.jacrev` (`benchmarks/gradients.py`).
+
+    A `Bicycle` with parts: the ends of its first self-stable speed range (`weave` where
+    every eigenvalue turns stable, `capsize` where one turns unstable again), exact roots of
+    the Hurwitz conditions bracketed on speeds up to 30 m/s and differentiable the same way
+    (`docs/linear_stability.md`).
     """
-    return _critical_speeds(as_float64(bike, "critical_speeds: bike"))
+    bare, composed = _split(as_float64(bike, "critical_speeds: bike"))
+    if composed is not None:
+        return _composed_critical_speeds(composed)
+    return _critical_speeds(bare)
+
+
+@jax.jit
+def _composed_critical_speeds(bike: Bicycle) -> CriticalSpeeds:
+    ends = stable_range(bike)
+    return CriticalSpeeds(ends.weave, ends.capsize)

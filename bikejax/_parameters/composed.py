@@ -28,7 +28,7 @@ from .benchmark import Benchmark
 from .multibody import Multibody
 from .validity import InvalidParameterError
 
-__all__ = ["SLOTS", "Bicycle", "as_bicycle", "base_of", "parts_of"]
+__all__ = ["SLOTS", "Bicycle", "as_bicycle", "base_of", "parameter_names", "parts_of", "with_parameter"]
 
 SLOTS: tuple[str, ...] = ("rider", "arms", "wheels", "tyres", "controller")
 """The part slots of a `Bicycle`, in the order the models apply them."""
@@ -129,3 +129,39 @@ def base_of(model: Benchmark | Multibody | Bicycle) -> Benchmark | Multibody:
 def parts_of(model: Benchmark | Multibody | Bicycle) -> dict[str, Any]:
     """The filled slots of a model (none for a bare base)."""
     return model.parts() if isinstance(model, Bicycle) else {}
+
+
+def parameter_names(model: Benchmark | Multibody | Bicycle) -> tuple[str, ...]:
+    """The free parameters of a model by name: the base's fields ("R_f"), then each part's
+    as "slot.field" ("arms.stiffness"), in `SLOTS` order."""
+    bike = as_bicycle(model)
+    names = list(bike.base.names())
+    for slot, part in bike.parts().items():
+        names += [f"{slot}.{field}" for field in part.names()]
+    return tuple(names)
+
+
+def _split_name(bike: Bicycle, name: str, caller: str) -> tuple[str | None, str]:
+    slot, _, field = name.rpartition(".")
+    owner = bike.base if not slot else getattr(bike, slot, None) if slot in SLOTS else None
+    if owner is None or field not in owner.names():
+        known = ", ".join(parameter_names(bike))
+        raise InvalidParameterError(f"{caller}: unknown parameter {name!r}; the model's parameters are {known}")
+    return slot or None, field
+
+
+def with_parameter(model: Benchmark | Multibody | Bicycle, name: str, value: Any) -> Any:
+    """`model` with the parameter `name` ("R_f", "arms.stiffness": `parameter_names`) set
+    to `value` (traceable: no checks on traced values), the base's tied fields following."""
+    slot, field = _split_name(as_bicycle(model), name, "with_parameter")
+    if slot is None:
+        base = base_of(model)
+        values = base.to_dict() | {field: value}
+        kind = type(base)
+        rebuilt = jax.tree.unflatten(jax.tree.structure(base), list((values | kind.validity.tie(values)).values()))
+        return model.replace(base=rebuilt) if isinstance(model, Bicycle) else rebuilt
+    assert isinstance(model, Bicycle)
+    part = getattr(model, slot)
+    leaves = [value if n == field else getattr(part, n) for n in part.names()]
+    changed = jax.tree.unflatten(jax.tree.structure(part), leaves)
+    return model.replace(**{slot: changed})

@@ -105,6 +105,7 @@ class Validity:
     """The validity rules of one parameter class (module docstring).
 
     - `positive`: fields that must be > 0.
+    - `nonnegative`: fields that must be >= 0 (a part's stiffness, damping, inertia).
     - `intervals`: {field: (lo, hi, meaning)}, the open interval lo < field < hi.
     - `tied`: {field: (entry, meaning)}: the field must equal the entry (a field or a
       constant) within 1e-12 of the largest of `tie_scale`; it is not an independent
@@ -119,6 +120,7 @@ class Validity:
     tied: Mapping[str, tuple[Entry, str]] = dataclasses.field(default_factory=dict)
     tie_scale: tuple[str, ...] = ()
     joint: tuple[Condition, ...] = ()
+    nonnegative: tuple[str, ...] = ()
 
     @functools.cached_property
     def conditions(self) -> tuple[Condition, ...]:
@@ -130,6 +132,12 @@ class Validity:
                 return v[n] > 0
 
             out.append(Condition((n,), "must be > 0", positive))
+        for n in self.nonnegative:
+
+            def nonnegative(v: Values, xp: Any, n: str = n) -> Any:
+                return v[n] >= 0
+
+            out.append(Condition((n,), "must be >= 0", nonnegative))
         for n, (lo, hi, meaning) in self.intervals.items():
 
             def inside(v: Values, xp: Any, n: str = n, lo: float = lo, hi: float = hi) -> Any:
@@ -192,10 +200,11 @@ class Validity:
         return {n: _value(values, entry, self.tie_scale[0]) for n, (entry, _) in self.tied.items()}
 
     def range(self, name: str) -> tuple[float, float]:
-        """The open interval a single field may take on its own: (0, inf) for `positive`
-        fields and diagonal inertia entries, its interval for angles, else (-inf, inf)."""
+        """The interval a single field may take on its own: (0, inf) for `positive` and
+        `nonnegative` fields (the optimizer keeps both strictly inside) and diagonal inertia
+        entries, its interval for angles, else (-inf, inf)."""
         diagonal = {e for entries in self.inertias.values() for e in entries[:3] if isinstance(e, str)}
-        if name in self.positive or name in diagonal:
+        if name in self.positive or name in self.nonnegative or name in diagonal:
             return 0.0, math.inf
         lo, hi, _ = self.intervals.get(name, (-math.inf, math.inf, ""))
         return lo, hi

@@ -1,0 +1,249 @@
+"""Linear stability of any composed bicycle (a `Bicycle` with parts): the characteristic
+polynomial of its state matrix, eigenvalues by mode, the ends of the self-stable speed
+range as exact roots, and the value of a parameter at which that range closes.
+
+The bare Whipple bicycle keeps its closed forms (`stability.py`); these serve any
+`state_space`, of any size N. Method (Faddeev-LeVerrier, Hurwitz determinants, bracketing
+and Newton, implicit derivatives): `docs/linear_stability.md`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, ArrayLike, Complex, Float
+
+from .._core.batching import broadcast_vmap
+from .._parameters.composed import Bicycle, with_parameter
+from .system import linear_system, state_space
+
+__all__ = [
+    "SPEED_GRID",
+    "StableRange",
+    "closing_value",
+    "composed_characteristic_polynomial",
+    "composed_eigenvalues",
+    "composed_mode_labels",
+    "hurwitz_crossings",
+    "stable_range",
+]
+
+SPEED_GRID: np.ndarray = np.linspace(0.0, 30.0, 1201)
+"""The speeds [m/s] on which `stable_range` brackets the ends of the stable range (a band
+narrower than its step, 0.025 m/s, can be missed; roots are then exact)."""
+
+_BISECTIONS = 48  # a bracket of one grid step shrunk to about 1e-16 m/s
+_NEWTON = 3  # Newton steps on the 2-D closing condition after the bracketing
+
+
+def _charpoly(A: Array) -> Array:
+    """Coefficients (1, c_1, ..., c_N), highest power first, of det(s I - A) (Faddeev-LeVerrier)."""
+    n = A.shape[-1]
+    eye = jnp.eye(n, dtype=A.dtype)
+    coefficients = [jnp.ones((), A.dtype)]
+    Mk = jnp.zeros_like(A)
+    for k in range(1, n + 1):
+        Mk = A @ Mk + coefficients[-1] * eye
+        coefficients.append(-jnp.trace(A @ Mk) / k)
+    return jnp.stack(coefficients)
+
+
+def _state_matrix(bike: Bicycle, speed: Array) -> Array:
+    return state_space(bike, speed)[0]
+
+
+def composed_characteristic_polynomial(bike: Bicycle, speeds: Array) -> Float[Array, "*batch n N+1"]:
+    """det(M) det(s I - A(v)) at each speed, highest power first: for two coordinates and no
+    added states, the coefficients of det(M s^2 + (C0 + v C1) s + K + g K0 + v^2 K2)."""
+
+    def one(b: Bicycle) -> Array:
+        scale = jnp.linalg.det(linear_system(b).M)
+        return jax.vmap(lambda v: scale * _charpoly(_state_matrix(b, v)))(speeds)
+
+    return broadcast_vmap(one, bike)
+
+
+def _hurwitz(a: Array) -> tuple[Array, Array]:
+    """(is every root in the open left half-plane, (a_0, H_{N-1})) for the monic polynomial
+    `a` (highest power first): a_0 (zero: a real root crossing) and the (N-1)th Hurwitz
+    determinant (zero: a complex pair crossing)."""
+    n = a.shape[-1] - 1
+    padded = jnp.concatenate([a, jnp.zeros(n + 1, a.dtype)])
+    zero = jnp.zeros((), a.dtype)
+    H = jnp.stack([jnp.stack([padded[2 * j - i + 1] if 2 * j >= i - 1 else zero for j in range(n)]) for i in range(n)])
+    minors = [jnp.linalg.det(H[:k, :k]) for k in range(1, n)] if n > 1 else [jnp.ones((), a.dtype)]
+    stable = jnp.all(a[1:] > 0) & jnp.all(jnp.stack(minors) > 0)
+    return stable, jnp.stack([a[-1], minors[-1]])
+
+
+def hurwitz_crossings(bike: Bicycle, speed: Array) -> Array:
+    """(a_0, H_{N-1}) of the monic characteristic polynomial at `speed` (one bicycle)."""
+    return _hurwitz(_charpoly(_state_matrix(bike, speed)))[1]
+
+
+class StableRange(NamedTuple):
+    """The first self-stable speed range of a bicycle: its ends [m/s] (NaN where there is
+    none) and which condition each end is a root of (0: a_0, a real root; 1: H_{N-1}, a
+    complex pair)."""
+
+    weave: Array
+    capsize: Array
+    weave_kind: Array
+    capsize_kind: Array
+
+
+def _root(fn: Callable[[Array], Array], lo: Array, hi: Array, found: Array) -> Array:
+    """The root of `fn` in the bracket [lo, hi] by bisection, then a Newton step that
+    carries the derivative: v = v* - fn(v*) / fn'(v*) with v* and fn' held constant gives
+    dv = -dfn / fn'(v*), the implicit function theorem's derivative of the root."""
+    lo, hi = jax.lax.stop_gradient(lo), jax.lax.stop_gradient(hi)
+    f_lo = jax.lax.stop_gradient(fn(lo))
+
+    def step(_: int, bracket: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
+        a, b, fa = bracket
+        mid = 0.5 * (a + b)
+        fm = jax.lax.stop_gradient(fn(mid))
+        left = jnp.sign(fm) == jnp.sign(fa)
+        return jnp.where(left, mid, a), jnp.where(left, b, mid), jnp.where(left, fm, fa)
+
+    a, b, _ = jax.lax.fori_loop(0, _BISECTIONS, step, (lo, hi, f_lo))
+    v = jax.lax.stop_gradient(0.5 * (a + b))
+    value, slope = jax.jvp(fn, (v,), (jnp.ones_like(v),))
+    slope = jax.lax.stop_gradient(slope)
+    safe = found & (slope != 0)
+    root = v - jnp.where(safe, value / jnp.where(safe, slope, 1.0), 0.0)
+    return jnp.where(found, root, jnp.nan)
+
+
+def _first(flags: Array) -> tuple[Array, Array]:
+    """(index of the first True, whether there is one)."""
+    return jnp.argmax(flags), jnp.any(flags)
+
+
+def _stable_range_one(bike: Bicycle, grid: Array) -> StableRange:
+    stable, crossings = jax.vmap(lambda v: _hurwitz(_charpoly(_state_matrix(bike, v))))(grid)
+    sign = crossings > 0
+    turns_stable = ~stable[:-1] & stable[1:]
+    i, has_low = _first(turns_stable)
+    after = jnp.arange(grid.shape[0] - 1) > i
+    j, has_high = _first(stable[:-1] & ~stable[1:] & after & has_low)
+
+    def kind(k: Array) -> Array:  # which condition changes sign in the step k -> k + 1 (H_{N-1} first)
+        return jnp.where(sign[k, 1] != sign[k + 1, 1], 1, 0)
+
+    low_kind, high_kind = kind(i), kind(j)
+
+    def end(k: Array, which: Array, found: Array) -> Array:
+        fn = lambda v: hurwitz_crossings(bike, v)[which]  # noqa: E731
+        return _root(fn, grid[k], grid[k + 1], found)
+
+    weave = end(i, low_kind, has_low)
+    capsize = end(j, high_kind, has_high)
+    valid = bike.valid()
+    return StableRange(jnp.where(valid, weave, jnp.nan), jnp.where(valid, capsize, jnp.nan), low_kind, high_kind)
+
+
+def stable_range(bike: Bicycle, grid: ArrayLike | None = None) -> StableRange:
+    """The first self-stable speed range of a bicycle (of any batch shape; traceable):
+    bracketed on `grid` (default `SPEED_GRID`), its ends polished to exact roots of a_0 or
+    H_{N-1}, differentiable (implicit derivatives). The range starts at `weave` (the lowest
+    speed at which every eigenvalue turns stable) and ends at `capsize` (the next speed at
+    which one turns unstable); NaN where it does not start, or does not end on the grid."""
+    speeds = jnp.asarray(SPEED_GRID if grid is None else grid, jnp.float64)
+    return broadcast_vmap(lambda b: _stable_range_one(b, speeds), bike)
+
+
+# --- eigenvalues by mode ------------------------------------------------------------------
+
+
+def composed_mode_labels(bike: Bicycle, state_size: int) -> tuple[str, ...]:
+    """The mode held in each column of `composed_eigenvalues`: the bicycle's four, then the
+    parts' (a part's `modes` attribute, else its slot name numbered)."""
+    labels = ["weave", "weave", "capsize", "castor"]
+    for part in bike.parts().values():
+        labels += list(getattr(part, "modes", ()))
+    extra = state_size - len(labels)
+    owners = [slot for slot, part in bike.parts().items() if not getattr(part, "modes", ())]
+    owner = owners[0] if owners else "part"
+    labels += [f"{owner} {k + 1}" for k in range(extra)]
+    return tuple(labels[:state_size])
+
+
+def composed_eigenvalues(
+    bike: Bicycle, speeds: Array, quartic_roots: Callable[[Array], Array]
+) -> Complex[Array, "*batch n N"]:
+    """Eigenvalues [1/s] of A(v) at each speed, columns by `composed_mode_labels`.
+
+    N = 4: the roots of the characteristic polynomial by the bicycle's closed form by mode
+    (`quartic_roots`). N > 4: the eigenvalues of A (`jnp.linalg.eigvals`); the four whose
+    eigenvectors lie most in (roll, steer) and their rates are ordered by the same closed
+    form on their quartic, the others follow by decreasing real part.
+    """
+    n_coordinates = linear_system(bike).coordinates
+
+    def at(b: Bicycle, v: Array) -> Array:
+        A = _state_matrix(b, v)
+        N = A.shape[-1]
+        if N == 4:
+            return quartic_roots(_charpoly(A))
+        values, vectors = jnp.linalg.eig(A)
+        base = jnp.array([0, 1, n_coordinates, n_coordinates + 1])
+        share = jnp.sum(jnp.abs(vectors[base, :]) ** 2, axis=0) / jnp.sum(jnp.abs(vectors) ** 2, axis=0)
+        order = jnp.argsort(-share)
+        bicycle, others = values[order[:4]], values[order[4:]]
+        quartic = jnp.real(jnp.poly(bicycle))
+        others = others[jnp.argsort(-others.real)]
+        return jnp.concatenate([quartic_roots(quartic), others])
+
+    return broadcast_vmap(lambda b: jax.vmap(lambda v: at(b, v))(speeds), bike)
+
+
+# --- where the stable range closes ---------------------------------------------------------
+
+
+def closing_value(bike: Bicycle, name: str, values: ArrayLike, grid: ArrayLike | None = None) -> Float[Array, ""]:
+    """The value of parameter `name` (e.g. "arms.stiffness") at which the self-stable speed
+    range closes, searched along the increasing `values` (NaN where it does not close on
+    them); exact and differentiable.
+
+    The range is found at every value (`stable_range`); where it closes between two values,
+    the closing point (v, p) solves a_0 or H_{N-1} = 0 at both ends at once (the two
+    boundary curves meet), by Newton's method from the linear extrapolation of the range's
+    ends. The last Newton step carries the derivative (implicit function theorem), so
+    `jax.grad` of the result with respect to the other parameters is exact.
+    """
+    speeds = jnp.asarray(SPEED_GRID if grid is None else grid, jnp.float64)
+    p = jnp.asarray(values, jnp.float64)
+    ranges = jax.vmap(lambda x: _stable_range_one(with_parameter(bike, name, x), speeds))(p)
+    width = ranges.capsize - ranges.weave
+    open_ = jnp.isfinite(width) & (width > 0)
+    j, found = _first(open_[:-1] & ~open_[1:])
+    previous = jnp.maximum(j - 1, 0)
+    # extrapolate the width (and the ends' mean) linearly to zero from the last two open values
+    span = p[j] - p[previous]
+    slope_w = jnp.where(span > 0, (width[j] - width[previous]) / jnp.where(span > 0, span, 1.0), -1.0)
+    slope_w = jnp.where(slope_w < 0, slope_w, -1.0)
+    guess_p = jnp.clip(p[j] - width[j] / slope_w, p[j], p[j + 1])
+    middle = 0.5 * (ranges.weave + ranges.capsize)
+    slope_m = jnp.where(span > 0, (middle[j] - middle[previous]) / jnp.where(span > 0, span, 1.0), 0.0)
+    guess_v = middle[j] + slope_m * (guess_p - p[j])
+    kinds = (ranges.weave_kind[j], ranges.capsize_kind[j])
+
+    def conditions(x: Array, b: Any) -> Array:
+        moved = with_parameter(b, name, x[1])
+        crossings = hurwitz_crossings(moved, x[0])
+        return jnp.stack([crossings[kinds[0]], crossings[kinds[1]]])
+
+    fixed = jax.lax.stop_gradient(bike)
+    x = jax.lax.stop_gradient(jnp.stack([jnp.where(found, guess_v, 1.0), jnp.where(found, guess_p, 0.0)]))
+    for _ in range(_NEWTON):
+        F, J = conditions(x, fixed), jax.jacfwd(conditions)(x, fixed)
+        x = x - jnp.linalg.solve(J, F)
+    x = jax.lax.stop_gradient(x)
+    J = jax.lax.stop_gradient(jax.jacfwd(conditions)(x, fixed))
+    x = x - jnp.linalg.solve(J, conditions(x, bike))
+    return jnp.where(found & bike.valid(), x[1], jnp.nan)

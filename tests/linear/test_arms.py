@@ -1,0 +1,86 @@
+"""Passive arms on the linear model: the part, the composed stability analyses against the
+bare bicycle's closed forms, and the arm stiffness at which the self-stable range closes."""
+
+import jax
+import numpy as np
+import pytest
+
+import bikejax
+
+BENCH = bikejax.benchmark()
+NO_ARMS = bikejax.Bicycle(BENCH, arms=bikejax.PassiveArms(stiffness=0.0, damping=0.0, inertia=0.0))
+SPEEDS = np.array([0.5, 3.0, 4.5, 5.5, 8.0])
+
+
+def arms(k=0.0, c=0.0, inertia=0.0):
+    return bikejax.Bicycle(BENCH, arms=bikejax.PassiveArms(stiffness=k, damping=c, inertia=inertia))
+
+
+def test_arms_are_a_checked_part_with_the_published_values():
+    assert bikejax.PassiveArms.literature("pick_cole_tense").stiffness == 59.4
+    assert bikejax.LITERATURE_ARMS["bulsink"] == (5.0, 0.9, 0.0)
+    with pytest.raises(bikejax.InvalidParameterError, match="damping must be >= 0"):
+        bikejax.PassiveArms(stiffness=1.0, damping=-0.1, inertia=0.0)
+    with pytest.raises(bikejax.InvalidParameterError, match="name must be one of"):
+        bikejax.PassiveArms.literature("relaxed")
+
+
+def test_arms_add_their_terms_to_the_steer_row_of_the_state_space():
+    # independent: M q'' + (v C1 + diag(0, c)) q' + (g K0 + v^2 K2 + diag(0, k)) q = 0
+    k, c, inertia, v = 5.0, 0.9, 0.3, 4.0
+    M, C1, K0, K2 = (np.asarray(x) for x in bikejax.canonical(BENCH))
+    steer = np.diag([0.0, 1.0])
+    M = M + inertia * steer
+    expected = np.block(
+        [
+            [np.zeros((2, 2)), np.eye(2)],
+            [-np.linalg.solve(M, BENCH.g * K0 + v * v * K2 + k * steer), -np.linalg.solve(M, v * C1 + c * steer)],
+        ]
+    )
+    np.testing.assert_allclose(bikejax.state_matrix(arms(k, c, inertia), v), expected, rtol=1e-13, atol=1e-13)
+
+
+def test_zero_arms_give_the_bare_bicycles_results():
+    np.testing.assert_allclose(bikejax.eigenvalues(NO_ARMS, SPEEDS), bikejax.eigenvalues(BENCH, SPEEDS), atol=1e-13)
+    bare, composed = bikejax.critical_speeds(BENCH), bikejax.critical_speeds(NO_ARMS)
+    np.testing.assert_allclose(composed, bare, rtol=1e-13)
+    np.testing.assert_allclose(
+        bikejax.characteristic_polynomial(NO_ARMS, SPEEDS), bikejax.characteristic_polynomial(BENCH, SPEEDS), rtol=1e-13
+    )
+
+
+def test_composed_critical_speeds_are_where_an_eigenvalue_crosses_and_differentiate():
+    bike = arms(2.0, 0.5, 0.05)
+    weave, capsize = (float(x) for x in bikejax.critical_speeds(bike))
+    assert 0 < weave < capsize
+    for v in (weave, capsize):  # independent: LAPACK's eigenvalues of the state matrix
+        assert abs(np.linalg.eigvals(np.asarray(bikejax.state_matrix(bike, v))).real.max()) < 1e-10
+    grad = jax.grad(lambda b: bikejax.critical_speeds(b).weave)(bike)
+    h = 1e-6
+    moved = bike.replace(arms=bike.arms.replace(stiffness=2.0 + h))
+    fd = (float(bikejax.critical_speeds(moved).weave) - weave) / h
+    assert abs(float(grad.arms.stiffness) - fd) < 1e-5 * abs(fd)
+
+
+def test_the_stable_range_shrinks_with_arm_stiffness_and_closes_at_an_exact_root():
+    widths = [float(np.subtract(*bikejax.critical_speeds(arms(k))[::-1])) for k in (0.0, 2.0, 4.0)]
+    assert widths[0] > widths[1] > widths[2] > 0
+    closing = jax.jit(lambda b: bikejax.closing_value(b, "arms.stiffness", np.linspace(0.0, 20.0, 21)))
+    bike = arms(c=0.5)
+    k_close = float(closing(bike))
+    assert 4.0 < k_close < 20.0
+    below, above = (
+        bikejax.critical_speeds(arms(k_close * 0.99, 0.5)),
+        bikejax.critical_speeds(arms(k_close * 1.01, 0.5)),
+    )
+    assert below.capsize > below.weave and np.isnan(above.weave)
+    # its derivatives, by the implicit function theorem, against central differences
+    grad = jax.grad(closing)(bike)
+    h = 1e-5
+    for slot, field, change in (("arms", "damping", grad.arms.damping), ("base", "c", grad.base.c)):
+        owner = getattr(bike, slot)
+        value = getattr(owner, field)
+        up = bike.replace(**{slot: owner.replace(**{field: value + h})})
+        down = bike.replace(**{slot: owner.replace(**{field: value - h})})
+        fd = (float(closing(up)) - float(closing(down))) / (2 * h)
+        assert abs(float(change) - fd) < 1e-6 * max(1.0, abs(fd)), field
