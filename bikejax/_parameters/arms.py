@@ -72,3 +72,8 @@ class PassiveArms(ParameterSet):
         return system._replace(
             M=add(system.M, self.inertia), C0=add(system.C0, self.damping), K=add(system.K, self.stiffness)
         )
+
+    def steer_terms(self) -> tuple[Value, Value, Value]:
+        """(inertia, stiffness, damping) about the steer axis, for the nonlinear models
+        (`bikejax/_multibody/composed.py`)."""
+        return self.inertia, self.stiffness, self.damping

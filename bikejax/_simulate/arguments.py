@@ -64,12 +64,13 @@ def save_times(caller: str, saveat: Any, t_final: Array) -> Array:
 
 
 @functools.partial(jax.jit, static_argnames=("mode",))
-def _turn_residual(r: reduced.Rig, roll: Array, steer: Array, spin_rate: Array, steer_torque: Array, mode: Mode):
+def _turn_residual(r: reduced.Rig, roll: Array, steer: Array, spin_rate: Array, steer_torque: Array, arms, mode: Mode):
     """The roll and steer (and coasting, rear spin) accelerations at a turn's state with its
-    torque, relative to g / R_r + spin_rate^2 (a steady turn: 0)."""
+    torque (and the parts' `arms` steer terms, or None), relative to g / R_r + spin_rate^2
+    (a steady turn: 0)."""
     zero = jnp.zeros((), jnp.float64)
     y = initial_state(r, roll, steer, zero, zero, spin_rate, mode)
-    tau = (zero, jnp.asarray(steer_torque, jnp.float64))
+    tau = (zero, jnp.asarray(steer_torque, jnp.float64) + (0.0 if arms is None else arms.torque(steer, zero)))
     derivative = reduced.derivative(r, tuple(y[i] for i in range(y.shape[0])), spin_rate, tau, mode)
     scale = r.g / r.radii[0] + spin_rate**2
     return jnp.max(jnp.abs(derivative[reduced.LEAN_RATE :])) / scale
@@ -87,13 +88,13 @@ def from_turn(caller: str, turn: Any, given: dict[str, Any]) -> dict[str, Any]:
     return dict(roll=turn.roll, steer=turn.steer, spin_rate=turn.spin_rate, steer_torque=turn.steer_torque)
 
 
-def check_turn(caller: str, r: reduced.Rig, start: dict[str, Any], mode: Mode) -> None:
+def check_turn(caller: str, r: reduced.Rig, start: dict[str, Any], mode: Mode, arms: Any = None) -> None:
     """ValueError unless the turn balances this bicycle: its state derivative (with its
     steer torque) vanishes to `TURN_TOL` of its scale (checked when concrete)."""
     values = (start["roll"], start["steer"], start["spin_rate"], start["steer_torque"])
     if is_traced((r, values)) or any(np.ndim(v) for v in values):
         return
-    residual = float(_turn_residual(r, *(jnp.asarray(v, jnp.float64) for v in values), mode=mode))
+    residual = float(_turn_residual(r, *(jnp.asarray(v, jnp.float64) for v in values), arms, mode=mode))
     if not residual <= TURN_TOL:
         raise ValueError(
             f"{caller}: turn must balance the bicycle given (a steady turn of this bicycle and mode {mode!r}): "

@@ -19,6 +19,7 @@ from jaxtyping import Array
 from .._core.checks import Mode
 from .._core.torques import torque_value
 from .._multibody import reduced as reduced
+from .._multibody.composed import SteerTerms
 from .._multibody.pitch import upright_pitch
 
 __all__ = ["Drive", "initial_state", "observed", "project", "vector_field"]
@@ -37,6 +38,7 @@ class Drive(NamedTuple):
     mode: Mode
     roll_torque: Any  # "constant" or f(t, x)
     steer_torque: Any
+    arms: SteerTerms | None = None  # the parts' steer stiffness and damping (`_multibody/composed.py`)
 
 
 def observed(y: Array) -> Array:
@@ -53,6 +55,8 @@ def vector_field(drive: Drive) -> Callable[[Array, Array], Array]:
             torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x),
             torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x),
         )
+        if drive.arms is not None:
+            tau = (tau[0], tau[1] + drive.arms.torque(x[1], x[3]))
         return reduced.derivative(drive.rig, tuple(y[i] for i in range(y.shape[0])), drive.spin_rate, tau, drive.mode)
 
     return rhs

@@ -41,8 +41,10 @@ from .._core.torques import Torque, torque_spec
 from .._core.trajectory import Trajectory
 from .._multibody import bicycle as bicycle
 from .._multibody import reduced as reduced
+from .._multibody.composed import composed_rig, nonlinear_base, steer_terms
 from .._parameters.benchmark import Benchmark
-from .._parameters.multibody import Multibody, as_multibody
+from .._parameters.composed import Bicycle, base_of
+from .._parameters.multibody import Multibody
 from .adaptive import integrate_adaptive
 from .arguments import check_turn, from_turn, raise_on_failure, save_times
 from .controller import PIController
@@ -69,11 +71,13 @@ class _Static(NamedTuple):
     unroll: int = 1
 
 
-def _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, static: _Static):
-    """The run's data, derived from the bicycle once: the rig, the drive, the initial state
-    and (with the diagnostics) the bodies."""
-    r = reduced.rig(mb)
-    drive = Drive(r, spin_rate, torques, static.mode, static.roll_torque, static.steer_torque)
+def _setup(model, roll, steer, roll_rate, steer_rate, spin_rate, torques, static: _Static):
+    """The run's data, derived from the bicycle (a `Multibody`, or a `Bicycle` on one) once:
+    the rig, the drive, the initial state and (with the diagnostics) the bodies."""
+    mb = base_of(model)
+    r = composed_rig(model)
+    arms = steer_terms(model)
+    drive = Drive(r, spin_rate, torques, static.mode, static.roll_torque, static.steer_torque, arms)
     y0 = initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, static.mode)
     parts = bicycle.parts(mb) if static.diagnostics else None
     return drive, y0, parts
@@ -89,14 +93,14 @@ def _adaptive_run(
     run = integrate_adaptive(
         drive, solver.tableau, y0, t_final, controller, solver.max_steps, solver.dt0, conditions, save_t
     )
-    return trajectory(parts, mb.g, drive, run, len(static.events))
+    return trajectory(parts, drive.rig.g, drive, run, len(static.events))
 
 
 def _fixed_run(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, dt, fall_angle, static: _Static):
     drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, static)
     conditions = event_functions(fall_angle, static.events, spin_rate)
     run = integrate_fixed(drive, y0, dt, static.n_save, static.save_every, conditions, static.unroll)
-    return trajectory(parts, mb.g, drive, run, len(static.events))
+    return trajectory(parts, drive.rig.g, drive, run, len(static.events))
 
 
 # XLA's CPU fusion emitters compile the scalar-form right-hand side about 1.8x slower for
@@ -134,7 +138,7 @@ def _scalar_leaves(caller: str, solver: Solver) -> None:
 
 
 def simulate(
-    mb: Multibody | Benchmark,
+    mb: Multibody | Benchmark | Bicycle,
     speed: ArrayLike | None,
     t_final: ArrayLike,
     *args: Any,
@@ -159,7 +163,9 @@ def simulate(
 
     **Arguments:**
 
-    - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`).
+    - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
+      on one whose parts act on the nonlinear model (`PassiveArms`: their torque
+      `-k steer - c steer_rate` is added to `steer_torque`, their inertia to the steer's).
     - `speed` [m/s]: sets the rear-wheel spin rate relative to the rear frame to
       `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
     - `t_final` [s]: the run's end (traced with the adaptive solvers; with `RK4` a
@@ -219,7 +225,9 @@ def simulate(
         )
     _scalar_leaves(caller, solver)
     mode = check_mode(caller, mode)
-    mb = as_float64(as_multibody(mb), f"{caller}: mb")
+    model = as_float64(mb, f"{caller}: mb")
+    mb = nonlinear_base(caller, model)
+    model = model.replace(base=mb) if isinstance(model, Bicycle) else mb
     start = None
     if turn is not None:
         start = from_turn(caller, turn, dict(speed=speed, roll=roll, steer=steer, steer_torque=steer_torque))
@@ -234,7 +242,7 @@ def simulate(
     )
     if start is not None:
         spin_rate = real_scalar(caller, "turn.spin_rate", start["spin_rate"])
-        check_turn(caller, reduced.rig(mb), start, mode)
+        check_turn(caller, composed_rig(model), start, mode, steer_terms(model))
     else:
         spin_rate = real_scalar(caller, "speed", speed) / mb.R_r
     fall = real_scalar(caller, "fall_angle", fall_angle, positive=True, below=math.pi / 2)
@@ -251,7 +259,7 @@ def simulate(
     if not isinstance(diagnostics, bool):
         raise ValueError(f"{caller}: diagnostics must be None, True or False, got {diagnostics!r}")
     common = dict(mode=mode, roll_torque=roll_spec, steer_torque=steer_spec, events=events, diagnostics=diagnostics)
-    args = (mb, *values.values(), spin_rate, torques)
+    args = (model, *values.values(), spin_rate, torques)
     if isinstance(solver, RK4):
         if saveat is not None:
             raise ValueError(f"{caller}: saveat is for the adaptive solvers; RK4 saves every save_every-th step")

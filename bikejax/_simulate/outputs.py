@@ -66,6 +66,8 @@ def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Ar
             q=q, qdot=qdot, front_contact=front_contact[:2], constraint_residual=residual,
             energy=bicycle.parts_energy(parts, g, q, qdot),
         )  # fmt: skip
+        if drive.arms is not None:
+            out["energy"] = out["energy"] + drive.arms.energy(y[reduced.STEER], y[reduced.STEER_RATE])
     return out
 
 

@@ -46,8 +46,10 @@ from .._core.batching import broadcast_vmap, map_chunks, tree_batch_shape
 from .._core.checks import is_traced, real_array, real_scalar
 from .._core.precision import as_float64
 from .._multibody import reduced as reduced
+from .._multibody.composed import nonlinear_base, steer_terms
 from .._multibody.pitch import upright_pitch
 from .._parameters.benchmark import Benchmark
+from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody, as_multibody
 
 __all__ = ["SteadyTurn", "hands_free_turns", "steady_turn", "steady_turn_at_speed"]
@@ -304,13 +306,38 @@ def hands_free_turn(r: reduced.Rig, roll) -> SteadyTurn:
 
 
 def bicycle_argument(caller: str, bike: Any) -> Multibody:
-    """`bike` (a `Benchmark` or `Multibody`, possibly batched) as a `Multibody` with float64
-    array leaves (one type for every input: no recompilation for NumPy or Python numbers);
-    ValueError naming the caller for anything else."""
+    """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` without parts)
+    as a `Multibody` with float64 array leaves (one type for every input: no recompilation
+    for NumPy or Python numbers); ValueError naming the caller for anything else, and
+    NotImplementedError for a `Bicycle` with parts (`steer_stiffness` serves the turns that
+    take them)."""
+    if isinstance(bike, Bicycle):
+        for part in bike.parts().values():
+            raise NotImplementedError(f"{caller}: the {part.slot} part {type(part).__name__} is not supported yet")
+        bike = bike.base
     if not isinstance(bike, (Benchmark, Multibody)):
         raise ValueError(f"{caller}: bike must be a Benchmark or a Multibody, got {type(bike).__name__}")
     mb = as_multibody(as_float64(bike, f"{caller}: bike"))
     return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), mb)
+
+
+def steer_stiffness(caller: str, bike: Any) -> tuple[Multibody, Array | None]:
+    """(the base as `bicycle_argument` gives it, the parts' steer stiffness [N m/rad] or
+    None). A steady turn has no steer rate and no acceleration, so of the parts' steer
+    terms (`bikejax/_multibody/composed.py`) only the stiffness acts: the turn of the base
+    at the same roll, steer and speed, with the rider's steer torque larger by
+    `stiffness * steer` than the base's."""
+    if not isinstance(bike, Bicycle):
+        return bicycle_argument(caller, bike), None
+    nonlinear_base(caller, bike)
+    terms = steer_terms(as_float64(bike, f"{caller}: bike"))
+    return bicycle_argument(caller, bike.base), None if terms is None else terms.stiffness
+
+
+def _with_arms(turn: SteadyTurn, stiffness: Array | None) -> SteadyTurn:
+    if stiffness is None:
+        return turn
+    return turn._replace(steer_torque=turn.steer_torque + stiffness * turn.steer)
 
 
 def angle_argument(caller: str, name: str, value: Any, *, below: float | None = None) -> Array:
@@ -360,7 +387,8 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
 
     Solves the front contact condition for the pitch (Newton), then the 2x2 linear system
     for the squared spin rate and the steer torque (module docstring). Works for a
-    `Benchmark` or a `Multibody`, batched by broadcasting the bicycle's batch shape with
+    `Benchmark` or a `Multibody` (or a `Bicycle` with `PassiveArms`: `steer_torque` is the
+    rider's, beyond the arms' `-k steer`), batched by broadcasting the bicycle's batch shape with
     those of `roll` and `steer` (or under `jax.vmap`), and is differentiable with respect
     to the bicycle and the angles. Where no turn exists (s^2 <= 0: the bicycle would have
     to run at an imaginary speed; straight running at steer 0 or pi, see the module
@@ -376,11 +404,11 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
         (6.046, True)
     """
     caller = "steady_turn"
-    mb = bicycle_argument(caller, bike)
+    mb, stiffness = steer_stiffness(caller, bike)
     roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
     steer = angle_argument(caller, "steer", steer)
     check_broadcast(caller, mb, roll=roll, steer=steer)
-    return turn_batch(caller, turn_from_angles, mb, roll, steer)
+    return _with_arms(turn_batch(caller, turn_from_angles, mb, roll, steer), stiffness)
 
 
 def steady_turn_at_speed(bike: Benchmark | Multibody, speed: ArrayLike, roll: ArrayLike) -> SteadyTurn:
@@ -394,11 +422,11 @@ def steady_turn_at_speed(bike: Benchmark | Multibody, speed: ArrayLike, roll: Ar
     `steady_turn`; `exists` is False where the Newton iteration did not converge.
     """
     caller = "steady_turn_at_speed"
-    mb = bicycle_argument(caller, bike)
+    mb, stiffness = steer_stiffness(caller, bike)
     speed = angle_argument(caller, "speed", speed)
     roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
     check_broadcast(caller, mb, speed=speed, roll=roll)
-    return turn_batch(caller, turn_at_speed, mb, speed, roll)
+    return _with_arms(turn_batch(caller, turn_at_speed, mb, speed, roll), stiffness)
 
 
 def hands_free_turns(bike: Benchmark | Multibody, roll: ArrayLike) -> SteadyTurn:

@@ -84,3 +84,33 @@ def test_the_stable_range_shrinks_with_arm_stiffness_and_closes_at_an_exact_root
         down = bike.replace(**{slot: owner.replace(**{field: value - h})})
         fd = (float(closing(up)) - float(closing(down))) / (2 * h)
         assert abs(float(change) - fd) < 1e-6 * max(1.0, abs(fd)), field
+
+
+@pytest.mark.slow
+def test_zero_arms_run_and_turn_as_the_bare_bicycle():
+    bare = bikejax.simulate(BENCH, 5.0, 0.5, roll_rate=0.3, saveat=6)
+    composed = bikejax.simulate(NO_ARMS, 5.0, 0.5, roll_rate=0.3, saveat=6)
+    for field in ("roll", "steer", "roll_rate", "steer_rate"):
+        np.testing.assert_allclose(getattr(composed, field), getattr(bare, field), rtol=0, atol=1e-13)
+    turn, bare_turn = bikejax.steady_turn(NO_ARMS, 0.1, 0.03), bikejax.steady_turn(BENCH, 0.1, 0.03)
+    np.testing.assert_allclose(turn.steer_torque, bare_turn.steer_torque, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(turn.speed, bare_turn.speed, rtol=1e-13)
+
+
+@pytest.mark.slow
+def test_the_nonlinear_arms_agree_with_the_linear_model_conserve_energy_and_hold_a_turn():
+    import scipy.linalg
+
+    bike = arms(3.0, 0.0, 0.2)
+    run = bikejax.simulate(bike, 5.0, 1.0, roll_rate=1e-4, mode="coast", solver=bikejax.RK4(dt=1e-3, save_every=100))
+    energy = np.asarray(run.energy)
+    assert np.ptp(energy) < 1e-12 * np.abs(energy).max()  # with the arms' 1/2 I_a steer_rate^2 + 1/2 k steer^2
+    # small amplitude: the linear model's exp(A t) x0, independently of the nonlinear equations
+    A = np.asarray(bikejax.state_matrix(bike, 5.0))
+    linear = np.stack([scipy.linalg.expm(A * t) @ np.array([0.0, 0.0, 1e-4, 0.0]) for t in np.asarray(run.t)])
+    np.testing.assert_allclose(np.stack([run.roll, run.steer], -1), linear[:, :2], rtol=0, atol=1e-9)
+    # a steady turn of the bicycle with arms (its torque the rider's) is held by the nonlinear run
+    damped = arms(3.0, 0.5, 0.2)
+    turn = bikejax.steady_turn(damped, 0.1, 0.03)
+    held = bikejax.simulate(damped, None, 0.5, turn=turn, saveat=3)
+    np.testing.assert_allclose(held.steer, 0.03, atol=1e-9)
