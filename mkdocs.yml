@@ -19,6 +19,7 @@ nav:
       - Linear stability: linear_stability.md
       - The multibody bicycle: multibody.md
       - A bicycle composed of parts: composition.md
+      - The rider's passive arms: rider.md
       - Equations of motion: equations_of_motion.md
       - The integrator: integrator.md
       - Steady turns: steady_turns.md

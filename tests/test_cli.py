@@ -27,6 +27,15 @@ def test_stability_prints_critical_speeds_and_writes_json(tmp_path, capsys):
     np.testing.assert_array_equal(data["eigenvalues"]["capsize"]["real"], expected[:, 2].real)
 
 
+def test_stability_with_passive_arms(tmp_path, capsys):
+    out = tmp_path / "arms.json"
+    assert main(["stability", "--arms", "3.2,0.72,0", "--speeds", "0:10:3", "--json", str(out)]) == 0
+    arms = bikejax.Bicycle(bikejax.benchmark(), arms=bikejax.PassiveArms.literature("pick_cole_relaxed"))
+    data = json.loads(out.read_text())
+    assert data["critical_speeds"]["weave"] == float(bikejax.critical_speeds(arms).weave)
+    assert data["parameters"]["arms.stiffness"] == 3.2
+
+
 def test_stability_csv_and_plot_for_a_file(tmp_path, capsys):
     csv_path, png = tmp_path / "e.csv", tmp_path / "map.png"
     path = str(DATA / "BrowserBenchmark.txt")
@@ -44,6 +53,7 @@ def test_stability_csv_and_plot_for_a_file(tmp_path, capsys):
         (["stability", "--bike", "nosuchbike"], "--bike must be benchmark or riderless or an existing file"),
         (["stability", "--speeds", "0:10"], "--speeds must be start:stop:count such as 0:10:201, got '0:10'"),
         (["stability", "--speeds", "0:10:1"], "--speeds must have a count of at least 2"),
+        (["stability", "--arms", "1,-2,0"], "--arms: PassiveArms: damping must be >= 0"),
         (["stability", "--bike", str(DATA / "TmsBenchmark.txt")], "rR, rF, mR, mF must be > 0"),
         (["stability", "--bike", str(DATA / "JasonBrowserBenchmark.txt")], "missing benchmark parameter"),
         (["turns", "--roll", "1.6"], "--roll must lie within +-1.5708 rad (+-90deg), got '1.6'"),

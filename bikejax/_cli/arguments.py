@@ -14,7 +14,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._parameters.arms import LITERATURE_ARMS, PassiveArms
 from .._parameters.benchmark import Benchmark, benchmark, riderless
+from .._parameters.composed import Bicycle
 from .._parameters.io import load
 
 __all__ = [
@@ -59,6 +61,33 @@ def bike_from_argument(text: str) -> Benchmark:
 
 def add_bike_argument(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bike", default="benchmark", help="benchmark, riderless or PATH (default: benchmark)")
+
+
+def add_arms_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--arms",
+        metavar="K,C,I",
+        help="passive arms on the handlebar: stiffness N m/rad, damping N m s/rad, inertia kg m^2 (e.g. 5,0.9,0), "
+        f"or a measured set: {', '.join(LITERATURE_ARMS)}",
+    )
+
+
+def with_arms(bike: Benchmark, text: str | None) -> Benchmark | Bicycle:
+    """`bike`, or with `--arms` a `Bicycle` of it with `PassiveArms`."""
+    if text is None:
+        return bike
+    if text in LITERATURE_ARMS:
+        return Bicycle(bike, arms=PassiveArms.literature(text))
+    try:
+        k, c, inertia = (float(x) for x in text.split(","))
+    except ValueError:
+        raise CommandError(
+            f"--arms must be K,C,I (three numbers) or one of {', '.join(LITERATURE_ARMS)}, got {text!r}"
+        ) from None
+    try:
+        return Bicycle(bike, arms=PassiveArms(stiffness=k, damping=c, inertia=inertia))
+    except ValueError as error:
+        raise CommandError(f"--arms: {error}") from error
 
 
 class Grid(NamedTuple):

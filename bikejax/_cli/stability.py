@@ -12,7 +12,17 @@ import numpy as np
 
 from .._linear.stability import critical_speeds, eigenvalues
 from .._parameters.benchmark import Benchmark
-from .arguments import CommandError, Grid, add_bike_argument, bike_from_argument, json_number, speed_grid
+from .._parameters.composed import Bicycle, get_parameter, parameter_names
+from .arguments import (
+    CommandError,
+    Grid,
+    add_arms_argument,
+    add_bike_argument,
+    bike_from_argument,
+    json_number,
+    speed_grid,
+    with_arms,
+)
 from .experiment import add_all_bikes_argument, all_bikes_command
 from .output import add_outputs, save_plot, write_output
 
@@ -31,6 +41,7 @@ def add_parser(commands: Any) -> None:
         "polynomial) and write its eigenvalues against speed, columns by mode (weave, weave, capsize, castor).",
     )
     add_bike_argument(parser)
+    add_arms_argument(parser)
     parser.add_argument(
         "--speeds",
         default="0:10:201",
@@ -48,7 +59,7 @@ def add_parser(commands: Any) -> None:
     parser.set_defaults(run=run)
 
 
-def grid_eigenvalues(bike: Benchmark, grid: Grid) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+def grid_eigenvalues(bike: Benchmark | Bicycle, grid: Grid) -> Iterator[tuple[np.ndarray, np.ndarray]]:
     """(speeds, eigenvalues) chunk by chunk: one compiled shape, memory bounded by SPEED_CHUNK."""
     size = min(grid.count, SPEED_CHUNK)
     for speeds in grid.chunks(size):
@@ -64,7 +75,7 @@ def run(args: argparse.Namespace) -> None:
     if args.all_bikes:
         all_bikes_command(args)
         return
-    bike = bike_from_argument(args.bike)
+    bike = with_arms(bike_from_argument(args.bike), args.arms)
     grid = speed_grid(args.speeds)
     if (args.json or args.plot) and grid.count > MAX_HELD_SPEEDS:
         raise CommandError(
@@ -74,6 +85,8 @@ def run(args: argparse.Namespace) -> None:
     args.size = f"eigenvalues at {grid.count} speeds (--speeds)"
     weave, capsize = (float(x) for x in critical_speeds(bike))
     print(f"bicycle        {args.bike}")
+    if args.arms is not None:
+        print(f"arms           {args.arms} (stiffness N m/rad, damping N m s/rad, inertia kg m^2)")
     print(
         f"weave speed    {weave:.12g} m/s"
         if np.isfinite(weave)
@@ -91,7 +104,7 @@ def run(args: argparse.Namespace) -> None:
         speeds, eigs = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
         payload = {
             "bike": args.bike,
-            "parameters": {k: float(v) for k, v in bike.to_dict().items()},
+            "parameters": {k: float(get_parameter(bike, k)) for k in parameter_names(bike)},
             "critical_speeds": {"weave": json_number(weave), "capsize": json_number(capsize)},
             "modes": columns,
             "speeds": speeds.tolist(),

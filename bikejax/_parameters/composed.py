@@ -25,10 +25,21 @@ from typing import Any
 import jax
 
 from .benchmark import Benchmark
-from .multibody import Multibody
+from .multibody import Multibody, as_benchmark
 from .validity import InvalidParameterError
 
-__all__ = ["SLOTS", "Bicycle", "as_bicycle", "base_of", "parameter_names", "parts_of", "with_parameter"]
+__all__ = [
+    "SLOTS",
+    "Bicycle",
+    "as_bicycle",
+    "as_linear",
+    "base_of",
+    "get_parameter",
+    "parameter_names",
+    "parameter_range",
+    "parts_of",
+    "with_parameter",
+]
 
 SLOTS: tuple[str, ...] = ("rider", "arms", "wheels", "tyres", "controller")
 """The part slots of a `Bicycle`, in the order the models apply them."""
@@ -165,3 +176,23 @@ def with_parameter(model: Benchmark | Multibody | Bicycle, name: str, value: Any
     leaves = [value if n == field else getattr(part, n) for n in part.names()]
     changed = jax.tree.unflatten(jax.tree.structure(part), leaves)
     return model.replace(**{slot: changed})
+
+
+def get_parameter(model: Benchmark | Multibody | Bicycle, name: str) -> Any:
+    """The value of the parameter `name` of a model (`parameter_names`)."""
+    bike = as_bicycle(model)
+    slot, field = _split_name(bike, name, "get_parameter")
+    return getattr(bike.base if slot is None else getattr(bike, slot), field)
+
+
+def parameter_range(model: Benchmark | Multibody | Bicycle, name: str) -> tuple[float, float]:
+    """The interval the parameter `name` may take on its own (its owner's `validity.range`)."""
+    bike = as_bicycle(model)
+    slot, field = _split_name(bike, name, "parameter_range")
+    return (bike.base if slot is None else getattr(bike, slot)).validity.range(field)
+
+
+def as_linear(model: Any) -> Any:
+    """A model as the linear models take it cheapest: a bare base as a `Benchmark`
+    (`as_benchmark`), a `Bicycle` as it is (`linear_system` converts its base)."""
+    return model if isinstance(model, Bicycle) else as_benchmark(model)

@@ -15,10 +15,10 @@ from jaxtyping import Array, ArrayLike
 
 from .._core.precision import as_float64
 from .._linear.stability import critical_speeds
-from .._parameters.multibody import as_benchmark
+from .._parameters.composed import as_linear
 from ..pappalardo2021 import KAPPA, TABLE7, TABLE7_CLASSES, classify
 from .runner import run_variants
-from .variants import Bike, base_row, check_names, unchecked
+from .variants import Bike, Kind, base_row, check_names, kind_of, unchecked
 
 
 @jax.tree_util.register_dataclass
@@ -108,12 +108,12 @@ def influence_index(
     if bad.size:
         shown = ", ".join(f"{x:g}" for x in bad[:5]) + (", ..." if bad.size > 5 else "")
         raise ValueError(f"kappa: scale factors must be finite and > 0, got {shown}")
-    columns = check_names(type(mb), names)
+    columns = check_names(kind_of(mb), names)
     base = base_row(mb)
     rows = np.tile(base, (len(names), kappa.size, 1))
     rows[np.arange(len(names)), :, columns] = base[columns][:, None] * kappa[None, :]
     out = run_variants(
-        type(mb), rows.reshape(-1, base.size), None, sharding, chunk_size, progress, caller="influence_index"
+        kind_of(mb), rows.reshape(-1, base.size), None, sharding, chunk_size, progress, caller="influence_index"
     )
     shaped = {k: v.reshape(len(names), kappa.size) for k, v in out.items()}
     width = band_width(shaped["weave"], shaped["capsize"], shaped["valid"], shaped["stable"])
@@ -172,13 +172,13 @@ class Elasticities:
         ]
 
 
-def _width(kind: type, row: Array) -> Array:
-    weave, capsize = critical_speeds(as_benchmark(unchecked(kind, list(row))))
+def _width(kind: Kind, row: Array) -> Array:
+    weave, capsize = critical_speeds(as_linear(unchecked(kind, list(row))))
     return capsize - weave
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _width_and_gradient(kind: type, row: Array) -> tuple[Array, Array]:
+def _width_and_gradient(kind: Kind, row: Array) -> tuple[Array, Array]:
     return jax.value_and_grad(lambda r: _width(kind, r))(row)
 
 
@@ -193,8 +193,8 @@ def elasticities(bike: Bike) -> Elasticities:
     NaN if the base bicycle has no self-stable band.
     """
     row = base_row(as_float64(bike, "elasticities: bike"))
-    width, gradient = (np.asarray(x) for x in _width_and_gradient(type(bike), jnp.asarray(row)))
-    keep = [i for i, n in enumerate(type(bike).names()) if n != "g"]
+    width, gradient = (np.asarray(x) for x in _width_and_gradient(kind_of(bike), jnp.asarray(row)))
+    keep = [i for i, n in enumerate(kind_of(bike).names()) if n != "g"]
     elasticity = gradient[keep] * row[keep] / width
-    names = tuple(type(bike).names()[i] for i in keep)
+    names = tuple(kind_of(bike).names()[i] for i in keep)
     return Elasticities(names, row[keep], gradient[keep], elasticity, width)

@@ -31,7 +31,8 @@ from jaxtyping import Array, ArrayLike, Float
 from .._handling.quality import peak_hqm, worst_peak_hqm
 from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
-from .._parameters.multibody import Multibody, as_benchmark
+from .._parameters.composed import Bicycle, as_linear
+from .._parameters.multibody import Multibody
 from .._turns.region import turn_region
 
 __all__ = [
@@ -48,7 +49,7 @@ __all__ = [
     "weave_speed_error",
 ]
 
-Bike = Benchmark | Multibody
+Bike = Benchmark | Multibody | Bicycle
 Scalar = Float[Array, ""]
 
 
@@ -69,7 +70,7 @@ def weave_speed(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
     Where the weave never turns stable (NaN from `critical_speeds`) this returns `v_max`
     with a zero gradient, so it is defined and finite everywhere.
     """
-    return _capped(critical_speeds(as_benchmark(bike)).weave, v_max)
+    return _capped(critical_speeds(as_linear(bike)).weave, v_max)
 
 
 def weave_speed_error(bike: Bike, target: ArrayLike = 3.0, *, v_max: ArrayLike = 10.0) -> Scalar:
@@ -86,7 +87,7 @@ def stability_margin(bike: Bike, *, v_max: ArrayLike = 10.0, n: int = 401) -> Sc
     grid minimum (resolution v_max / (n - 1)^2 / 2). Its gradient is the gradient at the
     minimizing grid speed (which itself is held fixed).
     """
-    bench = as_benchmark(bike)
+    bench = as_linear(bike)
     cell = v_max / (n - 1)
 
     def largest_real_part(speeds: Array) -> Array:
@@ -109,7 +110,7 @@ def band_width(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
     gradient is finite everywhere; the gradient (and the unit) changes at the edge. Maximize
     it: the negative piece pulls a bicycle without a band towards having one.
     """
-    bench = as_benchmark(bike)
+    bench = as_linear(bike)
     weave, capsize = critical_speeds(bench)
     has_band = jnp.isfinite(weave) & (weave < v_max)
     width = _capped(capsize, v_max) - jnp.where(has_band, weave, 0.0)
@@ -121,7 +122,7 @@ def band_width(bike: Bike, *, v_max: ArrayLike = 10.0) -> Scalar:
 def weave_damping(bike: Bike, speed: ArrayLike) -> Scalar:
     """Decay rate of the weave at `speed` [m/s]: -Re(lambda_weave) [1/s], positive when the
     weave is damped (column 0 of `eigenvalues`, see `bikejax.MODES`). Maximize it."""
-    return -jnp.real(eigenvalues(as_benchmark(bike), jnp.reshape(jnp.asarray(speed, jnp.float64), (1,)))[0, 0])
+    return -jnp.real(eigenvalues(as_linear(bike), jnp.reshape(jnp.asarray(speed, jnp.float64), (1,)))[0, 0])
 
 
 def roll_steer_gain(bike: Bike, speed: ArrayLike, frequency: ArrayLike = 0.0) -> Scalar:
@@ -132,7 +133,7 @@ def roll_steer_gain(bike: Bike, speed: ArrayLike, frequency: ArrayLike = 0.0) ->
     linear model, roll and steer torque both positive to the right. Infinite where det A = 0
     (a steady turn at the capsize speed for omega = 0, an undamped mode at omega).
     """
-    M, C1, K0, K2, g = linear_model(as_benchmark(bike))
+    M, C1, K0, K2, g = linear_model(as_linear(bike))
     v = jnp.asarray(speed, dtype=jnp.float64)
     s = 1j * jnp.asarray(frequency, dtype=jnp.float64)
     a = M * s**2 + v * C1 * s + g * K0 + v**2 * K2

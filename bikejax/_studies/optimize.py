@@ -25,6 +25,7 @@ from jaxtyping import Array
 from .._core.precision import as_float64
 from .._core.results import RESULTS
 from .._parameters.benchmark import Benchmark
+from .._parameters.composed import Bicycle, base_of, get_parameter, parameter_names, parameter_range
 from .._parameters.multibody import Multibody
 from .._parameters.parameter_set import InvalidParameterError
 from .objectives import Bike, Objective
@@ -89,7 +90,7 @@ def _initial_u(transform: _Transform, limits: np.ndarray) -> Array:
 
 
 def _scalar(bike: Bike, name: str) -> float:
-    value = np.asarray(getattr(bike, name), dtype=np.float64)
+    value = np.asarray(get_parameter(bike, name), dtype=np.float64)
     if value.shape != ():
         raise ValueError(f"optimize: needs a single bicycle, but {name} has shape {value.shape}")
     return float(value)
@@ -99,12 +100,12 @@ def _transform(
     bike: Bike, free: Sequence[str], bounds: Mapping[str, tuple[float, float]]
 ) -> tuple[_Transform, np.ndarray]:
     """(the transform, its limits: rows (lo, hi, x0) per free parameter)."""
-    kind = type(bike)
+    kind = type(base_of(bike))
     if isinstance(free, str) or not free:
         raise ValueError("optimize: free must be a non-empty sequence of parameter names")
     for name in free:
-        if name not in kind.names():
-            raise InvalidParameterError(f"optimize: unknown free parameter {name!r} of {kind.__name__}")
+        if name not in parameter_names(bike):
+            raise InvalidParameterError(f"optimize: unknown free parameter {name!r} of {type(bike).__name__}")
         if name in kind.validity.tied:
             raise InvalidParameterError(f"optimize: {name} puts a wheel mass centre at its axle and cannot be free")
     if len(set(free)) != len(free):
@@ -114,7 +115,7 @@ def _transform(
         raise ValueError(f"optimize: bounds given for {', '.join(extra)}, which are not free")
     limits = []
     for name in free:
-        p_lo, p_hi = physical_range(kind, name)
+        p_lo, p_hi = parameter_range(bike, name)
         b_lo, b_hi = (float(x) for x in bounds.get(name, (p_lo, p_hi)))
         value = _scalar(bike, name)
         if not b_lo < b_hi:
@@ -138,7 +139,15 @@ class _Assembly(NamedTuple):
 
     def __call__(self, bike: Bike, values: Mapping) -> Bike:
         """`bike` with `values` substituted and the constraints applied; concrete values are
-        validated by the constructor (InvalidParameterError), traced ones are not."""
+        validated by the constructor (InvalidParameterError), traced ones are not. A
+        `Bicycle`'s parts take their "slot.field" values by `replace`."""
+        if isinstance(bike, Bicycle):
+            changes: dict[str, Any] = {"base": self(bike.base, {k: v for k, v in values.items() if "." not in k})}
+            for slot, part in bike.parts().items():
+                fields = {k.partition(".")[2]: v for k, v in values.items() if k.partition(".")[0] == slot}
+                if fields:
+                    changes[slot] = part.replace(**fields)
+            return bike.replace(**changes)
         full = bike.to_dict() | dict(values)
         if "total_mass" in self.constraints:
             carrier = _CARRIER[self.kind]
@@ -148,8 +157,8 @@ class _Assembly(NamedTuple):
 
 
 def _assembly(bike: Bike, free: Sequence[str], constraints: Sequence[str]) -> _Assembly:
-    kind = type(bike)
-    for name in kind.names():
+    kind = type(base_of(bike))
+    for name in parameter_names(bike):
         _scalar(bike, name)  # a single bicycle: raises naming a batched parameter
     unknown = sorted(set(constraints) - set(CONSTRAINTS))
     if unknown:
@@ -211,11 +220,13 @@ def optimize(
 
     **Arguments:**
 
-    - `bike`: a single `Benchmark` or `Multibody`; the other parameters stay fixed.
+    - `bike`: a single `Benchmark`, `Multibody` or `Bicycle`; the other parameters stay
+      fixed.
     - `objective`: a differentiable function of a bicycle of that type returning a scalar
       (the objectives of this module, or your own).
     - `free`: names of the parameters to change, e.g. `["c", "IFyy"]` (trail via `c` or
-      `lam` in a Benchmark; via `H_f` or `epsilon` in a Multibody).
+      `lam` in a Benchmark; via `H_f` or `epsilon` in a Multibody), and a `Bicycle`'s
+      parts' as "slot.field", e.g. "arms.stiffness" (`bikejax.parameter_names`).
     - `bounds`: `{name: (lo, hi)}`, inside `physical_range`; unbounded sides default to
       it (e.g. masses (0, inf)). The initial value must lie strictly inside.
     - `constraints`: names from `CONSTRAINTS`, e.g. `("total_mass",)`. The wheelbase is a
@@ -237,8 +248,8 @@ def optimize(
     """
     if not callable(objective):
         raise TypeError(f"optimize: objective must be callable, got {type(objective).__name__}")
-    if not isinstance(bike, (Benchmark, Multibody)):
-        raise TypeError(f"optimize: expected a Benchmark or Multibody, got {type(bike).__name__}")
+    if not isinstance(bike, (Benchmark, Multibody, Bicycle)):
+        raise TypeError(f"optimize: expected a Benchmark, Multibody or Bicycle, got {type(bike).__name__}")
     if steps < 0:
         raise ValueError(f"optimize: steps must be >= 0, got {steps}")
     bike = as_float64(bike, "optimize: bike")

@@ -13,14 +13,14 @@ from jaxtyping import Array, ArrayLike
 
 from .._core.batching import map_chunks
 from .._linear.stability import critical_speeds, eigenvalues
-from .._parameters.multibody import as_benchmark
-from .variants import is_valid, unchecked
+from .._parameters.composed import as_linear
+from .variants import Kind, is_valid, unchecked
 
 
-def evaluate_variant(kind: type, row: Array, speeds: Array | None) -> dict[str, Array]:
+def evaluate_variant(kind: Kind, row: Array, speeds: Array | None) -> dict[str, Array]:
     """Critical speeds (and eigenvalues at `speeds`) of one variant, with its flags."""
     bike = unchecked(kind, list(row))
-    bench = as_benchmark(bike)
+    bench = as_linear(bike)
     valid = is_valid(bike)
     weave, capsize = critical_speeds(bench)
     # no capsize speed above the weave speed: the band is open (capsize = inf) if the
@@ -42,12 +42,12 @@ def evaluate_variant(kind: type, row: Array, speeds: Array | None) -> dict[str, 
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def evaluate_rows(kind: type, rows: Array, speeds: Array | None) -> dict[str, Array]:
+def evaluate_rows(kind: Kind, rows: Array, speeds: Array | None) -> dict[str, Array]:
     return jax.vmap(lambda row: evaluate_variant(kind, row, speeds))(rows)
 
 
 def run_variants(
-    kind: type,
+    kind: Kind,
     rows: np.ndarray,
     speeds: ArrayLike | None,
     sharding: Sharding | Mesh | None,

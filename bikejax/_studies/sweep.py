@@ -15,7 +15,7 @@ from jaxtyping import ArrayLike
 
 from .._core.precision import as_float64
 from .runner import run_variants
-from .variants import Bike, variant_rows
+from .variants import Bike, kind_of, variant_rows
 
 
 @jax.tree_util.register_dataclass
@@ -65,12 +65,13 @@ def sweep(
     `sweep(mb, "R_f", np.linspace(0.3, 0.45, 31))` varies one parameter;
     `sweep(mb, {"R_f": r, "m_2": m})` varies several together, variant i taking r[i] and
     m[i] (random samples, or a Cartesian product from `grid`). Names are the fields of the
-    bicycle's class (`Multibody` or `Benchmark`); see the module docstring for the
+    bicycle's class (`Multibody` or `Benchmark`), and for a `Bicycle` its parts' as
+    "slot.field" (`sweep(bike, "arms.stiffness", k)`, `bikejax.parameter_names`); see the module docstring for the
     Multibody conventions and the validity flags.
 
     **Arguments:**
 
-    - `bike`: the base bicycle (a single `Multibody` or `Benchmark`).
+    - `bike`: the base bicycle (a single `Multibody`, `Benchmark` or `Bicycle`).
     - `name`, `values`: a field name and its values, or a mapping {name: values}.
     - `speeds`: optional speed grid [m/s]; eigenvalues at every speed are returned too.
     - `sharding`: a `jax.sharding.Sharding` (e.g. `batch_sharding()`) or a `Mesh` whose first
@@ -88,6 +89,6 @@ def sweep(
     rows, swept = variant_rows(bike, changes)  # type: ignore[arg-type]
     if rows.shape[0] == 0:
         raise ValueError(f"sweep: nothing to evaluate, no values given for {', '.join(swept)}")
-    out = run_variants(type(bike), rows, speeds, sharding, chunk_size, progress)
+    out = run_variants(kind_of(bike), rows, speeds, sharding, chunk_size, progress)
     grid_speeds = None if speeds is None else np.atleast_1d(np.asarray(speeds, dtype=np.float64))
     return Sweep(swept, out["weave"], out["capsize"], out["valid"], out["stable"], grid_speeds, out.get("eigenvalues"))

@@ -114,3 +114,13 @@ def test_the_nonlinear_arms_agree_with_the_linear_model_conserve_energy_and_hold
     turn = bikejax.steady_turn(damped, 0.1, 0.03)
     held = bikejax.simulate(damped, None, 0.5, turn=turn, saveat=3)
     np.testing.assert_allclose(held.steer, 0.03, atol=1e-9)
+
+
+def test_a_parts_parameters_are_free_for_sweeps_and_optimize():
+    bike = arms(c=0.9)
+    swept = bikejax.sweep(bike, "arms.stiffness", np.array([0.0, 2.0]))
+    np.testing.assert_allclose(swept.capsize[1], bikejax.critical_speeds(arms(2.0, 0.9)).capsize, rtol=1e-13)
+    with pytest.raises(ValueError, match="unknown Bicycle on a Benchmark parameter"):
+        bikejax.sweep(bike, "arms.mass", np.array([1.0]))
+    result = bikejax.optimize(bike, bikejax.band_width, ["arms.damping"], bounds={"arms.damping": (0.1, 2.0)}, steps=1)
+    assert result.bike.arms.damping != 0.9 and result.history.objective[1] < result.history.objective[0]
