@@ -17,9 +17,11 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Complex, Float
 
-from .._core.batching import broadcast_vmap
-from .._parameters.composed import Bicycle, with_parameter
-from .system import linear_system, state_space
+from .._core.batching import broadcast_vmap, tree_batch_shape
+from .._core.checks import real_array
+from .._core.precision import as_float64
+from .._parameters.composed import Bicycle, get_parameter, with_parameter
+from .system import Model, linear_system, state_space
 
 __all__ = [
     "SPEED_GRID",
@@ -205,10 +207,12 @@ def composed_eigenvalues(
 # --- where the stable range closes ---------------------------------------------------------
 
 
-def closing_value(bike: Bicycle, name: str, values: ArrayLike, grid: ArrayLike | None = None) -> Float[Array, ""]:
-    """The value of parameter `name` (e.g. "arms.stiffness") at which the self-stable speed
-    range closes, searched along the increasing `values` (NaN where it does not close on
-    them); exact and differentiable.
+def closing_value(bike: Model, name: str, values: ArrayLike, grid: ArrayLike | None = None) -> Float[Array, ""]:
+    """The value of parameter `name` (e.g. "arms.stiffness", `parameter_names`) of a single
+    bicycle at which its self-stable speed range closes, searched along `values` (at least
+    two, increasing, concrete); NaN where it does not close between two of them. Exact and
+    differentiable with respect to the bicycle's other parameters; `grid`: the speeds
+    [m/s] of `stable_range`.
 
     The range is found at every value (`stable_range`); where it closes between two values,
     the closing point (v, p) solves a_0 or H_{N-1} = 0 at both ends at once (the two
@@ -216,8 +220,16 @@ def closing_value(bike: Bicycle, name: str, values: ArrayLike, grid: ArrayLike |
     ends. The last Newton step carries the derivative (implicit function theorem), so
     `jax.grad` of the result with respect to the other parameters is exact.
     """
+    caller = "closing_value"
+    bike = as_float64(bike, f"{caller}: bike")
+    get_parameter(bike, name)  # an unknown name raises, naming the model's parameters
+    if tree_batch_shape(bike):
+        raise ValueError(f"{caller}: bike must be a single bicycle, got a batch of shape {tree_batch_shape(bike)}")
+    checked = np.asarray(real_array(caller, "values", values))
+    if checked.ndim != 1 or checked.size < 2 or not np.all(np.diff(checked) > 0):
+        raise ValueError(f"{caller}: values must be a 1-D array of at least 2 increasing values, got {values!r:.60}")
     speeds = jnp.asarray(SPEED_GRID if grid is None else grid, jnp.float64)
-    p = jnp.asarray(values, jnp.float64)
+    p = jnp.asarray(checked, jnp.float64)
     ranges = jax.vmap(lambda x: _stable_range_one(with_parameter(bike, name, x), speeds))(p)
     width = ranges.capsize - ranges.weave
     open_ = jnp.isfinite(width) & (width > 0)

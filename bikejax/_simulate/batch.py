@@ -23,8 +23,10 @@ from .._core.checks import fixed_steps, real_array
 from .._core.precision import as_float64, require_float64
 from .._core.results import RESULTS
 from .._core.trajectory import Trajectory
+from .._multibody.composed import nonlinear_base
 from .._parameters.benchmark import Benchmark
-from .._parameters.multibody import Multibody, as_multibody
+from .._parameters.composed import Bicycle, parameter_names
+from .._parameters.multibody import Multibody
 from .deprecated import OLD_KEYWORDS, solver_from_keywords
 from .integrate import CPU_COMPILER_OPTIONS, simulate
 from .solvers import DOP853, RK4, AdaptiveSolver, Solver
@@ -81,7 +83,7 @@ def _valid(name: str, array: np.ndarray, fall_angle: np.ndarray) -> np.ndarray:
 
 
 def simulate_batch(
-    mb: Multibody | Benchmark,
+    mb: Multibody | Benchmark | Bicycle,
     speed: Any,
     t_final: Any,
     *,
@@ -117,7 +119,11 @@ def simulate_batch(
         raise ValueError(f"{CALLER}: solver must be bikejax.DOP853(...), bikejax.Tsit5(...) or bikejax.RK4(...)")
     if kwargs.get("throw"):
         raise ValueError(f"{CALLER}: throw=True is not supported; check the statuses")
-    mb = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), as_float64(as_multibody(mb), f"{CALLER}: mb"))
+    model = as_float64(mb, f"{CALLER}: mb")
+    base = nonlinear_base(CALLER, model)
+    model = model.replace(base=base) if isinstance(model, Bicycle) else base
+    mb = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), model)
+    names = parameter_names(mb)
     numbers = {"speed": speed, "t_final": t_final}
     numbers |= {k: kwargs.pop(k) for k in BATCHED if k in kwargs and not callable(kwargs[k]) and kwargs[k] is not None}
     if isinstance(solver, RK4):
@@ -139,7 +145,7 @@ def simulate_batch(
         leaves = dict(zip(solver.leaf_fields, solver.tree_flatten()[0]))
     arrays = {k: np.asarray(real_array(CALLER, k, v, check_values=False)) for k, v in (numbers | leaves).items()}
     sizes = {k: v.shape[0] for k, v in arrays.items() if v.ndim}
-    sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(mb.names(), jax.tree.leaves(mb)) if np.ndim(v)}
+    sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(names, jax.tree.leaves(mb)) if np.ndim(v)}
     if any(v.ndim > 1 for v in arrays.values()) or any(np.ndim(v) > 1 for v in jax.tree.leaves(mb)):
         raise ValueError(f"{CALLER}: batched arguments must be 1-d, one value per run")
     if len(set(sizes.values())) > 1:
@@ -149,7 +155,7 @@ def simulate_batch(
     fall_angle = arrays.get("fall_angle", np.asarray(math.pi / 3))
     for name, array in arrays.items():
         valid &= _valid(name, array, fall_angle)
-    for name, leaf in zip(mb.names(), jax.tree.leaves(mb)):
+    for name, leaf in zip(names, jax.tree.leaves(mb)):
         valid &= _valid(f"mb.{name}", leaf, fall_angle)
     if n and not valid.any():
         raise ValueError(f"{CALLER}: no member has valid arguments (each number must be finite and in range)")
