@@ -137,6 +137,8 @@ PUBLIC = {
     "enable_compilation_cache",
     # a bicycle composed of parts, and the linear model of any composition
     "Bicycle", "LinearSystem", "SLOTS", "linear_system", "state_space",
+    # the rider's passive arms; a part's parameters by name; where the stable range closes
+    "LITERATURE_ARMS", "PassiveArms", "closing_value", "parameter_names",
 }  # fmt: skip
 
 

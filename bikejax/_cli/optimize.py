@@ -10,6 +10,7 @@ import numpy as np
 
 from .._core.results import RESULTS
 from .._linear.stability import critical_speeds
+from .._parameters.composed import Bicycle
 from .._parameters.multibody import as_benchmark
 from .._studies.objectives import OBJECTIVES
 from .._studies.optimize import CONSTRAINTS
@@ -115,4 +116,6 @@ def run(args: argparse.Namespace) -> None:
         weave, capsize = (float(x) for x in critical_speeds(b))
         print(f"{label:<6}     weave {weave:.6g} m/s, capsize {capsize:.6g} m/s")
     description = f"bikejax optimize --objective {args.objective} --free {args.free}"
-    write_output(args, "output", lambda path: save(as_benchmark(result.bike), path, description=description))
+    optimized = result.bike
+    assert not isinstance(optimized, Bicycle)  # the command optimizes a bare bicycle
+    write_output(args, "output", lambda path: save(as_benchmark(optimized), path, description=description))

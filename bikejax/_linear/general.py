@@ -18,7 +18,7 @@ import numpy as np
 from jaxtyping import Array, ArrayLike, Complex, Float
 
 from .._core.batching import broadcast_vmap, tree_batch_shape
-from .._core.checks import real_array
+from .._core.checks import is_traced, real_array
 from .._core.precision import as_float64
 from .._parameters.composed import Bicycle, get_parameter, with_parameter
 from .system import Model, linear_system, state_space
@@ -225,11 +225,10 @@ def closing_value(bike: Model, name: str, values: ArrayLike, grid: ArrayLike | N
     get_parameter(bike, name)  # an unknown name raises, naming the model's parameters
     if tree_batch_shape(bike):
         raise ValueError(f"{caller}: bike must be a single bicycle, got a batch of shape {tree_batch_shape(bike)}")
-    checked = np.asarray(real_array(caller, "values", values))
-    if checked.ndim != 1 or checked.size < 2 or not np.all(np.diff(checked) > 0):
+    p = real_array(caller, "values", values)
+    if p.ndim != 1 or p.size < 2 or (not is_traced(p) and not np.all(np.diff(np.asarray(p)) > 0)):
         raise ValueError(f"{caller}: values must be a 1-D array of at least 2 increasing values, got {values!r:.60}")
     speeds = jnp.asarray(SPEED_GRID if grid is None else grid, jnp.float64)
-    p = jnp.asarray(checked, jnp.float64)
     ranges = jax.vmap(lambda x: _stable_range_one(with_parameter(bike, name, x), speeds))(p)
     width = ranges.capsize - ranges.weave
     open_ = jnp.isfinite(width) & (width > 0)

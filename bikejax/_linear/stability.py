@@ -150,8 +150,8 @@ def characteristic_polynomial(bike: LinearInput, speeds: ArrayLike) -> Float[Arr
     bare, composed = _split(bike)
     if composed is not None:
         return composed_characteristic_polynomial(composed, jnp.atleast_1d(jnp.asarray(speeds, jnp.float64)))
-    bike = bare
-    c = _speed_polynomials(bike)
+    assert bare is not None
+    c = _speed_polynomials(bare)
     v = jnp.asarray(speeds, dtype=jnp.float64)
     c = jax.tree.map(lambda x: x[..., None], c)  # broadcast bicycles against speeds
     w = v * v
@@ -170,8 +170,8 @@ def state_matrix(bike: LinearInput, speed: ArrayLike) -> Float[Array, "*batch 4 
     bare, composed = _split(bike)
     if composed is not None:
         return state_space(composed, speed)[0]
-    bike = bare
-    M, C1, K0, K2, g = linear_model(bike)
+    assert bare is not None
+    M, C1, K0, K2, g = linear_model(bare)
     v = jnp.asarray(speed, dtype=jnp.float64)
     K = g[..., None, None] * K0 + (v * v)[..., None, None] * K2
     C = v[..., None, None] * C1

@@ -66,6 +66,8 @@ def composed_rig(model: Any) -> reduced.Rig:
     """The `reduced.Rig` of a model whose base is a `Multibody`, with the parts' steer
     inertia."""
     base = model.base if isinstance(model, Bicycle) else model
+    if not isinstance(base, Multibody):
+        raise TypeError(f"composed_rig: the base must be a Multibody (nonlinear_base), got {type(base).__name__}")
     r = reduced.rig(base)
     terms = steer_terms(model)
     return r if terms is None else r._replace(steer_inertia=terms.inertia)

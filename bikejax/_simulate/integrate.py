@@ -74,7 +74,7 @@ class _Static(NamedTuple):
 def _setup(model, roll, steer, roll_rate, steer_rate, spin_rate, torques, static: _Static):
     """The run's data, derived from the bicycle (a `Multibody`, or a `Bicycle` on one) once:
     the rig, the drive, the initial state and (with the diagnostics) the bodies."""
-    mb = base_of(model)
+    mb: Multibody = base_of(model)  # type: ignore[assignment]  # simulate gives its base as a Multibody
     r = composed_rig(model)
     arms = steer_terms(model)
     drive = Drive(r, spin_rate, torques, static.mode, static.roll_torque, static.steer_torque, arms)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from typing import Protocol
+from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
@@ -56,7 +56,7 @@ Scalar = Float[Array, ""]
 class Objective(Protocol):
     """A differentiable function of a bicycle returning a scalar (float64)."""
 
-    def __call__(self, bike: Bike, /) -> Scalar: ...
+    def __call__(self, bike: Any, /) -> Scalar: ...
 
 
 def _capped(speed: Array, v_max: ArrayLike) -> Array:

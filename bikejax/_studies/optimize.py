@@ -42,7 +42,7 @@ CONSTRAINTS: dict[str, str] = {
 """Equality constraints `optimize` accepts, each enforced exactly by elimination."""
 
 
-def physical_range(kind: type[Bike], name: str) -> tuple[float, float]:
+def physical_range(kind: type[Benchmark] | type[Multibody], name: str) -> tuple[float, float]:
     """The open interval of values of parameter `name` of `kind` (Benchmark or Multibody)
     that its validity rules allow on its own (`kind.validity.range`: masses, radii,
     diagonal inertias > 0; lam and epsilon in (-pi/2, pi/2)); (-inf, inf) for the others.
@@ -134,7 +134,7 @@ def _transform(
 class _Assembly(NamedTuple):
     """How free values become a whole bicycle (static: kind and constraints)."""
 
-    kind: type[Bike]
+    kind: type[Benchmark] | type[Multibody]
     constraints: tuple[str, ...]
 
     def __call__(self, bike: Bike, values: Mapping) -> Bike:

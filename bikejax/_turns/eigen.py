@@ -31,9 +31,10 @@ from jaxtyping import Array, Complex
 from .._core.checks import Mode, check_mode, is_traced, real_array
 from .._linear.stability import quartic_mode_roots
 from .._multibody import reduced as reduced
+from .._multibody.composed import SteerTerms
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
-from .steady import SteadyTurn, balance, bicycle_argument, check_broadcast, turn_batch
+from .steady import SteadyTurn, arms_argument, balance, check_broadcast, turn_batch
 
 __all__ = ["turn_eigenvalues"]
 
@@ -42,10 +43,13 @@ _STATES["coast"] = (*_STATES["driven"], reduced.REAR_SPIN_RATE)
 BALANCE_TOLERANCE = 1e-6  # relative residual of the turn's balance (and [rad] of its pitch) on the bicycle given
 
 
-def state_jacobian(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode) -> Array:
+def state_jacobian(
+    r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode, arms: SteerTerms | None = None
+) -> Array:
     """J = dz'/dz (4x4 driven, 5x5 coasting) at the steady turn with these angles, pitch
     [rad] (a converged root of the front contact condition), spin rate [rad/s] and steer
-    torque [N m]."""
+    torque [N m] (with `arms`, the parts' steer terms, the rider's: the parts' torque
+    `-k steer - c steer_rate` is added)."""
     zero = jnp.zeros_like(roll)
 
     def field(z):
@@ -53,7 +57,8 @@ def state_jacobian(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode)
         turned, _ = reduced.solve_pitch(r, lean, steer_, pitch, 1)  # the pitch's implicit tangent
         rates = (z[2], z[3], z[4]) if mode == "coast" else (z[2], z[3])
         y = (zero, zero, zero, lean, steer_, turned, zero, zero, *rates)
-        return reduced.derivative(r, y, spin, (zero, torque), mode)[jnp.array(_STATES[mode])]
+        held = torque if arms is None else torque + arms.torque(steer_, z[3])
+        return reduced.derivative(r, y, spin, (zero, held), mode)[jnp.array(_STATES[mode])]
 
     z = jnp.stack([roll, steer, zero, zero, spin][: len(_STATES[mode])])
     return jax.jacfwd(field)(z)
@@ -70,19 +75,25 @@ def characteristic(jacobian: Array) -> Array:
     return jnp.stack(coefficients)
 
 
-def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *, mode: Mode) -> tuple[Array, Array]:
+def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *arms: Array, mode: Mode) -> tuple[Array, Array]:
     """(the four eigenvalues, whether the turn balances this bicycle): NaN where the turn is
     not finite or does not balance (`BALANCE_TOLERANCE`: the roll and steer accelerations
-    relative to their terms, and the pitch against the front contact condition)."""
+    relative to their terms, and the pitch against the front contact condition). `arms`:
+    the parts' (inertia, stiffness, damping) about the steer axis, or nothing."""
+    terms = SteerTerms(*arms) if arms else None
+    if terms is not None:
+        r = r._replace(steer_inertia=terms.inertia)
     ok = jnp.isfinite(roll + steer + pitch + spin + torque)
     safe = [jnp.where(ok, x, value) for x, value in ((roll, 0.1), (steer, 0.1), (pitch, 0.0), (spin, 1.0))]
     torque = jnp.where(ok, torque, 0.0)
     bal = balance(r, safe[0], safe[1])
     s2 = safe[3] * safe[3]
-    residual = jnp.abs(bal.a0 + s2 * bal.a1 + torque * bal.b)
-    scale = jnp.abs(bal.a0) + s2 * jnp.abs(bal.a1) + jnp.abs(torque * bal.b) + 1.0
+    applied = torque if terms is None else torque + terms.torque(safe[1], jnp.zeros_like(safe[1]))
+    residual = jnp.abs(bal.a0 + s2 * bal.a1 + applied * bal.b)
+    scale = jnp.abs(bal.a0) + s2 * jnp.abs(bal.a1) + jnp.abs(applied * bal.b) + 1.0
     balanced = jnp.all(residual <= BALANCE_TOLERANCE * scale) & (jnp.abs(safe[2] - bal.pitch) <= BALANCE_TOLERANCE)
-    values = quartic_mode_roots(characteristic(state_jacobian(r, safe[0], safe[1], safe[2], safe[3], torque, mode)))
+    jacobian = state_jacobian(r, safe[0], safe[1], safe[2], safe[3], torque, mode, terms)
+    values = quartic_mode_roots(characteristic(jacobian))
     return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
 
 
@@ -97,17 +108,19 @@ def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode =
     roll = steer = 0 equal `eigenvalues(bike, speed)`. Batched over the turn's and the
     bicycle's batch shapes by broadcasting; NaN where the turn does not exist or does not
     balance the bicycle given (a single such turn raises ValueError).
-    Differentiable with respect to the bicycle and the turn.
+    Differentiable with respect to the bicycle and the turn. A `Bicycle` with
+    `PassiveArms`: the turn's torque is the rider's (`steady_turn`), the arms' stiffness,
+    damping and inertia act on the perturbations.
     """
     caller = "turn_eigenvalues"
     mode = check_mode(caller, mode)
-    mb = bicycle_argument(caller, bike)
+    mb, arms = arms_argument(caller, bike)
     names = ("roll", "steer", "pitch", "spin_rate", "steer_torque")
     if not all(hasattr(turn, name) for name in names):
         raise TypeError(f"{caller}: turn must be a SteadyTurn, got {type(turn).__name__}")
     fields = {name: real_array(caller, f"turn.{name}", getattr(turn, name), check_values=False) for name in names}
     check_broadcast(caller, mb, **fields)
-    values, balanced = turn_batch(caller, _eigenvalues, mb, *fields.values(), mode=mode)
+    values, balanced = turn_batch(caller, _eigenvalues, mb, *fields.values(), *arms, mode=mode)
     if not is_traced(balanced) and jnp.ndim(balanced) == 0 and not bool(balanced):
         raise ValueError(f"{caller}: turn must be a steady turn of bike (it does not balance this bicycle)")
     return values

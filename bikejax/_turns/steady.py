@@ -309,7 +309,7 @@ def bicycle_argument(caller: str, bike: Any) -> Multibody:
     """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` without parts)
     as a `Multibody` with float64 array leaves (one type for every input: no recompilation
     for NumPy or Python numbers); ValueError naming the caller for anything else, and
-    NotImplementedError for a `Bicycle` with parts (`steer_stiffness` serves the turns that
+    NotImplementedError for a `Bicycle` with parts (`arms_argument` serves the turns that
     take them)."""
     if isinstance(bike, Bicycle):
         for part in bike.parts().values():
@@ -321,23 +321,23 @@ def bicycle_argument(caller: str, bike: Any) -> Multibody:
     return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), mb)
 
 
-def steer_stiffness(caller: str, bike: Any) -> tuple[Multibody, Array | None]:
-    """(the base as `bicycle_argument` gives it, the parts' steer stiffness [N m/rad] or
-    None). A steady turn has no steer rate and no acceleration, so of the parts' steer
-    terms (`bikejax/_multibody/composed.py`) only the stiffness acts: the turn of the base
-    at the same roll, steer and speed, with the rider's steer torque larger by
-    `stiffness * steer` than the base's."""
+def arms_argument(caller: str, bike: Any) -> tuple[Multibody, tuple[Array, ...]]:
+    """(the base as `bicycle_argument` gives it, the parts' (inertia, stiffness, damping)
+    about the steer axis as arrays of the bicycle's batch shape, or () without such parts)."""
     if not isinstance(bike, Bicycle):
-        return bicycle_argument(caller, bike), None
+        return bicycle_argument(caller, bike), ()
     nonlinear_base(caller, bike)
     terms = steer_terms(as_float64(bike, f"{caller}: bike"))
-    return bicycle_argument(caller, bike.base), None if terms is None else terms.stiffness
+    return bicycle_argument(caller, bike.base), () if terms is None else tuple(terms)
 
 
-def _with_arms(turn: SteadyTurn, stiffness: Array | None) -> SteadyTurn:
-    if stiffness is None:
+def _with_arms(turn: SteadyTurn, arms: tuple[Array, ...]) -> SteadyTurn:
+    """A steady turn has no steer rate and no acceleration, so of the parts' steer terms
+    (`arms_argument`) only the stiffness acts: the turn is the base's at the same roll,
+    steer and speed, with the rider's steer torque larger by `stiffness * steer`."""
+    if not arms:
         return turn
-    return turn._replace(steer_torque=turn.steer_torque + stiffness * turn.steer)
+    return turn._replace(steer_torque=turn.steer_torque + arms[1] * turn.steer)
 
 
 def angle_argument(caller: str, name: str, value: Any, *, below: float | None = None) -> Array:
@@ -404,11 +404,11 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
         (6.046, True)
     """
     caller = "steady_turn"
-    mb, stiffness = steer_stiffness(caller, bike)
+    mb, arms = arms_argument(caller, bike)
     roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
     steer = angle_argument(caller, "steer", steer)
     check_broadcast(caller, mb, roll=roll, steer=steer)
-    return _with_arms(turn_batch(caller, turn_from_angles, mb, roll, steer), stiffness)
+    return _with_arms(turn_batch(caller, turn_from_angles, mb, roll, steer), arms)
 
 
 def steady_turn_at_speed(bike: Benchmark | Multibody, speed: ArrayLike, roll: ArrayLike) -> SteadyTurn:
@@ -422,11 +422,11 @@ def steady_turn_at_speed(bike: Benchmark | Multibody, speed: ArrayLike, roll: Ar
     `steady_turn`; `exists` is False where the Newton iteration did not converge.
     """
     caller = "steady_turn_at_speed"
-    mb, stiffness = steer_stiffness(caller, bike)
+    mb, arms = arms_argument(caller, bike)
     speed = angle_argument(caller, "speed", speed)
     roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
     check_broadcast(caller, mb, speed=speed, roll=roll)
-    return _with_arms(turn_batch(caller, turn_at_speed, mb, speed, roll), stiffness)
+    return _with_arms(turn_batch(caller, turn_at_speed, mb, speed, roll), arms)
 
 
 def hands_free_turns(bike: Benchmark | Multibody, roll: ArrayLike) -> SteadyTurn:
