@@ -114,6 +114,11 @@ def test_the_nonlinear_arms_agree_with_the_linear_model_conserve_energy_and_hold
     turn = bikejax.steady_turn(damped, 0.1, 0.03)
     held = bikejax.simulate(damped, None, 0.5, turn=turn, saveat=3)
     np.testing.assert_allclose(held.steer, 0.03, atol=1e-9)
+    # linearized about straight running, the nonlinear model with arms has the linear model's eigenvalues
+    straight = bikejax.steady_turn_at_speed(damped, 4.0, 0.0)
+    np.testing.assert_allclose(
+        bikejax.turn_eigenvalues(damped, straight, mode="driven"), bikejax.eigenvalues(damped, 4.0)[0], atol=1e-9
+    )
 
 
 def test_a_parts_parameters_are_free_for_sweeps_and_optimize():
