@@ -51,6 +51,7 @@ from ._linear.stability import characteristic_polynomial as characteristic_polyn
 from ._linear.stability import critical_speeds as critical_speeds  # noqa: E402
 from ._linear.stability import eigenvalues as eigenvalues  # noqa: E402
 from ._linear.stability import linear_model as linear_model  # noqa: E402
+from ._linear.stability import mode_labels as mode_labels  # noqa: E402
 from ._linear.stability import state_matrix as state_matrix  # noqa: E402
 from ._linear.system import LinearSystem as LinearSystem  # noqa: E402
 from ._linear.system import linear_system as linear_system  # noqa: E402
@@ -223,6 +224,7 @@ __all__ = [
     "load",
     "measured_bicycles",
     "measured_speeds",
+    "mode_labels",
     "multibody_geometry",
     "named_objective",
     "optimize",

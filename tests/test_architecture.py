@@ -138,7 +138,7 @@ PUBLIC = {
     # a bicycle composed of parts, and the linear model of any composition
     "Bicycle", "LinearSystem", "SLOTS", "linear_system", "state_space",
     # the rider's passive arms; a part's parameters by name; where the stable range closes
-    "LITERATURE_ARMS", "PassiveArms", "closing_value", "parameter_names",
+    "LITERATURE_ARMS", "PassiveArms", "closing_value", "mode_labels", "parameter_names",
 }  # fmt: skip
 
 

@@ -16,7 +16,7 @@ from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody, to_benchmark
 from .canonical import Entries, canonical, canonical_entries
-from .general import composed_characteristic_polynomial, composed_eigenvalues, stable_range
+from .general import composed_characteristic_polynomial, composed_eigenvalues, composed_mode_labels, stable_range
 from .system import state_space
 
 __all__ = [
@@ -27,6 +27,7 @@ __all__ = [
     "critical_speeds",
     "eigenvalues",
     "linear_model",
+    "mode_labels",
     "state_matrix",
 ]
 
@@ -325,6 +326,16 @@ def eigenvalues(bike: LinearInput, speeds: ArrayLike) -> Complex[Array, "*batch 
     if composed is not None:
         return _composed_eigenvalues(composed, speeds)
     return _eigenvalues(bare, speeds)
+
+
+def mode_labels(bike: LinearInput) -> tuple[str, ...]:
+    """The mode held in each column of `eigenvalues(bike, ...)`: `MODES` for the Whipple
+    bicycle; for a `Bicycle` with parts, `MODES` and then the parts' modes (a part's
+    `modes` attribute, else its slot name, numbered)."""
+    composed = _split(bike)[1]
+    if composed is None:
+        return MODES
+    return composed_mode_labels(composed, state_space(composed, 0.0)[0].shape[-1])
 
 
 @jax.jit
