@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, ArrayLike, Complex, Float
 
+from .._core import small_linalg
 from .._core.batching import broadcast_vmap, tree_batch_shape
 from .._core.checks import is_traced, real_array
 from .._core.precision import as_float64
@@ -54,8 +55,24 @@ def _charpoly(A: Array) -> Array:
     return jnp.stack(coefficients)
 
 
-def _state_matrix(bike: Bicycle, speed: Array) -> Array:
-    return state_space(bike, speed)[0]
+def _state_matrices(bike: Bicycle) -> Callable[[Array], Array]:
+    """v -> A(v) of one bicycle. Without a part that changes the first-order form
+    (`state_space_terms`), M^-1 is found once (plain XLA, no LAPACK call per speed) and
+    A(v) is assembled from the second-order terms; else `state_space` at each speed."""
+    if any(hasattr(part, "state_space_terms") for part in bike.parts().values()):
+        return lambda v: state_space(bike, v)[0]
+    system = linear_system(bike)
+    n = system.coordinates
+    Minv = small_linalg.inverse(system.M)
+    stiffness, damping = Minv @ (system.K + system.g * system.K0), Minv @ system.C0
+    speed_stiffness, speed_damping = Minv @ system.K2, Minv @ system.C1
+    top = jnp.concatenate([jnp.zeros((n, n)), jnp.eye(n)], -1)
+
+    def at(v: Array) -> Array:
+        bottom = jnp.concatenate([-(stiffness + v * v * speed_stiffness), -(damping + v * speed_damping)], -1)
+        return jnp.concatenate([top, bottom], -2)
+
+    return at
 
 
 def composed_characteristic_polynomial(bike: Bicycle, speeds: Array) -> Float[Array, "*batch n N+1"]:
@@ -64,9 +81,26 @@ def composed_characteristic_polynomial(bike: Bicycle, speeds: Array) -> Float[Ar
 
     def one(b: Bicycle) -> Array:
         scale = jnp.linalg.det(linear_system(b).M)
-        return jax.vmap(lambda v: scale * _charpoly(_state_matrix(b, v)))(speeds)
+        family = _state_matrices(b)
+        return jax.vmap(lambda v: scale * _charpoly(family(v)))(speeds)
 
     return broadcast_vmap(one, bike)
+
+
+def _leading_minors(H: Array) -> list[Array]:
+    """det H[:k, :k] for k = 1 ... n: the running products of the pivots of Gaussian
+    elimination without row exchanges (plain XLA; a zero pivot, a lower minor exactly zero,
+    gives non-finite later minors, read as not stable)."""
+    n = H.shape[0]
+    minors, product = [], jnp.ones((), H.dtype)
+    for k in range(n):
+        pivot = H[k, k]
+        product = product * pivot
+        minors.append(product)
+        if k + 1 < n:
+            below = H[k + 1 :, k] / pivot
+            H = H.at[k + 1 :, k + 1 :].add(-below[:, None] * H[k, k + 1 :][None, :])
+    return minors
 
 
 def _hurwitz(a: Array) -> tuple[Array, Array]:
@@ -77,14 +111,14 @@ def _hurwitz(a: Array) -> tuple[Array, Array]:
     padded = jnp.concatenate([a, jnp.zeros(n + 1, a.dtype)])
     zero = jnp.zeros((), a.dtype)
     H = jnp.stack([jnp.stack([padded[2 * j - i + 1] if 2 * j >= i - 1 else zero for j in range(n)]) for i in range(n)])
-    minors = [jnp.linalg.det(H[:k, :k]) for k in range(1, n)] if n > 1 else [jnp.ones((), a.dtype)]
+    minors = _leading_minors(H)[: n - 1] if n > 1 else [jnp.ones((), a.dtype)]
     stable = jnp.all(a[1:] > 0) & jnp.all(jnp.stack(minors) > 0)
     return stable, jnp.stack([a[-1], minors[-1]])
 
 
 def hurwitz_crossings(bike: Bicycle, speed: Array) -> Array:
     """(a_0, H_{N-1}) of the monic characteristic polynomial at `speed` (one bicycle)."""
-    return _hurwitz(_charpoly(_state_matrix(bike, speed)))[1]
+    return _hurwitz(_charpoly(_state_matrices(bike)(speed)))[1]
 
 
 class StableRange(NamedTuple):
@@ -127,7 +161,8 @@ def _first(flags: Array) -> tuple[Array, Array]:
 
 
 def _stable_range_one(bike: Bicycle, grid: Array) -> StableRange:
-    stable, crossings = jax.vmap(lambda v: _hurwitz(_charpoly(_state_matrix(bike, v))))(grid)
+    family = _state_matrices(bike)
+    stable, crossings = jax.vmap(lambda v: _hurwitz(_charpoly(family(v))))(grid)
     sign = crossings > 0
     turns_stable = ~stable[:-1] & stable[1:]
     i, has_low = _first(turns_stable)
@@ -140,7 +175,7 @@ def _stable_range_one(bike: Bicycle, grid: Array) -> StableRange:
     low_kind, high_kind = kind(i), kind(j)
 
     def end(k: Array, which: Array, found: Array) -> Array:
-        fn = lambda v: hurwitz_crossings(bike, v)[which]  # noqa: E731
+        fn = lambda v: _hurwitz(_charpoly(family(v)))[1][which]  # noqa: E731
         return _root(fn, grid[k], grid[k + 1], found)
 
     weave = end(i, low_kind, has_low)
@@ -188,7 +223,7 @@ def composed_eigenvalues(
     n_coordinates = linear_system(bike).coordinates
 
     def at(b: Bicycle, v: Array) -> Array:
-        A = _state_matrix(b, v)
+        A = state_space(b, v)[0]
         N = A.shape[-1]
         if N == 4:
             return quartic_roots(_charpoly(A))
