@@ -21,6 +21,7 @@ nav:
       - A bicycle composed of parts: composition.md
       - The leaning rider: rider.md
       - Tyres: tyres.md
+      - The rider's passive arms: arms.md
       - Equations of motion: equations_of_motion.md
       - The integrator: integrator.md
       - Steady turns: steady_turns.md

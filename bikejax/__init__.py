@@ -43,6 +43,7 @@ from ._handling.rider import RiderGains as RiderGains  # noqa: E402
 from ._handling.rider import closed_loop_matrix as closed_loop_matrix  # noqa: E402
 from ._handling.rider import rider_gains as rider_gains  # noqa: E402
 from ._linear.canonical import canonical as canonical  # noqa: E402
+from ._linear.general import closing_value as closing_value  # noqa: E402
 from ._linear.simulate import simulate_linear as simulate_linear  # noqa: E402
 from ._linear.stability import MODES as MODES  # noqa: E402
 from ._linear.stability import CriticalSpeeds as CriticalSpeeds  # noqa: E402
@@ -51,6 +52,7 @@ from ._linear.stability import characteristic_polynomial as characteristic_polyn
 from ._linear.stability import critical_speeds as critical_speeds  # noqa: E402
 from ._linear.stability import eigenvalues as eigenvalues  # noqa: E402
 from ._linear.stability import linear_model as linear_model  # noqa: E402
+from ._linear.stability import mode_labels as mode_labels  # noqa: E402
 from ._linear.stability import state_matrix as state_matrix  # noqa: E402
 from ._linear.system import LinearSystem as LinearSystem  # noqa: E402
 from ._linear.system import linear_system as linear_system  # noqa: E402
@@ -61,11 +63,14 @@ from ._multibody.linearize import linearize as linearize  # noqa: E402
 from ._multibody.linearize import linearized_dae as linearized_dae  # noqa: E402
 from ._multibody.slip import STATES as SLIP_STATES  # noqa: E402
 from ._multibody.slip import Tyres as Tyres  # noqa: E402
+from ._parameters.arms import LITERATURE_ARMS as LITERATURE_ARMS  # noqa: E402
+from ._parameters.arms import PassiveArms as PassiveArms  # noqa: E402
 from ._parameters.benchmark import Benchmark as Benchmark  # noqa: E402
 from ._parameters.benchmark import benchmark as benchmark  # noqa: E402
 from ._parameters.benchmark import riderless as riderless  # noqa: E402
 from ._parameters.composed import SLOTS as SLOTS  # noqa: E402
 from ._parameters.composed import Bicycle as Bicycle  # noqa: E402
+from ._parameters.composed import parameter_names as parameter_names  # noqa: E402
 from ._parameters.io import load as load  # noqa: E402
 from ._parameters.io import load_bicycle as load_bicycle  # noqa: E402
 from ._parameters.io import save as save  # noqa: E402
@@ -186,6 +191,7 @@ __all__ = [
     "DOP853",
     "KOOIJMAN2008",
     "LEVELS",
+    "LITERATURE_ARMS",
     "MODES",
     "OBD_CROWNS",
     "OBJECTIVES",
@@ -220,6 +226,7 @@ __all__ = [
     "Multibody",
     "Objective",
     "OptimizeResult",
+    "PassiveArms",
     "Recovery",
     "RiderGains",
     "SimulationError",
@@ -239,6 +246,7 @@ __all__ = [
     "canonical",
     "characteristic_polynomial",
     "closed_loop_matrix",
+    "closing_value",
     "critical_speeds",
     "eigenvalues",
     "elasticities",
@@ -260,11 +268,13 @@ __all__ = [
     "load_bicycle",
     "measured_bicycles",
     "measured_speeds",
+    "mode_labels",
     "moore2012_to_benchmark",
     "multibody_geometry",
     "named_objective",
     "optimize",
     "pappalardo2021",
+    "parameter_names",
     "peak_hqm",
     "peak_roll",
     "physical_range",

@@ -149,6 +149,8 @@ PUBLIC = {
     "LinearTyre", "MagicFormula89", "SCHWALBE_T03_PRESSURES", "SLIP_STATES", "Tyres", "schwalbe_t03",
     # toroidal crowns
     "OBD_CROWNS", "ToroidalWheels", "toroidal_benchmark",
+    # the rider's passive arms; a part's parameters by name; where the stable range closes
+    "LITERATURE_ARMS", "PassiveArms", "closing_value", "mode_labels", "parameter_names",
 }  # fmt: skip
 
 

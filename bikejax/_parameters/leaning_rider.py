@@ -33,7 +33,7 @@ from .benchmark import Benchmark
 from .composed import Bicycle, base_of
 from .multibody import Multibody, as_benchmark
 from .parameter_set import ParameterSet, Value, parameter_set
-from .validity import Validity, lenient_triangle_inequality, nonnegative
+from .validity import Validity, lenient_triangle_inequality
 
 __all__ = ["DE_LORENZO", "LeaningRider", "rigid_rider", "split_rider"]
 
@@ -57,7 +57,7 @@ VALIDITY = Validity(
     positive=("mass",),
     intervals={},
     inertias={"the upper body (Ixx, Iyy, Izz, Ixz)": ("Ixx", "Iyy", "Izz", 0.0, "Ixz", 0.0)},
-    joint=nonnegative("stiffness", "damping"),
+    nonnegative=("stiffness", "damping"),
 )
 """The leaning rider's validity rules (`validity.py`)."""
 

@@ -37,7 +37,7 @@ from .composed import Bicycle
 from .leaning_rider import LeaningRider
 from .multibody import Multibody, as_benchmark
 from .parameter_set import ParameterSet, Value, parameter_set
-from .validity import Condition, InvalidParameterError, Validity, lenient_triangle_inequality, nonnegative
+from .validity import Condition, InvalidParameterError, Validity, lenient_triangle_inequality
 
 __all__ = [
     "MOORE2012_TIED",
@@ -138,7 +138,8 @@ RIDER_LEAN_VALIDITY = Validity(
     positive=(*_POSITIVE, "mg"),
     intervals={},
     inertias=_INERTIAS | {"the upper body (ig11, ig22, ig33, ig31)": ("ig11", "ig22", "ig33", 0.0, "ig31", 0.0)},
-    joint=_GEOMETRY + nonnegative("k9", "c9"),
+    joint=_GEOMETRY,
+    nonnegative=("k9", "c9"),
 )
 """The rules of `MooreRiderLean2012`: those of `Moore2012`, the upper body's, k9, c9 >= 0."""
 

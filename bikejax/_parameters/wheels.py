@@ -19,7 +19,7 @@ from .benchmark import Benchmark, benchmark
 from .composed import Bicycle, base_of
 from .multibody import Multibody, to_benchmark
 from .parameter_set import ParameterSet, Value, parameter_set
-from .validity import Validity, nonnegative
+from .validity import Validity
 
 __all__ = ["OBD_CROWNS", "ToroidalWheels", "static_loads", "toroidal_benchmark"]
 
@@ -49,7 +49,7 @@ class ToroidalWheels(ParameterSet):
     slot = "wheels"
     units = {"rear": "m", "front": "m"}
     descriptions = {"rear": "rear crown radius t_R", "front": "front crown radius t_F"}
-    validity = Validity(positive=(), intervals={}, inertias={}, joint=nonnegative("rear", "front"))
+    validity = Validity(positive=(), intervals={}, inertias={}, nonnegative=("rear", "front"))
 
     def linear_terms(self, system: Any, bicycle: Bicycle) -> Any:
         """The crowns in the linear model, exact (`docs/tyres.md`): each contact point moves

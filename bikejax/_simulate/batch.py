@@ -23,9 +23,10 @@ from .._core.checks import fixed_steps, real_array
 from .._core.precision import as_float64, require_float64
 from .._core.results import RESULTS
 from .._core.trajectory import Trajectory
+from .._multibody.composed import nonlinear_base
 from .._parameters.benchmark import Benchmark
-from .._parameters.composed import Bicycle, base_of
-from .._parameters.multibody import Multibody, as_multibody
+from .._parameters.composed import Bicycle, parameter_names
+from .._parameters.multibody import Multibody
 from .deprecated import OLD_KEYWORDS, solver_from_keywords
 from .integrate import CPU_COMPILER_OPTIONS, controller_of, simulate
 from .solvers import DOP853, RK4, AdaptiveSolver, Solver
@@ -58,7 +59,9 @@ def _run_chunk(tree: dict[str, Any], times: Any, static: tuple) -> Trajectory:
             solver, t_final = RK4(*fixed[1:]), fixed[0]
         else:
             solver, t_final = kind.tree_unflatten((), member["solver"]), values.pop("t_final")
-        model = member["mb"] if member["controller"] is None else Bicycle(member["mb"], controller=member["controller"])
+        model, law = member["mb"], member["controller"]
+        if law is not None:
+            model = model.replace(controller=law) if isinstance(model, Bicycle) else Bicycle(model, controller=law)
         return simulate(model, values.pop("speed"), t_final, solver=solver, saveat=saveat, **values, **options)
 
     return jax.vmap(one)(tree)
@@ -120,8 +123,11 @@ def simulate_batch(
     if kwargs.get("throw"):
         raise ValueError(f"{CALLER}: throw=True is not supported; check the statuses")
     law = controller_of(CALLER, mb)
-    base = as_float64(as_multibody(base_of(mb)), f"{CALLER}: mb")
-    bikes: Multibody = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), base)
+    model = as_float64(mb, f"{CALLER}: mb")
+    base = nonlinear_base(CALLER, model)
+    model = model.replace(base=base, controller=None) if isinstance(model, Bicycle) else base
+    bikes = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), model)
+    names = parameter_names(bikes)
     numbers = {"speed": speed, "t_final": t_final}
     numbers |= {k: kwargs.pop(k) for k in BATCHED if k in kwargs and not callable(kwargs[k]) and kwargs[k] is not None}
     if isinstance(solver, RK4):
@@ -143,7 +149,7 @@ def simulate_batch(
         leaves = dict(zip(solver.leaf_fields, solver.tree_flatten()[0]))
     arrays = {k: np.asarray(real_array(CALLER, k, v, check_values=False)) for k, v in (numbers | leaves).items()}
     sizes = {k: v.shape[0] for k, v in arrays.items() if v.ndim}
-    sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(bikes.names(), jax.tree.leaves(bikes)) if np.ndim(v)}
+    sizes |= {f"mb.{k}": np.shape(v)[0] for k, v in zip(names, jax.tree.leaves(bikes)) if np.ndim(v)}
     law_batch: tuple[int, ...] = () if law is None else tuple(getattr(law, "batch_shape", ()))
     batched_law = bool(law_batch)
     if batched_law:
@@ -157,7 +163,7 @@ def simulate_batch(
     fall_angle = arrays.get("fall_angle", np.asarray(math.pi / 3))
     for name, array in arrays.items():
         valid &= _valid(name, array, fall_angle)
-    for name, leaf in zip(bikes.names(), jax.tree.leaves(bikes)):
+    for name, leaf in zip(names, jax.tree.leaves(bikes)):
         valid &= _valid(f"mb.{name}", leaf, fall_angle)
     if n and not valid.any():
         raise ValueError(f"{CALLER}: no member has valid arguments (each number must be finite and in range)")

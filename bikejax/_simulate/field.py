@@ -19,6 +19,7 @@ from jaxtyping import Array
 from .._core.checks import Mode
 from .._core.torques import torque_value
 from .._multibody import reduced as reduced
+from .._multibody.composed import SteerTerms
 from .._multibody.pitch import upright_pitch
 
 __all__ = ["Drive", "control_state", "initial_state", "observed", "project", "vector_field"]
@@ -38,6 +39,7 @@ class Drive(NamedTuple):
     roll_torque: Any  # "constant" or f(t, x)
     steer_torque: Any
     controller: Any = None  # a bound controller (`bikejax/_control/controllers.py`): its states follow the bicycle's
+    arms: SteerTerms | None = None  # the parts' steer stiffness and damping (`_multibody/composed.py`)
 
 
 def observed(y: Array) -> Array:
@@ -62,6 +64,8 @@ def vector_field(drive: Drive) -> Callable[[Array, Array], Array]:
         x = observed(y)
         roll = torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x)
         steer = torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x)
+        if drive.arms is not None:
+            steer = steer + drive.arms.torque(x[1], x[3])
         rates = y[n:]
         if drive.controller is not None:
             state, z = control_state(drive, y), y[n:]

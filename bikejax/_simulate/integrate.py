@@ -41,9 +41,10 @@ from .._core.torques import Torque, torque_spec
 from .._core.trajectory import Trajectory
 from .._multibody import bicycle as bicycle
 from .._multibody import reduced as reduced
+from .._multibody.composed import composed_rig, nonlinear_base, steer_terms
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle, base_of, parts_of
-from .._parameters.multibody import Multibody, as_multibody
+from .._parameters.multibody import Multibody
 from .adaptive import integrate_adaptive
 from .arguments import check_turn, from_turn, raise_on_failure, save_times
 from .controller import PIController
@@ -70,14 +71,16 @@ class _Static(NamedTuple):
     unroll: int = 1
 
 
-def _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static: _Static):
-    """The run's data, derived from the bicycle once: the rig, the drive (with the
-    controller bound to the run's speed), the initial state (the controller's after the
-    bicycle's), the event functions of the bicycle's state and (with the diagnostics) the bodies."""
-    r = reduced.rig(mb)
+def _setup(model, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static: _Static):
+    """The run's data, derived from the bicycle (a `Multibody`, or a `Bicycle` on one, its
+    controller apart) once: the rig with the parts' steer inertia, the drive (the parts'
+    steer terms, the controller bound to the run's speed), the initial state (the
+    controller's after the bicycle's), and (with the diagnostics) the bodies."""
+    mb: Multibody = base_of(model)  # type: ignore[assignment]  # simulate gives its base as a Multibody
+    r = composed_rig(model)
     speed = spin_rate * mb.R_r
     law = None if law is None else law.bind(mb, speed)
-    drive = Drive(r, spin_rate, torques, static.mode, static.roll_torque, static.steer_torque, law)
+    drive = Drive(r, spin_rate, torques, static.mode, static.roll_torque, static.steer_torque, law, steer_terms(model))
     y0 = initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, static.mode)
     if law is not None:
         y0 = jnp.concatenate([y0, jnp.asarray(law.init(mb, speed), jnp.float64).reshape(-1)])
@@ -90,10 +93,10 @@ def _bicycle_conditions(conditions: Callable[[Any, Any], Any], mode: Mode) -> Ca
     return lambda t, y: conditions(t, y[:n])
 
 
-def _output(parts, mb, drive: Drive, run: Any, static: _Static) -> Trajectory:
+def _output(parts, drive: Drive, run: Any, static: _Static) -> Trajectory:
     """The trajectory, the bicycle's state and the controller's apart."""
     n = reduced.state_size(static.mode)
-    out = trajectory(parts, mb.g, drive, run._replace(y=run.y[:, :n]), len(static.events))
+    out = trajectory(parts, drive.rig.g, drive, run._replace(y=run.y[:, :n]), len(static.events))
     return out if drive.controller is None else out._replace(controller_state=run.y[:, n:])
 
 
@@ -107,14 +110,14 @@ def _adaptive_run(
     run = integrate_adaptive(
         drive, solver.tableau, y0, t_final, controller, solver.max_steps, solver.dt0, conditions, save_t
     )
-    return _output(parts, mb, drive, run, static)
+    return _output(parts, drive, run, static)
 
 
 def _fixed_run(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, dt, fall_angle, static: _Static):
     drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static)
     conditions = _bicycle_conditions(event_functions(fall_angle, static.events, spin_rate), static.mode)
     run = integrate_fixed(drive, y0, dt, static.n_save, static.save_every, conditions, static.unroll)
-    return _output(parts, mb, drive, run, static)
+    return _output(parts, drive, run, static)
 
 
 # XLA's CPU fusion emitters compile the scalar-form right-hand side about 1.8x slower for
@@ -152,16 +155,12 @@ def _scalar_leaves(caller: str, solver: Solver) -> None:
 
 
 def controller_of(caller: str, model: Any) -> Any:
-    """The controller of a composed bicycle (None without one); other parts are refused."""
-    parts = parts_of(model)
-    for slot, part in parts.items():
-        if slot != "controller":
-            raise NotImplementedError(
-                f"{caller}: the {slot} part {type(part).__name__} is not in the nonlinear model yet (only a controller)"
-            )
-        if not hasattr(part, "bind"):
-            raise TypeError(f"{caller}: the controller {type(part).__name__} has no bind hook (docs/control.md)")
-    return parts.get("controller")
+    """The controller of a composed bicycle (None without one); the other parts are
+    `nonlinear_base`'s to check."""
+    law = parts_of(model).get("controller")
+    if law is not None and not hasattr(law, "bind"):
+        raise TypeError(f"{caller}: the controller {type(law).__name__} has no bind hook (docs/control.md)")
+    return law
 
 
 def simulate(
@@ -191,9 +190,12 @@ def simulate(
     **Arguments:**
 
     - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
-      of one with a controller (`bikejax.control`): the closed loop, the controller's
-      states integrated with the bicycle's under the same error control, its torques
-      added to `roll_torque` and `steer_torque`; `Trajectory.controller_state` holds them.
+    - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
+      on one with parts that act on the nonlinear model: `PassiveArms` (their torque
+      `-k steer - c steer_rate` added to `steer_torque`, their inertia to the steer's) and
+      a controller (`bikejax.control`: the closed loop, the controller's states integrated
+      with the bicycle's under the same error control, its torques added to `roll_torque`
+      and `steer_torque`; `Trajectory.controller_state` holds them).
     - `speed` [m/s]: sets the rear-wheel spin rate relative to the rear frame to
       `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
     - `t_final` [s]: the run's end (traced with the adaptive solvers; with `RK4` a
@@ -254,7 +256,9 @@ def simulate(
     _scalar_leaves(caller, solver)
     mode = check_mode(caller, mode)
     law = controller_of(caller, mb)
-    mb = as_float64(as_multibody(base_of(mb)), f"{caller}: mb")
+    model = as_float64(mb, f"{caller}: mb")
+    mb = nonlinear_base(caller, model)
+    model = model.replace(base=mb, controller=None) if isinstance(model, Bicycle) else mb
     start = None
     if turn is not None:
         start = from_turn(caller, turn, dict(speed=speed, roll=roll, steer=steer, steer_torque=steer_torque))
@@ -269,7 +273,7 @@ def simulate(
     )
     if start is not None:
         spin_rate = real_scalar(caller, "turn.spin_rate", start["spin_rate"])
-        check_turn(caller, reduced.rig(mb), start, mode)
+        check_turn(caller, composed_rig(model), start, mode, steer_terms(model))
     else:
         spin_rate = real_scalar(caller, "speed", speed) / mb.R_r
     fall = real_scalar(caller, "fall_angle", fall_angle, positive=True, below=math.pi / 2)
@@ -286,7 +290,7 @@ def simulate(
     if not isinstance(diagnostics, bool):
         raise ValueError(f"{caller}: diagnostics must be None, True or False, got {diagnostics!r}")
     common = dict(mode=mode, roll_torque=roll_spec, steer_torque=steer_spec, events=events, diagnostics=diagnostics)
-    args = (mb, *values.values(), spin_rate, torques, law)
+    args = (model, *values.values(), spin_rate, torques, law)
     if isinstance(solver, RK4):
         if saveat is not None:
             raise ValueError(f"{caller}: saveat is for the adaptive solvers; RK4 saves every save_every-th step")
