@@ -27,7 +27,7 @@ class Oscillator:
     def valid(self):
         return jnp.array(True)
 
-    def linear_terms(self, system):
+    def linear_terms(self, system, bicycle):
         def grown(matrix, value):
             return jnp.zeros((3, 3)).at[:2, :2].set(matrix).at[2, 2].set(value)
 
