@@ -33,7 +33,7 @@ from .._linear.stability import quartic_mode_roots
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
-from .steady import SteadyTurn, balance, bicycle_argument, check_broadcast, turn_batch
+from .steady import SteadyTurn, balance, bicycle_argument, check_broadcast, turn_batch, turn_from_angles
 
 __all__ = ["turn_eigenvalues"]
 
@@ -84,6 +84,18 @@ def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *, mode: Mode
     balanced = jnp.all(residual <= BALANCE_TOLERANCE * scale) & (jnp.abs(safe[2] - bal.pitch) <= BALANCE_TOLERANCE)
     values = quartic_mode_roots(characteristic(state_jacobian(r, safe[0], safe[1], safe[2], safe[3], torque, mode)))
     return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
+
+
+def turn_with_eigenvalues(r: reduced.Rig, roll, steer, *, mode: Mode) -> tuple[SteadyTurn, Array]:
+    """(the turn at (roll, steer) [rad], its four eigenvalues [1/s], NaN where no turn): the
+    kernel of the global map of `region`. The turn balances by construction, so the check
+    of `turn_eigenvalues` is not repeated."""
+    turn = turn_from_angles(r, roll, steer)
+    ok = turn.exists
+    safe = [jnp.where(ok, x, value) for x, value in ((turn.roll, 0.1), (turn.steer, 0.1), (turn.pitch, 0.0))]
+    spin, torque = jnp.where(ok, turn.spin_rate, 1.0), jnp.where(ok, turn.steer_torque, 0.0)
+    values = quartic_mode_roots(characteristic(state_jacobian(r, *safe, spin, torque, mode)))
+    return turn, jnp.where(ok, values, jnp.nan)
 
 
 def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode = "coast") -> Complex[Array, "*batch 4"]:

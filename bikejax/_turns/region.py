@@ -36,19 +36,29 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
-from jaxtyping import Array
+from jaxtyping import Array, ArrayLike
 
-from .._core.batching import broadcast_vmap, vmap_leading
-from .._core.checks import Mode, check_mode
+from .._core.batching import broadcast_vmap, tree_batch_shape, vmap_leading
+from .._core.checks import Mode, check_mode, is_traced
 from .._core.precision import as_float64
 from .._linear.stability import critical_speeds
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
+from .atlas import (
+    BRANCHES,
+    BoundaryCurve,
+    TurnComponent,
+    TurnMap,
+    assemble,
+    components_of,
+    map_turns,
+    speed_intervals,
+)
 from .continuation import SCALE, evaluate, hopf, trace
 from .steady import SteadyTurn, bicycle_argument, describe
 
-__all__ = ["TurnCurve", "TurnRegion", "turn_region"]
+__all__ = ["BoundaryCurve", "TurnComponent", "TurnCurve", "TurnMap", "TurnRegion", "turn_region"]
 
 PARTIAL_STEP = 1e-5  # central-difference step of the implicit derivatives' partials (SCALE units; rig x max(|r|, 1))
 
@@ -63,15 +73,36 @@ class TurnCurve(NamedTuple):
     steer_torque: Array
 
 
-class TurnRegion(NamedTuple):
-    """The region of stable turns at constant steer torque in the (speed, roll) plane.
+class Tongue(NamedTuple):
+    """The traced tongue (the first six fields of `TurnRegion`), the compiled part."""
 
-    `hopf`, `fold`: the weave Hopf and capsize fold curves (`TurnCurve`); `tip`: the
-    `SteadyTurn` at the Bogdanov-Takens point where they meet; `largest_roll` [rad]: the
-    largest roll of a stable turn, at the speed `largest_roll_speed` [m/s]; `closed`:
-    both curves reached the tip within `STEPS` steps (otherwise a curve ends where the
-    budget ran out and `largest_roll` is only the largest roll traced). Right turns
-    (roll > 0); left turns mirror them. NaN where a curve or the tip was not found.
+    hopf: TurnCurve
+    fold: TurnCurve
+    tip: SteadyTurn
+    largest_roll: Array
+    largest_roll_speed: Array
+    closed: Array
+
+
+class TurnRegion(NamedTuple):
+    """The region of stable steady turns at constant steer torque in the (speed, roll) plane.
+
+    The tongue, the component that grows from the upright self-stable band, traced
+    exactly: `hopf`, `fold`, its weave Hopf and capsize fold curves (`TurnCurve`); `tip`:
+    the `SteadyTurn` at the Bogdanov-Takens point where they meet; `largest_roll` [rad]:
+    the tongue's largest roll, at `largest_roll_speed` [m/s]; `tongue_closed`: both curves
+    reached the tip within `STEPS` steps.
+
+    The whole set, from the global map (`map`, a `TurnMap`; every branch, speeds up to
+    `MAX_SPEED`): `components`, the `TurnComponent`s (largest roll first; the tongue's
+    boundary is the traced one); `overall_largest_roll` [rad], at
+    `overall_largest_roll_speed` [m/s], the largest roll of any stable turn; `closed`:
+    the tongue closed and no component reaches the map's edge. `stable` and
+    `speed_intervals` answer questions from the components. Without the map (a traced
+    or batched bicycle) these are None, NaN and, for `closed`, the tongue's.
+
+    Right turns (roll > 0); left turns mirror them. NaN where a curve or the tip was not
+    found. `bike` and `mode` are the region's bicycle (a `Multibody`) and mode.
     """
 
     hopf: TurnCurve
@@ -80,6 +111,48 @@ class TurnRegion(NamedTuple):
     largest_roll: Array
     largest_roll_speed: Array
     closed: Array
+    tongue_closed: Array
+    components: tuple[TurnComponent, ...] | None
+    overall_largest_roll: Array
+    overall_largest_roll_speed: Array
+    map: TurnMap | None
+    bike: Multibody | None
+    mode: str
+
+    @property
+    def tongue(self) -> TurnComponent | None:
+        """The tongue as a `TurnComponent` (None without the map)."""
+        return next((c for c in self.components or () if c.tongue), None)
+
+    def speed_intervals(self, roll: float, branch: str | None = None) -> list[tuple[float, float]]:
+        """The stable speed intervals [m/s] at a roll [rad] (its mirror for a left turn),
+        of every component (of `branch`, "normal" or "reversed", if given), sorted: each
+        end solved exactly on the line of constant roll (`atlas.speed_intervals`)."""
+        return sorted((lo, hi) for _, lo, hi in self._intervals(np.array([abs(float(roll))]), branch)[0])
+
+    def stable(self, speed: ArrayLike, roll: ArrayLike, branch: str | None = None) -> np.ndarray:
+        """Whether some steady turn at this speed [m/s] and roll [rad] (of `branch` if
+        given) is stable: inside a stable speed interval at its roll (`speed_intervals`),
+        vectorized (broadcast), the intervals of all distinct rolls solved in one batch."""
+        speed, roll = np.broadcast_arrays(np.asarray(speed, float), np.abs(np.asarray(roll, float)))
+        rolls, inverse = np.unique(roll, return_inverse=True)
+        intervals = self._intervals(rolls, branch)
+        out = np.zeros(speed.shape, bool)
+        flat_speed, flat_inverse = speed.reshape(-1), inverse.reshape(-1)
+        flat = out.reshape(-1)
+        for q, members in enumerate(intervals):
+            mine = flat_inverse == q
+            for _, lo, hi in members:
+                flat[mine] |= (flat_speed[mine] >= lo) & (flat_speed[mine] <= hi)
+        return flat.reshape(speed.shape)
+
+    def _intervals(self, rolls: np.ndarray, branch: str | None) -> list[list[tuple[int, float, float]]]:
+        if self.components is None or self.bike is None:
+            raise ValueError("TurnRegion: the global map was not computed (a traced or batched bicycle)")
+        if branch is not None and branch not in BRANCHES:
+            raise ValueError(f"TurnRegion: branch must be one of {BRANCHES} or None, got {branch!r}")
+        chosen = [c for c in self.components if branch is None or c.branch == branch]
+        return speed_intervals("TurnRegion", self.bike, self.mode, chosen, rolls)  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------- the region
@@ -102,7 +175,7 @@ def _largest_roll(points, tip, tip_found, peaks) -> tuple[Array, Array, Array, A
     return jnp.where(use_tip, tip[1], best[1]), jnp.where(use_tip, tip[0], best[0]), best, use_tip, best_curve
 
 
-def region(r: reduced.Rig, weave, capsize, mode: Mode) -> tuple[TurnRegion, Array]:
+def region(r: reduced.Rig, weave, capsize, mode: Mode) -> tuple[Tongue, Array]:
     """(the region, aux (9,): tip x, the largest roll's x, whether that is the tip,
     whether the tip was found, the curve of the maximum), for `region_tangent`; the
     curves start from the upright `weave` and `capsize` speeds [m/s] (NaN: no curve)."""
@@ -122,7 +195,7 @@ def region(r: reduced.Rig, weave, capsize, mode: Mode) -> tuple[TurnRegion, Arra
     curves = [TurnCurve(*(points[i, :, k] for k in range(4))) for i in range(2)]
     closed = jnp.all(jnp.isfinite(tips))
     aux = jnp.concatenate([tip, best, jnp.stack([use_tip, found, best_curve]).astype(jnp.float64)])
-    return TurnRegion(curves[0], curves[1], tip_turn, largest, largest_speed, closed), aux
+    return Tongue(curves[0], curves[1], tip_turn, largest, largest_speed, closed), aux
 
 
 # --------------------------------------------------------------------------- implicit derivatives
@@ -148,7 +221,7 @@ def _partials(r: reduced.Rig, x: Array, mode: Mode) -> tuple[Array, Array]:
     return (values[:3] - values[3:6]).T / (2 * hx), (values[6 : 6 + n] - values[6 + n :]).T / (2 * hr)
 
 
-def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Array, mode: Mode) -> TurnRegion:
+def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: Tongue, aux: Array, mode: Mode) -> Tongue:
     """The tangent of `region` along the rig tangent dr, by implicit differentiation: the
     tip solves K = (G, c4, c3) = 0, so dx = -K_x^-1 K_r dr; an interior maximum of the
     roll on a curve C = (G, F) = 0 moves by -mu . C_r dr with C_x^T mu = e_roll (the
@@ -174,7 +247,7 @@ def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Ar
     _, dturn = jax.jvp(tip_turn, (r, safe(tip), pitch, torque, yaw), (dr, dtip, dpitch, dtorque, dyaw))
     dturn = jax.tree.map(lambda d: d if d.dtype == jax.dtypes.float0 else jnp.where(found, d, 0.0), dturn)
     zero_curve = jax.tree.map(jnp.zeros_like, region_.hopf)
-    return TurnRegion(
+    return Tongue(
         hopf=zero_curve,
         fold=zero_curve,
         tip=dturn,
@@ -185,14 +258,14 @@ def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Ar
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _region_and_aux(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> tuple[TurnRegion, Array]:
+def _region_and_aux(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> tuple[Tongue, Array]:
     """The compiled region of every member (the batch shape of `weave`, in front of the
     leaves of `rigs`)."""
     return vmap_leading(lambda r, v, c: region(r, v, c, mode), jnp.shape(weave), rigs, weave, capsize)
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _tangents(mode: Mode, rigs: reduced.Rig, drigs: reduced.Rig, regions: TurnRegion, aux: Array) -> TurnRegion:
+def _tangents(mode: Mode, rigs: reduced.Rig, drigs: reduced.Rig, regions: Tongue, aux: Array) -> Tongue:
     """`region_tangent` of every member."""
     return vmap_leading(
         lambda r, dr, reg, ax: region_tangent(r, dr, reg, ax, mode), jnp.shape(aux)[:-1], rigs, drigs, regions, aux
@@ -200,12 +273,12 @@ def _tangents(mode: Mode, rigs: reduced.Rig, drigs: reduced.Rig, regions: TurnRe
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _region_of(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> TurnRegion:
+def _region_of(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> Tongue:
     return _region_and_aux(mode, rigs, weave, capsize)[0]
 
 
 @_region_of.defjvp
-def _region_of_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tuple[TurnRegion, TurnRegion]:
+def _region_of_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tuple[Tongue, Tongue]:
     """The curves carry no derivative, so the upright speeds' tangents are not needed."""
     rigs, weave, capsize = primals
     regions, aux = _region_and_aux(mode, rigs, weave, capsize)  # the compiled primal, reused
@@ -252,19 +325,79 @@ def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[
     return summary, rows
 
 
-def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast") -> TurnRegion:
+def _tongue_component(tongue: Tongue) -> TurnComponent:
+    """The traced tongue as a `TurnComponent`: the Hopf curve from upright to the tip, the
+    fold curve back to upright, and the upright band between the capsize and weave speeds."""
+    tip = np.array([float(tongue.tip.speed), float(tongue.tip.roll), float(tongue.tip.steer)])
+    tip_torque = float(tongue.tip.steer_torque)
+
+    def points(curve: TurnCurve) -> np.ndarray:
+        c = np.stack([np.asarray(x, float) for x in curve], 1)
+        return c[np.isfinite(c[:, 1])]
+
+    hopf_points, fold_points = points(tongue.hopf), points(tongue.fold)[::-1]
+    if np.all(np.isfinite(tip)):
+        hopf_points = np.concatenate([hopf_points, [[*tip, tip_torque]]])
+        fold_points = np.concatenate([[[*tip, tip_torque]], fold_points])
+    upright = np.array([[fold_points[-1, 0], 0.0, 0.0, 0.0], [hopf_points[0, 0], 0.0, 0.0, 0.0]])
+    boundary = tuple(
+        BoundaryCurve(kind, *(c[:, k] for k in range(4)), 0)
+        for kind, c in (("hopf", hopf_points), ("fold", fold_points), ("upright", upright))
+    )
+    tips = tip[None, :2] if np.all(np.isfinite(tip)) else np.zeros((0, 2))
+    closed = bool(tongue.closed)
+    return TurnComponent(
+        "normal", boundary, float(tongue.largest_roll), float(tongue.largest_roll_speed), tips, closed, True
+    )
+
+
+def _is_tongue(component: TurnComponent, weave: float, capsize: float) -> bool:
+    """A map component of the normal branch whose upright edge lies in the upright
+    self-stable band (weave < v < capsize)."""
+    upright = [c for c in component.boundary if c.kind == "upright" and np.all(c.steer > 0)]
+    speeds = np.concatenate([c.speed for c in upright]) if upright else np.zeros(0)
+    return component.branch == "normal" and bool(speeds.size) and weave <= np.median(speeds) <= capsize
+
+
+def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast", *, whole: bool = True) -> TurnRegion:
     """The region of stable steady turns at constant steer torque, in the (speed, roll) plane.
 
-    Traces the weave Hopf and capsize fold curves by pseudo-arclength continuation from
-    the upright weave and capsize speeds (roll 0) to the Bogdanov-Takens point where they
-    meet (module docstring); `mode` "coast" (rear wheel free) or "driven" (its spin rate
-    held). Returns a `TurnRegion`. Batched over the bicycle's batch shape; compiled once
-    per mode. `largest_roll`, `largest_roll_speed` and the tip's speed, roll and steer are
-    differentiable with respect to the bicycle (implicit differentiation).
+    The tongue: the weave Hopf and capsize fold curves traced by pseudo-arclength
+    continuation from the upright weave and capsize speeds (roll 0) to the
+    Bogdanov-Takens point where they meet (module docstring); `mode` "coast" (rear wheel
+    free) or "driven" (its spin rate held). With `whole` (and a single concrete bicycle),
+    the whole set too: the global map of turns on both steer branches, its stable
+    components and their boundaries, each point solved exactly (`atlas`;
+    docs/steady_turns.md). Returns a `TurnRegion`. The tongue is batched over the
+    bicycle's batch shape and compiled once per mode; its `largest_roll`,
+    `largest_roll_speed` and the tip's speed, roll and steer are differentiable with
+    respect to the bicycle (implicit differentiation).
     """
-    mode = check_mode("turn_region", mode)
-    bike = as_float64(bike, "turn_region: bike")
-    mb = bicycle_argument("turn_region", bike)
+    caller = "turn_region"
+    mode = check_mode(caller, mode)
+    bike = as_float64(bike, f"{caller}: bike")
+    mb = bicycle_argument(caller, bike)
     # the curves' starts, the exact upright roots (the spin decouples there: both modes share them); no derivative
     weave, capsize = critical_speeds(jax.lax.stop_gradient(bike))
-    return _region_of(mode, _rigs(mb), weave, capsize)
+    tongue = _region_of(mode, _rigs(mb), weave, capsize)
+    if not whole or is_traced((mb, tongue)) or tree_batch_shape(mb):
+        nan = jnp.full(jnp.shape(tongue.largest_roll), jnp.nan)
+        return TurnRegion(*tongue, tongue.closed, None, nan, nan, None, None, mode)  # type: ignore[call-arg]
+    grid = map_turns(caller, mb, mode)
+    components = assemble(components_of(caller, mb, mode, grid))
+    components = [c for c in components if not _is_tongue(c, float(weave), float(capsize))]
+    if np.isfinite(float(tongue.largest_roll)):
+        components.append(_tongue_component(tongue))
+    components.sort(key=lambda c: -c.largest_roll)
+    top = components[0] if components else None
+    closed = bool(tongue.closed) and all(c.closed for c in components)
+    return TurnRegion(
+        *tongue,  # type: ignore[call-arg]
+        tongue_closed=tongue.closed,
+        components=tuple(components),
+        overall_largest_roll=jnp.asarray(top.largest_roll if top else np.nan),
+        overall_largest_roll_speed=jnp.asarray(top.largest_roll_speed if top else np.nan),
+        map=grid,
+        bike=mb,
+        mode=mode,
+    )._replace(closed=jnp.asarray(closed))
