@@ -4,8 +4,10 @@ Measures, in one run on the same machine:
 
 * batched `steady_turn` + `turn_eigenvalues` (coasting) over N (roll, steer) points after
   compilation (turns per second), and the compile times;
-* `turn_region` of the benchmark bicycle (both curves and the tip), after compilation
-  (full mode only);
+* `turn_region` of the benchmark bicycle, after compilation (full mode only): the tongue
+  alone (both curves and the tip, `whole=False`), and the whole region (the tongue, the
+  global map on both steer branches, every component's boundary solved), with the number
+  of map turns evaluated;
 * the baseline, point by point as research codes do it, on the same JAX equations
   (`_multibody.reduced`, jitted): SciPy `fsolve` for (pitch, s, T) on the front contact
   height and the two accelerations, then a forward finite-difference Jacobian of the
@@ -102,10 +104,16 @@ def main() -> None:
         "baseline_max_eigenvalue_difference": difference,
     }
     if not args.quick:  # the region's compile alone takes 1-2 minutes on a 2-core CPU
-        region = lambda: bikejax.turn_region(bike)  # noqa: E731
-        result["compile_turn_region_s"] = round(compile_time(region), 2)
-        result["region_s"] = round(best_time(region, 3), 3)
-        result["region_tip_speed"] = float(region().tip.speed)
+        tongue = lambda: bikejax.turn_region(bike, whole=False)  # noqa: E731
+        result["compile_turn_region_s"] = round(compile_time(tongue), 2)
+        result["region_s"] = round(best_time(tongue, 3), 3)
+        result["region_tip_speed"] = float(tongue().tip.speed)
+        whole = lambda: bikejax.turn_region(bike)  # noqa: E731  # the map, its components, their boundaries
+        result["compile_whole_region_s"] = round(compile_time(whole), 2)
+        result["whole_region_s"] = round(best_time(whole, 3), 3)
+        region = whole()
+        result["whole_region_map_turns"] = int(np.sum(region.map.evaluated))
+        result["whole_region_components"] = len(region.components)
     report(result, args.json)
 
 

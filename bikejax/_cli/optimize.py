@@ -89,7 +89,7 @@ def run(args: argparse.Namespace) -> None:
         maximize = args.sense == "max"
     if args.objective.startswith("handling"):  # the published bounds where none are given
         bounds = handling_bounds(bike, tuple(free)) | bounds
-    if args.objective == "largest-stable-roll":  # the region and its implicit tangent: one long compile
+    if args.objective.startswith("largest-stable-roll"):  # the region and its implicit tangent: one long compile
         print("bikejax: compiling the step (the turn region and its derivative): minutes on a CPU, once, then "
               "kept between runs", file=sys.stderr)  # fmt: skip
     result = optimize(

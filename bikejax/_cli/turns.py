@@ -14,30 +14,30 @@ from .output import add_outputs, save_plot, write_output
 
 __all__ = ["add_parser", "run"]
 
-CURVE_COLUMNS = ("curve", "speed", "roll", "steer", "steer_torque")  # the rows of `region_summary`
+CURVE_COLUMNS = ("component", "branch", "curve", "speed", "roll", "steer", "steer_torque")  # rows of `region_summary`
 
 
 def add_parser(commands: Any) -> None:
     parser = commands.add_parser(
         "turns",
-        help="the region of stable steady turns: weave Hopf and capsize fold curves, Bogdanov-Takens tip",
-        description="Trace the region of stable steady turns at constant steer torque of the nonlinear bicycle "
-        "(weave Hopf and capsize fold curves by continuation from the upright weave and capsize speeds to their "
-        "Bogdanov-Takens point), print its key numbers and write the curves.",
+        help="the region of stable steady turns: every stable component, the tongue's Hopf and fold curves",
+        description="Map the steady turns of the nonlinear bicycle on both steer branches and trace every stable "
+        "component of the region of stable turns at constant steer torque (the tongue from the upright band by "
+        "continuation to its Bogdanov-Takens point), print its key numbers and write the boundaries.",
     )
     add_bike_argument(parser)
     parser.add_argument("--mode", choices=("coast", "driven"), default="coast", help="rear wheel free or driven")
     parser.add_argument(
         "--roll",
         metavar="ANGLE",
-        help="also print the stable speeds at this roll, in rad, or in degrees with a deg suffix (5deg); "
-        "a negative roll (a left turn, --roll=-0.1) mirrors the right turn",
+        help="also print the stable speed intervals of every component at this roll, in rad, or in degrees "
+        "with a deg suffix (5deg); a negative roll (a left turn, --roll=-0.1) mirrors the right turn",
     )
     add_outputs(
         parser,
-        plot="the region",
-        json="the curves, the tip and the largest roll",
-        csv="the curves, one row per point",
+        plot="the region over the map",
+        json="the key numbers and every component's boundary",
+        csv="every component's boundary, one row per point",
         exclusive=True,
     )
     parser.set_defaults(run=run)

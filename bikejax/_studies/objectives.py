@@ -12,8 +12,12 @@ returning a float64 scalar, so `jax.grad` works on them:
 * `peak_roll(bike, simulate)`: the largest |roll| [rad] of a run of any simulate-like
   callable (the nonlinear integrator, `bikejax.simulate`, adapted by a lambda).
 * by name (`named_objective`, the command line): these, the handling objectives of the
-  rider model (`peak_hqm`, `worst_peak_hqm`) and the largest roll of a stable steady turn
-  (`turn_region`).
+  rider model (`peak_hqm`, `worst_peak_hqm`) and the largest roll of a stable steady turn:
+  "largest-stable-roll" that of the tongue (the component of the region of stable turns that
+  grows from the upright self-stable band, `turn_region(...).largest_roll`: compiled, its
+  derivative exact), "largest-stable-roll-all" that of the whole set of stable turns, every
+  component on both steer branches (`overall_largest_roll`: the map runs on the host, about
+  10 s an evaluation; its derivative implicit where the maximum sits on a smooth curve).
 
 `optimize` (module `optimize`) optimizes any of them.
 """
@@ -32,7 +36,7 @@ from .._handling.quality import peak_hqm, worst_peak_hqm
 from .._linear.stability import critical_speeds, eigenvalues, linear_model
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody, as_benchmark
-from .._turns.region import turn_region
+from .._turns.region import overall_largest_roll, turn_region
 
 __all__ = [
     "OBJECTIVES",
@@ -155,7 +159,10 @@ OBJECTIVES: dict[str, str] = {
     "roll-gain": "maximize roll_steer_gain at speed and frequency, |roll / steer torque| [rad/(N m)]",
     "handling": "minimize peak_hqm at speed, the peak handling quality metric of the rider model [-]",
     "handling-range": "minimize worst_peak_hqm, a smooth max of peak_hqm over 3-8 m/s [-]",
-    "largest-stable-roll": "maximize the largest roll of a stable steady turn, coasting (turn_region) [rad]",
+    "largest-stable-roll": "maximize the largest roll of a stable steady turn of the tongue from upright, coasting "
+    "(turn_region(...).largest_roll) [rad]",
+    "largest-stable-roll-all": "maximize the largest roll of any stable steady turn, every component, coasting "
+    "(overall_largest_roll) [rad]",
 }
 """The objectives by name (command line), each with its default sense."""
 
@@ -173,7 +180,8 @@ def named_objective(
         "roll-gain": (lambda bike: roll_steer_gain(bike, speed, frequency), True),
         "handling": (lambda bike: peak_hqm(bike, speed), False),
         "handling-range": (worst_peak_hqm, False),
-        "largest-stable-roll": (lambda bike: turn_region(bike).largest_roll, True),
+        "largest-stable-roll": (lambda bike: turn_region(bike, whole=False).largest_roll, True),
+        "largest-stable-roll-all": (overall_largest_roll, True),
     }
     if name not in table:
         raise ValueError(f"unknown objective {name!r}; known: {', '.join(OBJECTIVES)}")

@@ -25,8 +25,9 @@ complex pair crossing (Hopf), a real eigenvalue crossing (fold), turns ceasing t
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
+import jax.numpy as jnp
 import numpy as np
 from contourpy import FillType, contour_generator
 
@@ -106,7 +107,11 @@ class TurnComponent(NamedTuple):
     lowest (a Bogdanov-Takens point, midway between two boundary points; exact for the
     tongue); `closed`: no segment is the
     map's edge; `tongue`: the component that grows from the upright self-stable band (its
-    boundary is the traced weave Hopf and capsize fold curves of `turn_region`)."""
+    boundary is the traced weave Hopf and capsize fold curves of `turn_region` where they
+    close, the map's otherwise);
+    `largest_roll_steer` [rad] the steer at the largest roll and `largest_roll_on` what
+    bounds the component there ("hopf", "fold", "tip", or "hopf/domain", "fold/domain"
+    where such a curve meets the map's speed edge)."""
 
     branch: str
     boundary: tuple[BoundaryCurve, ...]
@@ -115,18 +120,20 @@ class TurnComponent(NamedTuple):
     tips: np.ndarray
     closed: bool
     tongue: bool
+    largest_roll_steer: float
+    largest_roll_on: str
 
 
 # --------------------------------------------------------------------------- map coordinates and evaluation
 
 
-def steer_of(sign: float, branch: str, roll: np.ndarray, log_speed: np.ndarray) -> np.ndarray:
+def steer_of(sign: Any, branch: str, roll: Any, log_speed: Any) -> np.ndarray:
     """The steer [rad] at map coordinates (roll [rad], log nominal speed) of one side."""
     e = np.arctan(GRAVITY_LENGTH * np.tan(roll) / np.exp(2.0 * log_speed))
     return sign * (e if branch == "normal" else math.pi - e)
 
 
-def log_speed_of(sign: float, branch: str, roll: np.ndarray, steer: np.ndarray) -> np.ndarray:
+def log_speed_of(sign: Any, branch: str, roll: Any, steer: Any) -> np.ndarray:
     """The inverse of `steer_of`: the map's log nominal speed of a turn at (roll, steer)."""
     e = sign * steer if branch == "normal" else math.pi - sign * steer
     return 0.5 * np.log(GRAVITY_LENGTH * np.tan(roll) / np.tan(np.clip(e, 1e-300, math.pi / 2)))
@@ -150,8 +157,8 @@ def evaluate(
     flat = [np.ravel(np.asarray(x, float)) for x in (roll, steer)]
     n = flat[0].size
     size = -(-max(n, 1) // CHUNK) * CHUNK
-    padded = [np.concatenate([x, np.full(size - n, value)]) for x, value in zip(flat, (0.1, 0.03))]
-    turn, values = turn_batch(caller, turn_with_eigenvalues, mb, *padded, mode=mode, chunk_size=CHUNK)
+    rolls, steers = (jnp.asarray(np.concatenate([x, np.full(size - n, v)])) for x, v in zip(flat, (0.1, 0.03)))
+    turn, values = turn_batch(caller, turn_with_eigenvalues, mb, rolls, steers, mode=mode, chunk_size=CHUNK)
     values = np.asarray(values)[:n]
     speed = np.asarray(turn.speed)[:n]
     margin = np.maximum(np.max(values.real, axis=-1), speed - max_speed)
@@ -316,8 +323,8 @@ def components_of(caller: str, mb: Multibody, mode: Mode, grid: TurnMap) -> list
             continue
         labels = _labels(z < 0)
         x, y = np.arange(shape[1], dtype=float), np.arange(shape[0], dtype=float)
-        polygons, offsets = contour_generator(x, y, z, fill_type=FillType.OuterOffset).filled(-np.inf, 0.0)
-        for points, offset in zip(polygons, offsets):
+        filled: Any = contour_generator(x, y, z, fill_type=FillType.OuterOffset).filled(-np.inf, 0.0)
+        for points, offset in zip(*filled):
             piece: dict = {"side": s, "loops": []}
             for k in range(len(offset) - 1):
                 ring = points[offset[k] : offset[k + 1]][:-1]
@@ -370,8 +377,8 @@ def _curves(loop: dict, index: int) -> list[BoundaryCurve]:
     for i, start in enumerate(starts):
         end = starts[(i + 1) % len(starts)]
         idx = np.arange(start, end if end > start else end + n) % n
-        fields = (np.asarray(loop[f], float)[idx] for f in ("speed", "roll", "steer", "torque"))
-        curves.append(BoundaryCurve(str(kind[start]), *fields, index))
+        speed, roll, steer, torque = (np.asarray(loop[f], float)[idx] for f in ("speed", "roll", "steer", "torque"))
+        curves.append(BoundaryCurve(str(kind[start]), speed, roll, steer, torque, index))
     return curves
 
 
@@ -390,11 +397,13 @@ def _lowest_tip(loops: list[dict]) -> np.ndarray:
     return np.zeros((0, 2)) if best is None else np.array([best])
 
 
-def _peak(loop: dict) -> tuple[float, float, int]:
-    """(largest roll, its speed, the index of the highest point) of a loop: the highest
-    boundary point, refined by the parabola through it and its neighbours in (log nominal
-    speed, roll) where all three lie on one smooth curve (one Hopf or fold segment)."""
-    roll, u, kind, speed = loop["roll"], loop["map"][:, 1], loop["kind"], loop["speed"]
+def _peak(loop: dict) -> tuple[float, float, float, str]:
+    """(largest roll [rad], its speed [m/s], its steer [rad], what bounds it there) of a
+    loop: the highest boundary point, refined by the parabola through it and its
+    neighbours in (log nominal speed, roll) where all three lie on one smooth curve (one
+    Hopf or fold segment); at the map's speed edge, "hopf/domain" or "fold/domain" after
+    the curve that meets it there."""
+    roll, u, kind, speed, steer = loop["roll"], loop["map"][:, 1], loop["kind"], loop["speed"], loop["steer"]
     k = int(np.argmax(roll))
     n = len(roll)
     a, c = (k - 1) % n, (k + 1) % n
@@ -405,9 +414,13 @@ def _peak(loop: dict) -> tuple[float, float, int]:
             top = -coefficients[1] / (2 * coefficients[0])
             if du.min() <= top <= du.max():
                 order = np.argsort(du)
-                at = float(np.interp(top, du[order], speed[[a, k, c]][order]))
-                return float(np.polyval(coefficients, top)), at, k
-    return float(roll[k]), float(speed[k]), k
+                at = [float(np.interp(top, du[order], x[[a, k, c]][order])) for x in (speed, steer)]
+                return float(np.polyval(coefficients, top)), at[0], at[1], str(kind[k])
+    on = str(kind[k])
+    if on == "domain":
+        curve = [str(kind[m]) for m in (a, c) if kind[m] in ("hopf", "fold")]
+        on = f"{curve[0]}/domain" if curve else on
+    return float(roll[k]), float(speed[k]), float(steer[k]), on
 
 
 def assemble(pieces: list[dict]) -> list[TurnComponent]:
@@ -419,9 +432,10 @@ def assemble(pieces: list[dict]) -> list[TurnComponent]:
     for (side, _), group in groups.items():
         loops = [loop for piece in group for loop in piece["loops"]]
         boundary = tuple(c for i, loop in enumerate(loops) for c in _curves(loop, i))
-        roll, speed, _ = max((_peak(loop) for loop in loops), key=lambda p: p[0])
+        roll, speed, steer, on = max((_peak(loop) for loop in loops), key=lambda p: p[0])
         closed = not any(c.kind == "domain" for c in boundary)
-        out.append(TurnComponent(SIDES[side][0], boundary, roll, speed, _lowest_tip(loops), closed, False))
+        tips = _lowest_tip(loops)
+        out.append(TurnComponent(SIDES[side][0], boundary, roll, speed, tips, closed, False, steer, on))
     return sorted(out, key=lambda c: -c.largest_roll)
 
 
@@ -449,25 +463,28 @@ def speed_intervals(
     cell = float(np.log(NOMINAL_SPEEDS[1] / NOMINAL_SPEEDS[0]))
     found = []  # (roll index, component, side, u estimate)
     loops = [(index, c.branch, loop) for index, c in enumerate(components) for loop in loops_of(c)]
-    for q, roll in enumerate(rolls):
-        for index, branch, loop in loops:
+    for q, at_roll in enumerate(rolls):
+        for number, branch, loop in loops:
             r, d = loop[:, 1], loop[:, 2]
             r2, d2 = np.roll(r, -1), np.roll(d, -1)
-            hit = (r <= roll) != (r2 <= roll)  # half-open: a point exactly at the roll counts once
-            w = (roll - r[hit]) / (r2[hit] - r[hit])
+            hit = (r <= at_roll) != (r2 <= at_roll)  # half-open: a point exactly at the roll counts once
+            w = (at_roll - r[hit]) / (r2[hit] - r[hit])
             for steer in d[hit] + w * (d2[hit] - d[hit]):
                 side = SIDES.index((branch, 1.0 if steer > 0 else -1.0))
-                found.append((q, index, side, float(log_speed_of(SIDES[side][1], branch, roll, steer))))
+                found.append((q, number, side, float(log_speed_of(SIDES[side][1], branch, at_roll, steer))))
     out: list[list[tuple[int, float, float]]] = [[] for _ in rolls]
-    for q in np.flatnonzero(rolls == 0):
-        for index, c in enumerate(components):
+    for q in map(int, np.flatnonzero(rolls == 0)):
+        for number, c in enumerate(components):
             for curve in c.boundary:
                 if curve.kind == "upright":
-                    out[q].append((index, float(np.min(curve.speed)), float(np.max(curve.speed))))
+                    out[q].append((number, float(np.min(curve.speed)), float(np.max(curve.speed))))
     if not found:
         return out
-    which, index, sides, u0 = (np.array(x) for x in zip(*found))
-    sides = sides.astype(int)
+    columns = list(zip(*found))
+    which: Any = np.array(columns[0], dtype=int)
+    index: Any = np.array(columns[1], dtype=int)
+    sides: Any = np.array(columns[2], dtype=int)
+    u0: Any = np.array(columns[3], dtype=float)
     roll = rolls[which]
     ends = np.stack([u0 - cell, u0, u0 + cell], 1)
     steers = np.stack([_steer_at(sides, roll, ends[:, k]) for k in range(3)], 1)
@@ -475,7 +492,10 @@ def speed_intervals(
     margin = at.margin
     bracketed = (margin[:, 0] < 0) != (margin[:, 2] < 0)
     first_inside = margin[:, 0] < 0
-    pick = lambda a, b: np.where(first_inside, a, b)  # noqa: E731
+
+    def pick(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.where(first_inside, a, b)
+
     inside = np.stack([roll, pick(ends[:, 0], ends[:, 2])], 1)
     outside = np.stack([roll, pick(ends[:, 2], ends[:, 0])], 1)
     f_in, f_out = pick(margin[:, 0], margin[:, 2]), pick(margin[:, 2], margin[:, 0])

@@ -92,9 +92,9 @@ def turn_with_eigenvalues(r: reduced.Rig, roll, steer, *, mode: Mode) -> tuple[S
     of `turn_eigenvalues` is not repeated."""
     turn = turn_from_angles(r, roll, steer)
     ok = turn.exists
-    safe = [jnp.where(ok, x, value) for x, value in ((turn.roll, 0.1), (turn.steer, 0.1), (turn.pitch, 0.0))]
+    roll_, steer_, pitch = (jnp.where(ok, x, v) for x, v in ((turn.roll, 0.1), (turn.steer, 0.1), (turn.pitch, 0.0)))
     spin, torque = jnp.where(ok, turn.spin_rate, 1.0), jnp.where(ok, turn.steer_torque, 0.0)
-    values = quartic_mode_roots(characteristic(state_jacobian(r, *safe, spin, torque, mode)))
+    values = quartic_mode_roots(characteristic(state_jacobian(r, roll_, steer_, pitch, spin, torque, mode)))
     return turn, jnp.where(ok, values, jnp.nan)
 
 

@@ -47,6 +47,7 @@ from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
 from .atlas import (
     BRANCHES,
+    MAX_SPEED,
     BoundaryCurve,
     TurnComponent,
     TurnMap,
@@ -58,7 +59,9 @@ from .atlas import (
 from .continuation import SCALE, evaluate, hopf, trace
 from .steady import SteadyTurn, bicycle_argument, describe
 
-__all__ = ["BoundaryCurve", "TurnComponent", "TurnCurve", "TurnMap", "TurnRegion", "turn_region"]
+__all__ = [
+    "BoundaryCurve", "TurnComponent", "TurnCurve", "TurnMap", "TurnRegion", "overall_largest_roll", "turn_region",
+]  # fmt: skip
 
 PARTIAL_STEP = 1e-5  # central-difference step of the implicit derivatives' partials (SCALE units; rig x max(|r|, 1))
 
@@ -292,11 +295,12 @@ def _rigs(mb: Multibody) -> reduced.Rig:
 
 
 def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[str, float], list[dict]]:
-    """(key numbers, curve rows) of one region, for the command line: the upright weave and
-    capsize speeds, the tip, the largest stable roll [deg] and, at `roll` [rad], the
-    stable speeds (the boundary's lowest and highest crossings of that roll, linear
-    between the curve points; NaN where it has none); rows of
-    (curve, speed, roll, steer, steer_torque)."""
+    """(key numbers, boundary rows) of one region, for the command line: the upright weave
+    and capsize speeds, the tongue's tip and largest roll [deg], the largest roll of the
+    whole set and its number of components, and, at `roll` [rad], every stable speed
+    interval of every component (`TurnRegion.speed_intervals`; NaN where there is none);
+    rows of (component, branch, curve, speed, roll, steer, steer_torque) of every
+    component's boundary (the tongue's Hopf and fold curves where there is no map)."""
     curves = {name: np.stack([np.asarray(x) for x in getattr(region, name)], 1) for name in ("hopf", "fold")}
     curves = {name: c[np.isfinite(c[:, 1])] for name, c in curves.items()}
     tip = region.tip
@@ -307,21 +311,35 @@ def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[
         "tip roll [deg]": float(np.degrees(tip.roll)),
         "tip steer [deg]": float(np.degrees(tip.steer)),
         "tip steer torque [N m]": float(tip.steer_torque),
-        "largest roll [deg]": float(np.degrees(region.largest_roll)),
-        "largest roll speed [m/s]": float(region.largest_roll_speed),
-        "closed (both curves reach the tip)": float(region.closed),
+        "tongue: largest roll [deg]": float(np.degrees(region.largest_roll)),
+        "tongue: largest roll speed [m/s]": float(region.largest_roll_speed),
+        "tongue: closed": float(region.tongue_closed),
+        "all: components": float(len(region.components)) if region.components is not None else np.nan,
+        "all: largest roll [deg]": float(np.degrees(region.overall_largest_roll)),
+        "all: largest roll speed [m/s]": float(region.overall_largest_roll_speed),
+        "all: closed": float(region.closed),
     }
-    if roll is not None:  # the boundary's crossings of that roll, linear between the points
-        crossings = []
-        for c in curves.values():
-            a, b = c[:-1], c[1:]
-            hit = (a[:, 1] - roll) * (b[:, 1] - roll) <= 0
-            weight = (roll - a[hit, 1]) / np.where(b[hit, 1] == a[hit, 1], 1.0, b[hit, 1] - a[hit, 1])
-            crossings += list(a[hit, 0] + weight * (b[hit, 0] - a[hit, 0]))
-        edges = (min(crossings), max(crossings)) if len(crossings) >= 2 else (np.nan, np.nan)
-        summary |= {"stable from [m/s]": float(edges[0]), "stable to [m/s]": float(edges[1])}
+    components = list(region.components or ())
+    if roll is not None and region.components is not None:
+        found = region._intervals(np.array([abs(roll)]), None)[0]
+        for n, (k, lo, hi) in enumerate(sorted(found, key=lambda x: x[1])):
+            label = f"({components[k].branch}{', tongue' if components[k].tongue else ''})"
+            summary |= {f"stable from [m/s] {n + 1} {label}": lo, f"stable to [m/s] {n + 1} {label}": hi}
+        if not found:
+            summary |= {"stable from [m/s]": np.nan, "stable to [m/s]": np.nan}
     names = ("speed", "roll", "steer", "steer_torque")
-    rows = [{"curve": name, **dict(zip(names, map(float, row)))} for name, c in curves.items() for row in c]
+    if region.components is None:
+        return summary, [
+            {"component": 0, "branch": "normal", "curve": name, **dict(zip(names, map(float, row)))}
+            for name, c in curves.items()
+            for row in c
+        ]
+    rows = [
+        {"component": k, "branch": c.branch, "curve": curve.kind, **dict(zip(names, map(float, row)))}
+        for k, c in enumerate(components)
+        for curve in c.boundary
+        for row in np.stack([curve.speed, curve.roll, curve.steer, curve.steer_torque], 1)
+    ]
     return summary, rows
 
 
@@ -341,14 +359,18 @@ def _tongue_component(tongue: Tongue) -> TurnComponent:
         fold_points = np.concatenate([[[*tip, tip_torque]], fold_points])
     upright = np.array([[fold_points[-1, 0], 0.0, 0.0, 0.0], [hopf_points[0, 0], 0.0, 0.0, 0.0]])
     boundary = tuple(
-        BoundaryCurve(kind, *(c[:, k] for k in range(4)), 0)
+        BoundaryCurve(kind, c[:, 0], c[:, 1], c[:, 2], c[:, 3], 0)
         for kind, c in (("hopf", hopf_points), ("fold", fold_points), ("upright", upright))
     )
     tips = tip[None, :2] if np.all(np.isfinite(tip)) else np.zeros((0, 2))
     closed = bool(tongue.closed)
-    return TurnComponent(
-        "normal", boundary, float(tongue.largest_roll), float(tongue.largest_roll_speed), tips, closed, True
-    )
+    largest = (float(tongue.largest_roll), float(tongue.largest_roll_speed))
+    # an interior maximum: on the curve that climbs higher, its steer that of the nearest traced point
+    on, near = max((("hopf", hopf_points), ("fold", fold_points)), key=lambda item: np.max(item[1][:, 1]))
+    steer = float(near[np.argmin(np.abs(near[:, 0] - largest[1]) + np.abs(near[:, 1] - largest[0])), 2])
+    if largest[0] == float(tongue.tip.roll):
+        on, steer = "tip", float(tongue.tip.steer)
+    return TurnComponent("normal", boundary, *largest, tips, closed, True, steer, on)
 
 
 def _is_tongue(component: TurnComponent, weave: float, capsize: float) -> bool:
@@ -356,7 +378,7 @@ def _is_tongue(component: TurnComponent, weave: float, capsize: float) -> bool:
     self-stable band (weave < v < capsize)."""
     upright = [c for c in component.boundary if c.kind == "upright" and np.all(c.steer > 0)]
     speeds = np.concatenate([c.speed for c in upright]) if upright else np.zeros(0)
-    return component.branch == "normal" and bool(speeds.size) and weave <= np.median(speeds) <= capsize
+    return component.branch == "normal" and bool(speeds.size) and bool(weave <= np.median(speeds) <= capsize)
 
 
 def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast", *, whole: bool = True) -> TurnRegion:
@@ -382,17 +404,21 @@ def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast", *, whole: boo
     tongue = _region_of(mode, _rigs(mb), weave, capsize)
     if not whole or is_traced((mb, tongue)) or tree_batch_shape(mb):
         nan = jnp.full(jnp.shape(tongue.largest_roll), jnp.nan)
-        return TurnRegion(*tongue, tongue.closed, None, nan, nan, None, None, mode)  # type: ignore[call-arg]
+        return TurnRegion(*tongue, tongue.closed, None, nan, nan, None, None, mode)
     grid = map_turns(caller, mb, mode)
     components = assemble(components_of(caller, mb, mode, grid))
-    components = [c for c in components if not _is_tongue(c, float(weave), float(capsize))]
-    if np.isfinite(float(tongue.largest_roll)):
-        components.append(_tongue_component(tongue))
+    # the tongue: its traced boundary where it closes, else the map's component (the trace ran out of steps)
+    mapped = [c for c in components if _is_tongue(c, float(weave), float(capsize))]
+    components = [c for c in components if c not in mapped]
+    if bool(tongue.closed) or not mapped:
+        components += [_tongue_component(tongue)] if np.isfinite(float(tongue.largest_roll)) else []
+    else:
+        components += [c._replace(tongue=True) for c in mapped]
     components.sort(key=lambda c: -c.largest_roll)
     top = components[0] if components else None
     closed = bool(tongue.closed) and all(c.closed for c in components)
     return TurnRegion(
-        *tongue,  # type: ignore[call-arg]
+        *tongue,
         tongue_closed=tongue.closed,
         components=tuple(components),
         overall_largest_roll=jnp.asarray(top.largest_roll if top else np.nan),
@@ -401,3 +427,88 @@ def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast", *, whole: boo
         bike=mb,
         mode=mode,
     )._replace(closed=jnp.asarray(closed))
+
+
+# --------------------------------------------------------------------------- the whole set's largest roll
+
+_ON = {"hopf": 0, "fold": 1, "hopf/domain": 2, "fold/domain": 3}  # where a derivative exists (else: none)
+CORNER_NEWTON = 3  # Newton steps onto a curve's corner with the map's speed edge
+
+
+def _peak_on_host(mode: Mode, mb: Multibody) -> np.ndarray:
+    """(roll, speed, steer, where, tongue) of the whole set's largest roll, on the host:
+    `where` indexes `_ON` (-1: no derivative), `tongue` 1 where it is the tongue's."""
+    region = turn_region(jax.tree.map(jnp.asarray, mb), mode)
+    top = region.components[0] if region.components else None
+    if top is None:
+        return np.full(5, np.nan)
+    where = _ON.get(top.largest_roll_on, -1)
+    return np.array([top.largest_roll, top.largest_roll_speed, top.largest_roll_steer, where, float(top.tongue)])
+
+
+def _peak_of(mode: Mode, mb: Multibody) -> Array:
+    shape = jax.ShapeDtypeStruct((5,), jnp.float64)
+    return jax.pure_callback(functools.partial(_peak_on_host, mode), shape, mb, vmap_method="sequential")
+
+
+def _x_jacobian(r: reduced.Rig, x: Array, mode: Mode) -> Array:
+    """d `_outputs` / dx (7, 3) by central differences (step `PARTIAL_STEP` in SCALE units)."""
+    h = PARTIAL_STEP * SCALE
+    dx = jnp.concatenate([jnp.diag(h), -jnp.diag(h)])
+    values = jax.vmap(lambda d: _outputs(r, x + d, mode))(dx)
+    return (values[:3] - values[3:]).T / (2 * h)
+
+
+def _on_corner(r: reduced.Rig, x: Array, rows: Array, speed: Array, mode: Mode) -> Array:
+    """x moved onto {G = 0, F = 0, v = speed} by `CORNER_NEWTON` Newton steps."""
+
+    def step(x, _):
+        k = jnp.concatenate([_outputs(r, x, mode)[rows], (x[0] - speed)[None]])
+        jacobian = jnp.concatenate([_x_jacobian(r, x, mode)[rows], jnp.array([[1.0, 0.0, 0.0]])])
+        return x - jnp.linalg.solve(jacobian, k), None
+
+    return jax.lax.scan(step, x, None, length=CORNER_NEWTON)[0]
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _overall_largest_roll(mode: Mode, mb: Multibody) -> Array:
+    return _peak_of(mode, mb)[0]
+
+
+@_overall_largest_roll.defjvp
+def _overall_largest_roll_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tuple[Array, Array]:
+    """The maximum of the roll on a smooth boundary curve C = (G, F) = 0 moves by the
+    envelope theorem, -mu . C_theta dtheta with C_x^T mu = e_roll; at a corner with the
+    speed edge v = `MAX_SPEED`, x solves (G, F, v - MAX_SPEED) = 0 and moves implicitly;
+    the tongue's maximum is the tongue's own derivative; elsewhere none (zero)."""
+    (mb,), (dmb,) = primals, tangents
+    peak = _peak_of(mode, mb)
+    r, dr = jax.jvp(reduced.rig, (mb,), (dmb,))
+    where = peak[3]
+    rows = jnp.where((where == 0) | (where == 2), jnp.array([0, 1]), jnp.array([0, 2]))
+    x = jnp.where(jnp.isfinite(peak[:3]), peak[jnp.array([1, 0, 2])], jnp.array([3.0, 0.1, 0.03]))
+    corner = where >= 2
+    x = jnp.where(corner, _on_corner(r, x, rows, jnp.asarray(MAX_SPEED), mode), x)
+    jx, jr = _partials(r, x, mode)
+    change = jr @ ravel_pytree(dr)[0]
+    mu = jnp.linalg.lstsq(jx[rows].T, jnp.array([0.0, 1.0, 0.0]))[0]
+    interior = -mu @ change[rows]
+    k_x = jnp.concatenate([jx[rows], jnp.array([[1.0, 0.0, 0.0]])])
+    at_corner = -jnp.linalg.solve(k_x, jnp.concatenate([change[rows], jnp.zeros(1)]))[1]
+    _, tongue = jax.jvp(lambda m: turn_region(m, mode, whole=False).largest_roll, (mb,), (dmb,))
+    value = jnp.where(corner, x[1], peak[0])
+    slope = jnp.where(peak[4] > 0, tongue, jnp.where(corner, at_corner, jnp.where(where >= 0, interior, 0.0)))
+    return value, slope
+
+
+def overall_largest_roll(bike: Benchmark | Multibody, mode: Mode = "coast") -> Array:
+    """The largest roll [rad] of any stable steady turn of the whole set (`turn_region`'s
+    `overall_largest_roll`, up to the map's `MAX_SPEED`), as a differentiable function
+    of the bicycle: the map and the tracing run on the host (a callback, so it works
+    under `jit`); the derivative is implicit (`_overall_largest_roll_jvp`): exact where
+    the maximum sits on a smooth Hopf or fold curve or where such a curve meets the speed
+    edge (there the value is also moved onto the corner exactly), zero where it sits
+    elsewhere (a tip or where turns cease)."""
+    caller = "overall_largest_roll"
+    mode = check_mode(caller, mode)
+    return _overall_largest_roll(mode, bicycle_argument(caller, as_float64(bike, f"{caller}: bike")))

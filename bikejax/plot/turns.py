@@ -10,6 +10,7 @@ import numpy as np
 from jaxtyping import ArrayLike
 
 from .._core.checks import Mode
+from .._turns.atlas import BRANCHES, MAX_SPEED, SIDES
 from .._turns.eigen import turn_eigenvalues
 from .._turns.region import turn_region
 from .._turns.steady import steady_turn_at_speed
@@ -89,47 +90,88 @@ def turn_eigenvalue_curves(
     return fig, ax
 
 
+_STYLES = {"hopf": "-", "fold": "--", "edge": ":", "upright": "-", "domain": ":"}  # boundary kinds
+
+
 def turn_region_map(
     bikes: Any,
     labels: Sequence[str] | None = None,
     *,
     mode: Mode = "coast",
+    branch: str | None = None,
     ax: Any | None = None,
     title: str | None = None,
 ) -> tuple[Any, Any]:
     """The region of stable steady turns at constant steer torque (`turn_region`) in the
-    plane of speed [m/s] and roll [degrees]: the weave Hopf curve (solid), the capsize
-    fold curve (dashed), the stable region shaded (when closed), the Bogdanov-Takens point
-    (star) and the largest stable roll (circle). `bikes`: one bicycle or a sequence (one colour each),
-    `labels` their names. Returns `(figure, axes)`."""
+    plane of speed [m/s] and roll [degrees], one panel per steer branch (`branch`: "normal"
+    or "reversed" for one; default both): every stable component shaded, its boundary drawn
+    by kind (weave Hopf solid, capsize fold dashed, turns ceasing or the map's edge dotted),
+    the tips (stars) and each component's largest roll (circles); the tongue is outlined
+    thicker. For one bicycle the map's turns are coloured below by their largest real
+    eigenvalue part [1/s] (blue stable, red unstable, clipped at +-1). `bikes`: one bicycle
+    or a sequence (one colour each), `labels` their names. Returns `(figure, axes)` (an
+    array of axes for both branches)."""
     import matplotlib.pyplot as plt
 
     bikes = list(bikes) if isinstance(bikes, (list, tuple)) else [bikes]
     labels = list(labels) if labels is not None else [f"bicycle {i + 1}" for i in range(len(bikes))]
-    fig, ax = figure_axes(ax, (7.0, 4.8))
+    branches = BRANCHES if branch is None else (branch,)
+    if branch is not None and branch not in BRANCHES:
+        raise ValueError(f"turn_region_map: branch must be one of {BRANCHES} or None, got {branch!r}")
+    fig, axes = figure_axes(ax, (6.0 * len(branches) + 1.0, 4.8), (1, len(branches)), squeeze=False, sharey=True)
+    panels = np.ravel(axes)
     colors = plt.cm.tab10(np.arange(len(bikes)))
     for bike, label, color in zip(bikes, labels, colors):
         region = turn_region(bike, mode)
-        hopf = [np.asarray(x) for x in (region.hopf.speed, region.hopf.roll)]
-        fold = [np.asarray(x) for x in (region.fold.speed, region.fold.roll)]
-        tip = (float(region.tip.speed), float(region.tip.roll))
-        ends = [np.isfinite(c[1]) for c in (hopf, fold)]
-        boundary_v = np.concatenate([hopf[0][ends[0]], [tip[0]], fold[0][ends[1]][::-1]])
-        boundary_roll = np.concatenate([hopf[1][ends[0]], [tip[1]], fold[1][ends[1]][::-1]])
-        ok = np.isfinite(boundary_v) & np.isfinite(boundary_roll)
-        if bool(region.closed):  # an open region (a curve cut by the step budget) is not shaded
-            ax.fill(boundary_v[ok], np.degrees(boundary_roll[ok]), color=color, alpha=0.15)
-        ax.plot(hopf[0], np.degrees(hopf[1]), "-", color=color, lw=1.8, label=f"{label}: weave Hopf")
-        ax.plot(fold[0], np.degrees(fold[1]), "--", color=color, lw=1.8, label=f"{label}: capsize fold")
-        ax.plot(tip[0], np.degrees(tip[1]), "*", color=color, ms=12, mec="k", label=f"{label}: Bogdanov-Takens")
-        ax.plot(
-            float(region.largest_roll_speed), np.degrees(float(region.largest_roll)), "o", color=color, mfc="none",
-            ms=9,
-        )  # fmt: skip
-    ax.set_xlabel("speed of the rear contact [m/s]")
-    ax.set_ylabel("roll [deg]")
-    ax.set_ylim(bottom=0.0)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="upper right")
-    ax.set_title(title or f"stable steady turns at constant steer torque ({mode})")
-    return fig, ax
+        for panel, name in zip(panels, branches):
+            if len(bikes) == 1 and region.map is not None:
+                _colour_by_margin(fig, panel, region.map, name, last=name == branches[-1])
+            for component in (c for c in region.components or () if c.branch == name):
+                _draw_component(panel, component, color, label)
+    for panel, name in zip(panels, branches):
+        panel.set_xlabel("speed of the rear contact [m/s]")
+        panel.set_xlim(0.0, MAX_SPEED)
+        panel.set_ylim(0.0, 90.0)
+        panel.grid(alpha=0.3)
+        panel.set_title(f"{name} branch ({'|steer| < 90 deg' if name == 'normal' else 'handlebar turned round'})")
+        handles = [
+            plt.Line2D([], [], color="k", ls=_STYLES[k], label=text)
+            for k, text in (("hopf", "weave Hopf"), ("fold", "capsize fold"), ("edge", "turns cease / map edge"))
+        ]
+        handles += [plt.Line2D([], [], color=c, lw=6, alpha=0.4, label=t) for c, t in zip(colors, labels)]
+        panel.legend(handles=handles, fontsize=7, loc="upper left")
+    panels[0].set_ylabel("roll [deg]")
+    fig.suptitle(title or f"stable steady turns at constant steer torque ({mode})")
+    return fig, axes if len(branches) > 1 else panels[0]
+
+
+def _colour_by_margin(fig: Any, ax: Any, grid: Any, branch: str, *, last: bool) -> None:
+    """The map's evaluated turns of a branch (right turns, both steer signs) as dots
+    coloured by their largest real eigenvalue part."""
+    sides = [k for k, (name, _) in enumerate(SIDES) if name == branch]
+    roll = np.broadcast_to(grid.roll[:, None], grid.speed.shape[1:])
+    ok = [grid.evaluated[k] & np.isfinite(grid.speed[k]) & (grid.speed[k] <= MAX_SPEED) for k in sides]
+    speed = np.concatenate([grid.speed[k][m] for k, m in zip(sides, ok)])
+    rolls = np.concatenate([roll[m] for m in ok])
+    margin = np.concatenate([grid.margin[k][m] for k, m in zip(sides, ok)])
+    dots = ax.scatter(speed, np.degrees(rolls), c=np.clip(margin, -1, 1), s=3, cmap="RdBu_r", vmin=-1, vmax=1,
+                      linewidths=0, rasterized=True)  # fmt: skip
+    if last:
+        fig.colorbar(dots, ax=ax, label="largest real part of the eigenvalues [1/s]")
+
+
+def _draw_component(ax: Any, component: Any, color: Any, label: str) -> None:
+    """One component: shaded, its boundary by kind, its tips and its largest roll."""
+    loops: dict[int, list] = {}
+    for curve in component.boundary:
+        loops.setdefault(curve.loop, []).append(curve)
+    for curves in loops.values():
+        speed = np.concatenate([c.speed for c in curves])
+        roll = np.degrees(np.concatenate([c.roll for c in curves]))
+        ax.fill(speed, roll, color=color, alpha=0.25, lw=0)
+    width = 2.2 if component.tongue else 1.3
+    for curve in component.boundary:
+        ax.plot(curve.speed, np.degrees(curve.roll), ls=_STYLES[curve.kind], color=color, lw=width)
+    if len(component.tips):
+        ax.plot(component.tips[:, 0], np.degrees(component.tips[:, 1]), "*", color=color, ms=10, mec="k")
+    ax.plot(component.largest_roll_speed, np.degrees(component.largest_roll), "o", color=color, mfc="none", ms=8)

@@ -40,7 +40,7 @@ def turns():
 
 @pytest.fixture(scope="module")
 def region():
-    return jax.tree.map(np.asarray, bikejax.turn_region(BENCH, "coast"))
+    return bikejax.turn_region(BENCH, "coast")
 
 
 @pytest.fixture(scope="module")
@@ -235,7 +235,7 @@ def test_region_meets_the_upright_speeds_and_closes_at_the_tip(region):
     assert region.hopf.speed[0] == pytest.approx(float(speeds.weave), rel=1e-10)
     assert region.fold.speed[0] == pytest.approx(float(speeds.capsize), rel=1e-10)
     assert region.hopf.roll[0] == 0 and region.fold.roll[0] == 0
-    assert bool(region.tip.exists) and bool(region.closed)
+    assert bool(region.tip.exists) and bool(region.tongue_closed)
     for curve in (region.hopf, region.fold):
         last = np.flatnonzero(np.isfinite(np.asarray(curve.roll)))[-1]
         assert np.hypot(curve.speed[last] - region.tip.speed, 10 * (curve.roll[last] - region.tip.roll)) < 1.0
@@ -310,7 +310,8 @@ def test_cli_prints_the_region_and_writes_the_curves(region, tmp_path, capsys):
     path = tmp_path / "region.json"
     assert main(["turns", "--bike", "benchmark", "--roll", "5deg", "--json", str(path)]) == 0
     out = capsys.readouterr().out
-    assert "largest roll [deg]" in out and "stable from [m/s]" in out
+    assert "tongue: largest roll [deg]" in out and "stable from [m/s] 1 (normal, tongue)" in out
     payload = __import__("json").loads(path.read_text())
     assert payload["tip speed [m/s]"] == pytest.approx(float(region.tip.speed), rel=1e-12)
-    assert {row["curve"] for row in payload["curves"]} == {"hopf", "fold"}
+    tongue = [row for row in payload["curves"] if row["component"] == [c.tongue for c in region.components].index(True)]
+    assert {row["curve"] for row in tongue} == {"hopf", "fold", "upright"}
