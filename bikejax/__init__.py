@@ -111,8 +111,12 @@ from ._studies.tables import write_csv as write_csv  # noqa: E402
 from ._studies.tables import write_json as write_json  # noqa: E402
 from ._studies.variants import grid as grid  # noqa: E402
 from ._turns.eigen import turn_eigenvalues as turn_eigenvalues  # noqa: E402
+from ._turns.region import BoundaryCurve as BoundaryCurve  # noqa: E402
+from ._turns.region import TurnComponent as TurnComponent  # noqa: E402
 from ._turns.region import TurnCurve as TurnCurve  # noqa: E402
+from ._turns.region import TurnMap as TurnMap  # noqa: E402
 from ._turns.region import TurnRegion as TurnRegion  # noqa: E402
+from ._turns.region import overall_largest_roll as overall_largest_roll  # noqa: E402
 from ._turns.region import turn_region as turn_region  # noqa: E402
 from ._turns.steady import SteadyTurn as SteadyTurn  # noqa: E402
 from ._turns.steady import hands_free_turns as hands_free_turns  # noqa: E402
@@ -154,6 +158,7 @@ __all__ = [
     "RESULTS",
     "RK4",
     "Benchmark",
+    "BoundaryCurve",
     "CriticalSpeeds",
     "Elasticities",
     "Event",
@@ -179,7 +184,9 @@ __all__ = [
     "Sweep",
     "Trajectory",
     "Tsit5",
+    "TurnComponent",
     "TurnCurve",
+    "TurnMap",
     "TurnRegion",
     "band_width",
     "batch_sharding",
@@ -210,6 +217,7 @@ __all__ = [
     "multibody_geometry",
     "named_objective",
     "optimize",
+    "overall_largest_roll",
     "pappalardo2021",
     "peak_hqm",
     "peak_roll",

@@ -4,10 +4,18 @@ The same names are in `bikejax` itself. Conventions, method and tests: `docs/ste
 """
 
 from ._turns.eigen import turn_eigenvalues
-from ._turns.region import TurnCurve, TurnRegion, turn_region
+from ._turns.region import (
+    BoundaryCurve,
+    TurnComponent,
+    TurnCurve,
+    TurnMap,
+    TurnRegion,
+    overall_largest_roll,
+    turn_region,
+)
 from ._turns.steady import SteadyTurn, hands_free_turns, steady_turn, steady_turn_at_speed
 
 __all__ = [
-    "SteadyTurn", "TurnCurve", "TurnRegion", "hands_free_turns", "steady_turn", "steady_turn_at_speed",
-    "turn_eigenvalues", "turn_region",
+    "BoundaryCurve", "SteadyTurn", "TurnComponent", "TurnCurve", "TurnMap", "TurnRegion", "hands_free_turns",
+    "overall_largest_roll", "steady_turn", "steady_turn_at_speed", "turn_eigenvalues", "turn_region",
 ]  # fmt: skip

@@ -127,7 +127,7 @@ PUBLIC = {
     "DOP853", "RK4", "Tsit5",
     # steady turns
     "SteadyTurn", "TurnCurve", "TurnRegion", "hands_free_turns", "steady_turn", "steady_turn_at_speed",
-    "turn_eigenvalues", "turn_region",
+    "turn_eigenvalues", "turn_region", "BoundaryCurve", "TurnComponent", "TurnMap", "overall_largest_roll",
     # the Kooijman 2008 experiment, fitting to measurements, the measured bicycles
     "KOOIJMAN2008", "Fit", "Kooijman2008", "MeasuredSpeeds", "fit", "kooijman2008", "measured_bicycles",
     "measured_speeds", "with_rider",

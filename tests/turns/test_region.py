@@ -12,6 +12,7 @@ import pytest
 from conftest import reference
 
 import bikejax
+from bikejax._turns.atlas import MAX_SPEED
 
 BENCH = bikejax.benchmark()
 NEAR = 0.03  # [m/s]: grid points this close to an interval's end are not compared (the eigenvalue check's own rounding)
@@ -85,3 +86,19 @@ def test_basu_mandal_stable_turns_lie_in_a_reversed_handlebar_component(region):
     branch = np.where(np.abs(steer) > math.pi / 2, "reversed", "normal")
     inside = [bool(region.stable(speed[i], roll[i], branch[i])) for i in range(len(roll))]
     assert inside == [t["stable"] for t in data["turns"]] and branch[5] == branch[6] == "reversed"
+
+
+@pytest.mark.slow
+def test_the_riderless_capsize_fold_runs_to_the_speed_edge_and_does_not_close():
+    """Why the riderless bicycle's tongue does not close: its capsize fold curve climbs with
+    the speed without turning back (traced: 48 steps, to about 58 degrees at 26 m/s), and on
+    the map the component it bounds reaches the speed edge; the Bogdanov-Takens point at the
+    end of the weave Hopf curve is where that meets another fold segment of the boundary."""
+    region = bikejax.turn_region(bikejax.riderless(), "coast")
+    assert not bool(region.tongue_closed) and not bool(region.closed)
+    traced = np.isfinite(np.asarray(region.fold.roll))
+    roll, speed = (np.asarray(x)[traced] for x in (region.fold.roll, region.fold.speed))
+    assert np.all(np.diff(roll) > 0) and np.all(np.diff(speed[2:]) > 0) and speed[-1] > MAX_SPEED
+    tongue = region.tongue
+    kinds = [c.kind for c in tongue.boundary]
+    assert not tongue.closed and "domain" in kinds and kinds.count("fold") >= 2 and "upright" in kinds
