@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> None:
     if roll is not None and roll < 0:
         print(f"roll {roll:.6g} rad: a left turn, the mirror of the right turn at {-roll:.6g} rad (the same speeds)")
     for key, value in summary.items():
-        print(f"{key:<24} {value:.6g}")
+        print(f"{key:<34} {value:.6g}")
     if args.json:
         payload = {"bike": args.bike, "mode": args.mode, **{k: json_number(v) for k, v in summary.items()}}
         if roll is not None:
