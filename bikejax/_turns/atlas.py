@@ -10,16 +10,19 @@ mapped on four sides, each a grid over the roll and a nominal speed v_n:
 
 the kinematic steer of a turn of radius v_n^2 / (g tan(roll)) of a unit wheelbase, so that
 log v_n is close to the log of the turn's speed near straight running (where the turns
-crowd towards steer 0 and pi). On the grid the turns and their eigenvalues
-(`eigen.turn_with_eigenvalues`, batched in chunks of one shape) give the margin, the
-largest real part of the four eigenvalues. The stable set {margin < 0} of each side is
-contoured (contourpy, on the grid) and every contour vertex, a point on a grid edge
-between a stable and an unstable (or missing) turn, is then solved exactly on that edge
-(false position with the Illinois modification on the margin): so every polygon vertex
-lies on the boundary, to the root's tolerance, and is labelled by what happens there: a
-complex pair crossing (Hopf), a real eigenvalue crossing (fold), turns ceasing to exist
-(edge), upright running (the lowest row: the component reaches roll 0), or the map's edge
-(domain: the component goes on outside the map, so it is not closed).
+crowd towards steer 0 and pi). A coarse grid (every side in full) and a flood fill on a
+fine one around its stable nodes give the turns and their eigenvalues
+(`eigen.turn_with_eigenvalues`, batched in chunks of one shape) and the margin, the largest
+real part of the four eigenvalues or the excess of the speed over `MAX_SPEED` (the map's
+domain). The stable set {margin < 0} of each side is contoured (contourpy, on the grid)
+and every contour vertex, a point on a grid edge between a stable and an unstable (or
+missing) turn, is then solved exactly on that edge (false position with the Illinois
+modification on the margin): so every polygon vertex lies on the boundary, to the root's
+tolerance, and is labelled by what happens there: a complex pair crossing (Hopf), a real
+eigenvalue crossing (fold), turns ceasing to exist (edge), upright running (the lowest
+row: the component reaches roll 0), or the map's edge (domain: the speed edge or the
+grid's edge; the component goes on outside the map, so it is not closed). How fine the
+grid is, and why that is enough: docs/steady_turns.md.
 """
 
 from __future__ import annotations
