@@ -188,22 +188,27 @@ def test_turn_eigenvalue_curves(monkeypatch):
 
 
 def test_turn_region_map(monkeypatch):
-    nan = np.nan
-    curve = lambda v, roll: SimpleNamespace(speed=np.array(v), roll=np.array(roll))  # noqa: E731
-    region = SimpleNamespace(
-        hopf=curve([4.3, 4.0, 3.8, nan], [0.0, 0.2, 0.4, nan]), fold=curve([6.0, 5.0, nan, nan], [0.0, 0.3, nan, nan]),
-        tip=SimpleNamespace(speed=4.5, roll=0.5), largest_roll=0.5, largest_roll_speed=4.5, closed=True,
-    )  # fmt: skip
+    """One component of each branch, known boundaries: each drawn on its branch's panel, by
+    kind, shaded, with its tip and largest roll in degrees."""
+    from bikejax import BoundaryCurve, TurnComponent
+
+    def component(branch, shift):
+        zero = np.zeros(3)
+        hopf = BoundaryCurve("hopf", np.array([4.3, 4.0, 3.8]) + shift, np.array([0.0, 0.2, 0.4]), zero, zero, 0)
+        fold = BoundaryCurve("fold", np.array([3.8, 5.0, 6.0]) + shift, np.array([0.4, 0.3, 0.0]), zero, zero, 0)
+        tips = np.array([[3.8 + shift, 0.4]])
+        return TurnComponent(branch, (hopf, fold), 0.4, 3.8 + shift, tips, True, False, 0.1, "tip")
+
+    region = SimpleNamespace(components=(component("normal", 0.0), component("reversed", 1.0)), map=None)
     monkeypatch.setattr(plot_turns, "turn_region", lambda bike, mode: region)
-    _, ax = plot_turns.turn_region_map(BIKE, ["benchmark"])
-    hopf, fold, tip = ax.lines[:3]
-    np.testing.assert_array_equal(hopf.get_xdata(), region.hopf.speed)
-    np.testing.assert_allclose(ydata(hopf), np.degrees(region.hopf.roll))  # degrees on the axis
-    np.testing.assert_allclose(ydata(fold), np.degrees(region.fold.roll))
-    assert list(tip.get_xdata()) == [4.5] and ydata(tip) == pytest.approx([np.degrees(0.5)])
-    (shaded,) = ax.patches  # closed: the stable region is filled
-    assert shaded.get_xy()[:, 0].max() == 6.0
-    assert [line.get_label() for line in ax.lines[:3]] == [
-        f"benchmark: {n}" for n in ("weave Hopf", "capsize fold", "Bogdanov-Takens")
-    ]
-    assert ax.get_xlabel() == "speed of the rear contact [m/s]" and ax.get_ylabel() == "roll [deg]"
+    _, axes = plot_turns.turn_region_map(BIKE, ["benchmark"])
+    for ax, shift in zip(axes.ravel(), (0.0, 1.0)):
+        hopf, fold, tip = ax.lines[:3]
+        np.testing.assert_array_equal(hopf.get_xdata(), np.array([4.3, 4.0, 3.8]) + shift)
+        np.testing.assert_allclose(ydata(hopf), np.degrees([0.0, 0.2, 0.4]))  # degrees on the axis
+        assert hopf.get_linestyle() == "-" and fold.get_linestyle() == "--"
+        assert list(tip.get_xdata()) == [3.8 + shift] and ydata(tip) == pytest.approx([np.degrees(0.4)])
+        (shaded,) = ax.patches  # the component is filled
+        assert shaded.get_xy()[:, 0].max() == pytest.approx(6.0 + shift)
+        assert ax.get_xlabel() == "speed of the rear contact [m/s]"
+    assert axes.ravel()[0].get_ylabel() == "roll [deg]"
