@@ -1,4 +1,6 @@
-"""The region of stable steady turns at constant steer torque (method: docs/steady_turns.md).
+"""The region of stable steady turns at constant steer torque (method: docs/steady_turns.md):
+the tongue that grows from the upright self-stable band, traced here, and every other
+stable component, from the global map of `atlas`, assembled by `turn_region`.
 
 A turn is parameterized by x = (speed v [m/s], roll, steer [rad]) with the condition
 G(x) = 0 that some steer torque holds it (`steady`); its four eigenvalues (`eigen`) are

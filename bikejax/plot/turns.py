@@ -142,7 +142,7 @@ def turn_region_map(
         panel.legend(handles=handles, fontsize=7, loc="upper left")
     panels[0].set_ylabel("roll [deg]")
     fig.suptitle(title or f"stable steady turns at constant steer torque ({mode})")
-    return fig, axes if len(branches) > 1 else panels[0]
+    return fig, panels if len(branches) > 1 else panels[0]
 
 
 def _colour_by_margin(fig: Any, ax: Any, grid: Any, branch: str, *, last: bool) -> None:
