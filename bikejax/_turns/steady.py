@@ -345,17 +345,17 @@ def turn_batch(
     mb: Multibody,
     *args: Array,
     mode: str | None = None,
-    chunk_size: int = CHUNK_SIZE,
+    chunk_size: int | None = None,
 ) -> Any:
     """fn(rig, *scalars[, mode=]) over the broadcast of the bicycle's batch shape and the
     arguments' shapes; outputs get that shape in front. Concrete inputs run flattened in
-    chunks of `chunk_size` (`map_chunks`: bounded memory, one compiled program per chunk
-    shape); traced ones (under `jit`, `vmap`, `grad`) as one compiled `vmap`."""
+    chunks of `chunk_size` (default `CHUNK_SIZE`; `map_chunks`: bounded memory, one compiled
+    program per chunk shape); traced ones (under `jit`, `vmap`, `grad`) as one compiled `vmap`."""
     if is_traced((mb, args)):
         return _kernel(fn, mode, mb, *args)
     shape = tuple(np.broadcast_shapes(tree_batch_shape(mb), *(np.shape(a) for a in args)))
     flat = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), shape).reshape(-1), (mb, *args))
-    out = map_chunks(caller, lambda members: _kernel(fn, mode, *members), flat, chunk_size=chunk_size)
+    out = map_chunks(caller, lambda members: _kernel(fn, mode, *members), flat, chunk_size=chunk_size or CHUNK_SIZE)
     return jax.tree.map(lambda x: jnp.asarray(x.reshape(shape + x.shape[1:])), out)
 
 
