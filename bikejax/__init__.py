@@ -141,8 +141,12 @@ from ._studies.tables import write_csv as write_csv  # noqa: E402
 from ._studies.tables import write_json as write_json  # noqa: E402
 from ._studies.variants import grid as grid  # noqa: E402
 from ._turns.eigen import turn_eigenvalues as turn_eigenvalues  # noqa: E402
+from ._turns.region import BoundaryCurve as BoundaryCurve  # noqa: E402
+from ._turns.region import TurnComponent as TurnComponent  # noqa: E402
 from ._turns.region import TurnCurve as TurnCurve  # noqa: E402
+from ._turns.region import TurnMap as TurnMap  # noqa: E402
 from ._turns.region import TurnRegion as TurnRegion  # noqa: E402
+from ._turns.region import overall_largest_roll as overall_largest_roll  # noqa: E402
 from ._turns.region import turn_region as turn_region  # noqa: E402
 from ._turns.steady import SteadyTurn as SteadyTurn  # noqa: E402
 from ._turns.steady import hands_free_turns as hands_free_turns  # noqa: E402
@@ -202,6 +206,7 @@ __all__ = [
     "SLOTS",
     "Benchmark",
     "Bicycle",
+    "BoundaryCurve",
     "CriticalSpeeds",
     "Elasticities",
     "Event",
@@ -235,7 +240,9 @@ __all__ = [
     "ToroidalWheels",
     "Trajectory",
     "Tsit5",
+    "TurnComponent",
     "TurnCurve",
+    "TurnMap",
     "TurnRegion",
     "Tyres",
     "band_width",
@@ -273,6 +280,7 @@ __all__ = [
     "multibody_geometry",
     "named_objective",
     "optimize",
+    "overall_largest_roll",
     "pappalardo2021",
     "parameter_names",
     "peak_hqm",

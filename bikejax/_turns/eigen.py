@@ -34,7 +34,7 @@ from .._multibody import reduced as reduced
 from .._multibody.composed import SteerTerms
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
-from .steady import SteadyTurn, arms_argument, balance, check_broadcast, turn_batch
+from .steady import SteadyTurn, arms_argument, balance, check_broadcast, turn_batch, turn_from_angles
 
 __all__ = ["turn_eigenvalues"]
 
@@ -95,6 +95,18 @@ def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *arms: Array,
     jacobian = state_jacobian(r, safe[0], safe[1], safe[2], safe[3], torque, mode, terms)
     values = quartic_mode_roots(characteristic(jacobian))
     return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
+
+
+def turn_with_eigenvalues(r: reduced.Rig, roll, steer, *, mode: Mode) -> tuple[SteadyTurn, Array]:
+    """(the turn at (roll, steer) [rad], its four eigenvalues [1/s], NaN where no turn): the
+    kernel of the global map of `region`. The turn balances by construction, so the check
+    of `turn_eigenvalues` is not repeated."""
+    turn = turn_from_angles(r, roll, steer)
+    ok = turn.exists
+    roll_, steer_, pitch = (jnp.where(ok, x, v) for x, v in ((turn.roll, 0.1), (turn.steer, 0.1), (turn.pitch, 0.0)))
+    spin, torque = jnp.where(ok, turn.spin_rate, 1.0), jnp.where(ok, turn.steer_torque, 0.0)
+    values = quartic_mode_roots(characteristic(state_jacobian(r, roll_, steer_, pitch, spin, torque, mode)))
+    return turn, jnp.where(ok, values, jnp.nan)
 
 
 def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode = "coast") -> Complex[Array, "*batch 4"]:

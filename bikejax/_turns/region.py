@@ -1,4 +1,6 @@
-"""The region of stable steady turns at constant steer torque (method: docs/steady_turns.md).
+"""The region of stable steady turns at constant steer torque (method: docs/steady_turns.md):
+the tongue that grows from the upright self-stable band, traced here, and every other
+stable component, from the global map of `atlas`, assembled by `turn_region`.
 
 A turn is parameterized by x = (speed v [m/s], roll, steer [rad]) with the condition
 G(x) = 0 that some steer torque holds it (`steady`); its four eigenvalues (`eigen`) are
@@ -36,19 +38,32 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
-from jaxtyping import Array
+from jaxtyping import Array, ArrayLike
 
-from .._core.batching import broadcast_vmap, vmap_leading
-from .._core.checks import Mode, check_mode
+from .._core.batching import broadcast_vmap, tree_batch_shape, vmap_leading
+from .._core.checks import Mode, check_mode, is_traced
 from .._core.precision import as_float64
 from .._linear.stability import critical_speeds
 from .._multibody import reduced as reduced
 from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
+from .atlas import (
+    BRANCHES,
+    MAX_SPEED,
+    BoundaryCurve,
+    TurnComponent,
+    TurnMap,
+    assemble,
+    components_of,
+    map_turns,
+    speed_intervals,
+)
 from .continuation import SCALE, evaluate, hopf, trace
 from .steady import SteadyTurn, bicycle_argument, describe
 
-__all__ = ["TurnCurve", "TurnRegion", "turn_region"]
+__all__ = [
+    "BoundaryCurve", "TurnComponent", "TurnCurve", "TurnMap", "TurnRegion", "overall_largest_roll", "turn_region",
+]  # fmt: skip
 
 PARTIAL_STEP = 1e-5  # central-difference step of the implicit derivatives' partials (SCALE units; rig x max(|r|, 1))
 
@@ -63,15 +78,36 @@ class TurnCurve(NamedTuple):
     steer_torque: Array
 
 
-class TurnRegion(NamedTuple):
-    """The region of stable turns at constant steer torque in the (speed, roll) plane.
+class Tongue(NamedTuple):
+    """The traced tongue (the first six fields of `TurnRegion`), the compiled part."""
 
-    `hopf`, `fold`: the weave Hopf and capsize fold curves (`TurnCurve`); `tip`: the
-    `SteadyTurn` at the Bogdanov-Takens point where they meet; `largest_roll` [rad]: the
-    largest roll of a stable turn, at the speed `largest_roll_speed` [m/s]; `closed`:
-    both curves reached the tip within `STEPS` steps (otherwise a curve ends where the
-    budget ran out and `largest_roll` is only the largest roll traced). Right turns
-    (roll > 0); left turns mirror them. NaN where a curve or the tip was not found.
+    hopf: TurnCurve
+    fold: TurnCurve
+    tip: SteadyTurn
+    largest_roll: Array
+    largest_roll_speed: Array
+    closed: Array
+
+
+class TurnRegion(NamedTuple):
+    """The region of stable steady turns at constant steer torque in the (speed, roll) plane.
+
+    The tongue, the component that grows from the upright self-stable band, traced
+    exactly: `hopf`, `fold`, its weave Hopf and capsize fold curves (`TurnCurve`); `tip`:
+    the `SteadyTurn` at the Bogdanov-Takens point where they meet; `largest_roll` [rad]:
+    the tongue's largest roll, at `largest_roll_speed` [m/s]; `tongue_closed`: both curves
+    reached the tip within `STEPS` steps.
+
+    The whole set, from the global map (`map`, a `TurnMap`; every branch, speeds up to
+    `MAX_SPEED`): `components`, the `TurnComponent`s (largest roll first; the tongue's
+    boundary is the traced one); `overall_largest_roll` [rad], at
+    `overall_largest_roll_speed` [m/s], the largest roll of any stable turn; `closed`:
+    the tongue closed and no component reaches the map's edge. `stable` and
+    `speed_intervals` answer questions from the components. Without the map (a traced
+    or batched bicycle) these are None, NaN and, for `closed`, the tongue's.
+
+    Right turns (roll > 0); left turns mirror them. NaN where a curve or the tip was not
+    found. `bike` and `mode` are the region's bicycle (a `Multibody`) and mode.
     """
 
     hopf: TurnCurve
@@ -80,6 +116,48 @@ class TurnRegion(NamedTuple):
     largest_roll: Array
     largest_roll_speed: Array
     closed: Array
+    tongue_closed: Array
+    components: tuple[TurnComponent, ...] | None
+    overall_largest_roll: Array
+    overall_largest_roll_speed: Array
+    map: TurnMap | None
+    bike: Multibody | None
+    mode: str
+
+    @property
+    def tongue(self) -> TurnComponent | None:
+        """The tongue as a `TurnComponent` (None without the map)."""
+        return next((c for c in self.components or () if c.tongue), None)
+
+    def speed_intervals(self, roll: float, branch: str | None = None) -> list[tuple[float, float]]:
+        """The stable speed intervals [m/s] at a roll [rad] (its mirror for a left turn),
+        of every component (of `branch`, "normal" or "reversed", if given), sorted: each
+        end solved exactly on the line of constant roll (`atlas.speed_intervals`)."""
+        return sorted((lo, hi) for _, lo, hi in self._intervals(np.array([abs(float(roll))]), branch)[0])
+
+    def stable(self, speed: ArrayLike, roll: ArrayLike, branch: str | None = None) -> np.ndarray:
+        """Whether some steady turn at this speed [m/s] and roll [rad] (of `branch` if
+        given) is stable: inside a stable speed interval at its roll (`speed_intervals`),
+        vectorized (broadcast), the intervals of all distinct rolls solved in one batch."""
+        speed, roll = np.broadcast_arrays(np.asarray(speed, float), np.abs(np.asarray(roll, float)))
+        rolls, inverse = np.unique(roll, return_inverse=True)
+        intervals = self._intervals(rolls, branch)
+        out = np.zeros(speed.shape, bool)
+        flat_speed, flat_inverse = speed.reshape(-1), inverse.reshape(-1)
+        flat = out.reshape(-1)
+        for q, members in enumerate(intervals):
+            mine = flat_inverse == q
+            for _, lo, hi in members:
+                flat[mine] |= (flat_speed[mine] >= lo) & (flat_speed[mine] <= hi)
+        return flat.reshape(speed.shape)
+
+    def _intervals(self, rolls: np.ndarray, branch: str | None) -> list[list[tuple[int, float, float]]]:
+        if self.components is None or self.bike is None:
+            raise ValueError("TurnRegion: the global map was not computed (a traced or batched bicycle)")
+        if branch is not None and branch not in BRANCHES:
+            raise ValueError(f"TurnRegion: branch must be one of {BRANCHES} or None, got {branch!r}")
+        chosen = [c for c in self.components if branch is None or c.branch == branch]
+        return speed_intervals("TurnRegion", self.bike, self.mode, chosen, rolls)  # type: ignore[arg-type]
 
 
 # --------------------------------------------------------------------------- the region
@@ -102,7 +180,7 @@ def _largest_roll(points, tip, tip_found, peaks) -> tuple[Array, Array, Array, A
     return jnp.where(use_tip, tip[1], best[1]), jnp.where(use_tip, tip[0], best[0]), best, use_tip, best_curve
 
 
-def region(r: reduced.Rig, weave, capsize, mode: Mode) -> tuple[TurnRegion, Array]:
+def region(r: reduced.Rig, weave, capsize, mode: Mode) -> tuple[Tongue, Array]:
     """(the region, aux (9,): tip x, the largest roll's x, whether that is the tip,
     whether the tip was found, the curve of the maximum), for `region_tangent`; the
     curves start from the upright `weave` and `capsize` speeds [m/s] (NaN: no curve)."""
@@ -122,7 +200,7 @@ def region(r: reduced.Rig, weave, capsize, mode: Mode) -> tuple[TurnRegion, Arra
     curves = [TurnCurve(*(points[i, :, k] for k in range(4))) for i in range(2)]
     closed = jnp.all(jnp.isfinite(tips))
     aux = jnp.concatenate([tip, best, jnp.stack([use_tip, found, best_curve]).astype(jnp.float64)])
-    return TurnRegion(curves[0], curves[1], tip_turn, largest, largest_speed, closed), aux
+    return Tongue(curves[0], curves[1], tip_turn, largest, largest_speed, closed), aux
 
 
 # --------------------------------------------------------------------------- implicit derivatives
@@ -148,7 +226,7 @@ def _partials(r: reduced.Rig, x: Array, mode: Mode) -> tuple[Array, Array]:
     return (values[:3] - values[3:6]).T / (2 * hx), (values[6 : 6 + n] - values[6 + n :]).T / (2 * hr)
 
 
-def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Array, mode: Mode) -> TurnRegion:
+def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: Tongue, aux: Array, mode: Mode) -> Tongue:
     """The tangent of `region` along the rig tangent dr, by implicit differentiation: the
     tip solves K = (G, c4, c3) = 0, so dx = -K_x^-1 K_r dr; an interior maximum of the
     roll on a curve C = (G, F) = 0 moves by -mu . C_r dr with C_x^T mu = e_roll (the
@@ -174,7 +252,7 @@ def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Ar
     _, dturn = jax.jvp(tip_turn, (r, safe(tip), pitch, torque, yaw), (dr, dtip, dpitch, dtorque, dyaw))
     dturn = jax.tree.map(lambda d: d if d.dtype == jax.dtypes.float0 else jnp.where(found, d, 0.0), dturn)
     zero_curve = jax.tree.map(jnp.zeros_like, region_.hopf)
-    return TurnRegion(
+    return Tongue(
         hopf=zero_curve,
         fold=zero_curve,
         tip=dturn,
@@ -185,14 +263,14 @@ def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: TurnRegion, aux: Ar
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _region_and_aux(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> tuple[TurnRegion, Array]:
+def _region_and_aux(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> tuple[Tongue, Array]:
     """The compiled region of every member (the batch shape of `weave`, in front of the
     leaves of `rigs`)."""
     return vmap_leading(lambda r, v, c: region(r, v, c, mode), jnp.shape(weave), rigs, weave, capsize)
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _tangents(mode: Mode, rigs: reduced.Rig, drigs: reduced.Rig, regions: TurnRegion, aux: Array) -> TurnRegion:
+def _tangents(mode: Mode, rigs: reduced.Rig, drigs: reduced.Rig, regions: Tongue, aux: Array) -> Tongue:
     """`region_tangent` of every member."""
     return vmap_leading(
         lambda r, dr, reg, ax: region_tangent(r, dr, reg, ax, mode), jnp.shape(aux)[:-1], rigs, drigs, regions, aux
@@ -200,12 +278,12 @@ def _tangents(mode: Mode, rigs: reduced.Rig, drigs: reduced.Rig, regions: TurnRe
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _region_of(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> TurnRegion:
+def _region_of(mode: Mode, rigs: reduced.Rig, weave: Array, capsize: Array) -> Tongue:
     return _region_and_aux(mode, rigs, weave, capsize)[0]
 
 
 @_region_of.defjvp
-def _region_of_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tuple[TurnRegion, TurnRegion]:
+def _region_of_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tuple[Tongue, Tongue]:
     """The curves carry no derivative, so the upright speeds' tangents are not needed."""
     rigs, weave, capsize = primals
     regions, aux = _region_and_aux(mode, rigs, weave, capsize)  # the compiled primal, reused
@@ -219,11 +297,12 @@ def _rigs(mb: Multibody) -> reduced.Rig:
 
 
 def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[str, float], list[dict]]:
-    """(key numbers, curve rows) of one region, for the command line: the upright weave and
-    capsize speeds, the tip, the largest stable roll [deg] and, at `roll` [rad], the
-    stable speeds (the boundary's lowest and highest crossings of that roll, linear
-    between the curve points; NaN where it has none); rows of
-    (curve, speed, roll, steer, steer_torque)."""
+    """(key numbers, boundary rows) of one region, for the command line: the upright weave
+    and capsize speeds, the tongue's tip and largest roll [deg], the largest roll of the
+    whole set and its number of components, and, at `roll` [rad], every stable speed
+    interval of every component (`TurnRegion.speed_intervals`; NaN where there is none);
+    rows of (component, branch, curve, speed, roll, steer, steer_torque) of every
+    component's boundary (the tongue's Hopf and fold curves where there is no map)."""
     curves = {name: np.stack([np.asarray(x) for x in getattr(region, name)], 1) for name in ("hopf", "fold")}
     curves = {name: c[np.isfinite(c[:, 1])] for name, c in curves.items()}
     tip = region.tip
@@ -234,37 +313,204 @@ def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[
         "tip roll [deg]": float(np.degrees(tip.roll)),
         "tip steer [deg]": float(np.degrees(tip.steer)),
         "tip steer torque [N m]": float(tip.steer_torque),
-        "largest roll [deg]": float(np.degrees(region.largest_roll)),
-        "largest roll speed [m/s]": float(region.largest_roll_speed),
-        "closed (both curves reach the tip)": float(region.closed),
+        "tongue: largest roll [deg]": float(np.degrees(region.largest_roll)),
+        "tongue: largest roll speed [m/s]": float(region.largest_roll_speed),
+        "tongue: closed": float(region.tongue_closed),
+        "all: components": float(len(region.components)) if region.components is not None else np.nan,
+        "all: largest roll [deg]": float(np.degrees(region.overall_largest_roll)),
+        "all: largest roll speed [m/s]": float(region.overall_largest_roll_speed),
+        "all: closed": float(region.closed),
     }
-    if roll is not None:  # the boundary's crossings of that roll, linear between the points
-        crossings = []
-        for c in curves.values():
-            a, b = c[:-1], c[1:]
-            hit = (a[:, 1] - roll) * (b[:, 1] - roll) <= 0
-            weight = (roll - a[hit, 1]) / np.where(b[hit, 1] == a[hit, 1], 1.0, b[hit, 1] - a[hit, 1])
-            crossings += list(a[hit, 0] + weight * (b[hit, 0] - a[hit, 0]))
-        edges = (min(crossings), max(crossings)) if len(crossings) >= 2 else (np.nan, np.nan)
-        summary |= {"stable from [m/s]": float(edges[0]), "stable to [m/s]": float(edges[1])}
+    components = list(region.components or ())
+    if roll is not None and region.components is not None:
+        found = region._intervals(np.array([abs(roll)]), None)[0]
+        for n, (k, lo, hi) in enumerate(sorted(found, key=lambda x: x[1])):
+            label = f"({components[k].branch}{', tongue' if components[k].tongue else ''})"
+            summary |= {f"stable from [m/s] {n + 1} {label}": lo, f"stable to [m/s] {n + 1} {label}": hi}
+        if not found:
+            summary |= {"stable from [m/s]": np.nan, "stable to [m/s]": np.nan}
     names = ("speed", "roll", "steer", "steer_torque")
-    rows = [{"curve": name, **dict(zip(names, map(float, row)))} for name, c in curves.items() for row in c]
+    if region.components is None:
+        return summary, [
+            {"component": 0, "branch": "normal", "curve": name, **dict(zip(names, map(float, row)))}
+            for name, c in curves.items()
+            for row in c
+        ]
+    rows = [
+        {"component": k, "branch": c.branch, "curve": curve.kind, **dict(zip(names, map(float, row)))}
+        for k, c in enumerate(components)
+        for curve in c.boundary
+        for row in np.stack([curve.speed, curve.roll, curve.steer, curve.steer_torque], 1)
+    ]
     return summary, rows
 
 
-def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast") -> TurnRegion:
+def _tongue_component(tongue: Tongue) -> TurnComponent:
+    """The traced tongue as a `TurnComponent`: the Hopf curve from upright to the tip, the
+    fold curve back to upright, and the upright band between the capsize and weave speeds."""
+    tip = np.array([float(tongue.tip.speed), float(tongue.tip.roll), float(tongue.tip.steer)])
+    tip_torque = float(tongue.tip.steer_torque)
+
+    def points(curve: TurnCurve) -> np.ndarray:
+        c = np.stack([np.asarray(x, float) for x in curve], 1)
+        return c[np.isfinite(c[:, 1])]
+
+    hopf_points, fold_points = points(tongue.hopf), points(tongue.fold)[::-1]
+    if np.all(np.isfinite(tip)):
+        hopf_points = np.concatenate([hopf_points, [[*tip, tip_torque]]])
+        fold_points = np.concatenate([[[*tip, tip_torque]], fold_points])
+    upright = np.array([[fold_points[-1, 0], 0.0, 0.0, 0.0], [hopf_points[0, 0], 0.0, 0.0, 0.0]])
+    boundary = tuple(
+        BoundaryCurve(kind, c[:, 0], c[:, 1], c[:, 2], c[:, 3], 0)
+        for kind, c in (("hopf", hopf_points), ("fold", fold_points), ("upright", upright))
+    )
+    tips = tip[None, :2] if np.all(np.isfinite(tip)) else np.zeros((0, 2))
+    closed = bool(tongue.closed)
+    largest = (float(tongue.largest_roll), float(tongue.largest_roll_speed))
+    # an interior maximum: on the curve that climbs higher, its steer that of the nearest traced point
+    on, near = max((("hopf", hopf_points), ("fold", fold_points)), key=lambda item: np.max(item[1][:, 1]))
+    steer = float(near[np.argmin(np.abs(near[:, 0] - largest[1]) + np.abs(near[:, 1] - largest[0])), 2])
+    if largest[0] == float(tongue.tip.roll):
+        on, steer = "tip", float(tongue.tip.steer)
+    return TurnComponent("normal", boundary, *largest, tips, closed, True, steer, on)
+
+
+def _is_tongue(component: TurnComponent, weave: float, capsize: float) -> bool:
+    """A map component of the normal branch whose upright edge lies in the upright
+    self-stable band (weave < v < capsize)."""
+    upright = [c for c in component.boundary if c.kind == "upright" and np.all(c.steer > 0)]
+    speeds = np.concatenate([c.speed for c in upright]) if upright else np.zeros(0)
+    return component.branch == "normal" and bool(speeds.size) and bool(weave <= np.median(speeds) <= capsize)
+
+
+def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast", *, whole: bool = True) -> TurnRegion:
     """The region of stable steady turns at constant steer torque, in the (speed, roll) plane.
 
-    Traces the weave Hopf and capsize fold curves by pseudo-arclength continuation from
-    the upright weave and capsize speeds (roll 0) to the Bogdanov-Takens point where they
-    meet (module docstring); `mode` "coast" (rear wheel free) or "driven" (its spin rate
-    held). Returns a `TurnRegion`. Batched over the bicycle's batch shape; compiled once
-    per mode. `largest_roll`, `largest_roll_speed` and the tip's speed, roll and steer are
-    differentiable with respect to the bicycle (implicit differentiation).
+    The tongue: the weave Hopf and capsize fold curves traced by pseudo-arclength
+    continuation from the upright weave and capsize speeds (roll 0) to the
+    Bogdanov-Takens point where they meet (module docstring); `mode` "coast" (rear wheel
+    free) or "driven" (its spin rate held). With `whole` (and a single concrete bicycle),
+    the whole set too: the global map of turns on both steer branches, its stable
+    components and their boundaries, each point solved exactly (`atlas`;
+    docs/steady_turns.md). Returns a `TurnRegion`. The tongue is batched over the
+    bicycle's batch shape and compiled once per mode; its `largest_roll`,
+    `largest_roll_speed` and the tip's speed, roll and steer are differentiable with
+    respect to the bicycle (implicit differentiation).
     """
-    mode = check_mode("turn_region", mode)
-    bike = as_float64(bike, "turn_region: bike")
-    mb = bicycle_argument("turn_region", bike)
+    caller = "turn_region"
+    mode = check_mode(caller, mode)
+    bike = as_float64(bike, f"{caller}: bike")
+    mb = bicycle_argument(caller, bike)
     # the curves' starts, the exact upright roots (the spin decouples there: both modes share them); no derivative
     weave, capsize = critical_speeds(jax.lax.stop_gradient(bike))
-    return _region_of(mode, _rigs(mb), weave, capsize)
+    tongue = _region_of(mode, _rigs(mb), weave, capsize)
+    if not whole or is_traced((mb, tongue)) or tree_batch_shape(mb):
+        nan = jnp.full(jnp.shape(tongue.largest_roll), jnp.nan)
+        return TurnRegion(*tongue, tongue.closed, None, nan, nan, None, None, mode)
+    grid = map_turns(caller, mb, mode)
+    components = assemble(components_of(caller, mb, mode, grid))
+    # the tongue: its traced boundary where it closes, else the map's component (the trace ran out of steps)
+    mapped = [c for c in components if _is_tongue(c, float(weave), float(capsize))]
+    components = [c for c in components if c not in mapped]
+    if bool(tongue.closed) or not mapped:
+        components += [_tongue_component(tongue)] if np.isfinite(float(tongue.largest_roll)) else []
+    else:
+        components += [c._replace(tongue=True) for c in mapped]
+    components.sort(key=lambda c: -c.largest_roll)
+    top = components[0] if components else None
+    closed = bool(tongue.closed) and all(c.closed for c in components)
+    return TurnRegion(
+        *tongue,
+        tongue_closed=tongue.closed,
+        components=tuple(components),
+        overall_largest_roll=jnp.asarray(top.largest_roll if top else np.nan),
+        overall_largest_roll_speed=jnp.asarray(top.largest_roll_speed if top else np.nan),
+        map=grid,
+        bike=mb,
+        mode=mode,
+    )._replace(closed=jnp.asarray(closed))
+
+
+# --------------------------------------------------------------------------- the whole set's largest roll
+
+_ON = {"hopf": 0, "fold": 1, "hopf/domain": 2, "fold/domain": 3}  # where a derivative exists (else: none)
+CORNER_NEWTON = 3  # Newton steps onto a curve's corner with the map's speed edge
+
+
+def _peak_on_host(mode: Mode, mb: Multibody) -> np.ndarray:
+    """(roll, speed, steer, where, tongue) of the whole set's largest roll, on the host:
+    `where` indexes `_ON` (-1: no derivative), `tongue` 1 where it is the tongue's."""
+    region = turn_region(jax.tree.map(jnp.asarray, mb), mode)
+    top = region.components[0] if region.components else None
+    if top is None:
+        return np.full(5, np.nan)
+    where = _ON.get(top.largest_roll_on, -1)
+    return np.array([top.largest_roll, top.largest_roll_speed, top.largest_roll_steer, where, float(top.tongue)])
+
+
+def _peak_of(mode: Mode, mb: Multibody) -> Array:
+    shape = jax.ShapeDtypeStruct((5,), jnp.float64)
+    return jax.pure_callback(functools.partial(_peak_on_host, mode), shape, mb, vmap_method="sequential")
+
+
+def _x_jacobian(r: reduced.Rig, x: Array, mode: Mode) -> Array:
+    """d `_outputs` / dx (7, 3) by central differences (step `PARTIAL_STEP` in SCALE units)."""
+    h = PARTIAL_STEP * SCALE
+    dx = jnp.concatenate([jnp.diag(h), -jnp.diag(h)])
+    values = jax.vmap(lambda d: _outputs(r, x + d, mode))(dx)
+    return (values[:3] - values[3:]).T / (2 * h)
+
+
+def _on_corner(r: reduced.Rig, x: Array, rows: Array, speed: Array, mode: Mode) -> Array:
+    """x moved onto {G = 0, F = 0, v = speed} by `CORNER_NEWTON` Newton steps."""
+
+    def step(x, _):
+        k = jnp.concatenate([_outputs(r, x, mode)[rows], (x[0] - speed)[None]])
+        jacobian = jnp.concatenate([_x_jacobian(r, x, mode)[rows], jnp.array([[1.0, 0.0, 0.0]])])
+        return x - jnp.linalg.solve(jacobian, k), None
+
+    return jax.lax.scan(step, x, None, length=CORNER_NEWTON)[0]
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _overall_largest_roll(mode: Mode, mb: Multibody) -> Array:
+    return _peak_of(mode, mb)[0]
+
+
+@_overall_largest_roll.defjvp
+def _overall_largest_roll_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tuple[Array, Array]:
+    """The maximum of the roll on a smooth boundary curve C = (G, F) = 0 moves by the
+    envelope theorem, -mu . C_theta dtheta with C_x^T mu = e_roll; at a corner with the
+    speed edge v = `MAX_SPEED`, x solves (G, F, v - MAX_SPEED) = 0 and moves implicitly;
+    the tongue's maximum is the tongue's own derivative; elsewhere none (zero)."""
+    (mb,), (dmb,) = primals, tangents
+    peak = _peak_of(mode, mb)
+    r, dr = jax.jvp(reduced.rig, (mb,), (dmb,))
+    where = peak[3]
+    rows = jnp.where((where == 0) | (where == 2), jnp.array([0, 1]), jnp.array([0, 2]))
+    x = jnp.where(jnp.isfinite(peak[:3]), peak[jnp.array([1, 0, 2])], jnp.array([3.0, 0.1, 0.03]))
+    corner = where >= 2
+    x = jnp.where(corner, _on_corner(r, x, rows, jnp.asarray(MAX_SPEED), mode), x)
+    jx, jr = _partials(r, x, mode)
+    change = jr @ ravel_pytree(dr)[0]
+    mu = jnp.linalg.lstsq(jx[rows].T, jnp.array([0.0, 1.0, 0.0]))[0]
+    interior = -mu @ change[rows]
+    k_x = jnp.concatenate([jx[rows], jnp.array([[1.0, 0.0, 0.0]])])
+    at_corner = -jnp.linalg.solve(k_x, jnp.concatenate([change[rows], jnp.zeros(1)]))[1]
+    _, tongue = jax.jvp(lambda m: turn_region(m, mode, whole=False).largest_roll, (mb,), (dmb,))
+    value = jnp.where(corner, x[1], peak[0])
+    slope = jnp.where(peak[4] > 0, tongue, jnp.where(corner, at_corner, jnp.where(where >= 0, interior, 0.0)))
+    return value, slope
+
+
+def overall_largest_roll(bike: Benchmark | Multibody, mode: Mode = "coast") -> Array:
+    """The largest roll [rad] of any stable steady turn of the whole set (`turn_region`'s
+    `overall_largest_roll`, up to the map's `MAX_SPEED`), as a differentiable function
+    of the bicycle: the map and the tracing run on the host (a callback, so it works
+    under `jit`); the derivative is implicit (`_overall_largest_roll_jvp`): exact where
+    the maximum sits on a smooth Hopf or fold curve or where such a curve meets the speed
+    edge (there the value is also moved onto the corner exactly), zero where it sits
+    elsewhere (a tip or where turns cease)."""
+    caller = "overall_largest_roll"
+    mode = check_mode(caller, mode)
+    return _overall_largest_roll(mode, bicycle_argument(caller, as_float64(bike, f"{caller}: bike")))
