@@ -3,7 +3,7 @@ bicycle, tuned together by gradient descent on the recovery cost of nonlinear cl
 runs (`closed_loop_cost`: RK4, reverse mode through the checkpointed steps), with the
 gradient checked against central differences.
 
-    python benchmarks/control_design.py [--steps N] [--json FILE]
+    python benchmarks/_control_design.py [--steps N] [--json FILE]
 
 Prints the gradient check, the cost before and after, and the times (compile, per step).
 """
