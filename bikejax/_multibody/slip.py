@@ -50,7 +50,7 @@ from jaxtyping import Array, ArrayLike, Float
 from .._core import small_linalg
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle, base_of
-from .._parameters.multibody import Multibody
+from .._parameters.multibody import Multibody, as_multibody
 from .._parameters.tyres import LinearTyre, MagicFormula89
 from .._parameters.wheels import ToroidalWheels, static_loads
 from . import bicycle
@@ -175,11 +175,11 @@ def _reduced(p: bicycle.Parts, mb: Multibody, speed: ArrayLike, g: Array):
     return M, C, K, generalized, lateral_qdot @ basis, (lateral_qdot @ w + lateral_q) @ basis, camber @ basis
 
 
-def _slip_free(model: Benchmark | Multibody | Bicycle) -> Benchmark | Multibody | Bicycle:
-    """The model without its tyres part; raises for the parts the slip model does not hold
-    (only `ToroidalWheels` combine with slip)."""
+def _slip_free(model: Benchmark | Multibody | Bicycle) -> Multibody | Bicycle:
+    """The model without its tyres part (a bare base as a `Multibody`); raises for the parts
+    the slip model does not hold (only `ToroidalWheels` combine with slip)."""
     if not isinstance(model, Bicycle):
-        return model
+        return as_multibody(model)
     others = [slot for slot in model.parts() if slot not in ("wheels", "tyres")]
     if others:
         raise NotImplementedError(f"slip_model: the {', '.join(others)} part(s) are not in the slip model yet")
