@@ -35,7 +35,7 @@ def compile_time(function: Callable[[], Any]) -> float:
 
 def parser(description: str) -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=description)
-    p.add_argument("--quick", action="store_true", help="small sizes, for CI")
+    p.add_argument("--quick", action="store_true", help="small sizes, for a short run")
     p.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     return p
 

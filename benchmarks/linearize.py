@@ -3,7 +3,7 @@
 Measures, in one run on the same machine: the compile time of `jax.vmap(linearize)` for a
 batch, the batched throughput after compilation (bicycles per second), and the baseline of
 a Python loop over single (already compiled) `linearize` calls. Prints a summary and a JSON
-line. `--quick` uses small sizes for CI.
+line. `--quick` uses small sizes, for a short run.
 
     python benchmarks/linearize.py [--quick] [--batch N] [--json FILE]
 """
