@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
-from typing import Any, ClassVar
+from typing import Any, ClassVar, TypeVar
 
 import jax
 import jax.numpy as jnp
@@ -59,6 +59,18 @@ def _torque_pair(u: Array, columns: tuple[int, ...]) -> tuple[Array, Array]:
     """(roll, steer) torques [N m] of the controller's inputs in `columns` of (roll, steer)."""
     full = jnp.zeros(2).at[jnp.array(columns)].set(u)
     return full[0], full[1]
+
+
+C = TypeVar("C")
+
+
+def _unchecked(cls: type[C], **fields: Any) -> C:
+    """An instance of a frozen controller with these fields, its checks skipped (unflattening
+    rebuilds traced or batched leaves, which need not pass them)."""
+    obj = object.__new__(cls)
+    for name, value in fields.items():
+        object.__setattr__(obj, name, value)
+    return obj
 
 
 class Stateless:
@@ -108,10 +120,7 @@ class StateFeedback(Stateless):
 
     @classmethod
     def tree_unflatten(cls, inputs: tuple[str, ...], leaves: Any) -> StateFeedback:
-        obj = object.__new__(cls)
-        object.__setattr__(obj, "K", leaves[0])
-        object.__setattr__(obj, "inputs", inputs)
-        return obj
+        return _unchecked(cls, K=leaves[0], inputs=inputs)
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -196,11 +205,7 @@ class LQR:
 
     @classmethod
     def tree_unflatten(cls, inputs: tuple[str, ...], leaves: Any) -> LQR:
-        obj = object.__new__(cls)
-        object.__setattr__(obj, "Q", leaves[0])
-        object.__setattr__(obj, "R", leaves[1])
-        object.__setattr__(obj, "inputs", inputs)
-        return obj
+        return _unchecked(cls, Q=leaves[0], R=leaves[1], inputs=inputs)
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -253,11 +258,7 @@ class RiderController:
 
     @classmethod
     def tree_unflatten(cls, reference: Any, leaves: Any) -> RiderController:
-        obj = object.__new__(cls)
-        object.__setattr__(obj, "gains", leaves[0])
-        object.__setattr__(obj, "geometry", leaves[1])
-        object.__setattr__(obj, "reference", reference)
-        return obj
+        return _unchecked(cls, gains=leaves[0], geometry=leaves[1], reference=reference)
 
     def __post_init__(self) -> None:
         if self.gains is not None and not isinstance(self.gains, RiderGains):
