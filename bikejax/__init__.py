@@ -152,6 +152,7 @@ from ._turns.steady import SteadyTurn as SteadyTurn  # noqa: E402
 from ._turns.steady import hands_free_turns as hands_free_turns  # noqa: E402
 from ._turns.steady import steady_turn as steady_turn  # noqa: E402
 from ._turns.steady import steady_turn_at_speed as steady_turn_at_speed  # noqa: E402
+from .control import GAIN_NAMES as GAIN_NAMES  # noqa: E402
 from .control import INPUTS as INPUTS  # noqa: E402
 from .control import LQR as LQR  # noqa: E402
 from .control import SENSORS as SENSORS  # noqa: E402
@@ -159,6 +160,7 @@ from .control import BalanceAssist as BalanceAssist  # noqa: E402
 from .control import Controllability as Controllability  # noqa: E402
 from .control import LQRResult as LQRResult  # noqa: E402
 from .control import RiderController as RiderController  # noqa: E402
+from .control import SmoothStep as SmoothStep  # noqa: E402
 from .control import StateFeedback as StateFeedback  # noqa: E402
 from .control import closed_loop_cost as closed_loop_cost  # noqa: E402
 from .control import controllability as controllability  # noqa: E402

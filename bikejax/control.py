@@ -6,11 +6,12 @@ The same names are in `bikejax` itself. Method: `docs/control.md`.
 """
 
 from ._control.controllability import SENSORS, Controllability, controllability, observability
-from ._control.controllers import LQR, BalanceAssist, RiderController, StateFeedback
+from ._control.controllers import GAIN_NAMES, LQR, BalanceAssist, RiderController, SmoothStep, StateFeedback
 from ._control.design import closed_loop_cost
 from ._control.riccati import INPUTS, LQRResult, lqr
 
 __all__ = [
-    "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "RiderController", "StateFeedback",
+    "GAIN_NAMES", "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "RiderController",
+    "SmoothStep", "StateFeedback",
     "closed_loop_cost", "controllability", "lqr", "observability",
 ]  # fmt: skip

@@ -28,9 +28,9 @@ from typing import Any, ClassVar, TypeVar
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array
+from jaxtyping import Array, ArrayLike
 
-from .._core.checks import is_traced
+from .._core.checks import is_traced, real_scalar
 from .._core.torques import CONTROL_STATE
 from .._handling.rider import NEUROMUSCULAR, RiderGains, rider_choice
 from .._linear.system import state_space
@@ -41,9 +41,26 @@ from .._parameters.parameter_set import ParameterSet, parameter_set
 from .._parameters.validity import InvalidParameterError, Validity
 from .riccati import input_columns, regulator
 
-__all__ = ["LQR", "BalanceAssist", "RiderController", "StateFeedback"]
+__all__ = ["GAIN_NAMES", "LQR", "BalanceAssist", "RiderController", "SmoothStep", "StateFeedback", "sampled_state"]
 
 ROLL, STEER, ROLL_RATE, _, HEADING, _, LATERAL, SPEED = range(len(CONTROL_STATE))  # CONTROL_STATE's order
+# BicycleParameters' names of the gains of each input's row of K, by state (roll, steer, their rates)
+GAIN_NAMES = {
+    "roll": ("kTphi_phi", "kTphi_del", "kTphi_phid", "kTphi_deld"),
+    "steer": ("kTdel_phi", "kTdel_del", "kTdel_phid", "kTdel_deld"),
+}
+_GAIN_INDEX = {name: (row, col) for row, names in enumerate(GAIN_NAMES.values()) for col, name in enumerate(names)}
+
+
+def sampled_state(run: Any, speed: ArrayLike) -> Array:
+    """The samples of a driven run (a `Trajectory`) as a controller sees them, (n, 8) in
+    `CONTROL_STATE`'s order and Meijaard's signs (the lateral position positive right);
+    `speed` [m/s] the run's."""
+    lateral = -run.rear_contact[:, 1]
+    return jnp.stack(
+        [run.roll, run.steer, run.roll_rate, run.steer_rate, run.heading, run.rear_contact[:, 0], lateral,
+         jnp.full_like(run.roll, speed)], -1,
+    )  # fmt: skip
 
 
 def _each(fn: Callable[..., Any], batch: tuple[int, ...], *trees: Any) -> Any:
@@ -101,6 +118,7 @@ class StateFeedback(Stateless):
     K: Any
     inputs: tuple[str, ...] = ()
     slot: ClassVar[str] = "controller"
+    validity: ClassVar[Validity] = Validity(positive=(), intervals={}, inertias={})  # any real gain
 
     def __post_init__(self) -> None:
         K = self.K if is_traced(self.K) else jnp.asarray(np.asarray(self.K, dtype=np.float64))
@@ -126,6 +144,33 @@ class StateFeedback(Stateless):
     def batch_shape(self) -> tuple[int, ...]:
         """The leading axes of a batch of gains (`simulate_batch`: one set per run)."""
         return tuple(self.K.shape[:-2])
+
+    # the gains by name, as a part's parameters ("controller.kTdel_phid": `parameter_names`, `optimize`)
+
+    def names(self) -> tuple[str, ...]:
+        """The gains' names, K row by row (`GAIN_NAMES` of the `inputs`)."""
+        return tuple(name for row in self.inputs for name in GAIN_NAMES[row])
+
+    def _entry(self, name: str) -> tuple[int, int]:
+        """(row, column) of the gain `name` in K."""
+        if name not in self.names():
+            known = ", ".join(self.names())
+            raise InvalidParameterError(f"StateFeedback: unknown gain {name!r}; the gains are {known}")
+        return self.inputs.index(tuple(GAIN_NAMES)[_GAIN_INDEX[name][0]]), _GAIN_INDEX[name][1]
+
+    def __getattr__(self, name: str) -> Any:  # only for names that are not attributes: the gains
+        if name not in _GAIN_INDEX or "inputs" not in self.__dict__ or name not in self.names():
+            raise AttributeError(f"StateFeedback has no gain {name!r} (its gains: {', '.join(self.names())})")
+        row, col = self._entry(name)
+        return self.K[..., row, col]
+
+    def replace(self, **gains: Any) -> StateFeedback:
+        """A copy with some gains changed by name [N m/rad, N m s/rad] (traceable)."""
+        K = self.K
+        for name, value in gains.items():
+            row, col = self._entry(name)
+            K = jnp.asarray(K).at[..., row, col].set(value)
+        return StateFeedback(K, self.inputs)
 
     def state_space_terms(self, bicycle: Any, speed: Array, A: Array, B: Array) -> tuple[Array, Array]:
         columns = list(input_columns("StateFeedback", self.inputs, B.shape[-1]))
@@ -231,6 +276,30 @@ class LQR:
 # --- the rider model -----------------------------------------------------------------------
 
 
+@dataclasses.dataclass(frozen=True)
+class SmoothStep:
+    """A command of the rider model: `size (1 - cos(pi s)) / 2`, s = (t - start) / duration
+    clipped to [0, 1]: 0 before `start` [s], `size` after `start + duration`, a half cosine
+    between (continuous rate). A lane change of `size` [m] as `RiderController(gains,
+    reference=SmoothStep(...))`, a heading change of `size` [rad] as `heading=SmoothStep(...)`.
+    Its numbers are static (hashable: equal commands share one compile)."""
+
+    size: float
+    start: float = 1.0
+    duration: float = 2.0
+
+    def __post_init__(self) -> None:
+        real_scalar("SmoothStep", "size", self.size)
+        real_scalar("SmoothStep", "start", self.start, nonnegative=True)
+        real_scalar("SmoothStep", "duration", self.duration, positive=True)
+        for name in ("size", "start", "duration"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+
+    def __call__(self, t: ArrayLike) -> Array:
+        s = jnp.clip((jnp.asarray(t, jnp.float64) - self.start) / self.duration, 0.0, 1.0)
+        return 0.5 * self.size * (1.0 - jnp.cos(jnp.pi * s))
+
+
 @jax.tree_util.register_pytree_node_class
 @dataclasses.dataclass(frozen=True)
 class RiderController:
@@ -238,27 +307,30 @@ class RiderController:
     steer, roll rate, roll, heading and lateral position, through the neuromuscular filter
     `G_nm = w_nm^2 / (s^2 + 2 z_nm w_nm s + w_nm^2)` (`bikejax/_handling/rider.py`):
 
-        T_steer = G_nm k_delta [k_phidot (k_phi (k_psi (k_y (y_c - y) - psi) - phi) - phi') - delta].
+        T_steer = G_nm k_delta [k_phidot (k_phi (k_psi (psi_c - psi) - phi) - phi') - delta],
+        psi_c = k_y (y_c - y) (a lane), or psi_c = heading(t) (a heading, the lateral loop open).
 
     `gains`: a `RiderGains` (fixed gains, e.g. `rider_gains(bike, speed)`), or None for the
     published rules' gains at each speed (a schedule). Controller states (T, T') [N m, N m/s],
     and in the linear model the heading psi [rad] and the front contact's lateral position
     y [m] (`psi' = (v delta + c delta') cos(lam) / w`, `y' = v (psi + delta cos(lam))`) after
     the bicycle's. In `simulate`, y is the front contact's lateral position to first order
-    in the steer (`y_rear + w sin(psi) - c cos(lam) sin(delta)`) and `reference(t)` the lane
-    command y_c [m] (a static function; None: 0)."""
+    in the steer (`y_rear + w sin(psi) - c cos(lam) sin(delta)`). The command, a static
+    function of time t [s] (None: 0): `reference(t)` the lane y_c [m], or `heading(t)` the
+    heading psi_c [rad] (not both); angles and positions positive to the right."""
 
     gains: Any = None
     reference: Any = None
+    heading: Any = None
     geometry: Any = None  # (w, c, lam) of the bound bicycle (set by `bind`)
     slot: ClassVar[str] = "controller"
 
-    def tree_flatten(self) -> tuple[tuple[Any, Any], Any]:
-        return (self.gains, self.geometry), self.reference
+    def tree_flatten(self) -> tuple[tuple[Any, Any], tuple[Any, Any]]:
+        return (self.gains, self.geometry), (self.reference, self.heading)
 
     @classmethod
-    def tree_unflatten(cls, reference: Any, leaves: Any) -> RiderController:
-        return _unchecked(cls, gains=leaves[0], geometry=leaves[1], reference=reference)
+    def tree_unflatten(cls, commands: tuple[Any, Any], leaves: Any) -> RiderController:
+        return _unchecked(cls, gains=leaves[0], geometry=leaves[1], reference=commands[0], heading=commands[1])
 
     def __post_init__(self) -> None:
         if self.gains is not None and not isinstance(self.gains, RiderGains):
@@ -267,6 +339,10 @@ class RiderController:
             )
         if self.reference is not None and not callable(self.reference):
             raise InvalidParameterError("RiderController: reference must be None or a function of time t -> y_c [m]")
+        if self.heading is not None and not callable(self.heading):
+            raise InvalidParameterError("RiderController: heading must be None or a function of time t -> psi_c [rad]")
+        if self.reference is not None and self.heading is not None:
+            raise InvalidParameterError("RiderController: give a lane (reference) or a heading command, not both")
 
     @property
     def batch_shape(self) -> tuple[int, ...]:
@@ -284,6 +360,26 @@ class RiderController:
         batch = A.shape[:-2]
         return _each(lambda b, v, a, bb: self._closed_loop(b, v, a, bb), batch, bench, jnp.asarray(speed), A, B)
 
+    def _outer(self, g: RiderGains) -> tuple[Array, Array]:
+        """(the command's gain in the torque command before the filter [N m per m or rad],
+        the lateral position's)."""
+        kpsi = g.k_delta * g.k_phidot * g.k_phi * g.k_psi
+        if self.heading is not None:  # the lateral loop open
+            return kpsi, jnp.zeros_like(kpsi)
+        return kpsi * g.k_y, kpsi * g.k_y
+
+    def command_input(self, bike: Any, speed: ArrayLike) -> Array:
+        """b (..., 8): the command's column in the linear closed loop `x' = A x + b r(t)`
+        (`state_space`'s A; r the lane y_c [m], or with `heading` the heading psi_c [rad])."""
+        bench = as_benchmark(base_of(bike))
+        wn, _ = NEUROMUSCULAR
+
+        def column(b: Benchmark, v: Array) -> Array:
+            return jnp.zeros(8).at[5].set(wn * wn * self._outer(self._gains_at(b, v))[0])
+
+        v = jnp.asarray(speed, jnp.float64)
+        return _each(column, v.shape, bench, v)
+
     def _closed_loop(self, bench: Benchmark, v: Array, A: Array, B: Array) -> tuple[Array, Array]:
         """The 8-state loop (phi, delta, phi', delta', T, T', psi, y) of one member."""
         wn, zn = NEUROMUSCULAR
@@ -291,7 +387,7 @@ class RiderController:
         cos = jnp.cos(bench.lam)
         kpp = g.k_delta * g.k_phidot * g.k_phi
         kpsi = kpp * g.k_psi
-        row = jnp.stack([-kpp, -g.k_delta, -g.k_delta * g.k_phidot, 0.0, 0.0, 0.0, -kpsi, -kpsi * g.k_y])
+        row = jnp.stack([-kpp, -g.k_delta, -g.k_delta * g.k_phidot, 0.0, 0.0, 0.0, -kpsi, -self._outer(g)[1]])
         out = jnp.zeros((8, 8)).at[:4, :4].set(A).at[:4, 4].set(B[:, 1]).at[4, 5].set(1.0)
         out = out.at[5].set(wn * wn * row).at[5, 4].add(-wn * wn).at[5, 5].add(-2 * zn * wn)
         out = out.at[6, 1].set(v * cos / bench.w).at[6, 3].set(bench.c * cos / bench.w)
@@ -301,7 +397,7 @@ class RiderController:
     def bind(self, bike: Any, speed: Array) -> RiderController:
         bench = as_benchmark(base_of(bike))
         geometry = jnp.stack([jnp.asarray(bench.w), jnp.asarray(bench.c), jnp.asarray(bench.lam)])
-        bound = RiderController(self._gains_at(bench, speed), self.reference)
+        bound = RiderController(self._gains_at(bench, speed), self.reference, self.heading)
         object.__setattr__(bound, "geometry", geometry)
         return bound
 
@@ -316,9 +412,13 @@ class RiderController:
     def command(self, t: Array, x: Array, z: Array) -> Array:
         """The rider's steer torque command before the neuromuscular filter [N m]."""
         g = self.gains
-        target = jnp.zeros(()) if self.reference is None else jnp.asarray(self.reference(t), jnp.float64)
-        heading = g.k_psi * (g.k_y * (target - self.lateral(x)) - x[HEADING])
-        return g.k_delta * (g.k_phidot * (g.k_phi * (heading - x[ROLL]) - x[ROLL_RATE]) - x[STEER])
+        if self.heading is not None:
+            psi_c = jnp.asarray(self.heading(t), jnp.float64)
+        else:
+            lane = jnp.zeros(()) if self.reference is None else jnp.asarray(self.reference(t), jnp.float64)
+            psi_c = g.k_y * (lane - self.lateral(x))
+        roll = g.k_psi * (psi_c - x[HEADING])
+        return g.k_delta * (g.k_phidot * (g.k_phi * (roll - x[ROLL]) - x[ROLL_RATE]) - x[STEER])
 
     def rates(self, t: Array, x: Array, z: Array) -> Array:
         wn, zn = NEUROMUSCULAR

@@ -18,6 +18,7 @@ from .._core.checks import real_scalar
 from .._parameters.composed import Bicycle, base_of, parts_of
 from .._simulate.integrate import simulate
 from .._simulate.solvers import RK4
+from .controllers import sampled_state
 
 __all__ = ["closed_loop_cost"]
 
@@ -44,16 +45,10 @@ def closed_loop_cost(
     if controller is None:
         raise ValueError(f"{caller}: model must be a Bicycle with a controller")
     weight = real_scalar(caller, "effort", effort, nonnegative=True)
-    run = simulate(model, speed, t_final, roll_rate=roll_rate, solver=RK4(dt=dt))
+    run = simulate(model, speed, t_final, roll_rate=roll_rate, solver=RK4(dt=dt), diagnostics=False)
     law = controller.bind(base_of(model), jnp.asarray(speed, jnp.float64))
     z = run.controller_state
-    x = jnp.stack(
-        [
-            run.roll, run.steer, run.roll_rate, run.steer_rate, run.heading, run.rear_contact[:, 0],
-            -run.rear_contact[:, 1], jnp.full_like(run.roll, speed),
-        ],
-        -1,
-    )  # fmt: skip
+    x = sampled_state(run, speed)
     torques = jax.vmap(lambda t, xi, zi: jnp.stack(law.torques(t, xi, zi)))(run.t, x, z)
     integrand = run.roll**2 + run.steer**2 + weight * jnp.sum(torques**2, -1)
     return jnp.trapezoid(integrand, run.t) / t_final

@@ -16,7 +16,7 @@ from jaxtyping import ArrayLike
 from .._linear.stability import critical_speeds, eigenvalues
 from ._layout import figure_axes
 from .animate import Frames, animate, animation_frames, mode_run, save_animation
-from .control import closed_loop_eigenvalues, controllability_map
+from .control import closed_loop_eigenvalues, controllability_map, rider_manoeuvre
 from .handling import bicycle_side_view, hqm_curve, peak_hqm_curve
 from .recovery import recovery_map
 from .simulate import ground_track, roll_steer_history
@@ -26,7 +26,7 @@ from .turns import turn_eigenvalue_curves, turn_region_map, turn_torque_map
 __all__ = [
     "MODE_COLORS", "Frames", "animate", "animation_frames", "bicycle_side_view", "closed_loop_eigenvalues",
     "controllability_map", "critical_speed_curves",
-    "ground_track", "hqm_curve", "influence_bars", "mode_run", "peak_hqm_curve", "recovery_map",
+    "ground_track", "hqm_curve", "influence_bars", "mode_run", "peak_hqm_curve", "recovery_map", "rider_manoeuvre",
     "roll_steer_history", "save_animation", "stability_map", "trajectory_panels", "turn_eigenvalue_curves",
     "turn_region_map", "turn_torque_map",
 ]  # fmt: skip

@@ -1,26 +1,35 @@
-"""Design through simulation: reverse mode through a nonlinear closed-loop run."""
+"""Design through simulation: `optimize` on a nonlinear closed-loop cost, reverse mode
+through the integrator, with respect to the controller's gains and the bicycle together."""
 
-import jax
-import jax.numpy as jnp
+import numpy as np
 import pytest
 
 import bikejax
 from bikejax.control import StateFeedback, closed_loop_cost
 
+K = np.array([[0.0, 0.0, 0.0, 0.0], [20.0, 2.0, 5.0, 0.5]])  # roll-torque row zero: its gains start at 0
+
+
+def cost(model):
+    return closed_loop_cost(model, 3.0, 1.0, dt=0.02)
+
+
+def moved(model, name, step):
+    """`model` with the parameter `name` ("c" or "controller.<gain>") moved by `step`."""
+    if name.startswith("controller."):
+        gain = name.partition(".")[2]
+        return model.replace(controller=model.controller.replace(**{gain: getattr(model.controller, gain) + step}))
+    return model.replace(base=model.base.replace(**{name: getattr(model.base, name) + step}))
+
 
 @pytest.mark.slow
-def test_closed_loop_cost_gradient_in_gains_and_bicycle_matches_finite_differences():
-    bike = bikejax.benchmark()
-    K = jnp.array([[0.0, 0.0, 0.0, 0.0], [20.0, 2.0, 5.0, 0.5]])
-
-    def cost(K, trail):
-        model = bikejax.Bicycle(bike.replace(c=trail), controller=StateFeedback(K))
-        return closed_loop_cost(model, 3.0, 1.0, dt=0.02)
-
-    gK, gc = jax.grad(cost, argnums=(0, 1))(K, jnp.asarray(bike.c))
+def test_optimize_lowers_a_closed_loop_cost_of_gains_and_trail_with_exact_gradients():
+    model = bikejax.Bicycle(bikejax.benchmark(), controller=StateFeedback(K))
+    free = ["c", "controller.kTphi_phid", "controller.kTdel_phid"]
+    result = bikejax.optimize(model, cost, free, steps=3)
+    assert result.steps == 3
+    assert result.value < 0.97 * result.history.objective[0]
     h = 1e-5
-    fd_K = (cost(K.at[1, 2].add(h), bike.c) - cost(K.at[1, 2].add(-h), bike.c)) / (2 * h)
-    fd_c = (cost(K, bike.c + h) - cost(K, bike.c - h)) / (2 * h)
-    assert float(gK[1, 2]) == pytest.approx(float(fd_K), rel=1e-6)
-    assert float(gc) == pytest.approx(float(fd_c), rel=1e-6)
-    assert float(jnp.abs(gK[0]).max()) > 0  # the roll-torque row is in the loop too
+    for name in free:
+        fd = (float(cost(moved(result.bike, name, h))) - float(cost(moved(result.bike, name, -h)))) / (2 * h)
+        assert result.gradient[name] == pytest.approx(fd, rel=1e-6), name
