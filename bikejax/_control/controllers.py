@@ -159,8 +159,9 @@ class StateFeedback(Stateless):
         return self.inputs.index(tuple(GAIN_NAMES)[_GAIN_INDEX[name][0]]), _GAIN_INDEX[name][1]
 
     def __getattr__(self, name: str) -> Any:  # only for names that are not attributes: the gains
-        if name not in _GAIN_INDEX or "inputs" not in self.__dict__ or name not in self.names():
-            raise AttributeError(f"StateFeedback has no gain {name!r} (its gains: {', '.join(self.names())})")
+        fields = self.__dict__
+        if name not in _GAIN_INDEX or "inputs" not in fields or "K" not in fields or name not in self.names():
+            raise AttributeError(f"StateFeedback has no attribute or gain {name!r}")
         row, col = self._entry(name)
         return self.K[..., row, col]
 

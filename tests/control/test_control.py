@@ -11,7 +11,16 @@ from bicycleparameters.models import Meijaard2007WithFeedbackModel
 from bicycleparameters.parameter_sets import Meijaard2007WithFeedbackParameterSet
 
 import bikejax
-from bikejax.control import LQR, BalanceAssist, RiderController, StateFeedback, controllability, lqr, observability
+from bikejax.control import (
+    LQR,
+    BalanceAssist,
+    RiderController,
+    SmoothStep,
+    StateFeedback,
+    controllability,
+    lqr,
+    observability,
+)
 
 GAINS = ("kTphi_phi", "kTphi_del", "kTphi_phid", "kTphi_deld", "kTdel_phi", "kTdel_del", "kTdel_phid", "kTdel_deld")
 Q = np.diag([10.0, 2.0, 1.0, 0.5])
@@ -172,3 +181,27 @@ def test_rider_part_is_the_handling_closed_loop():
     assert B.shape == (8, 2)
     scheduled, _ = bikejax.state_space(bikejax.Bicycle(bike, controller=RiderController()), np.array([3.0, 5.0]))
     np.testing.assert_allclose(scheduled[1], A, rtol=1e-10, atol=1e-10)
+
+
+def test_rider_commands_are_tracked_without_steady_error_in_the_linear_loop():
+    """The command's column b: at the steady state of x' = A x + b r the lane (or, with the
+    lateral loop open, the heading) equals the command r, every other state zero."""
+    bike, v = bikejax.benchmark(), 5.0
+    gains = bikejax.rider_gains(bike, v)
+    for command, index, size in (("reference", 7, 8), ("heading", 6, 7)):  # heading: y is a free integrator
+        rider = RiderController(gains, **{command: SmoothStep(1.0)})
+        A, _ = bikejax.state_space(bikejax.Bicycle(bike, controller=rider), v)
+        b = np.asarray(rider.command_input(bike, v))
+        steady = np.linalg.solve(np.asarray(A)[:size, :size], -b[:size])
+        np.testing.assert_allclose(steady, np.eye(size)[index], atol=1e-12)
+
+
+def test_state_feedback_gains_are_named_parameters():
+    model = bikejax.Bicycle(bikejax.benchmark(), controller=StateFeedback(np.arange(8.0).reshape(2, 4)))
+    names = bikejax.parameter_names(model)
+    assert names[-8:] == tuple(f"controller.{name}" for name in GAINS)  # BicycleParameters' names, row by row
+    assert float(model.controller.kTdel_phid) == 6.0
+    moved = model.controller.replace(kTphi_del=-1.0, kTdel_deld=9.0)
+    np.testing.assert_array_equal(moved.K, [[0.0, -1.0, 2.0, 3.0], [4.0, 5.0, 6.0, 9.0]])
+    with pytest.raises(AttributeError, match="kTphi_phi"):
+        _ = StateFeedback(np.ones((1, 4))).kTphi_phi  # steer torque alone: no roll-torque gains
