@@ -229,3 +229,36 @@ def test_controllability_map():
     legend = [t.get_text() for t in ax.get_legend().get_texts()]
     assert len(legend) == 2 and legend[0].startswith("0.02508 m/s") and "unstable" in legend[0]
     assert legend[1].startswith("1.411 m/s") and "(stable)" in legend[1]
+
+
+def test_rider_manoeuvre(monkeypatch):
+    """The nonlinear run's samples as they come, and the linear loop's response to the command
+    (a ramp between samples, for which the first-order hold is exact) against solve_ivp."""
+    import jax.numpy as jnp
+    import scipy.integrate
+
+    import bikejax.plot.control as plot_control
+
+    times = np.linspace(0.0, 8.0, 201)
+    zeros = np.zeros_like(times)
+    run = SimpleNamespace(
+        t=times, roll=0.01 * np.sin(times), steer=zeros, roll_rate=zeros, steer_rate=zeros, heading=zeros,
+        rear_contact=np.zeros((201, 2)), controller_state=np.stack([np.cos(times), zeros], 1), message="ok",
+    )  # fmt: skip
+    monkeypatch.setattr(plot_control, "simulate", lambda *args, **kwargs: run)
+
+    def lane(t):
+        return 0.5 * jnp.clip(t - 1.0, 0.0, 2.0)  # kinks at samples 25 and 75
+
+    _, axes = bikejax.plot.rider_manoeuvre(BIKE, 5.0, lane=lane)
+    rider = bikejax.RiderController(bikejax.rider_gains(BIKE, 5.0), reference=lane)
+    A = np.asarray(bikejax.state_space(bikejax.Bicycle(BIKE, controller=rider), 5.0)[0])
+    b = np.asarray(rider.command_input(BIKE, 5.0))
+    truth = scipy.integrate.solve_ivp(
+        lambda t, x: A @ x + b * float(lane(t)), (0.0, 8.0), np.zeros(8), "DOP853", times, rtol=1e-12, atol=1e-14
+    ).y.T
+    np.testing.assert_allclose(ydata(axes[0].lines[1]), truth[:, 7], atol=1e-8)  # lateral position, linear
+    np.testing.assert_allclose(ydata(axes[1].lines[1]), np.degrees(truth[:, 0]), atol=1e-6)
+    np.testing.assert_allclose(ydata(axes[1].lines[0]), np.degrees(run.roll))  # the nonlinear run's roll
+    np.testing.assert_allclose(ydata(axes[2].lines[0]), np.cos(times))  # its steer torque
+    assert axes[0].get_ylabel() == "lateral position of the front contact [m]" and axes[0].get_title().endswith("(ok)")
