@@ -143,8 +143,8 @@ PUBLIC = {
     "LeaningRider", "Moore2012", "MooreRiderLean2012", "benchmark_to_moore2012", "load_bicycle",
     "moore2012_to_benchmark", "rider_lean_from_bicycle", "rider_lean_to_bicycle", "rigid_rider", "split_rider",
     # control: controllers as parts, LQR, controllability
-    "control", "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "RiderController",
-    "StateFeedback", "closed_loop_cost", "controllability", "lqr", "observability",
+    "control", "GAIN_NAMES", "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult",
+    "RiderController", "SmoothStep", "StateFeedback", "closed_loop_cost", "controllability", "lqr", "observability",
     # tyres: the laws, the measured Schwalbe T03, the slipping-tyre part
     "LinearTyre", "MagicFormula89", "SCHWALBE_T03_PRESSURES", "SLIP_STATES", "Tyres", "schwalbe_t03",
     # toroidal crowns

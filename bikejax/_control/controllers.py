@@ -44,11 +44,12 @@ from .riccati import input_columns, regulator
 __all__ = ["GAIN_NAMES", "LQR", "BalanceAssist", "RiderController", "SmoothStep", "StateFeedback", "sampled_state"]
 
 ROLL, STEER, ROLL_RATE, _, HEADING, _, LATERAL, SPEED = range(len(CONTROL_STATE))  # CONTROL_STATE's order
-# BicycleParameters' names of the gains of each input's row of K, by state (roll, steer, their rates)
 GAIN_NAMES = {
     "roll": ("kTphi_phi", "kTphi_del", "kTphi_phid", "kTphi_deld"),
     "steer": ("kTdel_phi", "kTdel_del", "kTdel_phid", "kTdel_deld"),
 }
+"""BicycleParameters' names of the gains of `StateFeedback`, by input (the row of K) and state
+(roll, steer, roll rate, steer rate): a `Bicycle`'s parameters "controller.<name>"."""
 _GAIN_INDEX = {name: (row, col) for row, names in enumerate(GAIN_NAMES.values()) for col, name in enumerate(names)}
 
 
