@@ -6,8 +6,9 @@ Measures, in one run on the same machine:
   compilation (turns per second), and the compile times;
 * `turn_region` of the benchmark bicycle, after compilation (full mode only): the tongue
   alone (both curves and the tip, `whole=False`), and the whole region (the tongue, the
-  global map on both steer branches, every component's boundary solved), with the number
-  of map turns evaluated;
+  global map on both steer branches, every component's boundary solved and traced to its
+  tips), with the number of map turns evaluated and the 1-minute load average before and
+  after (the machine is shared: the target, 10 s on 2 cores, is for an otherwise idle one);
 * the baseline, point by point as research codes do it, on the same JAX equations
   (`_multibody.reduced`, jitted): SciPy `fsolve` for (pitch, s, T) on the front contact
   height and the two accelerations, then a forward finite-difference Jacobian of the
@@ -108,12 +109,16 @@ def main() -> None:
         result["compile_turn_region_s"] = round(compile_time(tongue), 2)
         result["region_s"] = round(best_time(tongue, 3), 3)
         result["region_tip_speed"] = float(tongue().tip.speed)
-        whole = lambda: bikejax.turn_region(bike)  # noqa: E731  # the map, its components, their boundaries
+        whole = lambda: bikejax.turn_region(bike)  # noqa: E731  # the map, its components, their traced boundaries
         result["compile_whole_region_s"] = round(compile_time(whole), 2)
+        result["load_average_before_whole_region"] = round(os.getloadavg()[0], 1)
         result["whole_region_s"] = round(best_time(whole, 3), 3)
+        result["load_average_after_whole_region"] = round(os.getloadavg()[0], 1)
+        result["whole_region_per_tongue"] = round(result["whole_region_s"] / result["region_s"], 1)
         region = whole()
         result["whole_region_map_turns"] = int(np.sum(region.map.evaluated))
         result["whole_region_components"] = len(region.components)
+        result["whole_region_target_10_s_met"] = result["whole_region_s"] <= 10.0
     report(result, args.json)
 
 

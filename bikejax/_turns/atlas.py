@@ -21,21 +21,32 @@ modification on the margin): so every polygon vertex lies on the boundary, to th
 tolerance, and is labelled by what happens there: a complex pair crossing (Hopf), a real
 eigenvalue crossing (fold), turns ceasing to exist (edge), upright running (the lowest
 row: the component reaches roll 0), or the map's edge (domain: the speed edge or the
-grid's edge; the component goes on outside the map, so it is not closed). How fine the
-grid is, and why that is enough: docs/steady_turns.md.
+grid's edge; the component goes on outside the map, so it is not closed). Then, from
+every corner of a component's outer loop where a Hopf and a fold run meet or a run meets
+the speed edge, both curves are continued by pseudo-arclength steps on (G, F) until they
+meet (the tip, solved from (G, H3, c4) = 0) or reach the speed edge (the corner, solved
+from (G, F, v - `MAX_SPEED`) = 0): so a band thinner than the grid is followed to its
+tip, and the pieces the map made of it are dropped. How fine the grid is, and why that
+is enough: docs/steady_turns.md.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any, NamedTuple
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from contourpy import FillType, contour_generator
 
+from .._core.batching import map_chunks
 from .._core.checks import Mode
+from .._linear.stability import quartic_mode_roots
+from .._multibody import reduced as reduced
 from .._parameters.multibody import Multibody
+from .continuation import CONDITIONS, SCALE, solve
 from .eigen import turn_with_eigenvalues
 from .steady import turn_batch
 
@@ -106,15 +117,16 @@ class TurnComponent(NamedTuple):
 
     `branch` ("normal" or "reversed"); `boundary`: its `BoundaryCurve`s, one closed loop
     (holes follow as further loops); `largest_roll` [rad] and `largest_roll_speed` [m/s];
-    `tips` (k, 2): the (speed [m/s], roll [rad]) where its Hopf and fold boundaries meet
-    lowest (a Bogdanov-Takens point, midway between two boundary points; exact for the
-    tongue); `closed`: no segment is the
-    map's edge; `tongue`: the component that grows from the upright self-stable band (its
+    `tips` (k, 3): the (speed [m/s], roll, steer [rad]) where a Hopf and a fold boundary meet,
+    lowest first, each solved exactly from (G, H3, c4) = 0 at the end of the traced
+    curves (a Bogdanov-Takens point where c3 = 0 too; where no corner could be traced, the
+    midpoint of the map's lowest Hopf-fold corner); `closed`: no segment is the map's
+    edge; `tongue`: the component that grows from the upright self-stable band (its
     boundary is the traced weave Hopf and capsize fold curves of `turn_region` where they
-    close, the map's otherwise);
-    `largest_roll_steer` [rad] the steer at the largest roll and `largest_roll_on` what
-    bounds the component there ("hopf", "fold", "tip", or "hopf/domain", "fold/domain"
-    where such a curve meets the map's speed edge)."""
+    close, the map's otherwise); `largest_roll_steer` [rad] the steer at the largest roll
+    and `largest_roll_on` what bounds the component there ("hopf", "fold", "tip", or
+    "hopf/domain", "fold/domain" at the exact corner of such a curve with the map's speed
+    edge: the component goes on above `MAX_SPEED`, so that roll is the domain's)."""
 
     branch: str
     boundary: tuple[BoundaryCurve, ...]
@@ -270,6 +282,239 @@ def refine_crossings(caller, mb, mode, sides, inside, outside, guess, f_inside, 
     return p, steer, out.speed, out.steer_torque, kind_of(out, missing)
 
 
+# --------------------------------------------------------------------------- curves, tips and corners, exactly
+
+SOLVE_CHUNK = 16  # points per compiled call of `solve_points` (every call has this shape: one program per mode)
+TRACE_STEPS = 160  # continuation steps per curve at most
+TRACE_STEP = (0.02, 0.25)  # the first and the largest arclength step (SCALE units: 1 m/s, 0.1 rad)
+ON_BOUNDARY = 1e-6  # [1/s] a traced point with a larger margin no longer bounds the stable set
+ROW = {name: k for k, name in enumerate(CONDITIONS)}
+SPEED_PLANE = np.array([1.0, 0.0, 0.0])
+
+
+class Solved(NamedTuple):
+    """Points solved by `solve_points`: x (k, 3) = (speed [m/s], roll, steer [rad]),
+    `ok` (converged), the `conditions` at x (k, 5) and their Jacobian (k, 5, 3), the
+    eigenvalues [1/s] (k, 4) and the steer torque [N m] (k,)."""
+
+    x: np.ndarray
+    ok: np.ndarray
+    values: np.ndarray
+    jacobian: np.ndarray
+    eigenvalues: np.ndarray
+    torque: np.ndarray
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _solve_kernel(mode: Mode, mb: Multibody, x, rows, plane, level) -> tuple:
+    r = reduced.rig(mb)
+
+    def one(x, rows, plane, level):
+        x, ok, values, jacobian, point = solve(r, x, mode, rows, plane, level)
+        return x, ok, values, jacobian, quartic_mode_roots(point.coefficients), point.torque
+
+    return jax.vmap(one)(x, rows, plane, level)
+
+
+def solve_points(caller: str, mb: Multibody, mode: Mode, x, rows, plane, level) -> Solved:
+    """`continuation.solve` at every point (x (k, 3), rows (k, 3), plane (k, 3), level
+    (k,)), in chunks of `SOLVE_CHUNK`; valid (`ok`) only where it converged to a finite
+    turn at a roll in (0, 90 degrees) and a positive speed."""
+    k = len(x)
+    size = -(-max(k, 1) // SOLVE_CHUNK) * SOLVE_CHUNK
+    fills = ([3.0, 0.1, 0.03], [0, 1, 4], [1.0, 0.0, 0.0], 3.0)
+    tree = tuple(
+        np.concatenate([np.asarray(a).reshape(k, *np.shape(f)), np.broadcast_to(f, (size - k, *np.shape(f)))])
+        for a, f in zip((x, rows, plane, level), fills)
+    )
+    tree = (tree[0].astype(float), tree[1].astype(int), tree[2].astype(float), tree[3].astype(float))
+    out = map_chunks(caller, lambda t: _solve_kernel(mode, mb, *t), tree, chunk_size=SOLVE_CHUNK)
+    out = Solved(*(np.asarray(a)[:k] for a in out))
+    fine = np.all(np.isfinite(out.x), -1) & (out.x[:, 0] > 0) & (out.x[:, 1] > 0) & (out.x[:, 1] < math.pi / 2)
+    return out._replace(ok=out.ok & fine)
+
+
+def _tangent(jacobian: np.ndarray, curve: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """Unit tangents (SCALE units) of {G = 0, F = 0} (F the row `curve`), along `previous`."""
+    rows = np.take_along_axis(jacobian, np.stack([np.zeros_like(curve), curve], 1)[:, :, None], 1) * SCALE
+    t = np.cross(rows[:, 0], rows[:, 1])
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    return np.where(np.sum(t * previous, 1, keepdims=True) < 0, -t, t)
+
+
+def trace_curves(caller: str, mb: Multibody, mode: Mode, start: np.ndarray, direction: np.ndarray, curve: np.ndarray):
+    """Pseudo-arclength continuation of boundary curves {G = 0, F = 0} (`curve`: the row
+    of F, `ROW["hopf"]` or `ROW["fold"]`), all in one batch per step, from boundary points
+    `start` (k, 3) along `direction` (k, 3, rough: it orients the tangent), until each
+    stops bounding the stable set. Returns (points: a list of (m, 4) speed, roll, steer,
+    torque after the start, the end included; end kind (k,): "tip" where the other
+    boundary function (c4 on a Hopf curve, H3 on a fold curve) changes sign or the margin
+    turns positive, the meeting point solved exactly from (G, H3, c4); "domain" at the
+    speed edge, the corner solved from (G, F, v - `MAX_SPEED`); "lost" where a step fails
+    at the smallest step, the roll leaves (0, 90 degrees), or the step budget runs out)."""
+    k = len(start)
+    other = np.where(curve == ROW["hopf"], ROW["fold"], ROW["hopf"])
+    rows = np.stack([np.zeros(k, int), curve, np.full(k, ROW["plane"])], 1)
+    roll_plane = np.tile([0.0, 1.0, 0.0], (k, 1))
+    first = solve_points(caller, mb, mode, start, rows, roll_plane, start[:, 1])
+    x = np.where(first.ok[:, None], first.x, start)
+    t = _tangent(first.jacobian, curve, direction / SCALE)
+    previous_other = first.values[np.arange(k), other]
+    h = np.full(k, TRACE_STEP[0])
+    active = first.ok.copy()
+    points: list[list] = [[] for _ in range(k)]
+    ends = np.full(k, "lost", dtype=object)
+    finish = []  # (curve index, guess x, rows, plane, level, kind)
+    for _ in range(TRACE_STEPS):
+        idx = np.flatnonzero(active)
+        if not len(idx):
+            break
+        plane = t[idx] / SCALE
+        guess = x[idx] + (h[idx, None] * t[idx]) * SCALE
+        out = solve_points(caller, mb, mode, guess, rows[idx], plane, np.sum(plane * x[idx], 1) + h[idx])
+        margin = np.max(out.eigenvalues.real, -1)
+        value = out.values[np.arange(len(idx)), other[idx]]
+        crossed = out.ok & ((np.sign(value) != np.sign(previous_other[idx])) | (margin > ON_BOUNDARY))
+        beyond = out.ok & ~crossed & (out.x[:, 0] > MAX_SPEED)
+        accept = out.ok & ~crossed & ~beyond
+        for n, i in enumerate(idx):
+            if accept[n]:
+                points[i].append([*out.x[n], out.torque[n]])
+            elif crossed[n] or beyond[n]:
+                if beyond[n]:
+                    w = (MAX_SPEED - x[i, 0]) / (out.x[n, 0] - x[i, 0])
+                else:  # where the other function crosses zero, linearly (halfway where it did not change sign)
+                    change = previous_other[i] - value[n]
+                    w = previous_other[i] / change if np.sign(value[n]) != np.sign(previous_other[i]) else 0.5
+                at = x[i] + np.clip(w, 0.0, 1.0) * (out.x[n] - x[i])
+                third = ROW["plane"] if beyond[n] else other[i]
+                finish.append((i, at, [0, curve[i], third], SPEED_PLANE, MAX_SPEED, "domain" if beyond[n] else "tip"))
+                active[i] = False
+            else:
+                h[i] /= 2
+                active[i] = h[i] >= TRACE_STEP[0] / 64
+        good = idx[accept]
+        t[good] = _tangent(out.jacobian[accept], curve[good], t[good])
+        x[good], previous_other[good] = out.x[accept], value[accept]
+        h[good] = np.minimum(1.5 * h[good], TRACE_STEP[1])
+    if finish:
+        which, guess, rows_, plane_, level_, kind = zip(*finish)
+        out = solve_points(caller, mb, mode, np.stack(guess), np.array(rows_), np.stack(plane_), np.array(level_))
+        margin = np.abs(np.max(out.eigenvalues.real, -1))
+        for n, i in enumerate(which):
+            if out.ok[n] and margin[n] <= ON_BOUNDARY:
+                points[i].append([*out.x[n], out.torque[n]])
+                ends[i] = kind[n]
+    return [np.array(p, float).reshape(-1, 4) for p in points], ends
+
+
+def _inside(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Whether each point (k, 2) lies inside the closed polygon (m, 2) (even-odd rule)."""
+    px, py = polygon[:, 0][None], polygon[:, 1][None]
+    qx, qy = np.roll(px, -1, 1), np.roll(py, -1, 1)
+    x, y = points[:, :1], points[:, 1:]
+    straddles = (py > y) != (qy > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross_x = px + (qx - px) * (y - py) / np.where(qy != py, qy - py, 1.0)
+    return np.sum(straddles & (x < cross_x), 1) % 2 == 1
+
+
+def close_boundaries(caller: str, mb: Multibody, mode: Mode, pieces: list[dict]) -> list[dict]:
+    """Every boundary exactly between the map's points: at each corner of a loop where a
+    Hopf and a fold run meet, both curves are continued (`trace_curves`) past the map's
+    last points until they meet (the tip, solved exactly) and the traced points replace
+    the corner; where a run meets the map's speed edge, the corner is solved exactly and
+    inserted. Pieces whose region then lies inside another piece of the same side (the
+    nodes of a band thinner than the grid, each a piece of its own) are dropped.
+    Only the loop of most points of each component is continued (the others are pieces
+    of a band thinner than the grid, or holes)."""
+    jobs = []  # (side, loop, index k of the corner's first point)
+    largest: dict[tuple[int, int], dict] = {}  # the loop of most points of each component
+    for piece in pieces:
+        for loop in piece["loops"]:
+            loop["tips"], loop["corner"] = [], np.zeros(len(loop["kind"]), bool)
+            key = (piece["side"], piece["label"])
+            if key not in largest or len(loop["kind"]) > len(largest[key]["kind"]):
+                largest[key] = loop
+    for piece in pieces:
+        for loop in piece["loops"]:
+            kind, n = loop["kind"], len(loop["kind"])
+            if loop is not largest[(piece["side"], piece["label"])]:
+                continue
+            for k in range(n):
+                pair = {kind[k], kind[(k + 1) % n]}
+                if pair == {"hopf", "fold"} or (len(pair & {"hopf", "fold"}) == 1 and "domain" in pair):
+                    jobs.append((piece["side"], loop, k))
+    starts, directions, curves, owners = [], [], [], []
+    for _, loop, k in jobs:
+        n = len(loop["kind"])
+        x = np.stack([loop["speed"], loop["roll"], loop["steer"]], 1)
+        for a, b in ((k, (k - 1) % n), ((k + 1) % n, (k + 2) % n)):
+            if loop["kind"][a] in ("hopf", "fold"):
+                back = b if loop["kind"][b] == loop["kind"][a] else (k + 1) % n if a == k else k
+                starts.append(x[a])
+                directions.append(x[a] - x[back])
+                curves.append(ROW[loop["kind"][a]])
+                owners.append((id(loop), k, a))
+    if not starts:
+        return pieces
+    traced, ends = trace_curves(caller, mb, mode, np.array(starts), np.array(directions), np.array(curves))
+    found = {owner: (p, e) for owner, p, e in zip(owners, traced, ends)}
+    for side, loop, k in sorted(jobs, key=lambda j: -j[2]):  # from the loop's end, so earlier indices stay valid
+        n = len(loop["kind"])
+        parts = []  # (points in the loop's order, end kind, boundary kind, whether reversed)
+        for a, reverse in ((k, False), ((k + 1) % n, True)):
+            if (id(loop), k, a) in found:
+                points, end = found[(id(loop), k, a)]
+                parts.append((points[::-1] if reverse else points, end, loop["kind"][a], reverse))
+        if not any(end in ("tip", "domain") for _, end, _, _ in parts):
+            continue  # nothing exact to add: the map's corner stays
+        if len(parts) == 2 and parts[0][1] == parts[1][1] == "tip":
+            parts[1] = (parts[1][0][1:], *parts[1][1:])  # the two traces meet at one tip
+        tip = next((p[-1] if not r else p[0] for p, end, _, r in parts if end == "tip" and len(p)), None)
+        if tip is not None:
+            loop["tips"].append(tip[:3])
+        new = np.concatenate([p for p, _, _, _ in parts])
+        kinds = np.concatenate([np.full(len(p), kind, dtype=object) for p, _, kind, _ in parts])
+        corner = np.concatenate(
+            [(np.arange(len(p)) == (0 if r else len(p) - 1)) & (end == "domain") for p, end, _, r in parts]
+        )
+        _insert(loop, k + 1, new, kinds, corner, side)
+    # drop the pieces inside another of the same side
+    keep = []
+    for piece in pieces:
+        outer = piece["loops"][0]["map"]
+        centre = np.mean(outer, 0, keepdims=True)  # a single node's piece: the node
+        inside = False
+        for other in pieces:
+            if other is piece or other["side"] != piece["side"] or len(other["loops"][0]["kind"]) <= len(outer):
+                continue
+            if _inside(centre, other["loops"][0]["map"])[0] and not any(
+                _inside(centre, hole["map"])[0] for hole in other["loops"][1:]
+            ):
+                inside = True
+                break
+        if not inside:
+            keep.append(piece)
+    return keep
+
+
+def _insert(loop: dict, at: int, points: np.ndarray, kinds: np.ndarray, corner: np.ndarray, side: int) -> None:
+    """Insert traced points (m, 4: speed, roll, steer, torque) into a loop before index `at`."""
+    branch, sign = SIDES[side]
+    u = log_speed_of(sign, branch, points[:, 1], points[:, 2])
+    for key, values in (
+        ("map", np.stack([points[:, 1], u], 1)),
+        ("speed", points[:, 0]),
+        ("roll", points[:, 1]),
+        ("steer", points[:, 2]),
+        ("torque", points[:, 3]),
+        ("kind", kinds),
+        ("corner", corner),
+    ):
+        loop[key] = np.concatenate([loop[key][:at], values, loop[key][at:]])
+
+
 # --------------------------------------------------------------------------- components
 
 
@@ -386,58 +631,90 @@ def _curves(loop: dict, index: int) -> list[BoundaryCurve]:
 
 
 def _lowest_tip(loops: list[dict]) -> np.ndarray:
-    """(1, 2) (speed, roll) midway between the lowest consecutive Hopf and fold points of
-    the loops (where the two boundaries meet: a Bogdanov-Takens point, to a map cell), or
-    (0, 2)."""
+    """(1, 3) (speed, roll, steer) midway between the lowest consecutive Hopf and fold
+    points of the loops (where the two boundaries meet, to a map cell), or (0, 3)."""
     best = None
     for loop in loops:
         kind = loop["kind"]
         nxt = np.roll(np.arange(len(kind)), -1)
         switch = ((kind == "hopf") & (kind[nxt] == "fold")) | ((kind == "fold") & (kind[nxt] == "hopf"))
         for k in np.flatnonzero(switch):
-            tip = ((loop["speed"][k] + loop["speed"][nxt[k]]) / 2, (loop["roll"][k] + loop["roll"][nxt[k]]) / 2)
+            tip = tuple((loop[f][k] + loop[f][nxt[k]]) / 2 for f in ("speed", "roll", "steer"))
             best = tip if best is None or tip[1] < best[1] else best
-    return np.zeros((0, 2)) if best is None else np.array([best])
+    return np.zeros((0, 3)) if best is None else np.array([best])
 
 
-def _peak(loop: dict) -> tuple[float, float, float, str]:
-    """(largest roll [rad], its speed [m/s], its steer [rad], what bounds it there) of a
-    loop: the highest boundary point, refined by the parabola through it and its
-    neighbours in (log nominal speed, roll) where all three lie on one smooth curve (one
-    Hopf or fold segment); at the map's speed edge, "hopf/domain" or "fold/domain" after
-    the curve that meets it there."""
-    roll, u, kind, speed, steer = loop["roll"], loop["map"][:, 1], loop["kind"], loop["speed"], loop["steer"]
+PEAK_ROUNDS = 3  # rounds of successive parabolic interpolation of an interior maximum of the roll
+
+
+def _peak(loop: dict) -> tuple[float, float, float, str, np.ndarray | None]:
+    """(largest roll [rad], its speed [m/s], its steer [rad], what bounds it there, the
+    (3, 3) points (speed, roll, steer) around it to refine or None) of a loop: the highest
+    boundary point, exact: a corner of a Hopf or fold curve with the map's speed edge
+    ("hopf/domain" or "fold/domain"), or a point of a Hopf or fold run, refined where its
+    neighbours lie on the same run (`_refine_peaks`)."""
+    roll, kind, speed, steer = loop["roll"], loop["kind"], loop["speed"], loop["steer"]
     k = int(np.argmax(roll))
     n = len(roll)
     a, c = (k - 1) % n, (k + 1) % n
-    if kind[a] == kind[k] == kind[c] and kind[k] in ("hopf", "fold") and len({u[a], u[k], u[c]}) == 3:
-        du = u[[a, k, c]] - u[k]
-        coefficients = np.polyfit(du, roll[[a, k, c]], 2)
-        if coefficients[0] < 0:
-            top = -coefficients[1] / (2 * coefficients[0])
-            if du.min() <= top <= du.max():
-                order = np.argsort(du)
-                at = [float(np.interp(top, du[order], x[[a, k, c]][order])) for x in (speed, steer)]
-                return float(np.polyval(coefficients, top)), at[0], at[1], str(kind[k])
-    on = str(kind[k])
-    if on == "domain":
-        curve = [str(kind[m]) for m in (a, c) if kind[m] in ("hopf", "fold")]
-        on = f"{curve[0]}/domain" if curve else on
-    return float(roll[k]), float(speed[k]), float(steer[k]), on
+    if loop["corner"][k]:
+        return float(roll[k]), float(speed[k]), float(steer[k]), f"{kind[k]}/domain", None
+    triple = None
+    if kind[a] == kind[k] == kind[c] and kind[k] in ("hopf", "fold") and len({speed[a], speed[k], speed[c]}) == 3:
+        triple = np.stack([speed[[a, k, c]], roll[[a, k, c]], steer[[a, k, c]]], 1)
+    return float(roll[k]), float(speed[k]), float(steer[k]), str(kind[k]), triple
 
 
-def assemble(pieces: list[dict]) -> list[TurnComponent]:
+def _refine_peaks(caller: str, mb: Multibody, mode: Mode, peaks: list) -> list:
+    """Interior maxima of the roll on a Hopf or fold curve by successive parabolic
+    interpolation in the speed: the vertex v* of the parabola through three exact curve
+    points, the curve's point at v* solved exactly from (G, F, v - v*) = 0, which replaces
+    the lowest of the three (`PEAK_ROUNDS` rounds, all maxima in one batch per round);
+    each maximum is an exact curve point, its roll the maximum's to O(the points' spread^2)."""
+    todo = [i for i, p in enumerate(peaks) if p[4] is not None]
+    for _ in range(PEAK_ROUNDS):
+        guesses, keep = [], []
+        for i in todo:
+            t = peaks[i][4]
+            coefficients = np.polyfit(t[:, 0] - t[1, 0], t[:, 1], 2)
+            if coefficients[0] >= 0:
+                continue
+            v = float(np.clip(t[1, 0] - coefficients[1] / (2 * coefficients[0]), t[:, 0].min(), t[:, 0].max()))
+            order = np.argsort(t[:, 0])
+            guesses.append([v, *(np.interp(v, t[order, 0], t[order, j]) for j in (1, 2))])
+            keep.append(i)
+        if not keep:
+            break
+        curve = [ROW[peaks[i][3]] for i in keep]
+        rows = np.stack([np.zeros(len(keep), int), curve, np.full(len(keep), ROW["plane"])], 1)
+        plane = np.tile(SPEED_PLANE, (len(keep), 1))
+        out = solve_points(caller, mb, mode, np.array(guesses), rows, plane, np.array(guesses)[:, 0])
+        margin = np.abs(np.max(out.eigenvalues.real, -1))
+        for n, i in enumerate(keep):
+            t = peaks[i][4]
+            if out.ok[n] and margin[n] <= ON_BOUNDARY and not np.any(np.all(np.isclose(t, out.x[n]), 1)):
+                t = np.concatenate([np.delete(t, np.argmin(t[:, 1]), 0), out.x[n][None]])
+                t = t[np.argsort(t[:, 0])]
+                top = t[np.argmax(t[:, 1])]
+                peaks[i] = (float(top[1]), float(top[0]), float(top[2]), peaks[i][3], t)
+    return [p[:4] for p in peaks]
+
+
+def assemble(caller: str, mb: Multibody, mode: Mode, pieces: list[dict]) -> list[TurnComponent]:
     """The `TurnComponent`s: the pieces of one side and label joined, largest roll first."""
     groups: dict[tuple[int, int], list[dict]] = {}
     for piece in pieces:
         groups.setdefault((piece["side"], piece["label"]), []).append(piece)
+    members = [[loop for piece in group for loop in piece["loops"]] for group in groups.values()]
+    peaks = _refine_peaks(
+        caller, mb, mode, [max((_peak(loop) for loop in loops), key=lambda p: p[0]) for loops in members]
+    )
     out = []
-    for (side, _), group in groups.items():
-        loops = [loop for piece in group for loop in piece["loops"]]
+    for (side, _), loops, (roll, speed, steer, on) in zip(groups, members, peaks):
         boundary = tuple(c for i, loop in enumerate(loops) for c in _curves(loop, i))
-        roll, speed, steer, on = max((_peak(loop) for loop in loops), key=lambda p: p[0])
         closed = not any(c.kind == "domain" for c in boundary)
-        tips = _lowest_tip(loops)
+        exact = [tip for loop in loops for tip in loop["tips"]]
+        tips = np.array(sorted(exact, key=lambda t: t[1])).reshape(-1, 3) if exact else _lowest_tip(loops)
         out.append(TurnComponent(SIDES[side][0], boundary, roll, speed, tips, closed, False, steer, on))
     return sorted(out, key=lambda c: -c.largest_roll)
 

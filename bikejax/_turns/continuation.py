@@ -23,7 +23,9 @@ from .._multibody import reduced as reduced
 from .eigen import characteristic, state_jacobian
 from .steady import balance, held_torque
 
-__all__ = ["STEPS", "Point", "curve_functions", "evaluate", "hopf", "trace", "zero_point"]
+__all__ = [
+    "CONDITIONS", "STEPS", "Point", "conditions", "curve_functions", "evaluate", "hopf", "solve", "trace", "zero_point",
+]  # fmt: skip
 
 STEPS = 48  # continuation steps per curve (bounded loop)
 NEWTON = 4  # Newton iterations per step
@@ -55,6 +57,40 @@ def evaluate(r: reduced.Rig, x: Array, mode: Mode) -> Point:
 
 def hopf(c: Array) -> Array:
     return c[1] * c[2] * c[3] - c[3] ** 2 - c[1] ** 2 * c[4]
+
+
+CONDITIONS = ("balance", "hopf", "fold", "c3", "plane")  # the rows of `conditions`
+
+
+def conditions(point: Point, x: Array, plane: Array, level: Array) -> Array:
+    """(G, H3, c4, c3, plane . x - level) of the turn at x: the equations every boundary
+    point, tip and corner of the region solves three of (`solve`)."""
+    c = point.coefficients
+    return jnp.stack([point.balance, hopf(c), c[4], c[3], plane @ x - level])
+
+
+def solve(r: reduced.Rig, x: Array, mode: Mode, rows: Array, plane: Array, level: Array) -> tuple:
+    """(x, converged, the `conditions` (5,) and their Jacobian (5, 3), the `Point`), the
+    last three at the last iterate (within the last step, `TOLERANCE`, of x), after
+    `NEWTON` Newton iterations on the three `conditions` of indices `rows` from x: e.g.
+    (G, F, the arclength) for a continuation step, (G, H3, c4) where a Hopf and a fold
+    curve meet, (G, F, v - v_edge) for a curve's corner with the map's speed edge. The
+    Jacobian is a forward difference (as `newton`; the plane's row is exact)."""
+    offsets = jnp.concatenate([jnp.zeros((1, 3)), DIFFERENCE * jnp.diag(SCALE)])
+
+    def iteration(state, _):
+        x = state[0]
+        points = jax.vmap(lambda dx: evaluate(r, x + dx, mode))(offsets)
+        values = jax.vmap(lambda p, dx: conditions(p, x + dx, plane, level))(points, offsets)
+        jacobian = ((values[1:] - values[0]) / (DIFFERENCE * SCALE)[:, None]).T.at[4].set(plane)  # (5, 3)
+        change = jnp.linalg.solve(jacobian[rows], values[0][rows])
+        ok = jnp.all(jnp.isfinite(change))
+        step = jnp.where(ok, jnp.max(jnp.abs(change / SCALE)), jnp.inf)
+        return (jnp.where(ok, x - change, x), step, values[0], jacobian, jax.tree.map(lambda a: a[0], points)), None
+
+    init = (x, jnp.inf, jnp.zeros(5), jnp.zeros((5, 3)), zero_point())
+    (x, last, values, jacobian, point), _ = jax.lax.scan(iteration, init, None, length=NEWTON)
+    return x, last <= TOLERANCE, values, jacobian, point
 
 
 def curve_functions(point: Point, curve) -> Array:

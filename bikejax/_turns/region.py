@@ -32,7 +32,7 @@ as objectives; the other curve points carry no derivative.
 from __future__ import annotations
 
 import functools
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -49,11 +49,11 @@ from .._parameters.benchmark import Benchmark
 from .._parameters.multibody import Multibody
 from .atlas import (
     BRANCHES,
-    MAX_SPEED,
     BoundaryCurve,
     TurnComponent,
     TurnMap,
     assemble,
+    close_boundaries,
     components_of,
     map_turns,
     speed_intervals,
@@ -79,50 +79,60 @@ class TurnCurve(NamedTuple):
 
 
 class Tongue(NamedTuple):
-    """The traced tongue (the first six fields of `TurnRegion`), the compiled part."""
+    """The tongue, the component that grows from the upright self-stable band, traced
+    exactly (the compiled, differentiable part of `TurnRegion`, which reads these fields
+    through): `hopf`, `fold`, its weave Hopf and capsize fold curves (`TurnCurve`); `tip`:
+    the `SteadyTurn` at the Bogdanov-Takens point where they meet; `largest_roll` [rad]:
+    its largest roll, at `largest_roll_speed` [m/s]; `tongue_closed`: both curves reached
+    the tip within `STEPS` steps."""
 
     hopf: TurnCurve
     fold: TurnCurve
     tip: SteadyTurn
     largest_roll: Array
     largest_roll_speed: Array
-    closed: Array
+    tongue_closed: Array
 
 
 class TurnRegion(NamedTuple):
     """The region of stable steady turns at constant steer torque in the (speed, roll) plane.
 
-    The tongue, the component that grows from the upright self-stable band, traced
-    exactly: `hopf`, `fold`, its weave Hopf and capsize fold curves (`TurnCurve`); `tip`:
-    the `SteadyTurn` at the Bogdanov-Takens point where they meet; `largest_roll` [rad]:
-    the tongue's largest roll, at `largest_roll_speed` [m/s]; `tongue_closed`: both curves
-    reached the tip within `STEPS` steps.
+    `traced`: the `Tongue`, whose fields (`hopf`, `fold`, `tip`, `largest_roll`,
+    `largest_roll_speed`, `tongue_closed`) are read through on the region itself
+    (`region.tip`).
 
     The whole set, from the global map (`map`, a `TurnMap`; every branch, speeds up to
-    `MAX_SPEED`): `components`, the `TurnComponent`s (largest roll first; the tongue's
-    boundary is the traced one); `overall_largest_roll` [rad], at
-    `overall_largest_roll_speed` [m/s], the largest roll of any stable turn; `closed`:
-    the tongue closed and no component reaches the map's edge. `stable` and
-    `speed_intervals` answer questions from the components. Without the map (a traced
-    or batched bicycle) these are None, NaN and, for `closed`, the tongue's.
+    `MAX_SPEED`) and the boundaries traced from it: `components`, the `TurnComponent`s
+    (largest roll first; the tongue's boundary is the traced one); `overall_largest_roll`
+    [rad], at `overall_largest_roll_speed` [m/s], the largest roll of any stable turn up
+    to `MAX_SPEED`, and `overall_largest_roll_on`, what bounds it there: "hopf", "fold" or
+    "tip" (a property of the bicycle), or "hopf/domain", "fold/domain" where it is the
+    corner of that curve with the map's speed edge (the stable set goes on above
+    `MAX_SPEED`: the number is the largest roll of the turns up to that speed, set by the
+    map's domain, not by the bicycle); `closed`: the tongue closed and no component
+    reaches the map's edge. `stable` and `speed_intervals` answer questions from the
+    components. Without the map (a traced or batched bicycle) these are None, NaN, "" and,
+    for `closed`, the tongue's.
 
     Right turns (roll > 0); left turns mirror them. NaN where a curve or the tip was not
     found. `bike` and `mode` are the region's bicycle (a `Multibody`) and mode.
     """
 
-    hopf: TurnCurve
-    fold: TurnCurve
-    tip: SteadyTurn
-    largest_roll: Array
-    largest_roll_speed: Array
+    traced: Tongue
     closed: Array
-    tongue_closed: Array
     components: tuple[TurnComponent, ...] | None
     overall_largest_roll: Array
     overall_largest_roll_speed: Array
+    overall_largest_roll_on: str
     map: TurnMap | None
     bike: Multibody | None
     mode: str
+
+    def __getattr__(self, name: str) -> Any:
+        """The `Tongue`'s fields, read through."""
+        if name in Tongue._fields:
+            return getattr(self.traced, name)
+        raise AttributeError(f"'TurnRegion' object has no attribute {name!r}")
 
     @property
     def tongue(self) -> TurnComponent | None:
@@ -198,9 +208,9 @@ def region(r: reduced.Rig, weave, capsize, mode: Mode) -> tuple[Tongue, Array]:
     )
     largest, largest_speed, best, use_tip, best_curve = _largest_roll(points, tip, found, peaks)
     curves = [TurnCurve(*(points[i, :, k] for k in range(4))) for i in range(2)]
-    closed = jnp.all(jnp.isfinite(tips))
+    tongue_closed = jnp.all(jnp.isfinite(tips))
     aux = jnp.concatenate([tip, best, jnp.stack([use_tip, found, best_curve]).astype(jnp.float64)])
-    return Tongue(curves[0], curves[1], tip_turn, largest, largest_speed, closed), aux
+    return Tongue(curves[0], curves[1], tip_turn, largest, largest_speed, tongue_closed), aux
 
 
 # --------------------------------------------------------------------------- implicit derivatives
@@ -258,7 +268,7 @@ def region_tangent(r: reduced.Rig, dr: reduced.Rig, region_: Tongue, aux: Array,
         tip=dturn,
         largest_roll=jnp.where(use_tip, dtip[1], dinterior),
         largest_roll_speed=jnp.where(use_tip, dtip[0], 0.0),
-        closed=np.zeros((), jax.dtypes.float0),  # type: ignore[arg-type]  # the tangent of a bool
+        tongue_closed=np.zeros((), jax.dtypes.float0),  # type: ignore[arg-type]  # the tangent of a bool
     )
 
 
@@ -299,7 +309,8 @@ def _rigs(mb: Multibody) -> reduced.Rig:
 def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[str, float], list[dict]]:
     """(key numbers, boundary rows) of one region, for the command line: the upright weave
     and capsize speeds, the tongue's tip and largest roll [deg], the largest roll of the
-    whole set and its number of components, and, at `roll` [rad], every stable speed
+    whole set, whether that is on the map's speed edge (1: set by the map's domain) and
+    its number of components, and, at `roll` [rad], every stable speed
     interval of every component (`TurnRegion.speed_intervals`; NaN where there is none);
     rows of (component, branch, curve, speed, roll, steer, steer_torque) of every
     component's boundary (the tongue's Hopf and fold curves where there is no map)."""
@@ -319,6 +330,7 @@ def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[
         "all: components": float(len(region.components)) if region.components is not None else np.nan,
         "all: largest roll [deg]": float(np.degrees(region.overall_largest_roll)),
         "all: largest roll speed [m/s]": float(region.overall_largest_roll_speed),
+        "all: largest roll on the map's speed edge": float(region.overall_largest_roll_on.endswith("/domain")),
         "all: closed": float(region.closed),
     }
     components = list(region.components or ())
@@ -364,8 +376,8 @@ def _tongue_component(tongue: Tongue) -> TurnComponent:
         BoundaryCurve(kind, c[:, 0], c[:, 1], c[:, 2], c[:, 3], 0)
         for kind, c in (("hopf", hopf_points), ("fold", fold_points), ("upright", upright))
     )
-    tips = tip[None, :2] if np.all(np.isfinite(tip)) else np.zeros((0, 2))
-    closed = bool(tongue.closed)
+    tips = tip[None] if np.all(np.isfinite(tip)) else np.zeros((0, 3))
+    closed = bool(tongue.tongue_closed)
     largest = (float(tongue.largest_roll), float(tongue.largest_roll_speed))
     # an interior maximum: on the curve that climbs higher, its steer that of the nearest traced point
     on, near = max((("hopf", hopf_points), ("fold", fold_points)), key=lambda item: np.max(item[1][:, 1]))
@@ -406,35 +418,35 @@ def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast", *, whole: boo
     tongue = _region_of(mode, _rigs(mb), weave, capsize)
     if not whole or is_traced((mb, tongue)) or tree_batch_shape(mb):
         nan = jnp.full(jnp.shape(tongue.largest_roll), jnp.nan)
-        return TurnRegion(*tongue, tongue.closed, None, nan, nan, None, None, mode)
+        return TurnRegion(tongue, tongue.tongue_closed, None, nan, nan, "", None, None, mode)
     grid = map_turns(caller, mb, mode)
-    components = assemble(components_of(caller, mb, mode, grid))
+    components = assemble(caller, mb, mode, close_boundaries(caller, mb, mode, components_of(caller, mb, mode, grid)))
     # the tongue: its traced boundary where it closes, else the map's component (the trace ran out of steps)
     mapped = [c for c in components if _is_tongue(c, float(weave), float(capsize))]
     components = [c for c in components if c not in mapped]
-    if bool(tongue.closed) or not mapped:
+    if bool(tongue.tongue_closed) or not mapped:
         components += [_tongue_component(tongue)] if np.isfinite(float(tongue.largest_roll)) else []
     else:
         components += [c._replace(tongue=True) for c in mapped]
     components.sort(key=lambda c: -c.largest_roll)
     top = components[0] if components else None
-    closed = bool(tongue.closed) and all(c.closed for c in components)
+    closed = bool(tongue.tongue_closed) and all(c.closed for c in components)
     return TurnRegion(
-        *tongue,
-        tongue_closed=tongue.closed,
+        traced=tongue,
+        closed=jnp.asarray(closed),
         components=tuple(components),
         overall_largest_roll=jnp.asarray(top.largest_roll if top else np.nan),
         overall_largest_roll_speed=jnp.asarray(top.largest_roll_speed if top else np.nan),
+        overall_largest_roll_on=top.largest_roll_on if top else "",
         map=grid,
         bike=mb,
         mode=mode,
-    )._replace(closed=jnp.asarray(closed))
+    )
 
 
 # --------------------------------------------------------------------------- the whole set's largest roll
 
 _ON = {"hopf": 0, "fold": 1, "hopf/domain": 2, "fold/domain": 3}  # where a derivative exists (else: none)
-CORNER_NEWTON = 3  # Newton steps onto a curve's corner with the map's speed edge
 
 
 def _peak_on_host(mode: Mode, mb: Multibody) -> np.ndarray:
@@ -453,25 +465,6 @@ def _peak_of(mode: Mode, mb: Multibody) -> Array:
     return jax.pure_callback(functools.partial(_peak_on_host, mode), shape, mb, vmap_method="sequential")
 
 
-def _x_jacobian(r: reduced.Rig, x: Array, mode: Mode) -> Array:
-    """d `_outputs` / dx (7, 3) by central differences (step `PARTIAL_STEP` in SCALE units)."""
-    h = PARTIAL_STEP * SCALE
-    dx = jnp.concatenate([jnp.diag(h), -jnp.diag(h)])
-    values = jax.vmap(lambda d: _outputs(r, x + d, mode))(dx)
-    return (values[:3] - values[3:]).T / (2 * h)
-
-
-def _on_corner(r: reduced.Rig, x: Array, rows: Array, speed: Array, mode: Mode) -> Array:
-    """x moved onto {G = 0, F = 0, v = speed} by `CORNER_NEWTON` Newton steps."""
-
-    def step(x, _):
-        k = jnp.concatenate([_outputs(r, x, mode)[rows], (x[0] - speed)[None]])
-        jacobian = jnp.concatenate([_x_jacobian(r, x, mode)[rows], jnp.array([[1.0, 0.0, 0.0]])])
-        return x - jnp.linalg.solve(jacobian, k), None
-
-    return jax.lax.scan(step, x, None, length=CORNER_NEWTON)[0]
-
-
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
 def _overall_largest_roll(mode: Mode, mb: Multibody) -> Array:
     return _peak_of(mode, mb)[0]
@@ -482,7 +475,8 @@ def _overall_largest_roll_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tu
     """The maximum of the roll on a smooth boundary curve C = (G, F) = 0 moves by the
     envelope theorem, -mu . C_theta dtheta with C_x^T mu = e_roll; at a corner with the
     speed edge v = `MAX_SPEED`, x solves (G, F, v - MAX_SPEED) = 0 and moves implicitly;
-    the tongue's maximum is the tongue's own derivative; elsewhere none (zero)."""
+    the tongue's maximum is the tongue's own derivative; elsewhere none (zero). The peak's
+    x is exact in every case (the corner solved on the host, `atlas.close_boundaries`)."""
     (mb,), (dmb,) = primals, tangents
     peak = _peak_of(mode, mb)
     r, dr = jax.jvp(reduced.rig, (mb,), (dmb,))
@@ -490,7 +484,6 @@ def _overall_largest_roll_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tu
     rows = jnp.where((where == 0) | (where == 2), jnp.array([0, 1]), jnp.array([0, 2]))
     x = jnp.where(jnp.isfinite(peak[:3]), peak[jnp.array([1, 0, 2])], jnp.array([3.0, 0.1, 0.03]))
     corner = where >= 2
-    x = jnp.where(corner, _on_corner(r, x, rows, jnp.asarray(MAX_SPEED), mode), x)
     jx, jr = _partials(r, x, mode)
     change = jr @ ravel_pytree(dr)[0]
     mu = jnp.linalg.lstsq(jx[rows].T, jnp.array([0.0, 1.0, 0.0]))[0]
@@ -498,7 +491,7 @@ def _overall_largest_roll_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tu
     k_x = jnp.concatenate([jx[rows], jnp.array([[1.0, 0.0, 0.0]])])
     at_corner = -jnp.linalg.solve(k_x, jnp.concatenate([change[rows], jnp.zeros(1)]))[1]
     _, tongue = jax.jvp(lambda m: turn_region(m, mode, whole=False).largest_roll, (mb,), (dmb,))
-    value = jnp.where(corner, x[1], peak[0])
+    value = peak[0]
     slope = jnp.where(peak[4] > 0, tongue, jnp.where(corner, at_corner, jnp.where(where >= 0, interior, 0.0)))
     return value, slope
 
@@ -509,8 +502,10 @@ def overall_largest_roll(bike: Benchmark | Multibody, mode: Mode = "coast") -> A
     of the bicycle: the map and the tracing run on the host (a callback, so it works
     under `jit`); the derivative is implicit (`_overall_largest_roll_jvp`): exact where
     the maximum sits on a smooth Hopf or fold curve or where such a curve meets the speed
-    edge (there the value is also moved onto the corner exactly), zero where it sits
-    elsewhere (a tip or where turns cease)."""
+    edge, zero where it sits elsewhere (a tip or where turns cease). Where it is such a
+    corner (`TurnRegion.overall_largest_roll_on` "hopf/domain" or "fold/domain", as for
+    the benchmark) it is the largest stable roll up to `MAX_SPEED`, a number set by the
+    map's domain as much as by the bicycle (docs/steady_turns.md)."""
     caller = "overall_largest_roll"
     mode = check_mode(caller, mode)
     return _overall_largest_roll(mode, bicycle_argument(caller, as_float64(bike, f"{caller}: bike")))

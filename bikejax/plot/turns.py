@@ -12,7 +12,7 @@ from jaxtyping import ArrayLike
 from .._core.checks import Mode
 from .._turns.atlas import BRANCHES, MAX_SPEED, SIDES
 from .._turns.eigen import turn_eigenvalues
-from .._turns.region import turn_region
+from .._turns.region import TurnRegion, turn_region
 from .._turns.steady import steady_turn_at_speed
 from ._layout import figure_axes
 
@@ -108,12 +108,15 @@ def turn_region_map(
     by kind (weave Hopf solid, capsize fold dashed, turns ceasing or the map's edge dotted),
     the tips (stars) and each component's largest roll (circles); the tongue is outlined
     thicker. For one bicycle the map's turns are coloured below by their largest real
-    eigenvalue part [1/s] (blue stable, red unstable, clipped at +-1). `bikes`: one bicycle
-    or a sequence (one colour each), `labels` their names. Returns `(figure, axes)` (an
-    array of axes for both branches)."""
+    eigenvalue part [1/s] (blue stable, red unstable, clipped at +-1; where the speed of
+    the turns of one roll folds over the steer, two turns share a (speed, roll) and an
+    unstable one may sit inside a stable component: another turn, at another steer).
+    `bikes`: one bicycle or a sequence (one colour each), each a bicycle or its
+    `TurnRegion` (`turn_region(bike, mode)`, reused), `labels` their names. Returns
+    `(figure, axes)` (an array of axes for both branches)."""
     import matplotlib.pyplot as plt
 
-    bikes = list(bikes) if isinstance(bikes, (list, tuple)) else [bikes]
+    bikes = list(bikes) if isinstance(bikes, (list, tuple)) and not isinstance(bikes, TurnRegion) else [bikes]
     labels = list(labels) if labels is not None else [f"bicycle {i + 1}" for i in range(len(bikes))]
     branches = BRANCHES if branch is None else (branch,)
     if branch is not None and branch not in BRANCHES:
@@ -122,7 +125,7 @@ def turn_region_map(
     panels = np.ravel(axes)
     colors = plt.cm.tab10(np.arange(len(bikes)))
     for bike, label, color in zip(bikes, labels, colors):
-        region = turn_region(bike, mode)
+        region = bike if isinstance(bike, TurnRegion) else turn_region(bike, mode)
         for panel, name in zip(panels, branches):
             if len(bikes) == 1 and region.map is not None:
                 _colour_by_margin(fig, panel, region.map, name, last=name == branches[-1])

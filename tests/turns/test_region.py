@@ -7,9 +7,11 @@ tongue's published numbers. One region per mode, shared by the tests.
 
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import reference
+from conftest import load_measured, reference
 
 import bikejax
 from bikejax._turns.atlas import MAX_SPEED
@@ -32,10 +34,13 @@ def test_the_tongue_keeps_its_numbers_and_is_one_component_of_many(region):
     assert float(region.largest_roll_speed) == pytest.approx(4.5356, abs=1e-4)
     tongue = region.tongue
     assert tongue is not None and tongue.largest_roll == float(region.largest_roll) and tongue.closed
-    # the whole set reaches much further (on both branches) and runs on past the map's speed edge
+    # the whole set reaches much further (on both branches) and runs on past the map's speed edge: its largest
+    # roll is a corner with that edge (the domain's number, flagged), each component one loop (no grid pieces)
     assert {c.branch for c in region.components} == {"normal", "reversed"}
     assert float(region.overall_largest_roll) > math.radians(60)
     assert not bool(region.closed) and any(c.kind == "domain" for c in region.components[0].boundary)
+    assert region.overall_largest_roll_on.endswith("/domain") and float(region.overall_largest_roll_speed) == MAX_SPEED
+    assert all(len({curve.loop for curve in c.boundary}) == 1 for c in region.components)
 
 
 @pytest.mark.slow
@@ -102,3 +107,68 @@ def test_the_riderless_capsize_fold_runs_to_the_speed_edge_and_does_not_close():
     tongue = region.tongue
     kinds = [c.kind for c in tongue.boundary]
     assert not tongue.closed and "domain" in kinds and kinds.count("fold") >= 2 and "upright" in kinds
+
+
+def _exact_points(bike, components, mode):
+    """The largest real parts of the eigenvalues (`turn_eigenvalues` of `steady_turn`) at
+    every component's largest-roll point and its tips, sorted per point (k, 4)."""
+    roll = np.array([c.largest_roll for c in components] + [t[1] for c in components for t in c.tips])
+    steer = np.array([c.largest_roll_steer for c in components] + [t[2] for c in components for t in c.tips])
+    turn = bikejax.steady_turn(bike, roll, steer)
+    return np.sort(np.asarray(bikejax.turn_eigenvalues(bike, turn, mode)).real, axis=-1), np.asarray(turn.speed)
+
+
+@pytest.mark.slow
+def test_largest_rolls_and_tips_are_exact_boundary_points(region):
+    """Every component's largest roll is a boundary turn (largest real part zero) and every
+    tip a corner of two boundaries (two real parts zero: a fold and a Hopf pair at once);
+    the benchmark's largest roll is the corner of a curve with the speed edge (speed 20 m/s)."""
+    components = [c for c in region.components if not c.tongue]
+    largest, speed = _exact_points(BENCH, components, "coast")
+    peaks = len(components)
+    np.testing.assert_allclose(largest[:peaks, -1], 0.0, atol=1e-7)
+    np.testing.assert_allclose(largest[peaks:, -2:], 0.0, atol=1e-6)
+    assert speed[0] == pytest.approx(MAX_SPEED, abs=1e-9) and largest[peaks:, :2].max() < 0
+
+
+@pytest.mark.slow
+def test_whole_set_largest_roll_gradient_matches_central_differences(region):
+    """At the benchmark the maximum is the corner of a boundary curve with the speed edge:
+    its implicit derivative with respect to the trail against central differences."""
+    assert region.overall_largest_roll_on.endswith("/domain")
+    roll = lambda c: bikejax.overall_largest_roll(BENCH.replace(c=c))  # noqa: E731
+    slope = float(jax.grad(roll)(jnp.asarray(BENCH.c)))
+    h = 1e-4
+    assert slope == pytest.approx((float(roll(BENCH.c + h)) - float(roll(BENCH.c - h))) / (2 * h), rel=1e-3)
+
+
+@pytest.mark.slow
+def test_driven_region_agrees_with_the_driven_eigenvalues():
+    """Rear-wheel speed held: `stable` against `turn_eigenvalues(..., "driven")` on a coarse
+    grid of the branch through upright (ends within `NEAR` not compared)."""
+    region = bikejax.turn_region(BENCH, "driven")
+    assert region.mode == "driven" and bool(region.tongue_closed) and len(region.components) >= 2
+    speeds, rolls = np.meshgrid(np.linspace(3.0, 12.0, 10), np.radians(np.linspace(3.0, 60.0, 8)), indexing="ij")
+    turn = bikejax.steady_turn_at_speed(BENCH, speeds, rolls)
+    truth = np.all(np.asarray(bikejax.turn_eigenvalues(BENCH, turn, "driven")).real < 0, axis=-1)
+    known = np.asarray(turn.exists) & (np.abs(np.asarray(turn.steer)) < math.pi / 2)
+    ends = np.full(speeds.shape, np.inf)
+    for j in range(rolls.shape[1]):
+        for lo, hi in region.speed_intervals(float(rolls[0, j]), "normal"):
+            ends[:, j] = np.minimum(ends[:, j], np.minimum(np.abs(speeds[:, j] - lo), np.abs(speeds[:, j] - hi)))
+    compared = known & (ends > NEAR)
+    assert truth[compared].sum() >= 5 and (~truth[compared]).sum() >= 5
+    np.testing.assert_array_equal(region.stable(speeds, rolls, "normal")[compared], truth[compared])
+
+
+@pytest.mark.slow
+def test_a_measured_bicycle_has_exact_components():
+    """Fisher's measured bicycle with its rider: a closed tongue and other components, each
+    largest roll a boundary turn of its own eigenvalues, each tip a corner of two boundaries."""
+    fisher = load_measured("Fisher")
+    region = bikejax.turn_region(fisher)
+    assert bool(region.tongue_closed) and region.tongue is not None and len(region.components) >= 2
+    components = [c for c in region.components if not c.tongue]
+    largest, _ = _exact_points(fisher, components, "coast")
+    np.testing.assert_allclose(largest[: len(components), -1], 0.0, atol=1e-7)
+    np.testing.assert_allclose(largest[len(components) :, -2:], 0.0, atol=1e-6)
