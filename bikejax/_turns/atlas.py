@@ -322,12 +322,11 @@ def solve_points(caller: str, mb: Multibody, mode: Mode, x, rows, plane, level) 
     turn at a roll in (0, 90 degrees) and a positive speed."""
     k = len(x)
     size = -(-max(k, 1) // SOLVE_CHUNK) * SOLVE_CHUNK
-    fills = ([3.0, 0.1, 0.03], [0, 1, 4], [1.0, 0.0, 0.0], 3.0)
+    fills: tuple[np.ndarray, ...] = tuple(map(np.asarray, ([3.0, 0.1, 0.03], [0, 1, 4], [1.0, 0.0, 0.0], 3.0)))
     tree = tuple(
-        np.concatenate([np.asarray(a).reshape(k, *np.shape(f)), np.broadcast_to(f, (size - k, *np.shape(f)))])
+        np.concatenate([np.asarray(a).reshape(k, *f.shape), np.broadcast_to(f, (size - k, *f.shape))]).astype(f.dtype)
         for a, f in zip((x, rows, plane, level), fills)
     )
-    tree = (tree[0].astype(float), tree[1].astype(int), tree[2].astype(float), tree[3].astype(float))
     out = map_chunks(caller, lambda t: _solve_kernel(mode, mb, *t), tree, chunk_size=SOLVE_CHUNK)
     out = Solved(*(np.asarray(a)[:k] for a in out))
     fine = np.all(np.isfinite(out.x), -1) & (out.x[:, 0] > 0) & (out.x[:, 1] > 0) & (out.x[:, 1] < math.pi / 2)
@@ -424,10 +423,10 @@ def close_boundaries(caller: str, mb: Multibody, mode: Mode, pieces: list[dict])
     Hopf and a fold run meet, both curves are continued (`trace_curves`) past the map's
     last points until they meet (the tip, solved exactly) and the traced points replace
     the corner; where a run meets the map's speed edge, the corner is solved exactly and
-    inserted. Pieces whose region then lies inside another piece of the same side (the
-    nodes of a band thinner than the grid, each a piece of its own) are dropped.
-    Only the loop of most points of each component is continued (the others are pieces
-    of a band thinner than the grid, or holes)."""
+    inserted. Pieces whose centre then lies inside a larger piece of the same side (the
+    nodes of a band thinner than the grid, each a piece of its own) are dropped. Only the
+    loop of most points of each component is continued (the others are such pieces, or
+    holes)."""
     jobs = []  # (side, loop, index k of the corner's first point)
     largest: dict[tuple[int, int], dict] = {}  # the loop of most points of each component
     for piece in pieces:

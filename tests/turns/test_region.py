@@ -107,6 +107,9 @@ def test_the_riderless_capsize_fold_runs_to_the_speed_edge_and_does_not_close():
     tongue = region.tongue
     kinds = [c.kind for c in tongue.boundary]
     assert not tongue.closed and "domain" in kinds and kinds.count("fold") >= 2 and "upright" in kinds
+    # the map's continuation finds the traced weave Hopf curve's Bogdanov-Takens point independently
+    tip = np.array([float(region.tip.speed), float(region.tip.roll), float(region.tip.steer)])
+    assert np.min(np.max(np.abs(tongue.tips - tip), axis=1)) < 1e-6
 
 
 def _exact_points(bike, components, mode):
