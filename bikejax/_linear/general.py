@@ -22,6 +22,7 @@ from .._core.batching import broadcast_vmap, tree_batch_shape
 from .._core.checks import is_traced, real_array
 from .._core.precision import as_float64
 from .._parameters.composed import Bicycle, get_parameter, with_parameter
+from . import polynomials
 from .system import Model, linear_system, state_space
 
 __all__ = [
@@ -103,16 +104,22 @@ def _leading_minors(H: Array) -> list[Array]:
     return minors
 
 
-def _hurwitz(a: Array) -> tuple[Array, Array]:
-    """(is every root in the open left half-plane, (a_0, H_{N-1})) for the monic polynomial
-    `a` (highest power first): a_0 (zero: a real root crossing) and the (N-1)th Hurwitz
-    determinant (zero: a complex pair crossing)."""
+def _hurwitz_determinant(a: Array) -> Array:
+    """H_{N-1}, the (N-1)th Hurwitz determinant of the polynomial `a` (highest power first,
+    degree N; real or complex) by `_leading_minors`, with the lower minors."""
     n = a.shape[-1] - 1
     padded = jnp.concatenate([a, jnp.zeros(n + 1, a.dtype)])
     zero = jnp.zeros((), a.dtype)
     H = jnp.stack([jnp.stack([padded[2 * j - i + 1] if 2 * j >= i - 1 else zero for j in range(n)]) for i in range(n)])
-    minors = _leading_minors(H)[: n - 1] if n > 1 else [jnp.ones((), a.dtype)]
-    stable = jnp.all(a[1:] > 0) & jnp.all(jnp.stack(minors) > 0)
+    return jnp.stack(_leading_minors(H)[: n - 1] if n > 1 else [jnp.ones((), a.dtype)])
+
+
+def _hurwitz(a: Array) -> tuple[Array, Array]:
+    """(is every root in the open left half-plane, (a_0, H_{N-1})) for the monic polynomial
+    `a` (highest power first): a_0 (zero: a real root crossing) and the (N-1)th Hurwitz
+    determinant (zero: a complex pair crossing)."""
+    minors = _hurwitz_determinant(a)
+    stable = jnp.all(a[1:] > 0) & jnp.all(minors > 0)
     return stable, jnp.stack([a[-1], minors[-1]])
 
 
@@ -121,38 +128,38 @@ def hurwitz_crossings(bike: Bicycle, speed: Array) -> Array:
     return _hurwitz(_charpoly(_state_matrices(bike)(speed)))[1]
 
 
+def stable_at(bike: Bicycle, speed: Array) -> Array:
+    """Whether every eigenvalue of one bicycle at `speed` [m/s] is in the open left half-plane
+    (the Hurwitz conditions)."""
+    return _hurwitz(_charpoly(_state_matrices(bike)(speed)))[0]
+
+
 class StableRange(NamedTuple):
     """The first self-stable speed range of a bicycle: its ends [m/s] (NaN where there is
-    none) and which condition each end is a root of (0: a_0, a real root; 1: H_{N-1}, a
-    complex pair)."""
+    none), which condition each end is a root of (0: a_0, a real root; 1: H_{N-1}, a
+    complex pair), and whether the range stays open above (stable at every higher speed)."""
 
     weave: Array
     capsize: Array
     weave_kind: Array
     capsize_kind: Array
+    open_above: Array
 
 
-def _root(fn: Callable[[Array], Array], lo: Array, hi: Array, found: Array) -> Array:
-    """The root of `fn` in the bracket [lo, hi] by bisection, then a Newton step that
+def _polish(fn: Callable[[Array], Array], v0: Array, found: Array) -> Array:
+    """The root of `fn` next to v0 by a Newton step held constant, then a Newton step that
     carries the derivative: v = v* - fn(v*) / fn'(v*) with v* and fn' held constant gives
     dv = -dfn / fn'(v*), the implicit function theorem's derivative of the root."""
-    lo, hi = jax.lax.stop_gradient(lo), jax.lax.stop_gradient(hi)
-    f_lo = jax.lax.stop_gradient(fn(lo))
 
-    def step(_: int, bracket: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
-        a, b, fa = bracket
-        mid = 0.5 * (a + b)
-        fm = jax.lax.stop_gradient(fn(mid))
-        left = jnp.sign(fm) == jnp.sign(fa)
-        return jnp.where(left, mid, a), jnp.where(left, b, mid), jnp.where(left, fm, fa)
+    def newton(v: Array) -> tuple[Array, Array]:
+        value, slope = jax.jvp(fn, (v,), (jnp.ones_like(v),))
+        slope = jax.lax.stop_gradient(slope)
+        safe = found & (slope != 0) & jnp.isfinite(value)
+        return v - jnp.where(safe, value / jnp.where(safe, slope, 1.0), 0.0), safe
 
-    a, b, _ = jax.lax.fori_loop(0, _BISECTIONS, step, (lo, hi, f_lo))
-    v = jax.lax.stop_gradient(0.5 * (a + b))
-    value, slope = jax.jvp(fn, (v,), (jnp.ones_like(v),))
-    slope = jax.lax.stop_gradient(slope)
-    safe = found & (slope != 0)
-    root = v - jnp.where(safe, value / jnp.where(safe, slope, 1.0), 0.0)
-    return jnp.where(found, root, jnp.nan)
+    v = jax.lax.stop_gradient(jnp.where(found, v0, 1.0))
+    v = jax.lax.stop_gradient(newton(v)[0])
+    return jnp.where(found, newton(v)[0], jnp.nan)
 
 
 def _first(flags: Array) -> tuple[Array, Array]:
@@ -160,37 +167,115 @@ def _first(flags: Array) -> tuple[Array, Array]:
     return jnp.argmax(flags), jnp.any(flags)
 
 
-def _stable_range_one(bike: Bicycle, grid: Array) -> StableRange:
+def _ends(
+    stable: Array, possible: Array, start: Callable[[Array], Array], kinds: Array,
+    condition: Callable[[Array, Array], Array], valid: Array,
+) -> StableRange:  # fmt: skip
+    """The first stable range from the stability of consecutive intervals: between the
+    intervals k and k + 1 the stability may change where `possible[k]`, at a root of
+    `condition(v, kinds[k])` next to `start(k)`."""
+    i, has_low = _first(~stable[:-1] & stable[1:] & possible)
+    after = jnp.arange(possible.shape[0]) > i
+    j, has_high = _first(stable[:-1] & ~stable[1:] & after & has_low & possible)
+    weave = _polish(lambda v: condition(v, kinds[i]), start(i), has_low)
+    capsize = _polish(lambda v: condition(v, kinds[j]), start(j), has_high)
+    return StableRange(
+        jnp.where(valid, weave, jnp.nan), jnp.where(valid, capsize, jnp.nan), kinds[i], kinds[j],
+        valid & has_low & ~has_high & stable[-1],
+    )  # fmt: skip
+
+
+SPEED_SCALE = 5.0
+"""The speed [m/s] the polynomials in v are written in (u = v / SPEED_SCALE): their
+interpolation circle, where they are best resolved."""
+
+
+def speed_polynomials(bike: Bicycle) -> tuple[Float[Array, "N+1 N+1"], Float[Array, " H"]]:
+    """(a, h) of one bicycle whose state matrix is `linear_system`'s: a[j, k] the coefficient
+    of s^(N-j) u^k in the monic characteristic polynomial of A(v), u = v / SPEED_SCALE (of
+    degree at most j in u), and h[k] that of u^k in its Hurwitz determinant H_{N-1} (of
+    degree at most N (N - 1) / 2), both interpolated on circles of complex speeds."""
+    family = _state_matrices(bike)
+    N = 2 * linear_system(bike).coordinates
+    values = jax.vmap(lambda u: _charpoly(family(SPEED_SCALE * u)))(jnp.asarray(polynomials.circle(N)))
+    a = polynomials.from_circle(values.T)
+    nodes = jnp.asarray(polynomials.circle(N * (N - 1) // 2))
+    h = jax.vmap(lambda u: _hurwitz_determinant(polynomials.evaluate(a, u))[-1])(nodes)
+    return a, polynomials.from_circle(h)
+
+
+def _is_real_positive(z: Array) -> Array:
+    return jnp.isfinite(z) & (z.real > 0) & (jnp.abs(z.imag) <= 1e-6 * jnp.maximum(jnp.abs(z), 1e-3))
+
+
+def _condition(bike: Bicycle) -> Callable[[Array, Array], Array]:
+    """(v, kind) -> a_0 (kind 0) or H_{N-1} (kind 1) at the real speed v."""
+    family = _state_matrices(bike)
+    return lambda v, kind: _hurwitz(_charpoly(family(v)))[1][kind]
+
+
+def _exact_range_one(bike: Bicycle) -> StableRange:
+    """The first stable range from every real positive root of a_0(v) and H_{N-1}(v): the
+    stability is constant between consecutive roots and tested once in each interval; the
+    ends are polished, with their derivatives, on the two polynomials."""
+    a, h = speed_polynomials(bike)
+    conditions = jnp.stack([jnp.zeros_like(h).at[: a.shape[-1]].set(a[-1]), h])  # a_0 padded to H_{N-1}'s degree
+    candidates = jax.vmap(polynomials.roots)(conditions).ravel()
+    kinds = jnp.repeat(jnp.arange(2), h.shape[-1] - 1)
+    ends = jnp.where(_is_real_positive(candidates), SPEED_SCALE * candidates.real, jnp.inf)
+    order = jnp.argsort(ends)
+    ends, kinds = ends[order], kinds[order]
+    lower, upper = jnp.concatenate([jnp.zeros(1), ends]), jnp.concatenate([ends, jnp.full(1, jnp.inf)])
+    inside = jnp.where(jnp.isfinite(upper), 0.5 * (lower + upper), jnp.where(jnp.isfinite(lower), 2 * lower + 1, 1.0))
+    stable = jax.vmap(lambda u: _hurwitz(polynomials.evaluate(a, u))[0])(inside / SPEED_SCALE)
+    stable = jnp.where(jnp.isfinite(lower), stable, stable[jnp.sum(jnp.isfinite(ends))])  # past the last root
+
+    def condition(v: Array, kind: Array) -> Array:
+        return polynomials.evaluate(conditions[kind], v / SPEED_SCALE)
+
+    return _ends(stable, jnp.isfinite(ends), lambda k: ends[k], kinds, condition, bike.valid())
+
+
+def _grid_range_one(bike: Bicycle, grid: Array) -> StableRange:
+    """The first stable range bracketed on `grid` and bisected, for a bicycle whose state
+    matrix is not a polynomial in v (a part's `state_space_terms`)."""
     family = _state_matrices(bike)
     stable, crossings = jax.vmap(lambda v: _hurwitz(_charpoly(family(v))))(grid)
     sign = crossings > 0
-    turns_stable = ~stable[:-1] & stable[1:]
-    i, has_low = _first(turns_stable)
-    after = jnp.arange(grid.shape[0] - 1) > i
-    j, has_high = _first(stable[:-1] & ~stable[1:] & after & has_low)
+    kinds = jnp.where(sign[:-1, 1] != sign[1:, 1], 1, 0)  # the condition that changes sign, H_{N-1} first
+    condition = _condition(jax.lax.stop_gradient(bike))
 
-    def kind(k: Array) -> Array:  # which condition changes sign in the step k -> k + 1 (H_{N-1} first)
-        return jnp.where(sign[k, 1] != sign[k + 1, 1], 1, 0)
+    def bisect(k: Array) -> Array:
+        def step(_: int, bracket: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
+            lo, hi, f_lo = bracket
+            mid = 0.5 * (lo + hi)
+            f_mid = condition(mid, kinds[k])
+            left = jnp.sign(f_mid) == jnp.sign(f_lo)
+            return jnp.where(left, mid, lo), jnp.where(left, hi, mid), jnp.where(left, f_mid, f_lo)
 
-    low_kind, high_kind = kind(i), kind(j)
+        bracket = (grid[k], grid[k + 1], condition(grid[k], kinds[k]))
+        lo, hi, _ = jax.lax.fori_loop(0, _BISECTIONS, step, bracket)
+        return 0.5 * (lo + hi)
 
-    def end(k: Array, which: Array, found: Array) -> Array:
-        fn = lambda v: _hurwitz(_charpoly(family(v)))[1][which]  # noqa: E731
-        return _root(fn, grid[k], grid[k + 1], found)
+    possible = jnp.ones(grid.shape[0] - 1, bool)
+    return _ends(stable, possible, bisect, kinds, _condition(bike), bike.valid())
 
-    weave = end(i, low_kind, has_low)
-    capsize = end(j, high_kind, has_high)
-    valid = bike.valid()
-    return StableRange(jnp.where(valid, weave, jnp.nan), jnp.where(valid, capsize, jnp.nan), low_kind, high_kind)
+
+def _stable_range_one(bike: Bicycle, grid: Array | None) -> StableRange:
+    if grid is None and not any(hasattr(part, "state_space_terms") for part in bike.parts().values()):
+        return _exact_range_one(bike)
+    return _grid_range_one(bike, jnp.asarray(SPEED_GRID if grid is None else grid, jnp.float64))
 
 
 def stable_range(bike: Bicycle, grid: ArrayLike | None = None) -> StableRange:
-    """The first self-stable speed range of a bicycle (of any batch shape; traceable):
-    bracketed on `grid` (default `SPEED_GRID`), its ends polished to exact roots of a_0 or
-    H_{N-1}, differentiable (implicit derivatives). The range starts at `weave` (the lowest
-    speed at which every eigenvalue turns stable) and ends at `capsize` (the next speed at
-    which one turns unstable); NaN where it does not start, or does not end on the grid."""
-    speeds = jnp.asarray(SPEED_GRID if grid is None else grid, jnp.float64)
+    """The first self-stable speed range of a bicycle (of any batch shape; traceable), its
+    ends exact roots of a_0 or H_{N-1}, differentiable (implicit derivatives). The range
+    starts at `weave` (the lowest speed at which every eigenvalue turns stable) and ends at
+    `capsize` (the next speed at which one turns unstable); NaN where it does not start, or
+    does not end. Found from every real positive root of the two conditions as polynomials
+    in v; for a part with `state_space_terms`, or given `grid` (speeds [m/s]), bracketed on
+    the grid (default `SPEED_GRID`) instead, which finds no end beyond it."""
+    speeds = None if grid is None else jnp.asarray(grid, jnp.float64)
     return broadcast_vmap(lambda b: _stable_range_one(b, speeds), bike)
 
 
@@ -242,12 +327,11 @@ def composed_eigenvalues(
 # --- where the stable range closes ---------------------------------------------------------
 
 
-def closing_value(bike: Model, name: str, values: ArrayLike, grid: ArrayLike | None = None) -> Float[Array, ""]:
+def closing_value(bike: Model, name: str, values: ArrayLike) -> Float[Array, ""]:
     """The value of parameter `name` (e.g. "arms.stiffness", `parameter_names`) of a single
     bicycle at which its self-stable speed range closes, searched along `values` (at least
     two, increasing, concrete); NaN where it does not close between two of them. Exact and
-    differentiable with respect to the bicycle's other parameters; `grid`: the speeds
-    [m/s] of `stable_range`.
+    differentiable with respect to the bicycle's other parameters.
 
     The range is found at every value (`stable_range`); where it closes between two values,
     the closing point (v, p) solves a_0 or H_{N-1} = 0 at both ends at once (the two
@@ -263,8 +347,7 @@ def closing_value(bike: Model, name: str, values: ArrayLike, grid: ArrayLike | N
     p = real_array(caller, "values", values)
     if p.ndim != 1 or p.size < 2 or (not is_traced(p) and not np.all(np.diff(np.asarray(p)) > 0)):
         raise ValueError(f"{caller}: values must be a 1-D array of at least 2 increasing values, got {values!r:.60}")
-    speeds = jnp.asarray(SPEED_GRID if grid is None else grid, jnp.float64)
-    ranges = jax.vmap(lambda x: _stable_range_one(with_parameter(bike, name, x), speeds))(p)
+    ranges = jax.vmap(lambda x: _stable_range_one(with_parameter(bike, name, x), None))(p)
     width = ranges.capsize - ranges.weave
     open_ = jnp.isfinite(width) & (width > 0)
     j, found = _first(open_[:-1] & ~open_[1:])

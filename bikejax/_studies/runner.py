@@ -12,8 +12,9 @@ from jax.sharding import Mesh, Sharding
 from jaxtyping import Array, ArrayLike
 
 from .._core.batching import map_chunks
+from .._linear.general import stable_range
 from .._linear.stability import critical_speeds, eigenvalues
-from .._parameters.composed import as_linear
+from .._parameters.composed import Bicycle, as_linear
 from .variants import Kind, is_valid, unchecked
 
 
@@ -22,12 +23,15 @@ def evaluate_variant(kind: Kind, row: Array, speeds: Array | None) -> dict[str, 
     bike = unchecked(kind, list(row))
     bench = as_linear(bike)
     valid = is_valid(bike)
-    weave, capsize = critical_speeds(bench)
-    # no capsize speed above the weave speed: the band is open (capsize = inf) if the
-    # bicycle is stable just above the weave speed, else there is none
-    above = jnp.where(jnp.isfinite(weave), weave, 1.0) * (1 + 1e-6)
-    stable_above = jnp.all(eigenvalues(bench, above[None]).real < 0)
-    open_band = jnp.isfinite(weave) & jnp.isnan(capsize) & stable_above
+    if isinstance(bench, Bicycle) and bench.parts():
+        weave, capsize, _, _, open_band = stable_range(bench)
+    else:
+        weave, capsize = critical_speeds(bench)
+        # no capsize speed above the weave speed: the band is open (capsize = inf) if the
+        # bicycle is stable just above the weave speed, else there is none
+        above = jnp.where(jnp.isfinite(weave), weave, 1.0) * (1 + 1e-6)
+        stable_above = jnp.all(eigenvalues(bench, above[None]).real < 0)
+        open_band = jnp.isfinite(weave) & jnp.isnan(capsize) & stable_above
     capsize = jnp.where(open_band, jnp.inf, capsize)
     stable = valid & jnp.isfinite(weave) & (capsize > weave)
     out = {
