@@ -1,14 +1,21 @@
-"""Cost of the analyses of a composed bicycle (`Bicycle` with `PassiveArms`) against the bare
+"""Cost of the analyses of a composed bicycle (`PassiveArms`, a `LeaningRider`) against the bare
 benchmark's closed forms, measured in the same run.
 
     python benchmarks/composed.py [--quick] [--json FILE]
 
-- critical speeds of one bicycle and of a batch (`sweep` over one parameter): the bare
-  bicycle's closed-form roots against the composed model's bracketing on 1201 speeds and
-  polishing (`docs/linear_stability.md`), compile and run;
-- one `simulate` run (RK4), compile and run: the arms add a torque and an inertia.
+For the bare benchmark, the benchmark with arms (Pick and Cole's relaxed rider's, and an
+inertia of 0.1 kg m^2) and the benchmark with its rider split by a lean joint
+(`split_rider`, de Lorenzo's lean stiffness and damping):
 
-Ratios are composed / bare. All runs after compilation except the compile times.
+- `critical_speeds` of one bicycle, compile and run: the bare bicycle's closed-form roots
+  against the composed model's roots of a_0(v) and H_{N-1}(v) (`docs/linear_stability.md`);
+- `eigenvalues` at 101 speeds, compile and run;
+- `sweep` of the fork offset `c` over a batch, compile (the first call) and run, and its
+  throughput [bicycles/s];
+- one `simulate` run (RK4) with arms, compile and run: the arms add a torque and an inertia.
+
+Ratios are composed / bare (a machine under load scales both alike; the figures name it).
+All runs after compilation except the compile times.
 """
 
 from __future__ import annotations
@@ -19,29 +26,43 @@ from _timing import compile_time, parser, report, wall_times
 
 import bikejax
 
+UPPER = bikejax.LeaningRider(mass=50.0, x=0.3, z=-1.1, Ixx=1.5, Iyy=1.5, Izz=0.6, Ixz=0.3, axis_z=-0.95)
+
 
 def main() -> None:
     args = parser(__doc__.splitlines()[0]).parse_args()
-    repeats, n_sweep = (3, 64) if args.quick else (10, 1024)
+    repeats, n_sweep = (3, 256) if args.quick else (10, 4096)
     bare = bikejax.benchmark()
-    arms = bikejax.Bicycle(bare, arms=bikejax.PassiveArms.literature("pick_cole_relaxed"))
-    figures: dict[str, float] = {}
+    models = {
+        "bare": bare,
+        "arms": bikejax.Bicycle(bare, arms=bikejax.PassiveArms(stiffness=3.2, damping=0.72, inertia=0.1)),
+        "leaning": bikejax.split_rider(bare, UPPER),
+    }
+    figures: dict[str, float | int | str] = {"machine": "2-core shared CPU, loaded", "sweep batch": n_sweep}
     values = np.linspace(0.05, 0.1, n_sweep)
+    speeds = np.linspace(0.0, 10.0, 101)
+    for label, model in models.items():
+        critical = lambda m=model: bikejax.critical_speeds(m)  # noqa: E731
+        figures[f"critical_speeds {label} compile [s]"] = compile_time(critical)
+        figures[f"critical_speeds {label} run [s]"] = wall_times(critical, repeats)[0]
+        eigen = lambda m=model: bikejax.eigenvalues(m, speeds)  # noqa: E731
+        figures[f"eigenvalues {label} compile [s]"] = compile_time(eigen)
+        figures[f"eigenvalues {label} run [s]"] = wall_times(eigen, repeats)[0]
+        swept = lambda m=model: bikejax.sweep(m, "c", values).weave  # noqa: E731
+        figures[f"sweep {label} compile [s]"] = compile_time(swept)
+        figures[f"sweep {label} run [s]"] = wall_times(swept, 2)[0]
+        figures[f"sweep {label} [bicycles/s]"] = n_sweep / figures[f"sweep {label} run [s]"]  # type: ignore[operator]
     solver = bikejax.RK4(dt=1e-3, save_every=100)
     run = jax.jit(lambda m: bikejax.simulate(m, 5.0, 1.0, roll_rate=0.3, solver=solver, diagnostics=False).roll)
-    for label, model in (("bare", bare), ("arms", arms)):
-        speeds = lambda m=model: bikejax.critical_speeds(m)  # noqa: E731
-        figures[f"critical_speeds {label} compile [s]"] = compile_time(speeds)
-        figures[f"critical_speeds {label} run [s]"] = wall_times(speeds, repeats)[0]
-        swept = lambda m=model: bikejax.sweep(m, "c", values).weave  # noqa: E731
-        figures[f"sweep of {n_sweep} {label} [s]"] = wall_times(swept, 2)[0]
-        figures[f"simulate {label} compile [s]"] = compile_time(lambda m=model: run(m))
-        figures[f"simulate {label} run [s]"] = wall_times(lambda m=model: run(m), repeats)[0]
-    for what in ("critical_speeds", f"sweep of {n_sweep}", "simulate"):
-        for kind in ("compile", "run") if what != f"sweep of {n_sweep}" else ("",):
-            suffix = f" {kind} [s]" if kind else " [s]"
-            ratio = figures[f"{what} arms{suffix}"] / figures[f"{what} bare{suffix}"]
-            figures[f"{what}{' ' + kind if kind else ''} ratio arms / bare"] = ratio
+    for label in ("bare", "arms"):
+        figures[f"simulate {label} compile [s]"] = compile_time(lambda m=models[label]: run(m))
+        figures[f"simulate {label} run [s]"] = wall_times(lambda m=models[label]: run(m), repeats)[0]
+    for what in ("critical_speeds", "eigenvalues", "sweep", "simulate"):
+        for label in ("arms", "leaning"):
+            for kind in ("compile", "run"):
+                composed, plain = f"{what} {label} {kind} [s]", f"{what} bare {kind} [s]"
+                if composed in figures:
+                    figures[f"{what} {kind} ratio {label} / bare"] = figures[composed] / figures[plain]  # type: ignore[operator]
     report(figures, args.json)
 
 

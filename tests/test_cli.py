@@ -36,6 +36,22 @@ def test_stability_with_passive_arms(tmp_path, capsys):
     assert data["parameters"]["arms.stiffness"] == 3.2
 
 
+def test_stability_with_a_leaning_rider_file(tmp_path, capsys):
+    # BicycleParameters' Browser + Jason file with de Lorenzo's lean stiffness and damping
+    text = (DATA / "yaml" / "mooreriderlean2012-browserjason.yml").read_text()
+    path, out = tmp_path / "rider.yml", tmp_path / "rider.json"
+    path.write_text(text.replace("k9: 0.0", "k9: 128.0").replace("c9: 0.0", "c9: 50.0"))
+    assert main(["stability", "--rider", str(path), "--arms", "0,0,0", "--speeds", "4:8:3", "--json", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "not mooreriderlean2012 parameters: v" in captured.err  # the file's speed is not a parameter: warned
+    with pytest.warns(UserWarning, match="parameters: v"):
+        bike = bikejax.load_bicycle(path).replace(arms=bikejax.PassiveArms(0.0, 0.0, 0.0))
+    data = json.loads(out.read_text())
+    assert data["modes"] == ["weave_1", "weave_2", "capsize", "castor", "lean_1", "lean_2"]
+    assert data["critical_speeds"]["capsize"] == float(bikejax.critical_speeds(bike).capsize)
+    assert "crossing       a complex pair at the weave speed, a real root at the capsize speed" in captured.out
+
+
 def test_stability_csv_and_plot_for_a_file(tmp_path, capsys):
     csv_path, png = tmp_path / "e.csv", tmp_path / "map.png"
     path = str(DATA / "BrowserBenchmark.txt")
@@ -54,6 +70,10 @@ def test_stability_csv_and_plot_for_a_file(tmp_path, capsys):
         (["stability", "--speeds", "0:10"], "--speeds must be start:stop:count such as 0:10:201, got '0:10'"),
         (["stability", "--speeds", "0:10:1"], "--speeds must have a count of at least 2"),
         (["stability", "--arms", "1,-2,0"], "--arms: PassiveArms: damping must be >= 0"),
+        (["simulate", "--arms", "1,2"], "--arms must be K,C,I (three numbers) or one of pick_cole_relaxed"),
+        (["stability", "--rider", "nosuchfile.yml"], "--rider must be an existing file, got 'nosuchfile.yml'"),
+        (["stability", "--rider", str(DATA / "BrowserBenchmark.txt")], "--rider must be a MooreRiderLean2012 file"),
+        (["stability", "--rider", "x.yml", "--bike", "riderless"], "--rider gives the whole bicycle"),
         (["stability", "--bike", str(DATA / "TmsBenchmark.txt")], "rR, rF, mR, mF must be > 0"),
         (["stability", "--bike", str(DATA / "JasonBrowserBenchmark.txt")], "missing benchmark parameter"),
         (["turns", "--roll", "1.6"], "--roll must lie within +-1.5708 rad (+-90deg), got '1.6'"),

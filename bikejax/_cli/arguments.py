@@ -17,7 +17,8 @@ import numpy as np
 from .._parameters.arms import LITERATURE_ARMS, PassiveArms
 from .._parameters.benchmark import Benchmark, benchmark, riderless
 from .._parameters.composed import Bicycle
-from .._parameters.io import load
+from .._parameters.io import load, load_bicycle
+from .._parameters.leaning_rider import LeaningRider
 
 __all__ = [
     "BUILTIN_BIKES",
@@ -25,15 +26,20 @@ __all__ = [
     "MAX_SPEEDS",
     "CommandError",
     "Grid",
+    "add_arms_argument",
     "add_bike_argument",
+    "add_rider_argument",
     "angle",
     "bike_from_argument",
     "finite",
     "integer_in",
     "json_number",
     "kappa_grid",
+    "model_from_arguments",
+    "model_name",
     "parse_grid",
     "speed_grid",
+    "with_arms",
 ]
 
 BUILTIN_BIKES: dict[str, Callable[[], Benchmark]] = {"benchmark": benchmark, "riderless": riderless}
@@ -72,22 +78,59 @@ def add_arms_argument(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def with_arms(bike: Benchmark, text: str | None) -> Benchmark | Bicycle:
+def with_arms(bike: Benchmark | Bicycle, text: str | None) -> Benchmark | Bicycle:
     """`bike`, or with `--arms` a `Bicycle` of it with `PassiveArms`."""
     if text is None:
         return bike
     if text in LITERATURE_ARMS:
-        return Bicycle(bike, arms=PassiveArms.literature(text))
-    try:
-        k, c, inertia = (float(x) for x in text.split(","))
-    except ValueError:
-        raise CommandError(
-            f"--arms must be K,C,I (three numbers) or one of {', '.join(LITERATURE_ARMS)}, got {text!r}"
-        ) from None
-    try:
-        return Bicycle(bike, arms=PassiveArms(stiffness=k, damping=c, inertia=inertia))
-    except ValueError as error:
-        raise CommandError(f"--arms: {error}") from error
+        arms = PassiveArms.literature(text)
+    else:
+        try:
+            k, c, inertia = (float(x) for x in text.split(","))
+        except ValueError:
+            raise CommandError(
+                f"--arms must be K,C,I (three numbers) or one of {', '.join(LITERATURE_ARMS)}, got {text!r}"
+            ) from None
+        try:
+            arms = PassiveArms(stiffness=k, damping=c, inertia=inertia)
+        except ValueError as error:
+            raise CommandError(f"--arms: {error}") from error
+    return bike.replace(arms=arms) if isinstance(bike, Bicycle) else Bicycle(bike, arms=arms)
+
+
+def add_rider_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--rider",
+        metavar="FILE",
+        help="a bicycle with a leaning rider, instead of --bike: a BicycleParameters YAML file in Moore's 2012 "
+        "lean parameterization (MooreRiderLean2012, as ParameterSet.to_yaml writes it; docs/rider.md)",
+    )
+
+
+def model_from_arguments(args: argparse.Namespace) -> Benchmark | Bicycle:
+    """The bicycle of `--bike` or `--rider`, with the arms of `--arms` (options a command lacks count as absent)."""
+    rider = getattr(args, "rider", None)
+    if rider is None:
+        bike: Benchmark | Bicycle = bike_from_argument(args.bike)
+    elif args.bike != "benchmark":
+        raise CommandError(f"--rider gives the whole bicycle (Moore 2012's parameters); drop --bike {args.bike}")
+    else:
+        path = Path(rider)
+        if not path.exists():
+            raise CommandError(f"--rider must be an existing file, got {rider!r}")
+        try:
+            bike = load_bicycle(path, strict=False)
+        except (OSError, ValueError) as error:
+            raise CommandError(f"--rider: {error}") from error
+        if not isinstance(bike.rider, LeaningRider):
+            raise CommandError(f"--rider must be a MooreRiderLean2012 file (a leaning rider), got {rider!r}")
+    return with_arms(bike, getattr(args, "arms", None))
+
+
+def model_name(args: argparse.Namespace) -> str:
+    """The bicycle as the user named it: the `--rider` file, else `--bike`."""
+    rider = getattr(args, "rider", None)
+    return args.bike if rider is None else rider
 
 
 class Grid(NamedTuple):

@@ -8,7 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from .arguments import CommandError, add_bike_argument, bike_from_argument, integer_in
+from .._parameters.benchmark import Benchmark
+from .._parameters.composed import base_of
+from .arguments import CommandError, add_arms_argument, add_bike_argument, integer_in, model_from_arguments
 from .experiment import add_animate_argument, check_animation, write_animation
 from .output import add_outputs, save_plot, write_output
 
@@ -26,6 +28,7 @@ def add_parser(commands: Any) -> None:
         "the same perturbation (Pappalardo et al. 2021, Section 3.3, Figures 5-8).",
     )
     add_bike_argument(parser)
+    add_arms_argument(parser)
     parser.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
     parser.add_argument("--t-final", type=float, default=5.0, help="duration in s (default: 5)")
     parser.add_argument("--dt", type=float, default=1e-3, help="time step in s (default: 0.001)")
@@ -57,7 +60,7 @@ def run(args: argparse.Namespace) -> None:
     from .._simulate.integrate import simulate
     from .._simulate.solvers import DEFAULT_MAX_STEPS, RK4
 
-    bike = bike_from_argument(args.bike)
+    bike = model_from_arguments(args)
     integer_in("--save-every", args.save_every)
     if args.animate:
         check_animation(args.animate, fps=args.fps, slow_motion=args.slow_motion)
@@ -74,14 +77,16 @@ def run(args: argparse.Namespace) -> None:
     solver = RK4(dt=args.dt, save_every=args.save_every)
     model = _closed_loop(bike, args.controller)
     run = simulate(model, args.speed, args.t_final, solver=solver, mode=args.mode, **common, **torques)
-    linear = (
+    linear = (  # the linear model of the bare bicycle (without arms or a controller)
         simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)
-        if args.controller == "none"
+        if isinstance(bike, Benchmark) and args.controller == "none"
         else None
     )
     status = RESULTS(int(run.status))
     t, roll, steer = (np.asarray(x) for x in (run.t, run.roll, run.steer))
-    print(f"bicycle             {args.bike}" + ("" if linear is not None else f", controller {args.controller}"))
+    arms = "" if args.arms is None else f", arms {args.arms} (N m/rad, N m s/rad, kg m^2)"
+    controller = "" if args.controller == "none" else f", controller {args.controller}"
+    print(f"bicycle             {args.bike}{arms}{controller}")
     if status is RESULTS.ok:
         print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
         print(f"status              {status.name}")
@@ -122,7 +127,7 @@ def run(args: argparse.Namespace) -> None:
     if args.plot:
         save_plot(args, lambda: _plot(run, linear, args))
     if args.animate:
-        write_animation(run, bike, args.animate, fps=args.fps, slow_motion=args.slow_motion)
+        write_animation(run, base_of(bike), args.animate, fps=args.fps, slow_motion=args.slow_motion)
 
 
 def _plot(run: Any, linear: Any | None, args: argparse.Namespace) -> Any:
@@ -148,4 +153,4 @@ def _closed_loop(bike: Any, controller: str) -> Any:
     if controller == "none":
         return bike
     law = {"lqr": LQR, "rider": RiderController, "assist": BalanceAssist}[controller]()
-    return Bicycle(bike, controller=law)
+    return bike.replace(controller=law) if isinstance(bike, Bicycle) else Bicycle(bike, controller=law)

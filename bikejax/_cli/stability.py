@@ -8,9 +8,11 @@ import json
 from collections.abc import Iterator
 from typing import Any
 
+import jax
 import numpy as np
 
-from .._linear.stability import critical_speeds, eigenvalues
+from .._linear.general import stable_range
+from .._linear.stability import critical_speeds, eigenvalues, mode_labels
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle, get_parameter, parameter_names
 from .arguments import (
@@ -18,10 +20,11 @@ from .arguments import (
     Grid,
     add_arms_argument,
     add_bike_argument,
-    bike_from_argument,
+    add_rider_argument,
     json_number,
+    model_from_arguments,
+    model_name,
     speed_grid,
-    with_arms,
 )
 from .experiment import add_all_bikes_argument, all_bikes_command
 from .output import add_outputs, save_plot, write_output
@@ -30,7 +33,18 @@ __all__ = ["add_parser", "grid_eigenvalues", "run"]
 
 MAX_HELD_SPEEDS = 100_000  # with --json or --plot, where every eigenvalue is held in memory
 SPEED_CHUNK = 65_536  # speeds per compiled eigenvalue call (one shape, bounded memory)
-MODE_COLUMNS = ["weave_1", "weave_2", "capsize", "castor"]  # the columns of `MODES`, weave numbered
+CROSSING = ("a real root", "a complex pair")  # what crosses the imaginary axis: a_0 or H_{N-1} vanishes
+
+
+def mode_columns(labels: tuple[str, ...]) -> list[str]:
+    """Column names of the modes: a label held by several columns numbered (weave_1, weave_2)."""
+    seen: dict[str, int] = {}
+    names = []
+    for label in labels:
+        seen[label] = seen.get(label, 0) + 1
+        many = labels.count(label) > 1
+        names.append(f"{label.replace(' ', '_')}_{seen[label]}" if many else label.replace(" ", "_"))
+    return names
 
 
 def add_parser(commands: Any) -> None:
@@ -41,6 +55,7 @@ def add_parser(commands: Any) -> None:
         "polynomial) and write its eigenvalues against speed, columns by mode (weave, weave, capsize, castor).",
     )
     add_bike_argument(parser)
+    add_rider_argument(parser)
     add_arms_argument(parser)
     parser.add_argument(
         "--speeds",
@@ -75,7 +90,7 @@ def run(args: argparse.Namespace) -> None:
     if args.all_bikes:
         all_bikes_command(args)
         return
-    bike = with_arms(bike_from_argument(args.bike), args.arms)
+    bike = model_from_arguments(args)
     grid = speed_grid(args.speeds)
     if (args.json or args.plot) and grid.count > MAX_HELD_SPEEDS:
         raise CommandError(
@@ -83,8 +98,9 @@ def run(args: argparse.Namespace) -> None:
             f"--csv streams), got {grid.count}"
         )
     args.size = f"eigenvalues at {grid.count} speeds (--speeds)"
-    weave, capsize = (float(x) for x in critical_speeds(bike))
-    print(f"bicycle        {args.bike}")
+    ends = jax.jit(stable_range)(bike) if isinstance(bike, Bicycle) and bike.parts() else None
+    weave, capsize = (float(x) for x in (critical_speeds(bike) if ends is None else ends[:2]))
+    print(f"bicycle        {model_name(args)}" + (", leaning rider" if args.rider else ""))
     if args.arms is not None:
         print(f"arms           {args.arms} (stiffness N m/rad, damping N m s/rad, inertia kg m^2)")
     print(
@@ -98,12 +114,16 @@ def run(args: argparse.Namespace) -> None:
         print("capsize speed  none (capsize never turns unstable above the weave speed)")
     if np.isfinite(weave) and np.isfinite(capsize):
         print(f"self-stable    {weave:.4f} < v < {capsize:.4f} m/s")
-    columns = MODE_COLUMNS
+    columns = mode_columns(mode_labels(bike))
+    if ends is not None and (np.isfinite(weave) or np.isfinite(capsize)):
+        named = (("weave", ends.weave_kind, weave), ("capsize", ends.capsize_kind, capsize))
+        crossings = [f"{CROSSING[int(k)]} at the {n} speed" for n, k, v in named if np.isfinite(v)]
+        print("crossing       " + ", ".join(crossings))
     if args.json:
         parts = list(grid_eigenvalues(bike, grid))
         speeds, eigs = np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
         payload = {
-            "bike": args.bike,
+            "bike": model_name(args),
             "parameters": {k: float(get_parameter(bike, k)) for k in parameter_names(bike)},
             "critical_speeds": {"weave": json_number(weave), "capsize": json_number(capsize)},
             "modes": columns,
@@ -120,7 +140,7 @@ def run(args: argparse.Namespace) -> None:
                 writer = csv.writer(handle)
                 writer.writerow(["speed"] + [f"{c}_{part}" for c in columns for part in ("real", "imag")])
                 for speeds, eigs in grid_eigenvalues(bike, grid):
-                    table = np.empty((speeds.size, 9))
+                    table = np.empty((speeds.size, 1 + 2 * len(columns)))
                     table[:, 0], table[:, 1::2], table[:, 2::2] = speeds, eigs.real, eigs.imag
                     writer.writerows([repr(x) for x in row] for row in table.tolist())
 

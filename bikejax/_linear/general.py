@@ -301,9 +301,11 @@ def composed_eigenvalues(
     """Eigenvalues [1/s] of A(v) at each speed, columns by `composed_mode_labels`.
 
     N = 4: the roots of the characteristic polynomial by the bicycle's closed form by mode
-    (`quartic_roots`). N > 4: the eigenvalues of A (`jnp.linalg.eigvals`); the four whose
+    (`quartic_roots`). N > 4: the eigenvalues of A (`jnp.linalg.eig`); the four whose
     eigenvectors lie most in (roll, steer) and their rates are ordered by the same closed
-    form on their quartic, the others follow by decreasing real part.
+    form on their quartic, the others follow by decreasing real part. N = 6 (a part with
+    one coordinate): the part's two are the complex pair, or the two real roots, that lie
+    most in its coordinate, so that a pair is never split between the bicycle and the part.
     """
     n_coordinates = linear_system(bike).coordinates
 
@@ -315,13 +317,28 @@ def composed_eigenvalues(
         values, vectors = jnp.linalg.eig(A)
         base = jnp.array([0, 1, n_coordinates, n_coordinates + 1])
         share = jnp.sum(jnp.abs(vectors[base, :]) ** 2, axis=0) / jnp.sum(jnp.abs(vectors) ** 2, axis=0)
-        order = jnp.argsort(-share)
+        order = jnp.argsort(-share) if N != 6 else _two_for_the_part(values, share)
         bicycle, others = values[order[:4]], values[order[4:]]
         quartic = jnp.real(jnp.poly(bicycle))
         others = others[jnp.argsort(-others.real)]
         return jnp.concatenate([quartic_roots(quartic), others])
 
     return broadcast_vmap(lambda b: jax.vmap(lambda v: at(b, v))(speeds), bike)
+
+
+def _two_for_the_part(values: Array, share: Array) -> Array:
+    """An order of six eigenvalues with the part's two last: the complex pair or the two real
+    roots with the least `share` in the bicycle's coordinates (summed over the two)."""
+    is_real = jnp.abs(values.imag) <= 1e-9 * (1.0 + jnp.abs(values))
+    part = 1.0 - share
+    pair = jnp.argmax(jnp.where(is_real, -jnp.inf, part))
+    partner = jnp.argmin(jnp.where(jnp.arange(6) == pair, jnp.inf, jnp.abs(values - jnp.conj(values[pair]))))
+    reals = jnp.argsort(jnp.where(is_real, -part, jnp.inf))[:2]
+    pair_score = jnp.where(jnp.any(~is_real), part[pair] + part[partner], -jnp.inf)
+    real_score = jnp.where(jnp.sum(is_real) >= 2, part[reals[0]] + part[reals[1]], -jnp.inf)
+    chosen = jnp.where(pair_score > real_score, jnp.stack([pair, partner]), reals)
+    last = jnp.zeros(6, bool).at[chosen].set(True)
+    return jnp.concatenate([jnp.argsort(last, stable=True)[:4], chosen])
 
 
 # --- where the stable range closes ---------------------------------------------------------

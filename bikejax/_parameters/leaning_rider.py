@@ -87,6 +87,7 @@ class LeaningRider(ParameterSet):
     damping: Value = DE_LORENZO[1]
 
     slot = "rider"
+    modes = ("lean", "lean")  # the eigenvalues the lean coordinate adds (`mode_labels`)
     units = {name: unit for name, (unit, _) in _FIELDS.items()}
     descriptions = {name: text for name, (_, text) in _FIELDS.items()}
     validity = VALIDITY

@@ -86,6 +86,18 @@ def test_the_stable_range_shrinks_with_arm_stiffness_and_closes_at_an_exact_root
         assert abs(float(change) - fd) < 1e-6 * max(1.0, abs(fd)), field
 
 
+def test_the_damping_that_closes_the_stable_range_is_an_exact_root_with_its_derivative():
+    closing = jax.jit(lambda b: bikejax.closing_value(b, "arms.damping", np.linspace(0.0, 2.0, 9)))
+    bike = arms(5.2)  # below the undamped closing stiffness, 5.578 N m/rad
+    c_close = float(closing(bike))
+    assert 0.0 < c_close < 0.9  # Bulsink's damping, 0.9 N m s/rad, closes the range from 4.933 N m/rad
+    below, above = (bikejax.critical_speeds(arms(5.2, f * c_close)) for f in (0.99, 1.01))
+    assert below.capsize > below.weave and np.isnan(above.weave)
+    h = 1e-5
+    fd = (float(closing(arms(5.2 + h))) - float(closing(arms(5.2 - h)))) / (2 * h)
+    np.testing.assert_allclose(float(jax.grad(closing)(bike).arms.stiffness), fd, rtol=1e-6)
+
+
 @pytest.mark.slow
 def test_zero_arms_run_and_turn_as_the_bare_bicycle():
     bare = bikejax.simulate(BENCH, 5.0, 0.5, roll_rate=0.3, saveat=6)

@@ -87,3 +87,24 @@ def test_a_batch_of_stiffnesses_is_bicycleparameters_gallery_sweep(browser_jason
     assert A.shape == (7, 6, 6) and B.shape == (7, 6, 3)
     np.testing.assert_allclose(A, A_bp, rtol=0, atol=1e-10 * np.abs(A_bp).max())
     np.testing.assert_allclose(B, B_bp, rtol=0, atol=1e-10 * np.abs(B_bp).max())
+
+
+def test_critical_speeds_are_exact_roots_of_the_sixth_degree_conditions(browser_jason):
+    held = browser_jason.replace(rider=browser_jason.rider.replace(stiffness=128.0, damping=50.0))
+    weave, capsize = (float(x) for x in bikejax.critical_speeds(held))
+    assert 4.0 < weave < 5.0 and 6.0 < capsize < 8.0  # the range of the 1 m/s grid above, found exactly
+
+    def largest_real_part(v):  # independent: LAPACK's eigenvalues of the 6 x 6 state matrix
+        return np.linalg.eigvals(np.asarray(bikejax.state_space(held, v)[0])).real.max()
+
+    assert abs(largest_real_part(weave)) < 1e-10 and abs(largest_real_part(capsize)) < 1e-10
+    assert largest_real_part(0.999 * weave) > 0 > largest_real_part(1.001 * weave)
+    assert largest_real_part(0.999 * capsize) < 0 < largest_real_part(1.001 * capsize)
+
+    # the derivative in the lean stiffness, by the implicit function theorem, against central differences
+    def weave_at(k):
+        return bikejax.critical_speeds(held.replace(rider=held.rider.replace(stiffness=k))).weave
+
+    h = 1e-4
+    fd = (float(weave_at(128.0 + h)) - float(weave_at(128.0 - h))) / (2 * h)
+    np.testing.assert_allclose(float(jax.grad(weave_at)(128.0)), fd, rtol=1e-6)
