@@ -3,8 +3,9 @@ polynomial of its state matrix, eigenvalues by mode, the ends of the self-stable
 range as exact roots, and the value of a parameter at which that range closes.
 
 The bare Whipple bicycle keeps its closed forms (`stability.py`); these serve any
-`state_space`, of any size N. Method (Faddeev-LeVerrier, Hurwitz determinants, bracketing
-and Newton, implicit derivatives): `docs/linear_stability.md`.
+`state_space`, of any size N. Method (Faddeev-LeVerrier, the Hurwitz conditions as
+polynomials in v interpolated on circles of complex speeds, their roots by Aberth-Ehrlich,
+implicit derivatives): `docs/linear_stability.md`.
 """
 
 from __future__ import annotations
@@ -27,18 +28,21 @@ from .system import Model, linear_system, state_space
 
 __all__ = [
     "SPEED_GRID",
+    "SPEED_SCALE",
     "StableRange",
     "closing_value",
     "composed_characteristic_polynomial",
     "composed_eigenvalues",
     "composed_mode_labels",
     "hurwitz_crossings",
+    "speed_polynomials",
     "stable_range",
 ]
 
 SPEED_GRID: np.ndarray = np.linspace(0.0, 30.0, 1201)
-"""The speeds [m/s] on which `stable_range` brackets the ends of the stable range (a band
-narrower than its step, 0.025 m/s, can be missed; roots are then exact)."""
+"""The speeds [m/s] on which `stable_range` brackets the ends of the stable range where the
+state matrix is not a polynomial in v (a band narrower than its step, 0.025 m/s, can be
+missed; roots are then exact)."""
 
 _BISECTIONS = 48  # a bracket of one grid step shrunk to about 1e-16 m/s
 _NEWTON = 3  # Newton steps on the 2-D closing condition after the bracketing
@@ -126,12 +130,6 @@ def _hurwitz(a: Array) -> tuple[Array, Array]:
 def hurwitz_crossings(bike: Bicycle, speed: Array) -> Array:
     """(a_0, H_{N-1}) of the monic characteristic polynomial at `speed` (one bicycle)."""
     return _hurwitz(_charpoly(_state_matrices(bike)(speed)))[1]
-
-
-def stable_at(bike: Bicycle, speed: Array) -> Array:
-    """Whether every eigenvalue of one bicycle at `speed` [m/s] is in the open left half-plane
-    (the Hurwitz conditions)."""
-    return _hurwitz(_charpoly(_state_matrices(bike)(speed)))[0]
 
 
 class StableRange(NamedTuple):
@@ -309,8 +307,8 @@ def composed_eigenvalues(
     """
     n_coordinates = linear_system(bike).coordinates
 
-    def at(b: Bicycle, v: Array) -> Array:
-        A = state_space(b, v)[0]
+    def at(family: Callable[[Array], Array], v: Array) -> Array:
+        A = family(v)
         N = A.shape[-1]
         if N == 4:
             return quartic_roots(_charpoly(A))
@@ -323,7 +321,11 @@ def composed_eigenvalues(
         others = others[jnp.argsort(-others.real)]
         return jnp.concatenate([quartic_roots(quartic), others])
 
-    return broadcast_vmap(lambda b: jax.vmap(lambda v: at(b, v))(speeds), bike)
+    def one(b: Bicycle) -> Array:
+        family = _state_matrices(b)  # M^-1 once per bicycle
+        return jax.vmap(lambda v: at(family, v))(speeds)
+
+    return broadcast_vmap(one, bike)
 
 
 def _two_for_the_part(values: Array, share: Array) -> Array:
