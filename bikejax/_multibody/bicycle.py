@@ -94,6 +94,7 @@ from .._parameters.parameter_set import Value
 from .._parameters.wheels import ToroidalWheels
 from . import bodies as mbd
 from . import reduced as reduced
+from .composed import crowns_of
 from .pitch import upright_pitch
 
 __all__ = [
@@ -173,10 +174,8 @@ def _rider(model: Model) -> LeaningRider | None:
 
 def _crowns(model: Model) -> Array:
     """The wheels' crown radii (t_R, t_F) [m]: a `ToroidalWheels` part's, or zero."""
-    wheels = parts_of(model).get("wheels")
-    if wheels is None:
-        return jnp.zeros(2)
-    return jnp.stack([jnp.asarray(wheels.rear, jnp.float64), jnp.asarray(wheels.front, jnp.float64)])
+    crowns = crowns_of(model)
+    return jnp.zeros(2) if crowns is None else crowns
 
 
 def _upper_centre(rider: LeaningRider) -> Array:
@@ -488,7 +487,7 @@ def state(
     Returns coordinates in our axes.
     """
     p = parts(mb)
-    r = reduced.rig(multibody_of(mb))
+    r = reduced.rig(multibody_of(mb), crowns_of(mb))
     zero = jnp.zeros((), jnp.float64)
     if iterations is None:
         pitch, _ = upright_pitch(r, zero + roll, zero + steer)

@@ -4,7 +4,9 @@ A part acts on the nonlinear model through the hook `steer_terms() -> (inertia,
 stiffness, damping)` about the steer axis (`docs/composition.md`): the inertia
 [kg m^2] is added to the steer rate's generalized mass (`reduced.Rig.steer_inertia`), and
 the torque `-stiffness steer - damping steer_rate` [N m] (Meijaard's signs) to the applied
-steer torque; the energy gains `inertia steer_rate^2 / 2 + stiffness steer^2 / 2`.
+steer torque; the energy gains `inertia steer_rate^2 / 2 + stiffness steer^2 / 2`. A wheels
+part acts through the hook `crowns() -> (t_R, t_F)`, the toroidal crown radii [m]
+(`reduced.Rig.crowns`: the contact geometry).
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody, as_multibody
 from . import reduced as reduced
 
-__all__ = ["SteerTerms", "composed_rig", "nonlinear_base", "steer_terms"]
+__all__ = ["NONLINEAR_HOOKS", "SteerTerms", "composed_rig", "crowns_of", "nonlinear_base", "steer_terms"]
+
+NONLINEAR_HOOKS = ("steer_terms", "crowns")  # a part with one of these acts on the nonlinear model
 
 
 class SteerTerms(NamedTuple):
@@ -44,7 +48,7 @@ def nonlinear_base(caller: str, model: Benchmark | Multibody | Bicycle) -> Multi
     nonlinear hook (a controller is the integrator's: `_simulate/integrate.py::controller_of`)."""
     if isinstance(model, Bicycle):
         for slot, part in model.parts().items():
-            if slot != "controller" and not hasattr(part, "steer_terms"):
+            if slot != "controller" and not any(hasattr(part, hook) for hook in NONLINEAR_HOOKS):
                 raise NotImplementedError(
                     f"{caller}: the {part.slot} part {type(part).__name__} does not support the nonlinear model yet"
                 )
@@ -56,18 +60,25 @@ def steer_terms(model: Any) -> SteerTerms | None:
     """The parts' `SteerTerms` (None for a bare base or a `Bicycle` without such parts)."""
     if not isinstance(model, Bicycle):
         return None
-    terms = [SteerTerms(*(jnp.asarray(x, jnp.float64) for x in part.steer_terms())) for part in model.parts().values()]
+    parts = [part for part in model.parts().values() if hasattr(part, "steer_terms")]
+    terms = [SteerTerms(*(jnp.asarray(x, jnp.float64) for x in part.steer_terms())) for part in parts]
     if not terms:
         return None
     return SteerTerms(*(sum(column[1:], column[0]) for column in zip(*terms)))
 
 
+def crowns_of(model: Any) -> Array | None:
+    """The crown radii (t_R, t_F) [m] of a model's wheels part (None: knife edges)."""
+    wheels = model.wheels if isinstance(model, Bicycle) else None
+    return None if wheels is None else jnp.asarray(wheels.crowns(), jnp.float64)
+
+
 def composed_rig(model: Any) -> reduced.Rig:
     """The `reduced.Rig` of a model whose base is a `Multibody`, with the parts' steer
-    inertia."""
+    inertia and the wheels' crowns."""
     base = model.base if isinstance(model, Bicycle) else model
     if not isinstance(base, Multibody):
         raise TypeError(f"composed_rig: the base must be a Multibody (nonlinear_base), got {type(base).__name__}")
-    r = reduced.rig(base)
+    r = reduced.rig(base, crowns_of(model))
     terms = steer_terms(model)
     return r if terms is None else r._replace(steer_inertia=terms.inertia)

@@ -28,6 +28,16 @@ equations that give the dependent rates `(yaw', pitch', front_spin')` from the i
 ones by Cramer's rule. The rear contact point moves along the heading at
 `R_r (pitch' + rear_spin')`. So the velocity constraints hold exactly at every evaluation.
 
+**Toroidal crowns** (`Rig.crowns`: t_R, t_F; `docs/tyres.md`). The contact point lies on
+the ground below the centre of the crown circle (radius R - t), so a wheel centre is
+`t EZ + (R - t) n` from its contact, with n the unit upward direction in the wheel plane:
+that places the rear wheel and gives the front contact, hence the height condition. The
+partial velocities keep their form (the rear wheel's material point at the contact does
+not move, so the yaw, lean and pitch still turn the bodies about the rear contact point),
+but the contact point itself moves over the tyre: its velocity is
+`(R_r - t_R (1 - cos lean)) (pitch' + rear_spin')` along the heading and `t_R lean'` to
+the right (`_contact_rates`). Without crowns (`crowns=None`) none of this is computed.
+
 **Dynamics.** With `V_k`, `W_k` the mass-centre and angular velocities per unit
 independent rate k (the columns of the null-space basis N, `A N = 0`), the index-1
 equations `[[M, A^T], [A, 0]] [q''; nu] = [Q; gamma]` projected on N are Kane's equations
@@ -89,9 +99,11 @@ class Rig(NamedTuple):
     g3_to_front_axle: Array  # front axle from the front frame mass centre
     g: Array  # [m/s^2]
     steer_inertia: Array | float = 0.0  # [kg m^2] added to the steer rate's generalized mass (a part's, e.g. the arms')
+    crowns: Array | None = None  # (t_R, t_F) [m] toroidal crown radii (a `ToroidalWheels`'); None: knife edges
 
 
-def rig(mb: Multibody) -> Rig:
+def rig(mb: Multibody, crowns: Array | None = None) -> Rig:
+    """The `Rig` of a Multibody, with the wheels' crown radii (t_R, t_F) [m] (None: knife edges)."""
     rear_axle, head, front_axle = joint_points(mb)
     centres = mass_centres(mb)
     axes = reference_orientations(mb.beta, mb.epsilon)
@@ -106,6 +118,7 @@ def rig(mb: Multibody) -> Rig:
         head_to_g3=centres[2] - head,
         g3_to_front_axle=front_axle - centres[2],
         g=f64(mb.g),
+        crowns=None if crowns is None else f64(crowns),
     )
 
 
@@ -129,11 +142,19 @@ class _Pose(NamedTuple):
     front_frame: Any
 
 
+def _centre_offset(ops: Ops, r: Rig, wheel: int, upward, inverse_length=None):
+    """A wheel's centre from its contact point, `upward` the upward direction n in the wheel
+    plane (of length 1 / `inverse_length`; None: 1): R n, or with a crown t, t EZ + (R - t) n."""
+    radius = r.radii[wheel] if r.crowns is None else r.radii[wheel] - r.crowns[wheel]
+    offset = ops.scale(radius if inverse_length is None else radius * inverse_length, upward)
+    return offset if r.crowns is None else ops.add(ops.scale(r.crowns[wheel], ops.EZ), offset)
+
+
 def _pose(ops: Ops, r: Rig, yaw, lean, steer, pitch) -> _Pose:
     yawed = ops.rot_z(yaw)
     leaned = ops.matmul(yawed, ops.rot_x(lean))
     rear = ops.matmul(leaned, ops.rot_y(pitch))
-    rear_centre = ops.scale(r.radii[0], ops.column(leaned, 2))  # the lift of a disc on the ground
+    rear_centre = _centre_offset(ops, r, 0, ops.column(leaned, 2))  # the lift of a disc on the ground
     g2 = ops.add(rear_centre, ops.matvec(rear, ops.vec(r.rear_axle_to_g2)))
     head = ops.add(g2, ops.matvec(rear, ops.vec(r.g2_to_head)))
     front = ops.matmul(rear, ops.axis_rotation(ops.vec(r.steer_axis), steer))
@@ -141,7 +162,7 @@ def _pose(ops: Ops, r: Rig, yaw, lean, steer, pitch) -> _Pose:
     front_centre = ops.add(g3, ops.matvec(front, ops.vec(r.g3_to_front_axle)))
     front_axle = ops.column(front, 1)
     lift = ops.sub(ops.EZ, ops.scale(front_axle[2], front_axle))
-    contact = ops.sub(front_centre, ops.scale(r.radii[1] * jax.lax.rsqrt(ops.dot(lift, lift)), lift))
+    contact = ops.sub(front_centre, _centre_offset(ops, r, 1, lift, jax.lax.rsqrt(ops.dot(lift, lift))))
     return _Pose(
         centres=(rear_centre, g2, g3, front_centre),
         front_contact=contact,
@@ -229,10 +250,36 @@ def _motion(ops: Ops, r: Rig, angles: tuple, u: tuple, spin, mode: Mode):
     return _combine(ops, partials, rates), (rates, pose, partials)
 
 
-def _contact_rates(r: Rig, yaw, angle_rates) -> tuple:
-    """(x', y') of the rear contact point: rolling along the heading."""
-    speed = r.radii[0] * (angle_rates[3] + angle_rates[4])
-    return (speed * jnp.cos(yaw), speed * jnp.sin(yaw))
+def rolling_radius(r: Rig, lean):
+    """[m] The rear contact point's speed along the heading per unit pitch' + rear_spin'
+    (the rear wheel's rate about its axle relative to the leaned axes): R_r, or with a
+    crown t_R, R_r - t_R (1 - cos lean) (module docstring)."""
+    return r.radii[0] if r.crowns is None else r.radii[0] - r.crowns[0] * (1.0 - jnp.cos(lean))
+
+
+def rear_circle_radius(r: Rig):
+    """[m] The rear crown circle's radius R_r - t_R (R_r for a knife edge): the rear wheel
+    centre's distance from the point t_R above the contact point."""
+    return r.radii[0] if r.crowns is None else r.radii[0] - r.crowns[0]
+
+
+def rear_centre_speed(r: Rig, lean, p_rates) -> Array:
+    """[m/s] The rear wheel centre's velocity along the heading from `rates`' output
+    `p_rates`: the contact point's, plus the lean's lift turning with the yaw."""
+    if r.crowns is None:
+        return r.radii[0] * (p_rates[PITCH] + p_rates[REAR_SPIN] + p_rates[YAW] * jnp.sin(lean))
+    rolling = rolling_radius(r, lean) * (p_rates[PITCH] + p_rates[REAR_SPIN])
+    return rolling + rear_circle_radius(r) * p_rates[YAW] * jnp.sin(lean)
+
+
+def _contact_rates(r: Rig, yaw, lean, angle_rates) -> tuple:
+    """(x', y') of the rear contact point: rolling along the heading, and with a crown
+    moving t_R lean' to the right (module docstring)."""
+    speed = rolling_radius(r, lean) * (angle_rates[3] + angle_rates[4])
+    if r.crowns is None:
+        return (speed * jnp.cos(yaw), speed * jnp.sin(yaw))
+    left = -r.crowns[0] * angle_rates[1]  # along the yawed Y axis
+    return (speed * jnp.cos(yaw) - left * jnp.sin(yaw), speed * jnp.sin(yaw) + left * jnp.cos(yaw))
 
 
 def _stack(scalars: tuple) -> Array:
@@ -243,7 +290,7 @@ def _stack(scalars: tuple) -> Array:
 def _rates(ops: Ops, r: Rig, y: State, spin, mode: Mode) -> Array:
     angles, u = _split(y)
     angle_rates = _angle_rates(ops, _partial_velocities(ops, _pose(ops, r, *angles[:4])), u, spin, mode)
-    return _stack(_contact_rates(r, angles[0], angle_rates) + angle_rates)
+    return _stack(_contact_rates(r, angles[0], angles[1], angle_rates) + angle_rates)
 
 
 def _accelerations(ops: Ops, r: Rig, angles, u, spin, mode):
@@ -300,7 +347,7 @@ def _derivative(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
     angle_rates, reduced_mass, generalized = _kane(ops, r, y, spin, mode)
     generalized = (generalized[0] + tau[0], generalized[1] + tau[1], *generalized[2:])
     u_rates = ops.solve(reduced_mass, generalized)
-    return _stack(_contact_rates(r, y[YAW], angle_rates) + angle_rates + u_rates)
+    return _stack(_contact_rates(r, y[YAW], y[LEAN], angle_rates) + angle_rates + u_rates)
 
 
 # --------------------------------------------------------------------------- the two forms

@@ -51,6 +51,10 @@ class ToroidalWheels(ParameterSet):
     descriptions = {"rear": "rear crown radius t_R", "front": "front crown radius t_F"}
     validity = Validity(positive=(), intervals={}, inertias={}, nonnegative=("rear", "front"))
 
+    def crowns(self) -> Array:
+        """(t_R, t_F) [m]: the hook of the nonlinear models (`bikejax/_multibody/composed.py`)."""
+        return jnp.stack([jnp.asarray(self.rear, jnp.float64), jnp.asarray(self.front, jnp.float64)])
+
     def linear_terms(self, system: Any, bicycle: Bicycle) -> Any:
         """The crowns in the linear model, exact (`docs/tyres.md`): each contact point moves
         sideways by t gamma as its wheel cambers by gamma, so its normal load F_z adds the
