@@ -84,7 +84,7 @@ def _setup(model, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, s
     y0 = initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, static.mode)
     if law is not None:
         y0 = jnp.concatenate([y0, jnp.asarray(law.init(mb, speed), jnp.float64).reshape(-1)])
-    parts = bicycle.parts(mb) if static.diagnostics else None
+    parts = bicycle.parts(Bicycle(mb, wheels=parts_of(model).get("wheels"))) if static.diagnostics else None
     return drive, y0, parts
 
 

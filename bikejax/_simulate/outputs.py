@@ -44,9 +44,7 @@ def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Ar
     r, mode, spin_rate = drive.rig, drive.mode, drive.spin_rate
     pdot = reduced.rates(r, tuple(y[i] for i in range(y.shape[0])), spin_rate, mode)
     yaw = y[reduced.YAW]
-    # the rear wheel centre's velocity along the heading: the contact's, plus the lean's lift turning with the yaw
-    lean = y[reduced.LEAN]
-    rolling = r.radii[0] * (pdot[reduced.PITCH] + pdot[reduced.REAR_SPIN] + pdot[reduced.YAW] * jnp.sin(lean))
+    rolling = reduced.rear_centre_speed(r, y[reduced.LEAN], pdot)
     out = dict(
         roll=y[reduced.LEAN], steer=y[reduced.STEER], roll_rate=y[reduced.LEAN_RATE],
         steer_rate=y[reduced.STEER_RATE], speed=rolling, heading=-yaw, rear_contact=y[:2],
@@ -55,7 +53,8 @@ def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Ar
         q, qdot = coordinates(r, y, spin_rate, mode)
         front_wheel = bicycle.body(parts, 3)
         up = jnp.asarray(_EZ)
-        front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ up, r.radii[1], up)
+        axle = mbd.attitude(front_wheel, q[21:24]) @ up
+        front_contact = mbd.disc_contact_point(q[18:21], axle, r.radii[1], up, parts.crowns[1])
         residual = jnp.maximum(
             jnp.max(jnp.abs(bicycle.parts_holonomic_residual(parts, q, t, mode=mode, spin_rate=spin_rate))),
             jnp.max(

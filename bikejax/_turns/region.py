@@ -45,7 +45,9 @@ from .._core.checks import Mode, check_mode, is_traced
 from .._core.precision import as_float64
 from .._linear.stability import critical_speeds
 from .._multibody import reduced as reduced
+from .._multibody.composed import composed_rig
 from .._parameters.benchmark import Benchmark
+from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody
 from .atlas import (
     BRANCHES,
@@ -121,7 +123,7 @@ class TurnRegion(NamedTuple):
     overall_largest_roll: Array
     overall_largest_roll_speed: Array
     map: TurnMap | None
-    bike: Multibody | None
+    bike: Multibody | Bicycle | None
     mode: str
 
     @property
@@ -291,9 +293,9 @@ def _region_of_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tuple[Tongue,
 
 
 @jax.jit
-def _rigs(mb: Multibody) -> reduced.Rig:
+def _rigs(mb: Multibody | Bicycle) -> reduced.Rig:
     """The model's arrays of every member of a (batched) bicycle, leading batch axes."""
-    return broadcast_vmap(reduced.rig, mb)
+    return broadcast_vmap(composed_rig, mb)
 
 
 def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[str, float], list[dict]]:
@@ -485,7 +487,7 @@ def _overall_largest_roll_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tu
     the tongue's maximum is the tongue's own derivative; elsewhere none (zero)."""
     (mb,), (dmb,) = primals, tangents
     peak = _peak_of(mode, mb)
-    r, dr = jax.jvp(reduced.rig, (mb,), (dmb,))
+    r, dr = jax.jvp(composed_rig, (mb,), (dmb,))
     where = peak[3]
     rows = jnp.where((where == 0) | (where == 2), jnp.array([0, 1]), jnp.array([0, 2]))
     x = jnp.where(jnp.isfinite(peak[:3]), peak[jnp.array([1, 0, 2])], jnp.array([3.0, 0.1, 0.03]))

@@ -17,7 +17,7 @@ Conventions (Meijaard 2007): roll and steer positive to the right (the reduced m
 lean and steer), the steer torque positive turning the handlebar right, the yaw rate
 positive turning right (the reduced model's yaw, about Z up, has the opposite sign), the
 spin rate positive rolling forward. `speed = R_r s` is the rear contact point's forward
-speed (the pitch rate is zero); `radius` that of its circle, `radius_wheel_centre` that of
+speed (the pitch rate is zero; with a toroidal rear crown t_R, `(R_r - t_R (1 - cos roll)) s`); `radius` that of its circle, `radius_wheel_centre` that of
 the rear wheel centre's, both unsigned; `lateral_acceleration = speed * yaw_rate / g`,
 positive to the right. `pitch` is the reduced model's rear frame pitch [rad] about the
 rear axle (Y to the left: positive nose down), zero in the upright reference
@@ -46,7 +46,7 @@ from .._core.batching import broadcast_vmap, map_chunks, tree_batch_shape
 from .._core.checks import is_traced, real_array, real_scalar
 from .._core.precision import as_float64
 from .._multibody import reduced as reduced
-from .._multibody.composed import nonlinear_base, steer_terms
+from .._multibody.composed import composed_rig, nonlinear_base, steer_terms
 from .._multibody.pitch import upright_pitch
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle
@@ -141,8 +141,7 @@ def _where(ok: Array, x: Array) -> Array:
 def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin, exists) -> SteadyTurn:
     """The `SteadyTurn` from its angles, pitch, spin rate, torque and yaw rate per unit
     spin rate (NaN where not `exists`)."""
-    rear_radius = r.radii[0]
-    speed = rear_radius * spin
+    speed = reduced.rolling_radius(r, roll) * spin
     yaw_rate = yaw_rate_per_spin * spin
     turning = exists & (yaw_rate != 0)
     centre = -speed / jnp.where(turning, yaw_rate, 1.0)  # the turn's centre on the reduced model's Y (left) axis
@@ -155,7 +154,7 @@ def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin
         speed=_where(exists, speed),
         yaw_rate=_where(exists, yaw_rate),
         radius=jnp.where(turning, jnp.abs(centre), straight),
-        radius_wheel_centre=jnp.where(turning, jnp.abs(centre + rear_radius * jnp.sin(roll)), straight),
+        radius_wheel_centre=jnp.where(turning, jnp.abs(centre + reduced.rear_circle_radius(r) * jnp.sin(roll)), straight),
         steer_torque=_where(exists, torque),
         lateral_acceleration=_where(exists, speed * yaw_rate / r.g),
         exists=exists,
@@ -263,7 +262,7 @@ def _speed_residual(steer, r: reduced.Rig, roll, spin) -> Array:
 
 def turn_at_speed(r: reduced.Rig, speed, roll) -> SteadyTurn:
     """The steady turn at a speed [m/s] and roll on the branch through upright running."""
-    spin = speed / r.radii[0]
+    spin = speed / reduced.rolling_radius(r, roll)
     A0, A1, b0 = upright_balance(r)
     c = (A0 + spin * spin * A1).T @ jnp.stack([b0[1], -b0[0]])  # the residual ~ c . (roll, steer)
     slope = -c[0] / jnp.where(c[1] == 0, 1.0, c[1])
@@ -305,30 +304,35 @@ def hands_free_turn(r: reduced.Rig, roll) -> SteadyTurn:
 # --------------------------------------------------------------------------- batching and checks
 
 
-def bicycle_argument(caller: str, bike: Any) -> Multibody:
-    """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` without parts)
-    as a `Multibody` with float64 array leaves (one type for every input: no recompilation
-    for NumPy or Python numbers); ValueError naming the caller for anything else, and
-    NotImplementedError for a `Bicycle` with parts (`arms_argument` serves the turns that
-    take them)."""
+def bicycle_argument(caller: str, bike: Any) -> Multibody | Bicycle:
+    """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` without parts
+    but its wheels) as a `Multibody` (in a `Bicycle` with its wheels part) with float64
+    array leaves (one type for every input: no recompilation for NumPy or Python numbers),
+    the kernels' model (`composed_rig`); ValueError naming the caller for anything else, and
+    NotImplementedError for a `Bicycle` with other parts (`arms_argument` serves the turns
+    that take them)."""
+    wheels = None
     if isinstance(bike, Bicycle):
         for part in bike.parts().values():
-            raise NotImplementedError(f"{caller}: the {part.slot} part {type(part).__name__} is not supported yet")
-        bike = bike.base
+            if not hasattr(part, "crowns"):
+                raise NotImplementedError(f"{caller}: the {part.slot} part {type(part).__name__} is not supported yet")
+        bike, wheels = bike.base, bike.wheels
     if not isinstance(bike, (Benchmark, Multibody)):
         raise ValueError(f"{caller}: bike must be a Benchmark or a Multibody, got {type(bike).__name__}")
     mb = as_multibody(as_float64(bike, f"{caller}: bike"))
-    return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), mb)
+    model = mb if wheels is None else Bicycle(mb, wheels=as_float64(wheels, f"{caller}: bike.wheels"))
+    return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), model)
 
 
-def arms_argument(caller: str, bike: Any) -> tuple[Multibody, tuple[Array, ...]]:
+def arms_argument(caller: str, bike: Any) -> tuple[Multibody | Bicycle, tuple[Array, ...]]:
     """(the base as `bicycle_argument` gives it, the parts' (inertia, stiffness, damping)
     about the steer axis as arrays of the bicycle's batch shape, or () without such parts)."""
     if not isinstance(bike, Bicycle):
         return bicycle_argument(caller, bike), ()
     nonlinear_base(caller, bike)
     terms = steer_terms(as_float64(bike, f"{caller}: bike"))
-    return bicycle_argument(caller, bike.base), () if terms is None else tuple(terms)
+    steering = {slot: None for slot, part in bike.parts().items() if hasattr(part, "steer_terms")}
+    return bicycle_argument(caller, bike.replace(**steering)), () if terms is None else tuple(terms)
 
 
 def _with_arms(turn: SteadyTurn, arms: tuple[Array, ...]) -> SteadyTurn:
@@ -350,7 +354,7 @@ def angle_argument(caller: str, name: str, value: Any, *, below: float | None = 
     return array
 
 
-def check_broadcast(caller: str, mb: Multibody, **values: Array) -> tuple[int, ...]:
+def check_broadcast(caller: str, mb: Multibody | Bicycle, **values: Array) -> tuple[int, ...]:
     """The broadcast batch shape of the bicycle and the arguments (ValueError naming them)."""
     shapes = {"bike": tree_batch_shape(mb), **{name: jnp.shape(v) for name, v in values.items()}}
     try:
@@ -361,15 +365,15 @@ def check_broadcast(caller: str, mb: Multibody, **values: Array) -> tuple[int, .
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _kernel(fn: Callable[..., Any], mode: str | None, mb: Multibody, *args: Array) -> Any:
+def _kernel(fn: Callable[..., Any], mode: str | None, mb: Multibody | Bicycle, *args: Array) -> Any:
     options = {} if mode is None else {"mode": mode}
-    return broadcast_vmap(lambda m, *a: fn(reduced.rig(m), *a, **options), mb, *args)
+    return broadcast_vmap(lambda m, *a: fn(composed_rig(m), *a, **options), mb, *args)
 
 
 def turn_batch(
     caller: str,
     fn: Callable[..., Any],
-    mb: Multibody,
+    mb: Multibody | Bicycle,
     *args: Array,
     mode: str | None = None,
     chunk_size: int | None = None,
