@@ -18,6 +18,7 @@ from .._parameters.arms import LITERATURE_ARMS, PassiveArms
 from .._parameters.benchmark import Benchmark, benchmark, riderless
 from .._parameters.composed import Bicycle
 from .._parameters.io import load
+from .._parameters.wheels import OBD_CROWNS, ToroidalWheels
 
 __all__ = [
     "BUILTIN_BIKES",
@@ -88,6 +89,27 @@ def with_arms(bike: Benchmark, text: str | None) -> Benchmark | Bicycle:
         return Bicycle(bike, arms=PassiveArms(stiffness=k, damping=c, inertia=inertia))
     except ValueError as error:
         raise CommandError(f"--arms: {error}") from error
+
+
+def add_wheels_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--wheels",
+        metavar="T_R,T_F",
+        help="toroidal wheels: the rear and front crown radii in m (e.g. 0.0115,0.0125), or toroidal for those "
+        "of OBD's toroidal benchmark (docs/tyres.md)",
+    )
+
+
+def with_wheels(bike: Benchmark | Bicycle, text: str | None) -> Benchmark | Bicycle:
+    """`bike`, or with `--wheels` a `Bicycle` of it with `ToroidalWheels`."""
+    if text is None:
+        return bike
+    try:
+        rear, front = OBD_CROWNS if text == "toroidal" else (float(x) for x in text.split(","))
+        wheels = ToroidalWheels(rear=rear, front=front)
+    except ValueError as error:
+        raise CommandError(f"--wheels must be T_R,T_F (two crown radii in m) or toroidal, got {text!r}") from error
+    return bike.replace(wheels=wheels) if isinstance(bike, Bicycle) else Bicycle(bike, wheels=wheels)
 
 
 class Grid(NamedTuple):

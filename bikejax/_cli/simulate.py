@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .arguments import CommandError, add_bike_argument, bike_from_argument, integer_in
+from .arguments import CommandError, add_bike_argument, add_wheels_argument, bike_from_argument, integer_in, with_wheels
 from .experiment import add_animate_argument, check_animation, write_animation
 from .output import add_outputs, save_plot, write_output
 
@@ -26,6 +26,7 @@ def add_parser(commands: Any) -> None:
         "the same perturbation (Pappalardo et al. 2021, Section 3.3, Figures 5-8).",
     )
     add_bike_argument(parser)
+    add_wheels_argument(parser)
     parser.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
     parser.add_argument("--t-final", type=float, default=5.0, help="duration in s (default: 5)")
     parser.add_argument("--dt", type=float, default=1e-3, help="time step in s (default: 0.001)")
@@ -58,6 +59,7 @@ def run(args: argparse.Namespace) -> None:
     from .._simulate.solvers import DEFAULT_MAX_STEPS, RK4
 
     bike = bike_from_argument(args.bike)
+    model = with_wheels(bike, args.wheels)
     integer_in("--save-every", args.save_every)
     if args.animate:
         check_animation(args.animate, fps=args.fps, slow_motion=args.slow_motion)
@@ -72,16 +74,18 @@ def run(args: argparse.Namespace) -> None:
     )
     torques: dict[str, Any] = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
     solver = RK4(dt=args.dt, save_every=args.save_every)
-    model = _closed_loop(bike, args.controller)
+    model = _closed_loop(model, args.controller)
     run = simulate(model, args.speed, args.t_final, solver=solver, mode=args.mode, **common, **torques)
     linear = (
         simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)
-        if args.controller == "none"
+        if args.controller == "none" and args.wheels is None
         else None
     )
     status = RESULTS(int(run.status))
     t, roll, steer = (np.asarray(x) for x in (run.t, run.roll, run.steer))
-    print(f"bicycle             {args.bike}" + ("" if linear is not None else f", controller {args.controller}"))
+    print(f"bicycle             {args.bike}" + ("" if args.controller == "none" else f", controller {args.controller}"))
+    if args.wheels is not None:
+        print(f"wheels              {args.wheels} (toroidal crown radii t_R, t_F in m; no linear run beside)")
     if status is RESULTS.ok:
         print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
         print(f"status              {status.name}")
@@ -148,4 +152,4 @@ def _closed_loop(bike: Any, controller: str) -> Any:
     if controller == "none":
         return bike
     law = {"lqr": LQR, "rider": RiderController, "assist": BalanceAssist}[controller]()
-    return Bicycle(bike, controller=law)
+    return bike.replace(controller=law) if isinstance(bike, Bicycle) else Bicycle(bike, controller=law)

@@ -192,10 +192,11 @@ def simulate(
     - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
     - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
       on one with parts that act on the nonlinear model: `PassiveArms` (their torque
-      `-k steer - c steer_rate` added to `steer_torque`, their inertia to the steer's) and
-      a controller (`bikejax.control`: the closed loop, the controller's states integrated
-      with the bicycle's under the same error control, its torques added to `roll_torque`
-      and `steer_torque`; `Trajectory.controller_state` holds them).
+      `-k steer - c steer_rate` added to `steer_torque`, their inertia to the steer's),
+      `ToroidalWheels` (the crowned contacts, `docs/tyres.md`) and a controller
+      (`bikejax.control`: the closed loop, the controller's states integrated with the
+      bicycle's under the same error control, its torques added to `roll_torque` and
+      `steer_torque`; `Trajectory.controller_state` holds them).
     - `speed` [m/s]: sets the rear-wheel spin rate relative to the rear frame to
       `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
     - `t_final` [s]: the run's end (traced with the adaptive solvers; with `RK4` a

@@ -17,11 +17,11 @@ Conventions (Meijaard 2007): roll and steer positive to the right (the reduced m
 lean and steer), the steer torque positive turning the handlebar right, the yaw rate
 positive turning right (the reduced model's yaw, about Z up, has the opposite sign), the
 spin rate positive rolling forward. `speed = R_r s` is the rear contact point's forward
-speed (the pitch rate is zero; with a toroidal rear crown t_R, `(R_r - t_R (1 - cos roll)) s`); `radius` that of its circle, `radius_wheel_centre` that of
-the rear wheel centre's, both unsigned; `lateral_acceleration = speed * yaw_rate / g`,
-positive to the right. `pitch` is the reduced model's rear frame pitch [rad] about the
-rear axle (Y to the left: positive nose down), zero in the upright reference
-configuration.
+speed (the pitch rate is zero; with a toroidal rear crown t_R, `(R_r - t_R (1 - cos roll)) s`);
+`radius` that of its circle, `radius_wheel_centre` that of the rear wheel centre's, both
+unsigned; `lateral_acceleration = speed * yaw_rate / g`, positive to the right. `pitch` is
+the reduced model's rear frame pitch [rad] about the rear axle (Y to the left: positive
+nose down), zero in the upright reference configuration.
 
 At steer 0 (or pi: the handlebar turned round) both wheels run in one plane and the
 bicycle runs straight: no speed is determined, so `steady_turn` reports no turn there (nor
@@ -142,6 +142,7 @@ def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin
     """The `SteadyTurn` from its angles, pitch, spin rate, torque and yaw rate per unit
     spin rate (NaN where not `exists`)."""
     speed = reduced.rolling_radius(r, roll) * spin
+    lift = reduced.rear_circle_radius(r) * jnp.sin(roll)  # the rear wheel centre's offset to the right
     yaw_rate = yaw_rate_per_spin * spin
     turning = exists & (yaw_rate != 0)
     centre = -speed / jnp.where(turning, yaw_rate, 1.0)  # the turn's centre on the reduced model's Y (left) axis
@@ -154,7 +155,7 @@ def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin
         speed=_where(exists, speed),
         yaw_rate=_where(exists, yaw_rate),
         radius=jnp.where(turning, jnp.abs(centre), straight),
-        radius_wheel_centre=jnp.where(turning, jnp.abs(centre + reduced.rear_circle_radius(r) * jnp.sin(roll)), straight),
+        radius_wheel_centre=jnp.where(turning, jnp.abs(centre + lift), straight),
         steer_torque=_where(exists, torque),
         lateral_acceleration=_where(exists, speed * yaw_rate / r.g),
         exists=exists,
@@ -399,14 +400,15 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
     Solves the front contact condition for the pitch (Newton), then the 2x2 linear system
     for the squared spin rate and the steer torque (module docstring). Works for a
     `Benchmark` or a `Multibody` (or a `Bicycle` with `PassiveArms`: `steer_torque` is the
-    rider's, beyond the arms' `-k steer`), batched by broadcasting the bicycle's batch shape with
-    those of `roll` and `steer` (or under `jax.vmap`), and is differentiable with respect
-    to the bicycle and the angles. Where no turn exists (s^2 <= 0: the bicycle would have
-    to run at an imaginary speed; straight running at steer 0 or pi, see the module
-    docstring; |roll| >= 90 degrees; the pitch not found) the fields are NaN and `exists`
-    is False; a single bad turn (scalar NaN, |roll| >= 90 degrees), an argument that is not
-    real numbers or shapes that do not broadcast raise ValueError. The forward-running turn (s > 0) is
-    returned; running backwards (-s) is a turn too.
+    rider's, beyond the arms' `-k steer`; with `ToroidalWheels`: the crowned contacts),
+    batched by broadcasting the bicycle's batch shape with those of `roll` and `steer` (or
+    under `jax.vmap`), and is differentiable with respect to the bicycle and the angles.
+    Where no turn exists (s^2 <= 0: the bicycle would have to run at an imaginary speed;
+    straight running at steer 0 or pi, see the module docstring; |roll| >= 90 degrees; the
+    pitch not found) the fields are NaN and `exists` is False; a single bad turn (scalar
+    NaN, |roll| >= 90 degrees), an argument that is not real numbers or shapes that do not
+    broadcast raise ValueError. The forward-running turn (s > 0) is returned; running
+    backwards (-s) is a turn too.
 
     !!! example
         >>> import bikejax
