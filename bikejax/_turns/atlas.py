@@ -35,6 +35,7 @@ import numpy as np
 from contourpy import FillType, contour_generator
 
 from .._core.checks import Mode
+from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody
 from .eigen import turn_with_eigenvalues
 from .steady import turn_batch
@@ -150,7 +151,7 @@ class _Evaluated(NamedTuple):
 
 
 def evaluate(
-    caller: str, mb: Multibody, roll: np.ndarray, steer: np.ndarray, mode: Mode, max_speed: float = MAX_SPEED
+    caller: str, mb: Multibody | Bicycle, roll: np.ndarray, steer: np.ndarray, mode: Mode, max_speed: float = MAX_SPEED
 ) -> _Evaluated:
     """Turns and eigenvalues at (roll, steer) [rad] (any shape), in chunks of `CHUNK`
     (padded, so every call compiles to one program). The margin is max(the largest real
@@ -173,7 +174,7 @@ def evaluate(
     )
 
 
-def map_turns(caller: str, mb: Multibody, mode: Mode) -> TurnMap:
+def map_turns(caller: str, mb: Multibody | Bicycle, mode: Mode) -> TurnMap:
     """The `TurnMap` of one bicycle: the coarse grid (4 x 45 x 67 turns), then the flood
     fill on the fine grid around the stable nodes until no new stable node appears."""
     log_v = np.log(NOMINAL_SPEEDS)
@@ -311,7 +312,7 @@ def _labels(stable: np.ndarray) -> np.ndarray:
     return labels
 
 
-def components_of(caller: str, mb: Multibody, mode: Mode, grid: TurnMap) -> list[dict]:
+def components_of(caller: str, mb: Multibody | Bicycle, mode: Mode, grid: TurnMap) -> list[dict]:
     """The contour pieces of the stable set of every side of the map, their boundary
     points solved exactly (one batch for all): dicts of side, label (8-connected: pieces
     that touch at a node corner share one) and loops (speed, roll, steer, torque, kind,
@@ -454,7 +455,7 @@ def loops_of(component: TurnComponent) -> list[np.ndarray]:
 
 
 def speed_intervals(
-    caller: str, mb: Multibody, mode: Mode, components: list[TurnComponent], rolls: np.ndarray
+    caller: str, mb: Multibody | Bicycle, mode: Mode, components: list[TurnComponent], rolls: np.ndarray
 ) -> list[list[tuple[int, float, float]]]:
     """For each roll [rad] >= 0 of `rolls`, the (component index, lowest, highest speed
     [m/s]) of the stable turns of every component: the loops' crossings of that roll

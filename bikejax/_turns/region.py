@@ -439,7 +439,7 @@ _ON = {"hopf": 0, "fold": 1, "hopf/domain": 2, "fold/domain": 3}  # where a deri
 CORNER_NEWTON = 3  # Newton steps onto a curve's corner with the map's speed edge
 
 
-def _peak_on_host(mode: Mode, mb: Multibody) -> np.ndarray:
+def _peak_on_host(mode: Mode, mb: Multibody | Bicycle) -> np.ndarray:
     """(roll, speed, steer, where, tongue) of the whole set's largest roll, on the host:
     `where` indexes `_ON` (-1: no derivative), `tongue` 1 where it is the tongue's."""
     region = turn_region(jax.tree.map(jnp.asarray, mb), mode)
@@ -450,7 +450,7 @@ def _peak_on_host(mode: Mode, mb: Multibody) -> np.ndarray:
     return np.array([top.largest_roll, top.largest_roll_speed, top.largest_roll_steer, where, float(top.tongue)])
 
 
-def _peak_of(mode: Mode, mb: Multibody) -> Array:
+def _peak_of(mode: Mode, mb: Multibody | Bicycle) -> Array:
     shape = jax.ShapeDtypeStruct((5,), jnp.float64)
     return jax.pure_callback(functools.partial(_peak_on_host, mode), shape, mb, vmap_method="sequential")
 
@@ -475,7 +475,7 @@ def _on_corner(r: reduced.Rig, x: Array, rows: Array, speed: Array, mode: Mode) 
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _overall_largest_roll(mode: Mode, mb: Multibody) -> Array:
+def _overall_largest_roll(mode: Mode, mb: Multibody | Bicycle) -> Array:
     return _peak_of(mode, mb)[0]
 
 

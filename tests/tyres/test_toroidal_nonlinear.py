@@ -135,14 +135,14 @@ def test_coasting_conserves_energy_with_the_contacts_on_the_ground_and_at_rest()
     assert np.max(np.abs(np.asarray(velocities))) < 1e-10  # ... and at rest, both wheels
     np.testing.assert_allclose(points[:, 0, :2], run.rear_contact, rtol=0, atol=1e-12)
     np.testing.assert_allclose(points[:, 1, :2], run.front_contact, rtol=0, atol=1e-12)
-    # the contact point walks over the crown: leaning, it leaves the wheel's mid-plane by t_R roll
+    # the contact point walks over the crown: leaning right, it lies t_R sin(roll) right of the wheel's mid-plane
     centre = np.asarray(run.q[:, :3])
     beside = np.einsum("ij,ij->i", np.asarray(points[:, 0]) - centre, np.asarray(_axles(run.q, bike)))
-    np.testing.assert_allclose(beside, -wheels.rear * np.sin(np.asarray(run.roll)), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(beside, wheels.rear * np.sin(np.asarray(run.roll)), rtol=0, atol=1e-12)
 
 
 def _axles(q: jax.Array, bike: bikejax.Bicycle) -> jax.Array:
-    """The rear axle (unit, to the left) at each sample."""
+    """The rear wheel's axle at each sample (its body z axis: unit, to the right when upright)."""
     body = bicycle.body(bicycle.parts(bike), 0)
     return jax.vmap(lambda angles: mbd.attitude(body, angles) @ jnp.array([0.0, 0.0, 1.0]))(q[:, 3:6])
 
