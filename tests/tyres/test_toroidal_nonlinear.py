@@ -177,3 +177,14 @@ def test_cli_wheels_option():
     for bad in ("0.01", "a,b", "-0.01,0.0", "0.01,0.02,0.03"):
         with pytest.raises(CommandError, match="--wheels must be T_R,T_F"):
             with_wheels(bench, bad)
+
+
+def test_cli_stability_with_wheels(capsys):
+    from bikejax._cli import main
+
+    assert main(["stability", "--wheels", "toroidal", "--speeds", "0:10:3"]) == 0
+    out = capsys.readouterr().out
+    assert "weave speed    4.0647" in out and "capsize speed  4.9376" in out, out
+    assert main(["simulate", "--wheels", "0.01"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["bikejax: error: --wheels must be T_R,T_F (two crown radii in m) or toroidal, got '0.01'"], err
