@@ -19,6 +19,7 @@ from .._parameters.benchmark import Benchmark, benchmark, riderless
 from .._parameters.composed import Bicycle
 from .._parameters.io import load, load_bicycle
 from .._parameters.leaning_rider import LeaningRider
+from .._parameters.wheels import OBD_CROWNS, ToroidalWheels
 
 __all__ = [
     "BUILTIN_BIKES",
@@ -108,7 +109,8 @@ def add_rider_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def model_from_arguments(args: argparse.Namespace) -> Benchmark | Bicycle:
-    """The bicycle of `--bike` or `--rider`, with the arms of `--arms` (options a command lacks count as absent)."""
+    """The bicycle of `--bike` or `--rider`, with the arms of `--arms` and the wheels of `--wheels` (options a
+    command lacks count as absent)."""
     rider = getattr(args, "rider", None)
     if rider is None:
         bike: Benchmark | Bicycle = bike_from_argument(args.bike)
@@ -124,13 +126,34 @@ def model_from_arguments(args: argparse.Namespace) -> Benchmark | Bicycle:
             raise CommandError(f"--rider: {error}") from error
         if not isinstance(bike.rider, LeaningRider):
             raise CommandError(f"--rider must be a MooreRiderLean2012 file (a leaning rider), got {rider!r}")
-    return with_arms(bike, getattr(args, "arms", None))
+    return with_wheels(with_arms(bike, getattr(args, "arms", None)), getattr(args, "wheels", None))
 
 
 def model_name(args: argparse.Namespace) -> str:
     """The bicycle as the user named it: the `--rider` file, else `--bike`."""
     rider = getattr(args, "rider", None)
     return args.bike if rider is None else rider
+
+
+def add_wheels_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--wheels",
+        metavar="T_R,T_F",
+        help="toroidal wheels: the rear and front crown radii in m (e.g. 0.0115,0.0125), or toroidal for those "
+        "of OBD's toroidal benchmark (docs/tyres.md)",
+    )
+
+
+def with_wheels(bike: Benchmark | Bicycle, text: str | None) -> Benchmark | Bicycle:
+    """`bike`, or with `--wheels` a `Bicycle` of it with `ToroidalWheels`."""
+    if text is None:
+        return bike
+    try:
+        rear, front = OBD_CROWNS if text == "toroidal" else (float(x) for x in text.split(","))
+        wheels = ToroidalWheels(rear=rear, front=front)
+    except ValueError as error:
+        raise CommandError(f"--wheels must be T_R,T_F (two crown radii in m) or toroidal, got {text!r}") from error
+    return bike.replace(wheels=wheels) if isinstance(bike, Bicycle) else Bicycle(bike, wheels=wheels)
 
 
 class Grid(NamedTuple):

@@ -10,7 +10,14 @@ import numpy as np
 
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import base_of
-from .arguments import CommandError, add_arms_argument, add_bike_argument, integer_in, model_from_arguments
+from .arguments import (
+    CommandError,
+    add_arms_argument,
+    add_bike_argument,
+    add_wheels_argument,
+    integer_in,
+    model_from_arguments,
+)
 from .experiment import add_animate_argument, check_animation, write_animation
 from .output import add_outputs, save_plot, write_output
 
@@ -29,6 +36,7 @@ def add_parser(commands: Any) -> None:
     )
     add_bike_argument(parser)
     add_arms_argument(parser)
+    add_wheels_argument(parser)
     parser.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
     parser.add_argument("--t-final", type=float, default=5.0, help="duration in s (default: 5)")
     parser.add_argument("--dt", type=float, default=1e-3, help="time step in s (default: 0.001)")
@@ -87,6 +95,8 @@ def run(args: argparse.Namespace) -> None:
     arms = "" if args.arms is None else f", arms {args.arms} (N m/rad, N m s/rad, kg m^2)"
     controller = "" if args.controller == "none" else f", controller {args.controller}"
     print(f"bicycle             {args.bike}{arms}{controller}")
+    if args.wheels is not None:
+        print(f"wheels              {args.wheels} (toroidal crown radii t_R, t_F in m; no linear run beside)")
     if status is RESULTS.ok:
         print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
         print(f"status              {status.name}")

@@ -21,6 +21,7 @@ from .arguments import (
     add_arms_argument,
     add_bike_argument,
     add_rider_argument,
+    add_wheels_argument,
     json_number,
     model_from_arguments,
     model_name,
@@ -57,6 +58,7 @@ def add_parser(commands: Any) -> None:
     add_bike_argument(parser)
     add_rider_argument(parser)
     add_arms_argument(parser)
+    add_wheels_argument(parser)
     parser.add_argument(
         "--speeds",
         default="0:10:201",
@@ -103,6 +105,8 @@ def run(args: argparse.Namespace) -> None:
     print(f"bicycle        {model_name(args)}" + (", leaning rider" if args.rider else ""))
     if args.arms is not None:
         print(f"arms           {args.arms} (stiffness N m/rad, damping N m s/rad, inertia kg m^2)")
+    if args.wheels is not None:
+        print(f"wheels         {args.wheels} (toroidal crown radii t_R, t_F in m)")
     print(
         f"weave speed    {weave:.12g} m/s"
         if np.isfinite(weave)

@@ -84,7 +84,7 @@ def _setup(model, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, s
     y0 = initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, static.mode)
     if law is not None:
         y0 = jnp.concatenate([y0, jnp.asarray(law.init(mb, speed), jnp.float64).reshape(-1)])
-    parts = bicycle.parts(mb) if static.diagnostics else None
+    parts = bicycle.parts(Bicycle(mb, wheels=parts_of(model).get("wheels"))) if static.diagnostics else None
     return drive, y0, parts
 
 
@@ -192,10 +192,11 @@ def simulate(
     - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
     - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
       on one with parts that act on the nonlinear model: `PassiveArms` (their torque
-      `-k steer - c steer_rate` added to `steer_torque`, their inertia to the steer's) and
-      a controller (`bikejax.control`: the closed loop, the controller's states integrated
-      with the bicycle's under the same error control, its torques added to `roll_torque`
-      and `steer_torque`; `Trajectory.controller_state` holds them).
+      `-k steer - c steer_rate` added to `steer_torque`, their inertia to the steer's),
+      `ToroidalWheels` (the crowned contacts, `docs/tyres.md`) and a controller
+      (`bikejax.control`: the closed loop, the controller's states integrated with the
+      bicycle's under the same error control, its torques added to `roll_torque` and
+      `steer_torque`; `Trajectory.controller_state` holds them).
     - `speed` [m/s]: sets the rear-wheel spin rate relative to the rear frame to
       `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
     - `t_final` [s]: the run's end (traced with the adaptive solvers; with `RK4` a

@@ -44,7 +44,8 @@ from contourpy import FillType, contour_generator
 from .._core.batching import map_chunks
 from .._core.checks import Mode
 from .._linear.stability import quartic_mode_roots
-from .._multibody import reduced as reduced
+from .._multibody.composed import composed_rig
+from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody
 from .continuation import CONDITIONS, SCALE, solve
 from .eigen import turn_with_eigenvalues
@@ -162,7 +163,7 @@ class _Evaluated(NamedTuple):
 
 
 def evaluate(
-    caller: str, mb: Multibody, roll: np.ndarray, steer: np.ndarray, mode: Mode, max_speed: float = MAX_SPEED
+    caller: str, mb: Multibody | Bicycle, roll: np.ndarray, steer: np.ndarray, mode: Mode, max_speed: float = MAX_SPEED
 ) -> _Evaluated:
     """Turns and eigenvalues at (roll, steer) [rad] (any shape), in chunks of `CHUNK`
     (padded, so every call compiles to one program). The margin is max(the largest real
@@ -185,7 +186,7 @@ def evaluate(
     )
 
 
-def map_turns(caller: str, mb: Multibody, mode: Mode) -> TurnMap:
+def map_turns(caller: str, mb: Multibody | Bicycle, mode: Mode) -> TurnMap:
     """The `TurnMap` of one bicycle: the coarse grid (4 x 45 x 67 turns), then the flood
     fill on the fine grid around the stable nodes until no new stable node appears."""
     log_v = np.log(NOMINAL_SPEEDS)
@@ -306,8 +307,8 @@ class Solved(NamedTuple):
 
 
 @functools.partial(jax.jit, static_argnums=0)
-def _solve_kernel(mode: Mode, mb: Multibody, x, rows, plane, level) -> tuple:
-    r = reduced.rig(mb)
+def _solve_kernel(mode: Mode, mb: Multibody | Bicycle, x, rows, plane, level) -> tuple:
+    r = composed_rig(mb)
 
     def one(x, rows, plane, level):
         x, ok, values, jacobian, point = solve(r, x, mode, rows, plane, level)
@@ -316,7 +317,7 @@ def _solve_kernel(mode: Mode, mb: Multibody, x, rows, plane, level) -> tuple:
     return jax.vmap(one)(x, rows, plane, level)
 
 
-def solve_points(caller: str, mb: Multibody, mode: Mode, x, rows, plane, level) -> Solved:
+def solve_points(caller: str, mb: Multibody | Bicycle, mode: Mode, x, rows, plane, level) -> Solved:
     """`continuation.solve` at every point (x (k, 3), rows (k, 3), plane (k, 3), level
     (k,)), in chunks of `SOLVE_CHUNK`; valid (`ok`) only where it converged to a finite
     turn at a roll in (0, 90 degrees) and a positive speed."""
@@ -555,7 +556,7 @@ def _labels(stable: np.ndarray) -> np.ndarray:
     return labels
 
 
-def components_of(caller: str, mb: Multibody, mode: Mode, grid: TurnMap) -> list[dict]:
+def components_of(caller: str, mb: Multibody | Bicycle, mode: Mode, grid: TurnMap) -> list[dict]:
     """The contour pieces of the stable set of every side of the map, their boundary
     points solved exactly (one batch for all): dicts of side, label (8-connected: pieces
     that touch at a node corner share one) and loops (speed, roll, steer, torque, kind,
@@ -730,7 +731,7 @@ def loops_of(component: TurnComponent) -> list[np.ndarray]:
 
 
 def speed_intervals(
-    caller: str, mb: Multibody, mode: Mode, components: list[TurnComponent], rolls: np.ndarray
+    caller: str, mb: Multibody | Bicycle, mode: Mode, components: list[TurnComponent], rolls: np.ndarray
 ) -> list[list[tuple[int, float, float]]]:
     """For each roll [rad] >= 0 of `rolls`, the (component index, lowest, highest speed
     [m/s]) of the stable turns of every component: the loops' crossings of that roll

@@ -45,7 +45,9 @@ from .._core.checks import Mode, check_mode, is_traced
 from .._core.precision import as_float64
 from .._linear.stability import critical_speeds
 from .._multibody import reduced as reduced
+from .._multibody.composed import composed_rig
 from .._parameters.benchmark import Benchmark
+from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody
 from .atlas import (
     BRANCHES,
@@ -125,7 +127,7 @@ class TurnRegion(NamedTuple):
     overall_largest_roll_speed: Array
     overall_largest_roll_on: str
     map: TurnMap | None
-    bike: Multibody | None
+    bike: Multibody | Bicycle | None
     mode: str
 
     def __getattr__(self, name: str) -> Any:
@@ -301,9 +303,9 @@ def _region_of_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tuple[Tongue,
 
 
 @jax.jit
-def _rigs(mb: Multibody) -> reduced.Rig:
+def _rigs(mb: Multibody | Bicycle) -> reduced.Rig:
     """The model's arrays of every member of a (batched) bicycle, leading batch axes."""
-    return broadcast_vmap(reduced.rig, mb)
+    return broadcast_vmap(composed_rig, mb)
 
 
 def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[str, float], list[dict]]:
@@ -449,7 +451,7 @@ def turn_region(bike: Benchmark | Multibody, mode: Mode = "coast", *, whole: boo
 _ON = {"hopf": 0, "fold": 1, "hopf/domain": 2, "fold/domain": 3}  # where a derivative exists (else: none)
 
 
-def _peak_on_host(mode: Mode, mb: Multibody) -> np.ndarray:
+def _peak_on_host(mode: Mode, mb: Multibody | Bicycle) -> np.ndarray:
     """(roll, speed, steer, where, tongue) of the whole set's largest roll, on the host:
     `where` indexes `_ON` (-1: no derivative), `tongue` 1 where it is the tongue's."""
     region = turn_region(jax.tree.map(jnp.asarray, mb), mode)
@@ -460,13 +462,13 @@ def _peak_on_host(mode: Mode, mb: Multibody) -> np.ndarray:
     return np.array([top.largest_roll, top.largest_roll_speed, top.largest_roll_steer, where, float(top.tongue)])
 
 
-def _peak_of(mode: Mode, mb: Multibody) -> Array:
+def _peak_of(mode: Mode, mb: Multibody | Bicycle) -> Array:
     shape = jax.ShapeDtypeStruct((5,), jnp.float64)
     return jax.pure_callback(functools.partial(_peak_on_host, mode), shape, mb, vmap_method="sequential")
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _overall_largest_roll(mode: Mode, mb: Multibody) -> Array:
+def _overall_largest_roll(mode: Mode, mb: Multibody | Bicycle) -> Array:
     return _peak_of(mode, mb)[0]
 
 
@@ -479,7 +481,7 @@ def _overall_largest_roll_jvp(mode: Mode, primals: tuple, tangents: tuple) -> tu
     x is exact in every case (the corner solved on the host, `atlas.close_boundaries`)."""
     (mb,), (dmb,) = primals, tangents
     peak = _peak_of(mode, mb)
-    r, dr = jax.jvp(reduced.rig, (mb,), (dmb,))
+    r, dr = jax.jvp(composed_rig, (mb,), (dmb,))
     where = peak[3]
     rows = jnp.where((where == 0) | (where == 2), jnp.array([0, 1]), jnp.array([0, 2]))
     x = jnp.where(jnp.isfinite(peak[:3]), peak[jnp.array([1, 0, 2])], jnp.array([3.0, 0.1, 0.03]))
