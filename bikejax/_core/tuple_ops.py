@@ -166,7 +166,14 @@ def combine(weights: tuple[Scalar, ...], collections: Sequence[tuple[Vec, ...]])
 
 
 def solve(a: tuple[tuple[Scalar, ...], ...], b: tuple[Scalar, ...]) -> tuple[Scalar, ...]:
-    """Solve a 2x2 or 3x3 system (rows of `a`) by Cramer's rule."""
+    """Solve a 2x2 or 3x3 system (rows of `a`) by Cramer's rule; a larger one by eliminating
+    its last unknown (the Schur complement of the leading block, solved recursively)."""
+    if len(b) > 3:
+        lead = tuple(row[:-1] for row in a[:-1])
+        x, z = solve(lead, b[:-1]), solve(lead, tuple(row[-1] for row in a[:-1]))
+        products = lambda w: sum((v * wi for v, wi in zip(a[-1][:-1], w)), start=0.0)  # noqa: E731
+        last = (b[-1] - products(x)) / (a[-1][-1] - products(z))
+        return (*(xi - zi * last for xi, zi in zip(x, z)), last)
     if len(b) == 2:
         det = a[0][0] * a[1][1] - a[0][1] * a[1][0]
         return ((a[1][1] * b[0] - a[0][1] * b[1]) / det, (a[0][0] * b[1] - a[1][0] * b[0]) / det)

@@ -5,6 +5,10 @@ stiffness, damping)` about the steer axis (`docs/composition.md`): the inertia
 [kg m^2] is added to the steer rate's generalized mass (`reduced.Rig.steer_inertia`), and
 the torque `-stiffness steer - damping steer_rate` [N m] (Meijaard's signs) to the applied
 steer torque; the energy gains `inertia steer_rate^2 / 2 + stiffness steer^2 / 2`.
+
+A `LeaningRider` in the rider slot is a body of the equations themselves: its upper body
+(`reduced.Upper`, `upper_body`) is the fifth body of the fast core, on its lean joint, with
+the lean and its rate appended to the state (`docs/rider.md`).
 """
 
 from __future__ import annotations
@@ -16,10 +20,13 @@ from jaxtyping import Array
 
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle
-from .._parameters.multibody import Multibody, as_multibody
+from .._parameters.leaning_rider import LeaningRider
+from .._parameters.multibody import Multibody, as_multibody, joint_points
 from . import reduced as reduced
 
-__all__ = ["SteerTerms", "composed_rig", "nonlinear_base", "steer_terms"]
+__all__ = ["SteerTerms", "composed_rig", "leaning_rider", "nonlinear_base", "steer_terms", "upper_body"]
+
+_FLIP = jnp.diag(jnp.array([1.0, -1.0, -1.0]))  # Meijaard's axes to the multibody's global axes and back
 
 
 class SteerTerms(NamedTuple):
@@ -44,7 +51,7 @@ def nonlinear_base(caller: str, model: Benchmark | Multibody | Bicycle) -> Multi
     nonlinear hook (a controller is the integrator's: `_simulate/integrate.py::controller_of`)."""
     if isinstance(model, Bicycle):
         for slot, part in model.parts().items():
-            if slot != "controller" and not hasattr(part, "steer_terms"):
+            if slot != "controller" and not hasattr(part, "steer_terms") and not isinstance(part, LeaningRider):
                 raise NotImplementedError(
                     f"{caller}: the {part.slot} part {type(part).__name__} does not support the nonlinear model yet"
                 )
@@ -56,18 +63,49 @@ def steer_terms(model: Any) -> SteerTerms | None:
     """The parts' `SteerTerms` (None for a bare base or a `Bicycle` without such parts)."""
     if not isinstance(model, Bicycle):
         return None
-    terms = [SteerTerms(*(jnp.asarray(x, jnp.float64) for x in part.steer_terms())) for part in model.parts().values()]
+    terms = [
+        SteerTerms(*(jnp.asarray(x, jnp.float64) for x in part.steer_terms()))
+        for part in model.parts().values()
+        if hasattr(part, "steer_terms")
+    ]
     if not terms:
         return None
     return SteerTerms(*(sum(column[1:], column[0]) for column in zip(*terms)))
 
 
+def leaning_rider(model: Any) -> LeaningRider | None:
+    """The model's `LeaningRider` (None for a bare base or another rider)."""
+    rider = model.rider if isinstance(model, Bicycle) else None
+    return rider if isinstance(rider, LeaningRider) else None
+
+
+def upper_body(mb: Multibody, rider: LeaningRider) -> reduced.Upper:
+    """A `LeaningRider` on the base `mb` as the fast core's fifth body: its inertia in the
+    global axes (Meijaard's y and z flipped), the hinge (0, 0, -axis_z) from the rear axle
+    and its mass centre (x, 0, -z) from the hinge, at the reference configuration."""
+    f64 = lambda x: jnp.asarray(x, jnp.float64)  # noqa: E731
+    xx, yy, zz, xz = (f64(a) for a in (rider.Ixx, rider.Iyy, rider.Izz, rider.Ixz))
+    zero = jnp.zeros_like(xx + yy + zz + xz)
+    meijaard = jnp.stack([jnp.stack([xx, zero, xz]), jnp.stack([zero, yy, zero]), jnp.stack([xz, zero, zz])])
+    hinge = jnp.stack([0.0, 0.0, -f64(rider.axis_z)])
+    return reduced.Upper(
+        mass=f64(rider.mass),
+        inertia=_FLIP @ meijaard @ _FLIP,
+        axle_to_hinge=hinge - joint_points(mb)[0],
+        hinge_to_centre=jnp.stack([f64(rider.x), 0.0, -f64(rider.z)]) - hinge,
+        stiffness=f64(rider.stiffness),
+        damping=f64(rider.damping),
+    )
+
+
 def composed_rig(model: Any) -> reduced.Rig:
     """The `reduced.Rig` of a model whose base is a `Multibody`, with the parts' steer
-    inertia."""
+    inertia and a leaning rider's upper body."""
     base = model.base if isinstance(model, Bicycle) else model
     if not isinstance(base, Multibody):
         raise TypeError(f"composed_rig: the base must be a Multibody (nonlinear_base), got {type(base).__name__}")
     r = reduced.rig(base)
     terms = steer_terms(model)
-    return r if terms is None else r._replace(steer_inertia=terms.inertia)
+    r = r if terms is None else r._replace(steer_inertia=terms.inertia)
+    rider = leaning_rider(model)
+    return r if rider is None else r._replace(upper=upper_body(base, rider))

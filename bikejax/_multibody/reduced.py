@@ -67,13 +67,31 @@ X, Y, YAW, LEAN, STEER, PITCH, REAR_SPIN, FRONT_SPIN, LEAN_RATE, STEER_RATE, REA
 _DEPENDENT = (0, 3, 5)  # yaw, pitch, front spin among the six angle rates (yaw, lean, steer, pitch, rear, front)
 
 
-def state_size(mode: Mode) -> int:
-    return 11 if mode == "coast" else 10
+def state_size(mode: Mode, rider: bool = False) -> int:
+    """The state's length: 10 driven, 11 coasting, 2 more with a leaning rider (`Upper`)."""
+    return (11 if mode == "coast" else 10) + (2 if rider else 0)
 
 
-def _independent(mode: Mode) -> tuple[int, ...]:
-    """Indices of the independent rates among the six angle rates."""
-    return (1, 2, 4) if mode == "coast" else (1, 2)
+RIDER_LEAN = 6  # the rider's lean among the angles (and its rate among the angle rates), after the six
+
+
+def _independent(mode: Mode, rider: bool = False) -> tuple[int, ...]:
+    """Indices of the independent rates among the angle rates (six, seven with a rider)."""
+    return (1, 2, 4)[: 3 if mode == "coast" else 2] + ((RIDER_LEAN,) if rider else ())
+
+
+class Upper(NamedTuple):
+    """A leaning rider's upper body in the reference configuration's global axes: a fifth
+    body on a revolute joint of the rear frame about the rear frame's roll axis (its X in the
+    reference configuration) through the hinge, with a passive torque `-stiffness lean -
+    damping lean_rate` (`docs/rider.md`)."""
+
+    mass: Array  # [kg]
+    inertia: Array  # (3, 3) [kg m^2] about its mass centre
+    axle_to_hinge: Array  # (3,) [m] the hinge from the rear axle
+    hinge_to_centre: Array  # (3,) [m] the mass centre from the hinge
+    stiffness: Array  # [N m/rad]
+    damping: Array  # [N m s/rad]
 
 
 class Rig(NamedTuple):
@@ -89,6 +107,7 @@ class Rig(NamedTuple):
     g3_to_front_axle: Array  # front axle from the front frame mass centre
     g: Array  # [m/s^2]
     steer_inertia: Array | float = 0.0  # [kg m^2] added to the steer rate's generalized mass (a part's, e.g. the arms')
+    upper: Upper | None = None  # a leaning rider's upper body (None: the Whipple bicycle, the program of four bodies)
 
 
 def rig(mb: Multibody) -> Rig:
@@ -155,32 +174,57 @@ def _pose(ops: Ops, r: Rig, yaw, lean, steer, pitch) -> _Pose:
     )
 
 
+class _UpperPose(NamedTuple):
+    centre: Any  # the upper body's mass centre relative to the rear contact
+    hinge: Any
+    axis: Any  # the lean axis (the rear frame's roll axis)
+    attitude: Any  # rotation from the reference configuration
+
+
+def _upper_pose(ops: Ops, u: Upper, pose: _Pose, lean) -> _UpperPose:
+    """The upper body at rider lean `lean` [rad] on the rear frame of `pose`."""
+    hinge = ops.add(pose.centres[0], ops.matvec(pose.rear_frame, ops.vec(u.axle_to_hinge)))
+    attitude = ops.matmul(pose.rear_frame, ops.rot_x(lean))
+    centre = ops.add(hinge, ops.matvec(attitude, ops.vec(u.hinge_to_centre)))
+    return _UpperPose(centre, hinge, ops.column(pose.rear_frame, 0), attitude)
+
+
 def _front_height(ops: Ops, r: Rig, lean, steer, pitch):
     return _pose(ops, r, 0.0, lean, steer, pitch).front_contact[2]
 
 
-def _partial_velocities(ops: Ops, pose: _Pose) -> tuple[tuple[Any, Any, Any], ...]:
-    """For each of the six angle rates, per unit rate: (velocities of the 4 mass centres,
-    velocity of the front wheel's material point at its contact, angular velocities of
-    the 4 bodies), the first and last as collections (`ops.collect`)."""
-    points = ops.collect((*pose.centres, pose.front_contact))
+def _partial_velocities(ops: Ops, pose: _Pose, upper: _UpperPose | None = None) -> tuple[tuple[Any, Any, Any], ...]:
+    """For each of the six angle rates (seven with a leaning rider's `upper` body, whose
+    lean rate is the last), per unit rate: (velocities of the 4 (5) mass centres, velocity
+    of the front wheel's material point at its contact, angular velocities of the 4 (5)
+    bodies), the first and last as collections (`ops.collect`)."""
+    rider = () if upper is None else (upper.centre,)
+    points = ops.collect((*pose.centres, *rider, pose.front_contact))
+    n = len(points) - 1  # bodies; the last point is the front contact
 
     def turn(axis, pivot, moving):  # rotation about `axis` through `pivot` of the points flagged 1
         flags = ops.scalars(np.array(moving, dtype=float))
         vel = ops.each(lambda p, flag: ops.cross(axis, ops.scale(flag, ops.sub(p, pivot))), points, flags)
-        return vel[:4], vel[4], ops.each(lambda flag: ops.scale(flag, axis), flags[:4])
+        return vel[:n], vel[n], ops.each(lambda flag: ops.scale(flag, axis), flags[:n])
 
-    everything = (1, 1, 1, 1, 1)  # point 4, the front contact, moves with the front wheel
+    def flags(wheels_and_frames: tuple[int, ...], on_upper: int, contact: int) -> tuple[int, ...]:
+        return (*wheels_and_frames, *((on_upper,) if rider else ()), contact)
+
+    everything = flags((1, 1, 1, 1), 1, 1)  # the last point, the front contact, moves with the front wheel
     rolling = ops.cross(pose.rear_axle, pose.centres[0])  # rear wheel rolling: the rest translates
-    rear_spin = (ops.collect((rolling,) * 4), rolling, ops.collect((pose.rear_axle, ops.ZERO, ops.ZERO, ops.ZERO)))
-    return (
+    spinning = (pose.rear_axle, ops.ZERO, ops.ZERO, ops.ZERO, *((ops.ZERO,) if rider else ()))
+    rear_spin = (ops.collect((rolling,) * n), rolling, ops.collect(spinning))
+    partials = (
         turn(ops.EZ, ops.ZERO, everything),  # yaw
         turn(pose.lean_axis, ops.ZERO, everything),  # lean
-        turn(pose.steer_axis, pose.head, (0, 0, 1, 1, 1)),  # steer
+        turn(pose.steer_axis, pose.head, flags((0, 0, 1, 1), 0, 1)),  # steer
         turn(pose.rear_axle, ops.ZERO, everything),  # pitch
         rear_spin,
-        turn(pose.front_axle, pose.centres[3], (0, 0, 0, 1, 1)),  # front spin: the front wheel about its centre
+        turn(pose.front_axle, pose.centres[3], flags((0, 0, 0, 1), 0, 1)),  # front spin: the front wheel about its centre
     )
+    if upper is None:
+        return partials
+    return (*partials, turn(upper.axis, upper.hinge, flags((0, 0, 0, 0), 1, 0)))  # the rider's lean
 
 
 def _combine(ops: Ops, partials, weights) -> tuple[Any, Any]:
@@ -198,8 +242,8 @@ def _rate_solver(ops: Ops, partials):
     return contact, lambda b: ops.each(lambda row: ops.dot(row, b) * inverse_det, rows)
 
 
-def _with_dependent(independent_rates: dict[int, Any], dependent: tuple) -> tuple:
-    rates = [0.0] * 6
+def _with_dependent(independent_rates: dict[int, Any], dependent: tuple, count: int = 6) -> tuple:
+    rates = [0.0] * count
     for i, value in independent_rates.items():
         rates[i] = value
     for i, value in zip(_DEPENDENT, dependent):
@@ -208,25 +252,36 @@ def _with_dependent(independent_rates: dict[int, Any], dependent: tuple) -> tupl
 
 
 def _angle_rates(ops: Ops, partials, u: tuple, spin, mode: Mode) -> tuple:
-    """The six angle rates from the independent rates u (and the drive's spin rate)."""
+    """The six (seven) angle rates from the independent rates u (and the drive's spin rate)."""
     contact, solve = _rate_solver(ops, partials)
-    given = dict(zip(_independent(mode), u))
+    rider = len(partials) > 6
+    given = dict(zip(_independent(mode, rider), u))
     if mode == "driven":
         given[4] = spin
     b = ops.weighted_sum(tuple(given.values()), [contact[i] for i in given])
-    return _with_dependent(given, solve(b))
+    return _with_dependent(given, solve(b), len(partials))
 
 
-def _split(y: State) -> tuple[tuple, tuple]:
-    """(the six angles, the independent rates) of a state (a tuple or a 1-d array)."""
-    return tuple(y[i] for i in range(YAW, FRONT_SPIN + 1)), tuple(y[i] for i in range(LEAN_RATE, len(y)))
+def _split(y: State, rider: bool = False) -> tuple[tuple, tuple]:
+    """(the six angles, the independent rates) of a state (a tuple or a 1-d array); with a
+    leaning rider its lean and lean rate, the state's last two entries, are appended to each."""
+    n = len(y) - (2 if rider else 0)
+    extra = (n,) if rider else ()
+    angles = tuple(y[i] for i in (*range(YAW, FRONT_SPIN + 1), *extra))
+    return angles, tuple(y[i] for i in (*range(LEAN_RATE, n), *(n + 1 for _ in extra)))
+
+
+def _posed(r: Rig) -> tuple[int, ...]:
+    """The angles that place the bodies (the wheels' spins do not): yaw, lean, steer, pitch[, rider lean]."""
+    return (0, 1, 2, 3) if r.upper is None else (0, 1, 2, 3, RIDER_LEAN)
 
 
 def _motion(ops: Ops, r: Rig, angles: tuple, u: tuple, spin, mode: Mode):
     pose = _pose(ops, r, *angles[:4])
-    partials = _partial_velocities(ops, pose)
+    upper = None if r.upper is None else _upper_pose(ops, r.upper, pose, angles[RIDER_LEAN])
+    partials = _partial_velocities(ops, pose, upper)
     rates = _angle_rates(ops, partials, u, spin, mode)
-    return _combine(ops, partials, rates), (rates, pose, partials)
+    return _combine(ops, partials, rates), (rates, pose, partials, upper)
 
 
 def _contact_rates(r: Rig, yaw, angle_rates) -> tuple:
@@ -241,8 +296,10 @@ def _stack(scalars: tuple) -> Array:
 
 
 def _rates(ops: Ops, r: Rig, y: State, spin, mode: Mode) -> Array:
-    angles, u = _split(y)
-    angle_rates = _angle_rates(ops, _partial_velocities(ops, _pose(ops, r, *angles[:4])), u, spin, mode)
+    angles, u = _split(y, r.upper is not None)
+    pose = _pose(ops, r, *angles[:4])
+    upper = None if r.upper is None else _upper_pose(ops, r.upper, pose, angles[RIDER_LEAN])
+    angle_rates = _angle_rates(ops, _partial_velocities(ops, pose, upper), u, spin, mode)
     return _stack(_contact_rates(r, angles[0], angle_rates) + angle_rates)
 
 
@@ -250,30 +307,45 @@ def _accelerations(ops: Ops, r: Rig, angles, u, spin, mode):
     """(motion, (mass-centre accelerations, angular accelerations)) at u' = 0: the
     derivative of the body velocities along the angle rates."""
     motion = _motion(ops, r, angles, u, spin, mode)
-    tangent = tuple(jnp.asarray(rate, jnp.float64) for rate in motion[1][0][:4])
-    velocities = lambda pose_angles: _motion(ops, r, pose_angles + angles[4:], u, spin, mode)[0]  # noqa: E731
-    _, accelerations = jax.jvp(velocities, (angles[:4],), (tangent,))
+    posed = _posed(r)
+    tangent = tuple(jnp.asarray(motion[1][0][i], jnp.float64) for i in posed)
+
+    def velocities(pose_angles: tuple) -> Any:
+        moved = dict(enumerate(angles)) | dict(zip(posed, pose_angles))
+        return _motion(ops, r, tuple(moved[i] for i in range(len(angles))), u, spin, mode)[0]
+
+    _, accelerations = jax.jvp(velocities, (tuple(angles[i] for i in posed),), (tangent,))
     return motion, accelerations
 
 
 def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
-    """(the six angle rates, the reduced mass matrix (rows of scalars), the generalized
-    forces without the applied torques) of Kane's equations at the state y."""
-    angles, u = _split(y)
-    ((_, omega), (angle_rates, pose, partials)), (acc, alpha) = _accelerations(ops, r, angles, u, spin, mode)
+    """(the six (seven) angle rates, the reduced mass matrix (rows of scalars), the
+    generalized forces without the applied torques, with a leaning rider's passive lean
+    torque) of Kane's equations at the state y."""
+    rider = r.upper is not None
+    angles, u = _split(y, rider)
+    ((_, omega), (angle_rates, pose, partials, upper)), (acc, alpha) = _accelerations(ops, r, angles, u, spin, mode)
     contact, solve = _rate_solver(ops, partials)
     # null-space columns: body velocities per unit independent rate (drive excluded)
-    columns = [_combine(ops, partials, _with_dependent({k: 1.0}, solve(contact[k]))) for k in _independent(mode)]
+    columns = [
+        _combine(ops, partials, _with_dependent({k: 1.0}, solve(contact[k]), len(partials)))
+        for k in _independent(mode, rider)
+    ]
     rotations = ops.collect(
         (
             ops.matmul(pose.rear_frame, ops.rot_y(angles[4])),
             pose.rear_frame,
             pose.front_frame,
             ops.matmul(pose.front_frame, ops.rot_y(angles[5])),
+            *(() if upper is None else (upper.attitude,)),
         )
     )
-    inertia = ops.each(ops.congruence, rotations, ops.mats(r.inertia))
-    mass = ops.scalars(r.mass)
+    inertias, masses = r.inertia, r.mass
+    if r.upper is not None:
+        inertias = jnp.concatenate([inertias, r.upper.inertia[None]])
+        masses = jnp.concatenate([masses, jnp.asarray(r.upper.mass, jnp.float64)[None]])
+    inertia = ops.each(ops.congruence, rotations, ops.mats(inertias))
+    mass = ops.scalars(masses)
     gravity = ops.scale(-r.g, ops.EZ)
     force = ops.each(lambda m, a: ops.scale(m, ops.sub(gravity, a)), mass, acc)
     torque = ops.each(
@@ -293,14 +365,23 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     steer_row = (reduced_mass[1][0], reduced_mass[1][1] + r.steer_inertia, *reduced_mass[1][2:])
     reduced_mass = (reduced_mass[0], steer_row, *reduced_mass[2:])
     generalized = tuple(power(ck, force, torque) for ck in columns)
+    if r.upper is not None:  # the passive lean torque, on the upper body and reversed on the rear frame
+        passive = -r.upper.stiffness * angles[RIDER_LEAN] - r.upper.damping * u[-1]
+        generalized = (*generalized[:-1], generalized[-1] + passive)
     return angle_rates, reduced_mass, generalized
 
 
 def _derivative(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
     angle_rates, reduced_mass, generalized = _kane(ops, r, y, spin, mode)
     generalized = (generalized[0] + tau[0], generalized[1] + tau[1], *generalized[2:])
+    if r.upper is not None and len(tau) > 2:  # the rider's lean torque
+        generalized = (*generalized[:-1], generalized[-1] + tau[2])
     u_rates = ops.solve(reduced_mass, generalized)
-    return _stack(_contact_rates(r, y[YAW], angle_rates) + angle_rates + u_rates)
+    if r.upper is None:
+        return _stack(_contact_rates(r, y[YAW], angle_rates) + angle_rates + u_rates)
+    # the state's order: the Whipple state's rates, then the rider's lean rate and acceleration
+    whipple = _contact_rates(r, y[YAW], angle_rates) + angle_rates[:RIDER_LEAN] + u_rates[:-1]
+    return _stack(whipple + (angle_rates[RIDER_LEAN], u_rates[-1]))
 
 
 # --------------------------------------------------------------------------- the two forms
@@ -352,14 +433,16 @@ def _solve_pitch_jvp(iterations, primals, tangents):
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(3,))
 def rates(r: Rig, y: State, spin, mode: Mode) -> Array:
-    """(x', y', yaw', lean', steer', pitch', rear_spin', front_spin') at the state y."""
+    """(x', y', yaw', lean', steer', pitch', rear_spin', front_spin'[, rider lean']) at the state y."""
     return _rates(tuple_ops, r, y, spin, mode)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(4,))
 def derivative(r: Rig, y: State, spin, tau: tuple, mode: Mode) -> Array:
     """y' of the equations of motion; `tau` the roll and steer torques [N m] (generalized
-    forces of the lean and steer rates), `spin` the driven rear-wheel spin rate [rad/s]."""
+    forces of the lean and steer rates), and with a leaning rider optionally the lean torque
+    [N m] (on the upper body, reversed on the rear frame); `spin` the driven rear-wheel spin
+    rate [rad/s]."""
     return _derivative(tuple_ops, r, y, spin, tau, mode)
 
 
@@ -371,33 +454,50 @@ _derivative_arrays = functools.partial(_derivative, array_ops)
 
 def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, Array]:
     """(M (n, n) [kg m^2], f (n,) [N m]) of Kane's equations `M u' = f + tau` in the n = 2
-    (driven) or 3 (coasting) independent rates u at the state y, with `tau` the generalized
-    forces of the lean and steer rates (the roll and steer torques, zero for the spin):
-    `derivative`'s last n entries are `M^-1 (f + tau)`. The array form (it compiles fast
+    (driven) or 3 (coasting) independent rates u at the state y, one more with a leaning
+    rider (its lean rate, last; f holds its passive torque), with `tau` the generalized
+    forces of the lean and steer rates (the roll and steer torques, zero for the spin, the
+    lean torque): `derivative`'s accelerations are `M^-1 (f + tau)`. The array form (it compiles fast
     under any differentiation; `derivative` is the faster primal)."""
     _, reduced_mass, generalized = _kane(array_ops, r, y, spin, mode)
     return jnp.stack([_stack(row) for row in reduced_mass]), _stack(generalized)
+
+
+def _zxy_angles(m: Any, yaw) -> tuple[Any, Any, Any]:
+    """The Z-X-Y angles of the rotation `Rz(yaw) m` (m relative to the yawed axes; regular at any heading)."""
+    # sqrt, not jnp.hypot: jit(vmap) of hypot's derivative in this fusion gave wrong values (XLA CPU)
+    return (
+        jnp.arctan2(-m[0][1], m[1][1]) + yaw,
+        jnp.arctan2(m[2][1], jnp.sqrt(m[0][1] ** 2 + m[1][1] ** 2)),
+        jnp.arctan2(-m[2][0], m[2][2]),
+    )
+
+
+def placement(r: Rig, y: Array) -> Array:
+    """What `coordinates` takes from a state (an array): (x, y, yaw, lean, steer, pitch,
+    rear_spin, front_spin[, rider lean])."""
+    return y[:8] if r.upper is None else jnp.concatenate([y[:8], y[y.shape[0] - 2 :][:1]])
 
 
 def coordinates(r: Rig, p: Array) -> Array:
     """The 24 coordinates q of `bicycle` from `p = (x, y, yaw, lean, steer, pitch,
     rear_spin, front_spin)`: every holonomic constraint holds but the front contact height
     (`front_height`), which the pitch must make zero. The front frame's Z-X-Y angles are
-    those of its rotation relative to the yawed axes, plus the yaw (regular at any heading)."""
+    those of its rotation relative to the yawed axes, plus the yaw (regular at any heading).
+    With a leaning rider, p has its lean ninth and q 30 entries (the upper body's last)."""
     x, y, yaw, lean, steer, pitch, rear_spin, front_spin = (p[i] for i in range(8))
     pose = _pose(tuple_ops, r, 0.0, lean, steer, pitch)  # at zero yaw, then turned by the yaw
     yawed = tuple_ops.rot_z(yaw)
-    m = pose.front_frame
-    # sqrt, not jnp.hypot: jit(vmap) of hypot's derivative in this fusion gave wrong values (XLA CPU)
-    front = (jnp.arctan2(-m[0][1], m[1][1]) + yaw, jnp.arctan2(m[2][1], jnp.sqrt(m[0][1] ** 2 + m[1][1] ** 2)))
-    front_pitch = jnp.arctan2(-m[2][0], m[2][2])
+    front = _zxy_angles(pose.front_frame, yaw)
     angles = (
         (yaw, lean, pitch + rear_spin),
         (yaw, lean, pitch),
-        (*front, front_pitch),
-        (*front, front_pitch + front_spin),
+        front,
+        (*front[:2], front[2] + front_spin),
     )
-    blocks = [
-        tuple_ops.add((x, y, 0.0), tuple_ops.matvec(yawed, centre)) + a for centre, a in zip(pose.centres, angles)
-    ]
+    centres = pose.centres
+    if r.upper is not None:
+        upper = _upper_pose(tuple_ops, r.upper, pose, p[8])
+        centres, angles = (*centres, upper.centre), (*angles, _zxy_angles(upper.attitude, yaw))
+    blocks = [tuple_ops.add((x, y, 0.0), tuple_ops.matvec(yawed, centre)) + a for centre, a in zip(centres, angles)]
     return jnp.stack(jnp.broadcast_arrays(*(c for block in blocks for c in block)))

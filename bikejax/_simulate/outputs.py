@@ -29,10 +29,10 @@ _EZ = np.array([0.0, 0.0, 1.0])
 
 
 def coordinates(r: reduced.Rig, y: Array, spin_rate: Array, mode: Mode) -> tuple[Array, Array]:
-    """(q, q') (24 + 24) of a state y (an array), consistent with every constraint but the
+    """(q, q') (24 + 24, 30 + 30 with a leaning rider) of a state y (an array), consistent with every constraint but the
     front contact height, which the pitch of y satisfies."""
     pdot = reduced.rates(r, tuple(y[i] for i in range(y.shape[0])), spin_rate, mode)
-    return jax.jvp(lambda p: reduced.coordinates(r, p), (y[:8],), (pdot,))
+    return jax.jvp(lambda p: reduced.coordinates(r, p), (reduced.placement(r, y),), (pdot,))
 
 
 def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Array) -> dict[str, Array]:
