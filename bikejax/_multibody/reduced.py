@@ -220,7 +220,7 @@ def _partial_velocities(ops: Ops, pose: _Pose, upper: _UpperPose | None = None) 
         turn(pose.steer_axis, pose.head, flags((0, 0, 1, 1), 0, 1)),  # steer
         turn(pose.rear_axle, ops.ZERO, everything),  # pitch
         rear_spin,
-        turn(pose.front_axle, pose.centres[3], flags((0, 0, 0, 1), 0, 1)),  # front spin: the front wheel about its centre
+        turn(pose.front_axle, pose.centres[3], flags((0, 0, 0, 1), 0, 1)),  # front spin: the wheel about its centre
     )
     if upper is None:
         return partials
@@ -381,7 +381,7 @@ def _derivative(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
         return _stack(_contact_rates(r, y[YAW], angle_rates) + angle_rates + u_rates)
     # the state's order: the Whipple state's rates, then the rider's lean rate and acceleration
     whipple = _contact_rates(r, y[YAW], angle_rates) + angle_rates[:RIDER_LEAN] + u_rates[:-1]
-    return _stack(whipple + (angle_rates[RIDER_LEAN], u_rates[-1]))
+    return _stack((*whipple, angle_rates[RIDER_LEAN], u_rates[-1]))
 
 
 # --------------------------------------------------------------------------- the two forms
