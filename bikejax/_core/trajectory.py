@@ -29,6 +29,8 @@ class Trajectory(NamedTuple):
     `qdot`, `front_contact`, `constraint_residual` and `energy` are None. A run that
     stopped early repeats its final state (and time) in the later samples.
     `controller_state` (n, nz) the states of a controller in the loop (None without one).
+    `lean` [rad], `lean_rate` [rad/s] a leaning rider's upper body relative to the rear frame,
+    positive to the right (None without one).
     """
 
     t: Array
@@ -50,6 +52,8 @@ class Trajectory(NamedTuple):
     steps: Array
     rejected: Array
     controller_state: Array | None = None
+    lean: Array | None = None
+    lean_rate: Array | None = None
 
     @property
     def result(self) -> RESULTS:

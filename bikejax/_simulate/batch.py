@@ -35,7 +35,10 @@ __all__ = ["simulate_batch"]
 
 CALLER = "simulate_batch"
 # keyword arguments of `simulate` that may vary within a batch (traced, one value per run)
-BATCHED = ("roll", "steer", "roll_rate", "steer_rate", "fall_angle", "roll_torque", "steer_torque")
+BATCHED = (
+    "roll", "steer", "roll_rate", "steer_rate", "fall_angle", "roll_torque", "steer_torque", "lean", "lean_rate",
+    "lean_torque",
+)  # fmt: skip
 
 # the rule each number must meet, as `simulate` checks it (the solvers check theirs at construction)
 _RULES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {

@@ -2,10 +2,12 @@
 projection after a step, and the initial state.
 
 The state is an array `y = (x, y, yaw, lean, steer, pitch, rear_spin, front_spin,
-lean_rate, steer_rate[, rear_spin_rate])` (`reduced`'s partitioned coordinates).
+lean_rate, steer_rate[, rear_spin_rate][, rider_lean, rider_lean_rate])` (`reduced`'s
+partitioned coordinates; the rider's lean with a leaning rider, `reduced.Upper`).
 Torques (`bikejax/_core/torques.py`): `roll_torque` acts between the ground and the rear frame about the roll (lean)
 coordinate, `steer_torque` between the rear and front frames about the steer axis
-(Meijaard's T_phi, T_delta).
+(Meijaard's T_phi, T_delta), `lean_torque` between the rear frame and the rider's upper body
+about the lean axis (T_theta, positive leaning the upper body to the right).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from .._multibody import reduced as reduced
 from .._multibody.composed import SteerTerms
 from .._multibody.pitch import upright_pitch
 
-__all__ = ["Drive", "control_state", "initial_state", "observed", "project", "vector_field"]
+__all__ = ["Drive", "control_state", "initial_state", "observed", "project", "state_size", "vector_field"]
 
 
 NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
@@ -40,11 +42,23 @@ class Drive(NamedTuple):
     steer_torque: Any
     controller: Any = None  # a bound controller (`bikejax/_control/controllers.py`): its states follow the bicycle's
     arms: SteerTerms | None = None  # the parts' steer stiffness and damping (`_multibody/composed.py`)
+    lean_torque: Any = "constant"  # the rider's lean torque: "constant" (`lean_value`) or f(t, x)
+    lean_value: Array | float = 0.0  # [N m]
 
 
-def observed(y: Array) -> Array:
-    """`x = (roll, steer, roll_rate, steer_rate)`: what torque functions see."""
-    return jnp.stack([y[reduced.LEAN], y[reduced.STEER], y[reduced.LEAN_RATE], y[reduced.STEER_RATE]])
+def state_size(drive: Drive) -> int:
+    """The bicycle's state's length (`reduced.state_size`; the controller's states follow)."""
+    return reduced.state_size(drive.mode, drive.rig.upper is not None)
+
+
+def observed(y: Array, rider: bool = False) -> Array:
+    """`x = (roll, steer, roll_rate, steer_rate)`, with a leaning rider (`rider`: the
+    bicycle's state y ends in its lean and lean rate) `(..., lean, lean_rate)`: what torque
+    functions see."""
+    x = [y[reduced.LEAN], y[reduced.STEER], y[reduced.LEAN_RATE], y[reduced.STEER_RATE]]
+    if rider:
+        x += [y[y.shape[0] - 2], y[y.shape[0] - 1]]
+    return jnp.stack(x)
 
 
 def control_state(drive: Drive, y: Array) -> Array:
@@ -58,10 +72,11 @@ def control_state(drive: Drive, y: Array) -> Array:
 def vector_field(drive: Drive) -> Callable[[Array, Array], Array]:
     """f(t, y) = y' (an array) of the equations of motion (`reduced.derivative`), with a
     controller's state rates after the bicycle's and its torques added to the others."""
-    n = reduced.state_size(drive.mode)
+    n = state_size(drive)
+    rider = drive.rig.upper is not None
 
     def rhs(t: Array, y: Array) -> Array:
-        x = observed(y)
+        x = observed(y[:n] if rider else y, rider)
         roll = torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x)
         steer = torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x)
         if drive.arms is not None:
@@ -72,8 +87,11 @@ def vector_field(drive: Drive) -> Callable[[Array, Array], Array]:
             roll_c, steer_c = drive.controller.torques(t, state, z)
             roll, steer = roll + roll_c, steer + steer_c
             rates = jnp.asarray(drive.controller.rates(t, state, z), jnp.float64).reshape(z.shape)
+        tau = (roll, steer)
+        if rider:
+            tau = (*tau, torque_value("lean_torque", drive.lean_torque, jnp.asarray(drive.lean_value), t, x))
         q = tuple(y[i] for i in range(n))
-        return jnp.concatenate([reduced.derivative(drive.rig, q, drive.spin_rate, (roll, steer), drive.mode), rates])
+        return jnp.concatenate([reduced.derivative(drive.rig, q, drive.spin_rate, tau, drive.mode), rates])
 
     return rhs
 
@@ -89,10 +107,15 @@ def project(drive: Drive, t: Array, y: Array) -> tuple[Array, Array]:
     return y, gap
 
 
-def initial_state(r: reduced.Rig, roll, steer, roll_rate, steer_rate, spin_rate, mode: Mode) -> Array:
+def initial_state(
+    r: reduced.Rig, roll, steer, roll_rate, steer_rate, spin_rate, mode: Mode, lean=0.0, lean_rate=0.0
+) -> Array:
     """The state at t = 0: positions, yaw and wheel angles zero, the pitch solved from
-    upright (`_multibody.pitch.upright_pitch`)."""
+    upright (`_multibody.pitch.upright_pitch`); a leaning rider's `lean` [rad] and
+    `lean_rate` [rad/s] last (ignored without one)."""
     zero = jnp.zeros((), jnp.float64)
     pitch, _ = upright_pitch(r, roll, steer)
     rates = (roll_rate, steer_rate, spin_rate)[: reduced.state_size(mode) - 8]
-    return jnp.stack(jnp.broadcast_arrays(zero, zero, zero, roll, steer, pitch, zero, zero, *rates)).astype(jnp.float64)
+    rider = (lean, lean_rate) if r.upper is not None else ()
+    values = (zero, zero, zero, roll, steer, pitch, zero, zero, *rates, *rider)
+    return jnp.stack(jnp.broadcast_arrays(*values)).astype(jnp.float64)

@@ -41,7 +41,7 @@ from .._core.torques import Torque, torque_spec
 from .._core.trajectory import Trajectory
 from .._multibody import bicycle as bicycle
 from .._multibody import reduced as reduced
-from .._multibody.composed import composed_rig, nonlinear_base, steer_terms
+from .._multibody.composed import composed_rig, leaning_rider, nonlinear_base, steer_terms
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle, base_of, parts_of
 from .._parameters.multibody import Multibody
@@ -50,7 +50,7 @@ from .arguments import check_turn, from_turn, raise_on_failure, save_times
 from .controller import PIController
 from .deprecated import solver_from_keywords
 from .events import Event, event_functions
-from .field import Drive, initial_state
+from .field import Drive, initial_state, state_size
 from .fixed import integrate_fixed
 from .outputs import trajectory
 from .solvers import DOP853, RK4, AdaptiveSolver, Solver
@@ -64,6 +64,7 @@ class _Static(NamedTuple):
     mode: Mode
     roll_torque: Any  # "constant" or f(t, x)
     steer_torque: Any
+    lean_torque: Any  # "constant" or f(t, x); a leaning rider's
     events: tuple[Event, ...]
     diagnostics: bool
     n_save: int = 0  # fixed steps only
@@ -71,40 +72,45 @@ class _Static(NamedTuple):
     unroll: int = 1
 
 
-def _setup(model, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static: _Static):
+def _setup(model, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, lean, static: _Static):
     """The run's data, derived from the bicycle (a `Multibody`, or a `Bicycle` on one, its
-    controller apart) once: the rig with the parts' steer inertia, the drive (the parts'
-    steer terms, the controller bound to the run's speed), the initial state (the
-    controller's after the bicycle's), and (with the diagnostics) the bodies."""
+    controller apart) once: the rig with the parts' steer inertia and a leaning rider's
+    upper body, the drive (the parts' steer terms, the controller bound to the run's
+    speed), the initial state (a leaning rider's lean last, then the controller's), and
+    (with the diagnostics) the bodies. A leaning rider's initial (lean, lean rate) are
+    `lean` (else ()) and its lean torque the last of `torques`."""
     mb: Multibody = base_of(model)  # type: ignore[assignment]  # simulate gives its base as a Multibody
     r = composed_rig(model)
     speed = spin_rate * mb.R_r
     law = None if law is None else law.bind(mb, speed)
+    rider = leaning_rider(model)
     drive = Drive(r, spin_rate, torques, static.mode, static.roll_torque, static.steer_torque, law, steer_terms(model))
-    y0 = initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, static.mode)
+    if rider is not None:
+        drive = drive._replace(torques=torques[:2], lean_torque=static.lean_torque, lean_value=torques[2])
+    y0 = initial_state(r, roll, steer, roll_rate, steer_rate, spin_rate, static.mode, *lean)
     if law is not None:
         y0 = jnp.concatenate([y0, jnp.asarray(law.init(mb, speed), jnp.float64).reshape(-1)])
-    parts = bicycle.parts(mb) if static.diagnostics else None
+    parts = bicycle.parts(mb if rider is None else Bicycle(mb, rider=rider)) if static.diagnostics else None
     return drive, y0, parts
 
 
 def _bicycle_conditions(conditions: Callable[[Any, Any], Any], mode: Mode) -> Callable[[Any, Any], Any]:
-    n = reduced.state_size(mode)
+    n = reduced.state_size(mode)  # the Whipple bicycle's state: a leaning rider's and a controller's follow
     return lambda t, y: conditions(t, y[:n])
 
 
 def _output(parts, drive: Drive, run: Any, static: _Static) -> Trajectory:
     """The trajectory, the bicycle's state and the controller's apart."""
-    n = reduced.state_size(static.mode)
+    n = state_size(drive)
     out = trajectory(parts, drive.rig.g, drive, run._replace(y=run.y[:, :n]), len(static.events))
     return out if drive.controller is None else out._replace(controller_state=run.y[:, n:])
 
 
 def _adaptive_run(
-    mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, t_final, solver: AdaptiveSolver, fall_angle,
-    save_t, static: _Static,
+    mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, lean, t_final, solver: AdaptiveSolver,
+    fall_angle, save_t, static: _Static,
 ):  # fmt: skip
-    drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static)
+    drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, lean, static)
     conditions = _bicycle_conditions(event_functions(fall_angle, static.events, spin_rate), static.mode)
     controller = PIController(solver.rtol, solver.atol)
     run = integrate_adaptive(
@@ -113,8 +119,8 @@ def _adaptive_run(
     return _output(parts, drive, run, static)
 
 
-def _fixed_run(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, dt, fall_angle, static: _Static):
-    drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static)
+def _fixed_run(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, lean, dt, fall_angle, static: _Static):
+    drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, lean, static)
     conditions = _bicycle_conditions(event_functions(fall_angle, static.events, spin_rate), static.mode)
     run = integrate_fixed(drive, y0, dt, static.n_save, static.save_every, conditions, static.unroll)
     return _output(parts, drive, run, static)
@@ -154,6 +160,11 @@ def _scalar_leaves(caller: str, solver: Solver) -> None:
             )
 
 
+def _zero(value: Any) -> bool:
+    """Whether a concrete argument is the number 0 (a traced one is taken as given)."""
+    return not is_traced(value) and np.ndim(value) == 0 and float(value) == 0.0
+
+
 def controller_of(caller: str, model: Any) -> Any:
     """The controller of a composed bicycle (None without one); the other parts are
     `nonlinear_base`'s to check."""
@@ -175,6 +186,9 @@ def simulate(
     mode: Mode = "driven",
     roll_torque: Torque = None,
     steer_torque: Torque = None,
+    lean: ArrayLike = 0.0,
+    lean_rate: ArrayLike = 0.0,
+    lean_torque: Torque = None,
     turn: Any = None,
     solver: Solver | None = None,
     saveat: int | ArrayLike | None = None,
@@ -190,8 +204,8 @@ def simulate(
     **Arguments:**
 
     - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
-    - `mb`: a `Multibody` (or a `Benchmark`, converted by `to_multibody`), or a `Bicycle`
-      on one with parts that act on the nonlinear model: `PassiveArms` (their torque
+      on one with parts that act on the nonlinear model: a `LeaningRider` (its upper body
+      a fifth body on its lean joint, `docs/rider.md`), `PassiveArms` (their torque
       `-k steer - c steer_rate` added to `steer_torque`, their inertia to the steer's) and
       a controller (`bikejax.control`: the closed loop, the controller's states integrated
       with the bicycle's under the same error control, its torques added to `roll_torque`
@@ -206,7 +220,12 @@ def simulate(
       constraint holds.
     - `mode`: "driven" (rear-wheel spin relative to the frame constant) or "coast".
     - `roll_torque`, `steer_torque` [N m]: None, a number, or `f(t, x)` of time and
-      `x = (roll, steer, roll_rate, steer_rate)` returning a real scalar.
+      `x = (roll, steer, roll_rate, steer_rate)` (with a leaning rider `(..., lean,
+      lean_rate)`) returning a real scalar.
+    - `lean`, `lean_rate`, `lean_torque` (a leaning rider only): the upper body's initial
+      lean [rad] and lean rate [rad/s] relative to the rear frame (positive to the right),
+      and the rider's lean torque [N m] on the upper body (reversed on the rear frame), as
+      the other torques; `Trajectory.lean` and `lean_rate` hold the lean.
     - `turn`: start exactly in a steady turn of this bicycle: any object with `.roll`,
       `.steer` [rad], `.spin_rate` [rad/s] and `.steer_torque` [N m] (e.g. a
       `steady_turn`). The pitch follows by projection and the steer torque is held; pass
@@ -282,6 +301,13 @@ def simulate(
     roll_spec, roll_value = torque_spec(caller, "roll_torque", roll_torque)
     steer_spec, steer_value = torque_spec(caller, "steer_torque", steer_torque)
     torques = jnp.stack([roll_value, steer_value])
+    lean_spec, lean_start = "constant", ()
+    if leaning_rider(model) is not None:
+        lean_spec, lean_value = torque_spec(caller, "lean_torque", lean_torque)
+        torques = jnp.stack([roll_value, steer_value, lean_value])
+        lean_start = (real_scalar(caller, "lean", lean), real_scalar(caller, "lean_rate", lean_rate))
+    elif lean_torque is not None or not _zero(lean) or not _zero(lean_rate):
+        raise ValueError(f"{caller}: lean, lean_rate and lean_torque need a Bicycle with a LeaningRider (rider=)")
     events = tuple(events)
     for i, event in enumerate(events):
         if not isinstance(event, Event):
@@ -289,8 +315,11 @@ def simulate(
     diagnostics = isinstance(solver, RK4) if diagnostics is None else diagnostics
     if not isinstance(diagnostics, bool):
         raise ValueError(f"{caller}: diagnostics must be None, True or False, got {diagnostics!r}")
-    common = dict(mode=mode, roll_torque=roll_spec, steer_torque=steer_spec, events=events, diagnostics=diagnostics)
-    args = (model, *values.values(), spin_rate, torques, law)
+    common = dict(
+        mode=mode, roll_torque=roll_spec, steer_torque=steer_spec, lean_torque=lean_spec, events=events,
+        diagnostics=diagnostics,
+    )  # fmt: skip
+    args = (model, *values.values(), spin_rate, torques, law, lean_start)
     if isinstance(solver, RK4):
         if saveat is not None:
             raise ValueError(f"{caller}: saveat is for the adaptive solvers; RK4 saves every save_every-th step")

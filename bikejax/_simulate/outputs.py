@@ -51,6 +51,8 @@ def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Ar
         roll=y[reduced.LEAN], steer=y[reduced.STEER], roll_rate=y[reduced.LEAN_RATE],
         steer_rate=y[reduced.STEER_RATE], speed=rolling, heading=-yaw, rear_contact=y[:2],
     )  # fmt: skip
+    if r.upper is not None:  # the rider's lean and its rate end the state
+        out |= dict(lean=y[y.shape[0] - 2], lean_rate=y[y.shape[0] - 1])
     if parts is not None:
         q, qdot = coordinates(r, y, spin_rate, mode)
         front_wheel = bicycle.body(parts, 3)
@@ -78,7 +80,7 @@ def trajectory(parts: bicycle.Parts | None, g: Array, drive: Drive, run: Run, us
     samples = jax.lax.map(
         lambda ty: _sample(g, parts, drive, ty[1], ty[0]), (run.t, run.y), batch_size=min(n, DIAGNOSTICS_CHUNK)
     )
-    none = dict.fromkeys(("q", "qdot", "front_contact", "constraint_residual", "energy"))
+    none = dict.fromkeys(("q", "qdot", "front_contact", "constraint_residual", "energy", "lean", "lean_rate"))
     event_index = jnp.where(run.status == RESULTS.event, run.event_index - 1, -1) if user_events else -1
     return Trajectory(
         t=run.t, **(none | samples), status=run.status, event_time=run.event_time,
