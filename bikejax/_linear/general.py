@@ -31,6 +31,7 @@ __all__ = [
     "composed_characteristic_polynomial",
     "composed_eigenvalues",
     "composed_mode_labels",
+    "eigenvalues_by_mode",
     "hurwitz_crossings",
     "stable_range",
 ]
@@ -228,15 +229,25 @@ def composed_eigenvalues(
         if N == 4:
             return quartic_roots(_charpoly(A))
         values, vectors = jnp.linalg.eig(A)
-        base = jnp.array([0, 1, n_coordinates, n_coordinates + 1])
-        share = jnp.sum(jnp.abs(vectors[base, :]) ** 2, axis=0) / jnp.sum(jnp.abs(vectors) ** 2, axis=0)
-        order = jnp.argsort(-share)
-        bicycle, others = values[order[:4]], values[order[4:]]
-        quartic = jnp.real(jnp.poly(bicycle))
-        others = others[jnp.argsort(-others.real)]
-        return jnp.concatenate([quartic_roots(quartic), others])
+        return eigenvalues_by_mode(values, vectors, (0, 1, n_coordinates, n_coordinates + 1), quartic_roots)
 
     return broadcast_vmap(lambda b: jax.vmap(lambda v: at(b, v))(speeds), bike)
+
+
+def eigenvalues_by_mode(
+    values: Array, vectors: Array, bicycle_rows: tuple[int, ...], quartic_roots: Callable[[Array], Array]
+) -> Array:
+    """Eigenvalues (N > 4) with their eigenvectors (columns) in the columns of
+    `composed_eigenvalues`: the four whose eigenvectors lie most in the state's
+    `bicycle_rows` (roll, steer and their rates) ordered by the bicycle's closed form on
+    their quartic (`quartic_roots`), the others after them by decreasing real part."""
+    rows = jnp.array(bicycle_rows)
+    share = jnp.sum(jnp.abs(vectors[rows, :]) ** 2, axis=0) / jnp.sum(jnp.abs(vectors) ** 2, axis=0)
+    order = jnp.argsort(-share)
+    bicycle, others = values[order[:4]], values[order[4:]]
+    quartic = jnp.real(jnp.poly(bicycle))
+    others = others[jnp.argsort(-others.real)]
+    return jnp.concatenate([quartic_roots(quartic), others])
 
 
 # --- where the stable range closes ---------------------------------------------------------

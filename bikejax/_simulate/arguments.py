@@ -64,12 +64,14 @@ def save_times(caller: str, saveat: Any, t_final: Array) -> Array:
 
 
 @functools.partial(jax.jit, static_argnames=("mode",))
-def _turn_residual(r: reduced.Rig, roll: Array, steer: Array, spin_rate: Array, steer_torque: Array, arms, mode: Mode):
-    """The roll and steer (and coasting, rear spin) accelerations at a turn's state with its
-    torque (and the parts' `arms` steer terms, or None), relative to g / R_r + spin_rate^2
-    (a steady turn: 0)."""
+def _turn_residual(
+    r: reduced.Rig, roll: Array, steer: Array, spin_rate: Array, steer_torque: Array, arms, lean, mode: Mode
+):
+    """The roll and steer (and coasting, rear spin; a leaning rider's lean) accelerations at
+    a turn's state with its torque (and the parts' `arms` steer terms, or None; `lean` a
+    leaning rider's), relative to g / R_r + spin_rate^2 (a steady turn: 0)."""
     zero = jnp.zeros((), jnp.float64)
-    y = initial_state(r, roll, steer, zero, zero, spin_rate, mode)
+    y = initial_state(r, roll, steer, zero, zero, spin_rate, mode, lean, zero)
     tau = (zero, jnp.asarray(steer_torque, jnp.float64) + (0.0 if arms is None else arms.torque(steer, zero)))
     derivative = reduced.derivative(r, tuple(y[i] for i in range(y.shape[0])), spin_rate, tau, mode)
     scale = r.g / r.radii[0] + spin_rate**2
@@ -85,7 +87,8 @@ def from_turn(caller: str, turn: Any, given: dict[str, Any]) -> dict[str, Any]:
     clashes = [name for name, value in given.items() if value is not None]
     if clashes:
         raise ValueError(f"{caller}: turn= sets speed, roll, steer, steer torque: leave out {', '.join(clashes)}")
-    return dict(roll=turn.roll, steer=turn.steer, spin_rate=turn.spin_rate, steer_torque=turn.steer_torque)
+    start = dict(roll=turn.roll, steer=turn.steer, spin_rate=turn.spin_rate, steer_torque=turn.steer_torque)
+    return start | {"lean": getattr(turn, "lean", None)}  # a leaning rider's (a `SteadyTurn` of one)
 
 
 def check_turn(caller: str, r: reduced.Rig, start: dict[str, Any], mode: Mode, arms: Any = None) -> None:
@@ -94,7 +97,8 @@ def check_turn(caller: str, r: reduced.Rig, start: dict[str, Any], mode: Mode, a
     values = (start["roll"], start["steer"], start["spin_rate"], start["steer_torque"])
     if is_traced((r, values)) or any(np.ndim(v) for v in values):
         return
-    residual = float(_turn_residual(r, *(jnp.asarray(v, jnp.float64) for v in values), arms, mode=mode))
+    lean = jnp.asarray(0.0 if start.get("lean") is None else start["lean"], jnp.float64)
+    residual = float(_turn_residual(r, *(jnp.asarray(v, jnp.float64) for v in values), arms, lean, mode=mode))
     if not residual <= TURN_TOL:
         raise ValueError(
             f"{caller}: turn must balance the bicycle given (a steady turn of this bicycle and mode {mode!r}): "

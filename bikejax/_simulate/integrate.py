@@ -282,6 +282,10 @@ def simulate(
     if turn is not None:
         start = from_turn(caller, turn, dict(speed=speed, roll=roll, steer=steer, steer_torque=steer_torque))
         roll, steer, steer_torque = start["roll"], start["steer"], start["steer_torque"]
+        if start["lean"] is not None and leaning_rider(model) is not None:
+            if not _zero(lean):
+                raise ValueError(f"{caller}: turn= sets the rider's lean: leave out lean")
+            lean = start["lean"]
     elif speed is None:
         raise ValueError(f"{caller}: speed must be a number [m/s] (None only with turn=)")
     values = dict(

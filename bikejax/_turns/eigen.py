@@ -29,10 +29,12 @@ import jax.numpy as jnp
 from jaxtyping import Array, Complex
 
 from .._core.checks import Mode, check_mode, is_traced, real_array
+from .._linear.general import eigenvalues_by_mode
 from .._linear.stability import quartic_mode_roots
 from .._multibody import reduced as reduced
 from .._multibody.composed import SteerTerms
 from .._parameters.benchmark import Benchmark
+from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody
 from .steady import SteadyTurn, arms_argument, balance, check_broadcast, turn_batch, turn_from_angles
 
@@ -44,13 +46,16 @@ BALANCE_TOLERANCE = 1e-6  # relative residual of the turn's balance (and [rad] o
 
 
 def state_jacobian(
-    r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode, arms: SteerTerms | None = None
+    r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode, arms: SteerTerms | None = None, rider_lean=None
 ) -> Array:
     """J = dz'/dz (4x4 driven, 5x5 coasting) at the steady turn with these angles, pitch
     [rad] (a converged root of the front contact condition), spin rate [rad/s] and steer
     torque [N m] (with `arms`, the parts' steer terms, the rider's: the parts' torque
-    `-k steer - c steer_rate` is added)."""
+    `-k steer - c steer_rate` is added). With a leaning rider at `rider_lean` [rad], z =
+    (roll, steer, lean, roll rate, steer rate, lean rate[, spin rate]): 6x6 or 7x7."""
     zero = jnp.zeros_like(roll)
+    if r.upper is not None:
+        return _rider_jacobian(r, roll, steer, pitch, spin, torque, mode, arms, rider_lean)
 
     def field(z):
         lean, steer_ = z[0], z[1]
@@ -64,6 +69,33 @@ def state_jacobian(
     return jax.jacfwd(field)(z)
 
 
+def _rider_jacobian(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode, arms, rider_lean) -> Array:
+    """`state_jacobian` with a leaning rider (its lean and lean rate the state's last two)."""
+    zero = jnp.zeros_like(roll)
+    n = reduced.state_size(mode, True)
+    rows = (reduced.LEAN, reduced.STEER, n - 2, reduced.LEAN_RATE, reduced.STEER_RATE, n - 1)
+    rows += (reduced.REAR_SPIN_RATE,) if mode == "coast" else ()
+
+    def field(z):
+        turned, _ = reduced.solve_pitch(r, z[0], z[1], pitch, 1)  # the pitch's implicit tangent
+        spins = (z[6],) if mode == "coast" else ()
+        y = (zero, zero, zero, z[0], z[1], turned, zero, zero, z[3], z[4], *spins, z[2], z[5])
+        held = torque if arms is None else torque + arms.torque(z[1], z[4])
+        return reduced.derivative(r, y, spin, (zero, held, zero), mode)[jnp.array(rows)]
+
+    z = jnp.stack([roll, steer, zero + rider_lean, zero, zero, zero, spin][: len(rows)])
+    return jax.jacfwd(field)(z)
+
+
+def _rider_roots(jacobian: Array, mode: Mode) -> Array:
+    """The six eigenvalues of a leaning rider's turn (the coasting family's zero removed: the
+    smallest in modulus), columns as `eigenvalues` of the linear model gives them
+    (`eigenvalues_by_mode`: the bicycle's four by `MODES`, then the rider's)."""
+    values, vectors = jnp.linalg.eig(jacobian)
+    keep = jnp.argsort(jnp.abs(values))[1:] if mode == "coast" else jnp.arange(values.shape[0])
+    return eigenvalues_by_mode(values[keep], vectors[:, keep], (0, 1, 3, 4), quartic_mode_roots)
+
+
 def characteristic(jacobian: Array) -> Array:
     """(1, c1, c2, c3, c4): the monic quartic whose roots are the four eigenvalues (of a
     4x4 J; of a 5x5 coasting J with its zero eigenvalue deflated). Faddeev-LeVerrier."""
@@ -75,25 +107,28 @@ def characteristic(jacobian: Array) -> Array:
     return jnp.stack(coefficients)
 
 
-def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *arms: Array, mode: Mode) -> tuple[Array, Array]:
-    """(the four eigenvalues, whether the turn balances this bicycle): NaN where the turn is
-    not finite or does not balance (`BALANCE_TOLERANCE`: the roll and steer accelerations
-    relative to their terms, and the pitch against the front contact condition). `arms`:
-    the parts' (inertia, stiffness, damping) about the steer axis, or nothing."""
+def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *rest: Array, mode: Mode) -> tuple[Array, Array]:
+    """(the four eigenvalues (six with a leaning rider), whether the turn balances this
+    bicycle): NaN where the turn is not finite or does not balance (`BALANCE_TOLERANCE`: the
+    roll and steer (and lean) accelerations relative to their terms, and the pitch against
+    the front contact condition). `rest`: a leaning rider's lean [rad] first, then the
+    parts' (inertia, stiffness, damping) about the steer axis, or nothing."""
+    rider_lean, arms = (rest[0], rest[1:]) if r.upper is not None else (None, rest)
     terms = SteerTerms(*arms) if arms else None
     if terms is not None:
         r = r._replace(steer_inertia=terms.inertia)
-    ok = jnp.isfinite(roll + steer + pitch + spin + torque)
+    ok = jnp.isfinite(roll + steer + pitch + spin + torque + (0.0 if rider_lean is None else rider_lean))
+    rider_lean = None if rider_lean is None else jnp.where(ok, rider_lean, 0.0)
     safe = [jnp.where(ok, x, value) for x, value in ((roll, 0.1), (steer, 0.1), (pitch, 0.0), (spin, 1.0))]
     torque = jnp.where(ok, torque, 0.0)
-    bal = balance(r, safe[0], safe[1])
+    bal = balance(r, safe[0], safe[1], rider_lean)
     s2 = safe[3] * safe[3]
     applied = torque if terms is None else torque + terms.torque(safe[1], jnp.zeros_like(safe[1]))
     residual = jnp.abs(bal.a0 + s2 * bal.a1 + applied * bal.b)
     scale = jnp.abs(bal.a0) + s2 * jnp.abs(bal.a1) + jnp.abs(applied * bal.b) + 1.0
     balanced = jnp.all(residual <= BALANCE_TOLERANCE * scale) & (jnp.abs(safe[2] - bal.pitch) <= BALANCE_TOLERANCE)
-    jacobian = state_jacobian(r, safe[0], safe[1], safe[2], safe[3], torque, mode, terms)
-    values = quartic_mode_roots(characteristic(jacobian))
+    jacobian = state_jacobian(r, safe[0], safe[1], safe[2], safe[3], torque, mode, terms, rider_lean)
+    values = quartic_mode_roots(characteristic(jacobian)) if r.upper is None else _rider_roots(jacobian, mode)
     return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
 
 
@@ -126,9 +161,11 @@ def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode =
     """
     caller = "turn_eigenvalues"
     mode = check_mode(caller, mode)
-    mb, arms = arms_argument(caller, bike)
-    names = ("roll", "steer", "pitch", "spin_rate", "steer_torque")
-    if not all(hasattr(turn, name) for name in names):
+    mb, arms = arms_argument(caller, bike, rider=True)
+    names: tuple[str, ...] = ("roll", "steer", "pitch", "spin_rate", "steer_torque")
+    if isinstance(mb, Bicycle):  # a leaning rider: the turn's lean too
+        names += ("lean",)
+    if not all(getattr(turn, name, None) is not None for name in names):
         raise TypeError(f"{caller}: turn must be a SteadyTurn, got {type(turn).__name__}")
     fields = {name: real_array(caller, f"turn.{name}", getattr(turn, name), check_values=False) for name in names}
     check_broadcast(caller, mb, **fields)

@@ -46,16 +46,18 @@ from .._core.batching import broadcast_vmap, map_chunks, tree_batch_shape
 from .._core.checks import is_traced, real_array, real_scalar
 from .._core.precision import as_float64
 from .._multibody import reduced as reduced
-from .._multibody.composed import nonlinear_base, steer_terms
+from .._multibody.composed import composed_rig, nonlinear_base, steer_terms
 from .._multibody.pitch import upright_pitch
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle
+from .._parameters.leaning_rider import LeaningRider
 from .._parameters.multibody import Multibody, as_multibody
 
 __all__ = ["SteadyTurn", "hands_free_turns", "steady_turn", "steady_turn_at_speed"]
 
 SECANT_STEPS = 6  # secant steps on the steer per continuation stage of the inverse forms
 STAGES = 4  # continuation stages in roll, from upright to the requested roll
+LEAN_STEPS = 8  # secant steps on a leaning rider's lean in a steady turn
 STRAIGHT = 1e-9  # |yaw rate / spin rate| below which a solution of `steady_turn` is straight running, not a turn
 CHUNK_SIZE = 4096  # turns per compiled call of a concrete batch (bounded memory, one program per chunk shape)
 
@@ -68,7 +70,8 @@ class SteadyTurn(NamedTuple):
     [m/s] of the rear contact point; `yaw_rate` [rad/s], positive turning right; `radius`
     of the rear contact's circle and `radius_wheel_centre` of the rear wheel centre's [m];
     `steer_torque` [N m] (Meijaard's signs); `lateral_acceleration` [g] of the rear contact
-    point, positive to the right; `exists` (bool).
+    point, positive to the right; `exists` (bool); `lean` [rad] a leaning rider's upper body
+    relative to the rear frame, in equilibrium with its stiffness (None without one).
     """
 
     roll: Array
@@ -82,6 +85,7 @@ class SteadyTurn(NamedTuple):
     steer_torque: Array
     lateral_acceleration: Array
     exists: Array
+    lean: Array | None = None
 
 
 # --------------------------------------------------------------------------- one turn (a Rig, scalars)
@@ -100,18 +104,35 @@ class Balance(NamedTuple):
     a1: Array
     b: Array
     yaw_rate_per_spin: Array
+    lean: Array | None = None  # a leaning rider's lean [rad] (a0, a1 and b then have its row third)
 
 
-def balance(r: reduced.Rig, roll: Array, steer: Array) -> Balance:
+def balance(r: reduced.Rig, roll: Array, steer: Array, lean: Array | None = None) -> Balance:
     """The `Balance` at (roll, steer): the pitch by `upright_pitch`, then forward-mode
     derivatives of the reduced equations (driven form) at s = 1, T = 0: with respect to s
     (2 a1 and the yaw rate), to T (b) and to gravity g (a0 / g: gravity is the only term
     without a velocity). Only tangents are used, so only the equations' array form runs
     (their scalar form, the primal, is dead code: under vmap it compiles and runs far
-    slower)."""
+    slower). With a leaning rider at `lean` [rad] (no lean rate; its passive torque is
+    -stiffness lean, which like gravity acts without a velocity: a0 is the sum of the two,
+    the second by the derivative with respect to the stiffness), the lean acceleration is
+    a third row of a0, a1 and b."""
     pitch, converged = upright_pitch(r, roll, steer)
     zero = jnp.zeros_like(roll)
     y = (zero, zero, zero, roll, steer, pitch, zero, zero, zero, zero)
+    if r.upper is not None:
+        y = (*y, zero + lean, zero)
+        upper = r.upper
+        rows = jnp.array([reduced.LEAN_RATE, reduced.STEER_RATE, len(y) - 1])
+
+        def rider_rates(p: Array) -> Array:
+            rig = r._replace(g=p[2], upper=upper._replace(stiffness=p[3]))
+            return reduced.derivative(rig, y, p[0], (zero, p[1]), "driven")
+
+        jac = jax.jacfwd(rider_rates)(jnp.stack([jnp.ones_like(roll), zero, zero + r.g, zero + upper.stiffness]))
+        acc = jac[rows]
+        a0 = acc[:, 2] * r.g + acc[:, 3] * upper.stiffness
+        return Balance(pitch, converged, a0, acc[:, 0] / 2, acc[:, 1], -jac[reduced.YAW, 0], zero + lean)
 
     def rates(p: Array) -> Array:
         return reduced.derivative(r._replace(g=p[2]), y, p[0], (zero, p[1]), "driven")
@@ -138,9 +159,9 @@ def _where(ok: Array, x: Array) -> Array:
     return jnp.where(ok, x, jnp.nan)
 
 
-def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin, exists) -> SteadyTurn:
+def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin, exists, lean=None) -> SteadyTurn:
     """The `SteadyTurn` from its angles, pitch, spin rate, torque and yaw rate per unit
-    spin rate (NaN where not `exists`)."""
+    spin rate (NaN where not `exists`), and a leaning rider's lean."""
     rear_radius = r.radii[0]
     speed = rear_radius * spin
     yaw_rate = yaw_rate_per_spin * spin
@@ -159,16 +180,39 @@ def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin
         steer_torque=_where(exists, torque),
         lateral_acceleration=_where(exists, speed * yaw_rate / r.g),
         exists=exists,
+        lean=None if lean is None else _where(exists, lean),
     )
+
+
+def _lean_residual(lean, r: reduced.Rig, roll, steer) -> Array:
+    """A leaning rider's lean acceleration at the turn that the roll and steer rows give at
+    (roll, steer, lean): zero where the lean is in equilibrium with its stiffness."""
+    bal = balance(r, roll, steer, lean)
+    det = jnp.where(_cross(bal.a1, bal.b) != 0, _cross(bal.a1, bal.b), 1.0)
+    spin_squared, torque = -_cross(bal.a0, bal.b) / det, -_cross(bal.a1, bal.a0) / det
+    return bal.a0[2] + spin_squared * bal.a1[2] + torque * bal.b[2]
+
+
+def turn_lean(r: reduced.Rig, roll: Array, steer: Array) -> Array | None:
+    """A leaning rider's lean [rad] in a turn at (roll, steer) (None without one): the root
+    of `_lean_residual` by `LEAN_STEPS` secant steps from upright, implicitly differentiated."""
+    if r.upper is None:
+        return None
+    lean = _secant(
+        lambda x: _lean_residual(x, r, roll, steer), jnp.zeros_like(roll), jnp.zeros_like(roll) + 1e-4, LEAN_STEPS
+    )
+    return implicit_root(_lean_residual, lean, r, roll, steer)
 
 
 def _solve_angles(r: reduced.Rig, roll: Array, steer: Array) -> tuple[Balance, Array, Array, Array]:
     """(balance, spin rate, torque, exists) of the turn at (roll, steer): the 2x2 solve for
     (s^2, T) (module docstring); not a turn where |roll| >= 90 degrees, the pitch did not
-    converge, the system is singular, s^2 <= 0 or the bicycle runs straight (`STRAIGHT`)."""
+    converge, the system is singular, s^2 <= 0 or the bicycle runs straight (`STRAIGHT`).
+    A leaning rider's lean is `turn_lean`'s, checked to balance."""
     upright = jnp.abs(roll) < math.pi / 2
     roll = jnp.where(upright, roll, 0.0)
-    bal = balance(r, roll, steer)
+    lean = turn_lean(r, roll, steer)
+    bal = balance(r, roll, steer, lean)
     det = _cross(bal.a1, bal.b)
     regular = det != 0
     det = jnp.where(regular, det, 1.0)
@@ -176,6 +220,10 @@ def _solve_angles(r: reduced.Rig, roll: Array, steer: Array) -> tuple[Balance, A
     torque = -_cross(bal.a1, bal.a0) / det
     turning = jnp.abs(bal.yaw_rate_per_spin) >= STRAIGHT
     exists = upright & bal.converged & regular & turning & (spin_squared > 0) & jnp.isfinite(spin_squared + torque)
+    if lean is not None:
+        acc = bal.a0 + spin_squared * bal.a1 + torque * bal.b
+        scale = jnp.abs(bal.a0) + jnp.abs(spin_squared * bal.a1) + jnp.abs(torque * bal.b)
+        exists = exists & (jnp.abs(acc[2]) <= 1e-9 * (scale[2] + 1.0))
     spin = jnp.sqrt(jnp.where(exists, spin_squared, 1.0))
     return bal, spin, torque, exists
 
@@ -183,7 +231,7 @@ def _solve_angles(r: reduced.Rig, roll: Array, steer: Array) -> tuple[Balance, A
 def turn_from_angles(r: reduced.Rig, roll: Array, steer: Array) -> SteadyTurn:
     """The steady turn at (roll, steer) [rad] (`_solve_angles`)."""
     bal, spin, torque, exists = _solve_angles(r, roll, steer)
-    return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists)
+    return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists, bal.lean)
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -305,30 +353,38 @@ def hands_free_turn(r: reduced.Rig, roll) -> SteadyTurn:
 # --------------------------------------------------------------------------- batching and checks
 
 
-def bicycle_argument(caller: str, bike: Any) -> Multibody:
-    """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` without parts)
-    as a `Multibody` with float64 array leaves (one type for every input: no recompilation
-    for NumPy or Python numbers); ValueError naming the caller for anything else, and
-    NotImplementedError for a `Bicycle` with parts (`arms_argument` serves the turns that
-    take them)."""
+Model = Multibody | Bicycle  # what the kernels take: a Multibody, or a Bicycle on one with a LeaningRider only
+
+
+def bicycle_argument(caller: str, bike: Any, *, rider: bool = False) -> Model:
+    """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` on one with a
+    `LeaningRider` (`rider`) and no other part) as a `Multibody` (or that `Bicycle` on one)
+    with float64 array leaves (one type for every input: no recompilation for NumPy or
+    Python numbers); ValueError naming the caller for anything else, and
+    NotImplementedError for other parts (`arms_argument` serves the turns that take them)."""
+    upper = None
     if isinstance(bike, Bicycle):
         for part in bike.parts().values():
-            raise NotImplementedError(f"{caller}: the {part.slot} part {type(part).__name__} is not supported yet")
-        bike = bike.base
+            if not (rider and isinstance(part, LeaningRider)):
+                raise NotImplementedError(f"{caller}: the {part.slot} part {type(part).__name__} is not supported yet")
+        bike, upper = bike.base, bike.rider
     if not isinstance(bike, (Benchmark, Multibody)):
         raise ValueError(f"{caller}: bike must be a Benchmark or a Multibody, got {type(bike).__name__}")
     mb = as_multibody(as_float64(bike, f"{caller}: bike"))
-    return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), mb)
+    model: Model = mb if upper is None else Bicycle(mb, rider=as_float64(upper, f"{caller}: bike.rider"))
+    return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), model)
 
 
-def arms_argument(caller: str, bike: Any) -> tuple[Multibody, tuple[Array, ...]]:
-    """(the base as `bicycle_argument` gives it, the parts' (inertia, stiffness, damping)
-    about the steer axis as arrays of the bicycle's batch shape, or () without such parts)."""
+def arms_argument(caller: str, bike: Any, *, rider: bool = False) -> tuple[Model, tuple[Array, ...]]:
+    """(the bicycle as `bicycle_argument` gives it (a leaning rider kept where `rider`), the
+    parts' (inertia, stiffness, damping) about the steer axis as arrays of the bicycle's
+    batch shape, or () without such parts)."""
     if not isinstance(bike, Bicycle):
         return bicycle_argument(caller, bike), ()
     nonlinear_base(caller, bike)
     terms = steer_terms(as_float64(bike, f"{caller}: bike"))
-    return bicycle_argument(caller, bike.base), () if terms is None else tuple(terms)
+    core = Bicycle(bike.base, rider=bike.rider) if isinstance(bike.rider, LeaningRider) else bike.base
+    return bicycle_argument(caller, core, rider=rider), () if terms is None else tuple(terms)
 
 
 def _with_arms(turn: SteadyTurn, arms: tuple[Array, ...]) -> SteadyTurn:
@@ -363,7 +419,12 @@ def check_broadcast(caller: str, mb: Multibody, **values: Array) -> tuple[int, .
 @functools.partial(jax.jit, static_argnums=(0, 1))
 def _kernel(fn: Callable[..., Any], mode: str | None, mb: Multibody, *args: Array) -> Any:
     options = {} if mode is None else {"mode": mode}
-    return broadcast_vmap(lambda m, *a: fn(reduced.rig(m), *a, **options), mb, *args)
+    return broadcast_vmap(lambda m, *a: fn(_rig(m), *a, **options), mb, *args)
+
+
+def _rig(model: Model) -> reduced.Rig:
+    """The fast core's rig of a kernel's bicycle (a leaning rider's upper body its fifth body)."""
+    return reduced.rig(model) if isinstance(model, Multibody) else composed_rig(model)
 
 
 def turn_batch(
@@ -395,8 +456,9 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
     Solves the front contact condition for the pitch (Newton), then the 2x2 linear system
     for the squared spin rate and the steer torque (module docstring). Works for a
     `Benchmark` or a `Multibody` (or a `Bicycle` with `PassiveArms`: `steer_torque` is the
-    rider's, beyond the arms' `-k steer`), batched by broadcasting the bicycle's batch shape with
-    those of `roll` and `steer` (or under `jax.vmap`), and is differentiable with respect
+    rider's, beyond the arms' `-k steer`; with a `LeaningRider`, `lean` is the upper body's
+    lean in equilibrium with its stiffness, the lean torque zero), batched by broadcasting
+    the bicycle's batch shape with those of `roll` and `steer` (or under `jax.vmap`), and is differentiable with respect
     to the bicycle and the angles. Where no turn exists (s^2 <= 0: the bicycle would have
     to run at an imaginary speed; straight running at steer 0 or pi, see the module
     docstring; |roll| >= 90 degrees; the pitch not found) the fields are NaN and `exists`
@@ -411,7 +473,7 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
         (6.046, True)
     """
     caller = "steady_turn"
-    mb, arms = arms_argument(caller, bike)
+    mb, arms = arms_argument(caller, bike, rider=True)
     roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
     steer = angle_argument(caller, "steer", steer)
     check_broadcast(caller, mb, roll=roll, steer=steer)
