@@ -489,13 +489,13 @@ def coordinates(r: Rig, p: Array) -> Array:
     pose = _pose(tuple_ops, r, 0.0, lean, steer, pitch)  # at zero yaw, then turned by the yaw
     yawed = tuple_ops.rot_z(yaw)
     front = _zxy_angles(pose.front_frame, yaw)
-    angles = (
+    angles: tuple[Any, ...] = (
         (yaw, lean, pitch + rear_spin),
         (yaw, lean, pitch),
         front,
         (*front[:2], front[2] + front_spin),
     )
-    centres = pose.centres
+    centres: tuple[Any, ...] = pose.centres
     if r.upper is not None:
         upper = _upper_pose(tuple_ops, r.upper, pose, p[8])
         centres, angles = (*centres, upper.centre), (*angles, _zxy_angles(upper.attitude, yaw))

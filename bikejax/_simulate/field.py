@@ -87,7 +87,7 @@ def vector_field(drive: Drive) -> Callable[[Array, Array], Array]:
             roll_c, steer_c = drive.controller.torques(t, state, z)
             roll, steer = roll + roll_c, steer + steer_c
             rates = jnp.asarray(drive.controller.rates(t, state, z), jnp.float64).reshape(z.shape)
-        tau = (roll, steer)
+        tau: tuple[Array, ...] = (roll, steer)
         if rider:
             tau = (*tau, torque_value("lean_torque", drive.lean_torque, jnp.asarray(drive.lean_value), t, x))
         q = tuple(y[i] for i in range(n))

@@ -28,7 +28,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable, Sequence
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal, NamedTuple, cast
 
 import jax
 import jax.numpy as jnp
@@ -305,7 +305,7 @@ def simulate(
     roll_spec, roll_value = torque_spec(caller, "roll_torque", roll_torque)
     steer_spec, steer_value = torque_spec(caller, "steer_torque", steer_torque)
     torques = jnp.stack([roll_value, steer_value])
-    lean_spec, lean_start = "constant", ()
+    lean_spec, lean_start = "constant", cast(tuple[Any, ...], ())
     if leaning_rider(model) is not None:
         lean_spec, lean_value = torque_spec(caller, "lean_torque", lean_torque)
         torques = jnp.stack([roll_value, steer_value, lean_value])

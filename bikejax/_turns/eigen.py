@@ -73,7 +73,7 @@ def _rider_jacobian(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode
     """`state_jacobian` with a leaning rider (its lean and lean rate the state's last two)."""
     zero = jnp.zeros_like(roll)
     n = reduced.state_size(mode, True)
-    rows = (reduced.LEAN, reduced.STEER, n - 2, reduced.LEAN_RATE, reduced.STEER_RATE, n - 1)
+    rows: tuple[int, ...] = (reduced.LEAN, reduced.STEER, n - 2, reduced.LEAN_RATE, reduced.STEER_RATE, n - 1)
     rows += (reduced.REAR_SPIN_RATE,) if mode == "coast" else ()
 
     def field(z):

@@ -119,9 +119,10 @@ def balance(r: reduced.Rig, roll: Array, steer: Array, lean: Array | None = None
     a third row of a0, a1 and b."""
     pitch, converged = upright_pitch(r, roll, steer)
     zero = jnp.zeros_like(roll)
-    y = (zero, zero, zero, roll, steer, pitch, zero, zero, zero, zero)
+    y: tuple[Array, ...] = (zero, zero, zero, roll, steer, pitch, zero, zero, zero, zero)
     if r.upper is not None:
-        y = (*y, zero + lean, zero)
+        lean = zero if lean is None else zero + lean
+        y = (*y, lean, zero)
         upper = r.upper
         rows = jnp.array([reduced.LEAN_RATE, reduced.STEER_RATE, len(y) - 1])
 
@@ -132,7 +133,7 @@ def balance(r: reduced.Rig, roll: Array, steer: Array, lean: Array | None = None
         jac = jax.jacfwd(rider_rates)(jnp.stack([jnp.ones_like(roll), zero, zero + r.g, zero + upper.stiffness]))
         acc = jac[rows]
         a0 = acc[:, 2] * r.g + acc[:, 3] * upper.stiffness
-        return Balance(pitch, converged, a0, acc[:, 0] / 2, acc[:, 1], -jac[reduced.YAW, 0], zero + lean)
+        return Balance(pitch, converged, a0, acc[:, 0] / 2, acc[:, 1], -jac[reduced.YAW, 0], lean)
 
     def rates(p: Array) -> Array:
         return reduced.derivative(r._replace(g=p[2]), y, p[0], (zero, p[1]), "driven")
@@ -356,12 +357,20 @@ def hands_free_turn(r: reduced.Rig, roll) -> SteadyTurn:
 Model = Multibody | Bicycle  # what the kernels take: a Multibody, or a Bicycle on one with a LeaningRider only
 
 
-def bicycle_argument(caller: str, bike: Any, *, rider: bool = False) -> Model:
-    """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` on one with a
-    `LeaningRider` (`rider`) and no other part) as a `Multibody` (or that `Bicycle` on one)
-    with float64 array leaves (one type for every input: no recompilation for NumPy or
-    Python numbers); ValueError naming the caller for anything else, and
-    NotImplementedError for other parts (`arms_argument` serves the turns that take them)."""
+def bicycle_argument(caller: str, bike: Any) -> Multibody:
+    """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` without parts)
+    as a `Multibody` with float64 array leaves (one type for every input: no recompilation
+    for NumPy or Python numbers); ValueError naming the caller for anything else, and
+    NotImplementedError for a `Bicycle` with parts (`arms_argument` serves the turns that
+    take them)."""
+    model = core_argument(caller, bike)
+    assert isinstance(model, Multibody)
+    return model
+
+
+def core_argument(caller: str, bike: Any, *, rider: bool = False) -> Model:
+    """`bicycle_argument`, and where `rider` a `Bicycle` with a `LeaningRider` (and no other
+    part) as that `Bicycle` on a `Multibody` with float64 array leaves."""
     upper = None
     if isinstance(bike, Bicycle):
         for part in bike.parts().values():
@@ -380,11 +389,11 @@ def arms_argument(caller: str, bike: Any, *, rider: bool = False) -> tuple[Model
     parts' (inertia, stiffness, damping) about the steer axis as arrays of the bicycle's
     batch shape, or () without such parts)."""
     if not isinstance(bike, Bicycle):
-        return bicycle_argument(caller, bike), ()
+        return core_argument(caller, bike), ()
     nonlinear_base(caller, bike)
     terms = steer_terms(as_float64(bike, f"{caller}: bike"))
     core = Bicycle(bike.base, rider=bike.rider) if isinstance(bike.rider, LeaningRider) else bike.base
-    return bicycle_argument(caller, core, rider=rider), () if terms is None else tuple(terms)
+    return core_argument(caller, core, rider=rider), () if terms is None else tuple(terms)
 
 
 def _with_arms(turn: SteadyTurn, arms: tuple[Array, ...]) -> SteadyTurn:
@@ -406,7 +415,7 @@ def angle_argument(caller: str, name: str, value: Any, *, below: float | None = 
     return array
 
 
-def check_broadcast(caller: str, mb: Multibody, **values: Array) -> tuple[int, ...]:
+def check_broadcast(caller: str, mb: Model, **values: Array) -> tuple[int, ...]:
     """The broadcast batch shape of the bicycle and the arguments (ValueError naming them)."""
     shapes = {"bike": tree_batch_shape(mb), **{name: jnp.shape(v) for name, v in values.items()}}
     try:
@@ -417,7 +426,7 @@ def check_broadcast(caller: str, mb: Multibody, **values: Array) -> tuple[int, .
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
-def _kernel(fn: Callable[..., Any], mode: str | None, mb: Multibody, *args: Array) -> Any:
+def _kernel(fn: Callable[..., Any], mode: str | None, mb: Model, *args: Array) -> Any:
     options = {} if mode is None else {"mode": mode}
     return broadcast_vmap(lambda m, *a: fn(_rig(m), *a, **options), mb, *args)
 
@@ -430,7 +439,7 @@ def _rig(model: Model) -> reduced.Rig:
 def turn_batch(
     caller: str,
     fn: Callable[..., Any],
-    mb: Multibody,
+    mb: Model,
     *args: Array,
     mode: str | None = None,
     chunk_size: int | None = None,

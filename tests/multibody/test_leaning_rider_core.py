@@ -143,8 +143,9 @@ def test_linearized_core_is_the_closed_form_state_space(browser_jason):
 @pytest.mark.slow
 def test_turn_eigenvalues_at_small_roll_approach_the_linear_model(browser_jason):
     """A steady turn with the rider's lean in equilibrium: at roll 1e-4 its six eigenvalues
-    (driven) are those of the linear model (`state_space`) at its speed to first order in
-    the roll, and the lean is of the roll's order."""
+    (driven) are those of the linear model (`state_space`) at its speed (they differ at
+    second order in the roll: a turn to the left is the mirror image), and the lean is of
+    the roll's order."""
     bike = browser_jason.replace(rider=browser_jason.rider.replace(stiffness=128.0, damping=50.0))
     roll = 1e-4
     turn = bikejax.steady_turn(bike, roll, 0.4 * roll)
