@@ -463,16 +463,6 @@ def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, A
     return jnp.stack([_stack(row) for row in reduced_mass]), _stack(generalized)
 
 
-def _zxy_angles(m: Any, yaw) -> tuple[Any, Any, Any]:
-    """The Z-X-Y angles of the rotation `Rz(yaw) m` (m relative to the yawed axes; regular at any heading)."""
-    # sqrt, not jnp.hypot: jit(vmap) of hypot's derivative in this fusion gave wrong values (XLA CPU)
-    return (
-        jnp.arctan2(-m[0][1], m[1][1]) + yaw,
-        jnp.arctan2(m[2][1], jnp.sqrt(m[0][1] ** 2 + m[1][1] ** 2)),
-        jnp.arctan2(-m[2][0], m[2][2]),
-    )
-
-
 def placement(r: Rig, y: Array) -> Array:
     """What `coordinates` takes from a state (an array): (x, y, yaw, lean, steer, pitch,
     rear_spin, front_spin[, rider lean])."""
@@ -488,7 +478,16 @@ def coordinates(r: Rig, p: Array) -> Array:
     x, y, yaw, lean, steer, pitch, rear_spin, front_spin = (p[i] for i in range(8))
     pose = _pose(tuple_ops, r, 0.0, lean, steer, pitch)  # at zero yaw, then turned by the yaw
     yawed = tuple_ops.rot_z(yaw)
-    front = _zxy_angles(pose.front_frame, yaw)
+
+    def zxy_angles(m: Any) -> tuple[Any, Any, Any]:  # of the rotation Rz(yaw) m, m relative to the yawed axes
+        # sqrt, not jnp.hypot: jit(vmap) of hypot's derivative in this fusion gave wrong values (XLA CPU)
+        return (
+            jnp.arctan2(-m[0][1], m[1][1]) + yaw,
+            jnp.arctan2(m[2][1], jnp.sqrt(m[0][1] ** 2 + m[1][1] ** 2)),
+            jnp.arctan2(-m[2][0], m[2][2]),
+        )
+
+    front = zxy_angles(pose.front_frame)
     angles: tuple[Any, ...] = (
         (yaw, lean, pitch + rear_spin),
         (yaw, lean, pitch),
@@ -498,6 +497,6 @@ def coordinates(r: Rig, p: Array) -> Array:
     centres: tuple[Any, ...] = pose.centres
     if r.upper is not None:
         upper = _upper_pose(tuple_ops, r.upper, pose, p[8])
-        centres, angles = (*centres, upper.centre), (*angles, _zxy_angles(upper.attitude, yaw))
+        centres, angles = (*centres, upper.centre), (*angles, zxy_angles(upper.attitude))
     blocks = [tuple_ops.add((x, y, 0.0), tuple_ops.matvec(yawed, centre)) + a for centre, a in zip(centres, angles)]
     return jnp.stack(jnp.broadcast_arrays(*(c for block in blocks for c in block)))

@@ -15,6 +15,7 @@ from bicycleparameters.parameter_dicts import mooreriderlean2012_browser_jason
 
 import bikejax
 from bikejax import bicycle
+from bikejax._core import tuple_ops
 from bikejax._multibody import composed, reduced
 from bikejax._simulate import outputs
 
@@ -58,6 +59,15 @@ def test_a_bare_bicycle_is_todays_program_and_values():
         np.testing.assert_allclose(np.asarray(got), expected, rtol=0, atol=1e-13)
 
 
+def test_the_coasting_rider_solve_of_four_unknowns():
+    """`solve` (both backends: Cramer's rule below 4, the Schur complement of the leading
+    block above) on a 4x4 system, against LAPACK."""
+    rng = np.random.default_rng(5)
+    m, b = rng.normal(size=(4, 4)) + 4 * np.eye(4), rng.normal(size=4)
+    got = tuple_ops.solve(tuple(tuple(row) for row in m), tuple(b))
+    np.testing.assert_allclose(np.array(got, dtype=float), np.linalg.solve(m, b), rtol=1e-13, atol=1e-15)
+
+
 @pytest.mark.slow
 def test_zero_arms_simulate_as_the_bare_bicycle():
     arms = bikejax.Bicycle(MB, arms=bikejax.PassiveArms(stiffness=0.0, damping=0.0, inertia=0.0))
@@ -99,19 +109,23 @@ def test_accelerations_equal_the_reference_model(browser_jason, mode):
 
 @pytest.mark.slow
 def test_coasting_conserves_energy(browser_jason):
-    """Coasting 10 s at 5 m/s with the lean spring and no damping: the reference model's
-    energy (with the spring's) is constant to 1e-9 while the weave grows to large angles."""
-    bike = browser_jason.replace(rider=browser_jason.rider.replace(stiffness=128.0, damping=0.0))
-    solver = bikejax.DOP853(rtol=1e-10, atol=1e-12)
+    """Coasting 10 s at 5 m/s with the lean spring, arms (spring and inertia) and no damping,
+    and a constant lean torque T: the reference model's energy (with the lean spring's) plus
+    the arms' less the torque's work T lean is constant to 1e-9 while the weave grows to large
+    angles; the trajectory's lean is the reference model's lean angle of its coordinates."""
+    rider = browser_jason.rider.replace(stiffness=128.0, damping=0.0)
+    bike = browser_jason.replace(rider=rider, arms=bikejax.PassiveArms(stiffness=2.0, damping=0.0, inertia=0.1))
+    solver, torque = bikejax.DOP853(rtol=1e-10, atol=1e-12), 2.0
     run = bikejax.simulate(
-        bike, 5.0, 10.0, roll_rate=0.05, lean_rate=0.1, mode="coast", solver=solver, saveat=51, diagnostics=True
-    )
+        bike, 5.0, 10.0, roll_rate=0.05, lean_rate=0.1, lean_torque=torque, mode="coast", solver=solver, saveat=51,
+        diagnostics=True,
+    )  # fmt: skip
     assert run.result == bikejax.RESULTS.ok and run.q.shape == (51, 30)
     assert np.abs(run.roll).max() > 0.3 and np.abs(run.lean).max() > 0.3
-    reference_lean = jax.vmap(lambda q: bicycle.roll_steer(bike, q)[2])(run.q)  # the reference's lean of q
+    reference_lean = jax.vmap(lambda q: bicycle.roll_steer(browser_jason, q)[2])(run.q)
     np.testing.assert_allclose(run.lean, reference_lean, rtol=0, atol=1e-12)
-    energy = np.asarray(run.energy)
-    assert np.abs(energy - energy[0]).max() < 1e-9 * abs(energy[0])
+    integral = np.asarray(run.energy) - torque * np.asarray(run.lean)
+    assert np.abs(integral - integral[0]).max() < 1e-9 * abs(integral[0])
     assert run.constraint_residual.max() < 1e-10
 
 
