@@ -34,6 +34,7 @@ __all__ = [
     "composed_characteristic_polynomial",
     "composed_eigenvalues",
     "composed_mode_labels",
+    "eigenvalues_by_mode",
     "hurwitz_crossings",
     "speed_polynomials",
     "stable_range",
@@ -313,13 +314,7 @@ def composed_eigenvalues(
         if N == 4:
             return quartic_roots(_charpoly(A))
         values, vectors = jnp.linalg.eig(A)
-        base = jnp.array([0, 1, n_coordinates, n_coordinates + 1])
-        share = jnp.sum(jnp.abs(vectors[base, :]) ** 2, axis=0) / jnp.sum(jnp.abs(vectors) ** 2, axis=0)
-        order = jnp.argsort(-share) if N != 6 else _two_for_the_part(values, share)
-        bicycle, others = values[order[:4]], values[order[4:]]
-        quartic = jnp.real(jnp.poly(bicycle))
-        others = others[jnp.argsort(-others.real)]
-        return jnp.concatenate([quartic_roots(quartic), others])
+        return eigenvalues_by_mode(values, vectors, (0, 1, n_coordinates, n_coordinates + 1), quartic_roots)
 
     def one(b: Bicycle) -> Array:
         family = _state_matrices(b)  # M^-1 once per bicycle
@@ -341,6 +336,23 @@ def _two_for_the_part(values: Array, share: Array) -> Array:
     chosen = jnp.where(pair_score > real_score, jnp.stack([pair, partner]), reals)
     last = jnp.zeros(6, bool).at[chosen].set(True)
     return jnp.concatenate([jnp.argsort(last, stable=True)[:4], chosen])
+
+
+def eigenvalues_by_mode(
+    values: Array, vectors: Array, bicycle_rows: tuple[int, ...], quartic_roots: Callable[[Array], Array]
+) -> Array:
+    """Eigenvalues (N > 4) with their eigenvectors (columns) in the columns of
+    `composed_eigenvalues`: the four whose eigenvectors lie most in the state's
+    `bicycle_rows` (roll, steer and their rates) ordered by the bicycle's closed form on
+    their quartic (`quartic_roots`), the others after them by decreasing real part; with six,
+    the part's two as `_two_for_the_part` chooses them (a pair never split)."""
+    rows = jnp.array(bicycle_rows)
+    share = jnp.sum(jnp.abs(vectors[rows, :]) ** 2, axis=0) / jnp.sum(jnp.abs(vectors) ** 2, axis=0)
+    order = jnp.argsort(-share) if values.shape[-1] != 6 else _two_for_the_part(values, share)
+    bicycle, others = values[order[:4]], values[order[4:]]
+    quartic = jnp.real(jnp.poly(bicycle))
+    others = others[jnp.argsort(-others.real)]
+    return jnp.concatenate([quartic_roots(quartic), others])
 
 
 # --- where the stable range closes ---------------------------------------------------------
