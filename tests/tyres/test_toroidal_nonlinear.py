@@ -11,6 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import load_measured
+from scipy.integrate import solve_ivp
 
 import bikejax
 from bikejax._cli.arguments import CommandError, with_wheels
@@ -104,6 +105,32 @@ def test_accelerations_equal_the_reference_model_with_crowns():
         assert np.max(np.abs(bicycle.holonomic_residual(model, q, mode="coast"))) < 1e-14
         assert np.max(np.abs(bicycle.velocity_constraint_residual(model, q, qdot, mode="coast"))) < 1e-13
         assert np.max(np.abs(qddot - reference)) < 1e-12 * np.max(np.abs(reference))
+
+
+@pytest.mark.slow
+def test_a_run_agrees_with_the_reference_model_with_crowns():
+    """A coasting second of the core (DOP853 at rtol 1e-12) ends where SciPy's DOP853 on the
+    absolute-coordinate model with crowns (its index-1 accelerations, 24 coordinates, from
+    `bicycle.state`) ends, to 1e-8 rad in roll and steer."""
+    bench, wheels = bikejax.toroidal_benchmark()
+    model = bikejax.Bicycle(bikejax.to_multibody(bench), wheels=wheels)
+    q0, qdot0 = bicycle.state(model, roll_rate=0.5, rear_spin_rate=SPEED / bench.rR)
+
+    @jax.jit
+    def field(x):
+        return jnp.concatenate([x[24:], bicycle.accelerations(model, x[:24], x[24:], mode="coast")[0]])
+
+    x0 = np.concatenate([np.asarray(q0), np.asarray(qdot0)])
+    times = np.array([0.25, 0.5, 0.75, 1.0])
+    sol = solve_ivp(
+        lambda _, x: np.asarray(field(x)), (0.0, 1.0), x0, method="DOP853", rtol=1e-12, atol=1e-12, t_eval=times
+    )
+    reference = np.stack([np.asarray(bicycle.roll_steer(model, q)) for q in sol.y[:24].T])
+    solver = bikejax.DOP853(rtol=1e-12, atol=1e-12)
+    run = bikejax.simulate(model, SPEED, 1.0, roll_rate=0.5, mode="coast", solver=solver, saveat=times)
+    core = np.stack([np.asarray(run.roll), np.asarray(run.steer)], axis=1)
+    assert np.max(np.abs(core)) > 0.05  # far from the start: a meaningful comparison
+    np.testing.assert_allclose(core, reference, rtol=0, atol=1e-8)
 
 
 def _material_contacts(parts: bicycle.Parts, q: jax.Array, qdot: jax.Array) -> tuple[jax.Array, jax.Array]:
