@@ -15,10 +15,13 @@ inertia of 0.1 kg m^2) and the benchmark with its rider split by a lean joint
 - one `simulate` run (RK4) with arms, compile and run: the arms add a torque and an inertia.
 
 Ratios are composed / bare (a machine under load scales both alike; the figures name it).
-All runs after compilation except the compile times.
+Run times are the best of interleaved rounds after compilation.
 """
 
 from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
 
 import jax
 import numpy as np
@@ -31,7 +34,7 @@ UPPER = bikejax.LeaningRider(mass=50.0, x=0.3, z=-1.1, Ixx=1.5, Iyy=1.5, Izz=0.6
 
 def main() -> None:
     args = parser(__doc__.splitlines()[0]).parse_args()
-    repeats, n_sweep = (3, 256) if args.quick else (10, 4096)
+    repeats, n_sweep = (5, 256) if args.quick else (10, 4096)
     bare = bikejax.benchmark()
     models = {
         "bare": bare,
@@ -41,22 +44,25 @@ def main() -> None:
     figures: dict[str, float | int | str] = {"machine": "2-core shared CPU, loaded", "sweep batch": n_sweep}
     values = np.linspace(0.05, 0.1, n_sweep)
     speeds = np.linspace(0.0, 10.0, 101)
-    for label, model in models.items():
-        critical = lambda m=model: bikejax.critical_speeds(m)  # noqa: E731
-        figures[f"critical_speeds {label} compile [s]"] = compile_time(critical)
-        figures[f"critical_speeds {label} run [s]"] = wall_times(critical, repeats)[0]
-        eigen = lambda m=model: bikejax.eigenvalues(m, speeds)  # noqa: E731
-        figures[f"eigenvalues {label} compile [s]"] = compile_time(eigen)
-        figures[f"eigenvalues {label} run [s]"] = wall_times(eigen, repeats)[0]
-        swept = lambda m=model: bikejax.sweep(m, "c", values).weave  # noqa: E731
-        figures[f"sweep {label} compile [s]"] = compile_time(swept)
-        figures[f"sweep {label} run [s]"] = wall_times(swept, 2)[0]
-        figures[f"sweep {label} [bicycles/s]"] = n_sweep / figures[f"sweep {label} run [s]"]  # type: ignore[operator]
     solver = bikejax.RK4(dt=1e-3, save_every=100)
     run = jax.jit(lambda m: bikejax.simulate(m, 5.0, 1.0, roll_rate=0.3, solver=solver, diagnostics=False).roll)
+    calls: dict[str, Callable[[], Any]] = {}
+    for label, model in models.items():
+        calls[f"critical_speeds {label}"] = lambda m=model: bikejax.critical_speeds(m)
+        calls[f"eigenvalues {label}"] = lambda m=model: bikejax.eigenvalues(m, speeds)
+        calls[f"sweep {label}"] = lambda m=model: bikejax.sweep(m, "c", values).weave
     for label in ("bare", "arms"):
-        figures[f"simulate {label} compile [s]"] = compile_time(lambda m=models[label]: run(m))
-        figures[f"simulate {label} run [s]"] = wall_times(lambda m=models[label]: run(m), repeats)[0]
+        calls[f"simulate {label}"] = lambda m=models[label]: run(m)
+    for name, call in calls.items():
+        figures[f"{name} compile [s]"] = compile_time(call)
+    # run times interleaved, the best of `repeats` rounds: a load that changes during the run scales all alike
+    for name in calls:
+        figures[f"{name} run [s]"] = np.inf
+    for _ in range(repeats):
+        for name, call in calls.items():
+            figures[f"{name} run [s]"] = min(figures[f"{name} run [s]"], wall_times(call, 1)[0])  # type: ignore[type-var]
+    for label in models:
+        figures[f"sweep {label} [bicycles/s]"] = n_sweep / figures[f"sweep {label} run [s]"]  # type: ignore[operator]
     for what in ("critical_speeds", "eigenvalues", "sweep", "simulate"):
         for label in ("arms", "leaning"):
             for kind in ("compile", "run"):
