@@ -15,7 +15,7 @@ __all__ = ["circle", "evaluate", "from_circle", "roots"]
 
 _NEGLIGIBLE = 1e-12  # a leading coefficient below this fraction of the largest is zero (the degree drops)
 _TOLERANCE = 1e-14  # Aberth stops when every correction is below this fraction of its root (or of 1)
-_ITERATIONS = 200  # at most; a simple root converges cubically, in about 10 to 20 steps
+_ITERATIONS = 200  # at most; from the enclosing circle the roots converge in 10 to 30 steps
 
 
 def circle(degree: int) -> np.ndarray:
