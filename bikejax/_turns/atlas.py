@@ -119,8 +119,8 @@ class TurnComponent(NamedTuple):
     (holes follow as further loops); `largest_roll` [rad] and `largest_roll_speed` [m/s];
     `tips` (k, 3): the (speed [m/s], roll, steer [rad]) where a Hopf and a fold boundary meet,
     lowest first, each solved exactly from (G, H3, c4) = 0 at the end of the traced
-    curves (a Bogdanov-Takens point where c3 = 0 too; where no corner could be traced, the
-    midpoint of the map's lowest Hopf-fold corner); `closed`: no segment is the map's
+    curves (a Bogdanov-Takens point where c3 = 0 too; only tips the continuation reached
+    are reported, none where a corner's curves were lost); `closed`: no segment is the map's
     edge; `tongue`: the component that grows from the upright self-stable band (its
     boundary is the traced weave Hopf and capsize fold curves of `turn_region` where they
     close, the map's otherwise); `largest_roll_steer` [rad] the steer at the largest roll
@@ -629,20 +629,6 @@ def _curves(loop: dict, index: int) -> list[BoundaryCurve]:
     return curves
 
 
-def _lowest_tip(loops: list[dict]) -> np.ndarray:
-    """(1, 3) (speed, roll, steer) midway between the lowest consecutive Hopf and fold
-    points of the loops (where the two boundaries meet, to a map cell), or (0, 3)."""
-    best = None
-    for loop in loops:
-        kind = loop["kind"]
-        nxt = np.roll(np.arange(len(kind)), -1)
-        switch = ((kind == "hopf") & (kind[nxt] == "fold")) | ((kind == "fold") & (kind[nxt] == "hopf"))
-        for k in np.flatnonzero(switch):
-            tip = tuple((loop[f][k] + loop[f][nxt[k]]) / 2 for f in ("speed", "roll", "steer"))
-            best = tip if best is None or tip[1] < best[1] else best
-    return np.zeros((0, 3)) if best is None else np.array([best])
-
-
 PEAK_ROUNDS = 3  # rounds of successive parabolic interpolation of an interior maximum of the roll
 
 
@@ -713,7 +699,7 @@ def assemble(caller: str, mb: Multibody, mode: Mode, pieces: list[dict]) -> list
         boundary = tuple(c for i, loop in enumerate(loops) for c in _curves(loop, i))
         closed = not any(c.kind == "domain" for c in boundary)
         exact = [tip for loop in loops for tip in loop["tips"]]
-        tips = np.array(sorted(exact, key=lambda t: t[1])).reshape(-1, 3) if exact else _lowest_tip(loops)
+        tips = np.array(sorted(exact, key=lambda t: t[1])).reshape(-1, 3)
         out.append(TurnComponent(SIDES[side][0], boundary, roll, speed, tips, closed, False, steer, on))
     return sorted(out, key=lambda c: -c.largest_roll)
 
