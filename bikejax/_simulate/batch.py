@@ -100,7 +100,8 @@ def simulate_batch(
     **kwargs: Any,
 ) -> Trajectory:
     """`simulate` runs of a batch: `speed`, `t_final`, `roll`, `steer`, `roll_rate`,
-    `steer_rate`, `fall_angle`, numeric `roll_torque`, `steer_torque` and the numbers of an
+    `steer_rate`, `fall_angle`, numeric `roll_torque`, `steer_torque` (with a leaning rider
+    `lean`, `lean_rate`, numeric `lean_torque`) and the numbers of an
     adaptive `solver` (`DOP853(rtol=np.array([...]))`) may be 1-d arrays with one value per
     run, and `mb` may have array leaves (a batch of bicycles); scalars are shared. The
     other keyword arguments of `simulate` (mode, saveat, events, torque functions,

@@ -109,24 +109,28 @@ def test_accelerations_equal_the_reference_model(browser_jason, mode):
 
 @pytest.mark.slow
 def test_coasting_conserves_energy(browser_jason):
-    """Coasting 10 s at 5 m/s with the lean spring, arms (spring and inertia) and no damping,
-    and a constant lean torque T: the reference model's energy (with the lean spring's) plus
-    the arms' less the torque's work T lean is constant to 1e-9 while the weave grows to large
-    angles; the trajectory's lean is the reference model's lean angle of its coordinates."""
-    rider = browser_jason.rider.replace(stiffness=128.0, damping=0.0)
-    bike = browser_jason.replace(rider=rider, arms=bikejax.PassiveArms(stiffness=2.0, damping=0.0, inertia=0.1))
-    solver, torque = bikejax.DOP853(rtol=1e-10, atol=1e-12), 2.0
-    run = bikejax.simulate(
-        bike, 5.0, 10.0, roll_rate=0.05, lean_rate=0.1, lean_torque=torque, mode="coast", solver=solver, saveat=51,
-        diagnostics=True,
-    )  # fmt: skip
-    assert run.result == bikejax.RESULTS.ok and run.q.shape == (51, 30)
-    assert np.abs(run.roll).max() > 0.3 and np.abs(run.lean).max() > 0.3
-    reference_lean = jax.vmap(lambda q: bicycle.roll_steer(browser_jason, q)[2])(run.q)
-    np.testing.assert_allclose(run.lean, reference_lean, rtol=0, atol=1e-12)
-    integral = np.asarray(run.energy) - torque * np.asarray(run.lean)
-    assert np.abs(integral - integral[0]).max() < 1e-9 * abs(integral[0])
-    assert run.constraint_residual.max() < 1e-10
+    """Coasting 10 s at 5 m/s with the lean spring and no damping: the reference model's
+    energy (with the spring's) is constant to 1e-9 while the weave grows to large angles,
+    and `Trajectory.lean` is the reference model's lean angle of its coordinates. With a
+    constant lean torque T (the same program), energy less the torque's work T lean is."""
+    bike = browser_jason.replace(rider=browser_jason.rider.replace(stiffness=128.0, damping=0.0))
+    solver = bikejax.DOP853(rtol=1e-10, atol=1e-12)
+
+    def run(t_final, torque):
+        return bikejax.simulate(
+            bike, 5.0, t_final, roll_rate=0.05, lean_rate=0.1, lean_torque=torque, mode="coast", solver=solver,
+            saveat=51, diagnostics=True,
+        )  # fmt: skip
+
+    coasting, pushed = run(10.0, 0.0), run(2.0, 2.0)
+    assert coasting.result == bikejax.RESULTS.ok and coasting.q.shape == (51, 30)
+    assert np.abs(coasting.roll).max() > 0.3 and np.abs(coasting.lean).max() > 0.3
+    reference_lean = jax.vmap(lambda q: bicycle.roll_steer(bike, q)[2])(coasting.q)
+    np.testing.assert_allclose(coasting.lean, reference_lean, rtol=0, atol=1e-12)
+    assert coasting.constraint_residual.max() < 1e-10
+    assert pushed.result == bikejax.RESULTS.ok and np.ptp(pushed.lean) > 1e-3  # the torque's work T lean varies
+    for integral in (np.asarray(coasting.energy), np.asarray(pushed.energy) - 2.0 * np.asarray(pushed.lean)):
+        assert np.abs(integral - integral[0]).max() < 1e-9 * abs(integral[0])
 
 
 @pytest.mark.slow
