@@ -161,15 +161,14 @@ def test_linearized_core_is_the_closed_form_state_space(browser_jason):
 @pytest.mark.slow
 def test_turn_eigenvalues_at_small_roll_approach_the_linear_model(browser_jason):
     """A steady turn with the rider's lean in equilibrium: at roll 1e-4 its six eigenvalues
-    (driven) are those of the linear model (`state_space`) at its speed (they differ at
-    second order in the roll: a turn to the left is the mirror image), and the lean is of
-    the roll's order."""
+    (driven) are those of the linear model (`eigenvalues`, column by column) at its speed
+    (they differ at second order in the roll: a turn to the left is the mirror image), and
+    the lean is of the roll's order."""
     bike = browser_jason.replace(rider=browser_jason.rider.replace(stiffness=128.0, damping=50.0))
     roll = 1e-4
     turn = bikejax.steady_turn(bike, roll, 0.4 * roll)
     assert bool(turn.exists) and abs(float(turn.lean)) < 10 * roll
     nonlinear = np.asarray(bikejax.turn_eigenvalues(bike, turn, mode="driven"))
-    linear = np.linalg.eigvals(np.asarray(bikejax.state_space(bike, float(turn.speed))[0]))
-    assert nonlinear.shape == (6,)
-    for value in linear:
-        assert np.abs(nonlinear - value).min() < 1e-6 * np.abs(linear).max()
+    linear = np.asarray(bikejax.eigenvalues(bike, float(turn.speed)))[0]
+    assert nonlinear.shape == linear.shape == (6,)
+    np.testing.assert_allclose(nonlinear, linear, rtol=0, atol=1e-6 * np.abs(linear).max())
