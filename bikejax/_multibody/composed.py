@@ -16,6 +16,7 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
 from .._parameters.benchmark import Benchmark
@@ -26,7 +27,7 @@ from . import reduced as reduced
 
 __all__ = ["SteerTerms", "composed_rig", "leaning_rider", "nonlinear_base", "steer_terms", "upper_body"]
 
-_FLIP = jnp.diag(jnp.array([1.0, -1.0, -1.0]))  # Meijaard's axes to the multibody's global axes and back
+_FLIP = np.diag([1.0, -1.0, -1.0])  # Meijaard's axes to the multibody's global axes and back
 
 
 class SteerTerms(NamedTuple):
@@ -90,7 +91,7 @@ def upper_body(mb: Multibody, rider: LeaningRider) -> reduced.Upper:
     hinge = jnp.stack([0.0, 0.0, -f64(rider.axis_z)])
     return reduced.Upper(
         mass=f64(rider.mass),
-        inertia=_FLIP @ meijaard @ _FLIP,
+        inertia=jnp.asarray(_FLIP) @ meijaard @ jnp.asarray(_FLIP),
         axle_to_hinge=hinge - joint_points(mb)[0],
         hinge_to_centre=jnp.stack([f64(rider.x), 0.0, -f64(rider.z)]) - hinge,
         stiffness=f64(rider.stiffness),
