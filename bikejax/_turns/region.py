@@ -330,7 +330,7 @@ def region_summary(region: TurnRegion, roll: float | None = None) -> tuple[dict[
         "all: components": float(len(region.components)) if region.components is not None else np.nan,
         "all: largest roll [deg]": float(np.degrees(region.overall_largest_roll)),
         "all: largest roll speed [m/s]": float(region.overall_largest_roll_speed),
-        "all: largest roll on the map's speed edge": float(region.overall_largest_roll_on.endswith("/domain")),
+        "all: at the speed edge": float(region.overall_largest_roll_on.endswith("/domain")),
         "all: closed": float(region.closed),
     }
     components = list(region.components or ())
