@@ -342,7 +342,9 @@ def _tangent(jacobian: np.ndarray, curve: np.ndarray, previous: np.ndarray) -> n
     return np.where(np.sum(t * previous, 1, keepdims=True) < 0, -t, t)
 
 
-def trace_curves(caller: str, mb: Multibody, mode: Mode, start: np.ndarray, direction: np.ndarray, curve: np.ndarray):
+def trace_curves(
+    caller: str, mb: Multibody | Bicycle, mode: Mode, start: np.ndarray, direction: np.ndarray, curve: np.ndarray
+):
     """Pseudo-arclength continuation of boundary curves {G = 0, F = 0} (`curve`: the row
     of F, `ROW["hopf"]` or `ROW["fold"]`), all in one batch per step, from boundary points
     `start` (k, 3) along `direction` (k, 3, rough: it orients the tangent), until each
@@ -419,7 +421,7 @@ def _inside(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
     return np.sum(straddles & (x < cross_x), 1) % 2 == 1
 
 
-def close_boundaries(caller: str, mb: Multibody, mode: Mode, pieces: list[dict]) -> list[dict]:
+def close_boundaries(caller: str, mb: Multibody | Bicycle, mode: Mode, pieces: list[dict]) -> list[dict]:
     """Every boundary exactly between the map's points: at each corner of a loop where a
     Hopf and a fold run meet, both curves are continued (`trace_curves`) past the map's
     last points until they meet (the tip, solved exactly) and the traced points replace
@@ -651,7 +653,7 @@ def _peak(loop: dict) -> tuple[float, float, float, str, np.ndarray | None]:
     return float(roll[k]), float(speed[k]), float(steer[k]), str(kind[k]), triple
 
 
-def _refine_peaks(caller: str, mb: Multibody, mode: Mode, peaks: list) -> list:
+def _refine_peaks(caller: str, mb: Multibody | Bicycle, mode: Mode, peaks: list) -> list:
     """Interior maxima of the roll on a Hopf or fold curve by successive parabolic
     interpolation in the speed: the vertex v* of the parabola through three exact curve
     points, the curve's point at v* solved exactly from (G, F, v - v*) = 0, which replaces
@@ -686,7 +688,7 @@ def _refine_peaks(caller: str, mb: Multibody, mode: Mode, peaks: list) -> list:
     return [p[:4] for p in peaks]
 
 
-def assemble(caller: str, mb: Multibody, mode: Mode, pieces: list[dict]) -> list[TurnComponent]:
+def assemble(caller: str, mb: Multibody | Bicycle, mode: Mode, pieces: list[dict]) -> list[TurnComponent]:
     """The `TurnComponent`s: the pieces of one side and label joined, largest roll first."""
     groups: dict[tuple[int, int], list[dict]] = {}
     for piece in pieces:
