@@ -166,10 +166,29 @@ def combine(weights: tuple[Scalar, ...], collections: Sequence[tuple[Vec, ...]])
 
 
 def solve(a: tuple[tuple[Scalar, ...], ...], b: tuple[Scalar, ...]) -> tuple[Scalar, ...]:
-    """Solve a 2x2 or 3x3 system (rows of `a`) by Cramer's rule."""
+    """Solve a 2x2 or 3x3 system (rows of `a`) by Cramer's rule, a larger one by Gaussian
+    elimination without pivoting (for symmetric positive definite `a`: mass matrices)."""
+    if len(b) > 3:
+        return _eliminate(a, b)
     if len(b) == 2:
         det = a[0][0] * a[1][1] - a[0][1] * a[1][0]
         return ((a[1][1] * b[0] - a[0][1] * b[1]) / det, (a[0][0] * b[1] - a[1][0] * b[0]) / det)
     cofactors = (cross(a[1], a[2]), cross(a[2], a[0]), cross(a[0], a[1]))  # columns of a^-1 det
     det = dot(a[0], cofactors[0])
     return tuple(x / det for x in add(*(scale(bi, ci) for bi, ci in zip(b, cofactors))))
+
+
+def _eliminate(a: tuple[tuple[Scalar, ...], ...], b: tuple[Scalar, ...]) -> tuple[Scalar, ...]:
+    """Gaussian elimination without pivoting, unrolled over the rows of scalars."""
+    rows, rhs = [list(row) for row in a], list(b)
+    n = len(rhs)
+    for k in range(n):
+        inverse = 1.0 / rows[k][k]
+        for i in range(k + 1, n):
+            factor = rows[i][k] * inverse
+            rows[i] = [rows[i][j] - factor * rows[k][j] if j > k else 0.0 for j in range(n)]
+            rhs[i] = rhs[i] - factor * rhs[k]
+    x: list[Scalar] = [0.0] * n
+    for k in reversed(range(n)):
+        x[k] = (rhs[k] - sum((rows[k][j] * x[j] for j in range(k + 1, n)), 0.0)) / rows[k][k]
+    return tuple(x)

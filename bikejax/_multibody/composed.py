@@ -5,6 +5,8 @@ stiffness, damping)` about the steer axis (`docs/composition.md`): the inertia
 [kg m^2] is added to the steer rate's generalized mass (`reduced.Rig.steer_inertia`), and
 the torque `-stiffness steer - damping steer_rate` [N m] (Meijaard's signs) to the applied
 steer torque; the energy gains `inertia steer_rate^2 / 2 + stiffness steer^2 / 2`.
+The tyres part (`Tyres`, slot "tyres") replaces the lateral no-slip conditions: its laws
+go into the rig (`reduced.Rig.tyres`, `docs/tyres.md`).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ def nonlinear_base(caller: str, model: Benchmark | Multibody | Bicycle) -> Multi
     nonlinear hook (a controller is the integrator's: `_simulate/integrate.py::controller_of`)."""
     if isinstance(model, Bicycle):
         for slot, part in model.parts().items():
-            if slot != "controller" and not hasattr(part, "steer_terms"):
+            if slot not in ("controller", "tyres") and not hasattr(part, "steer_terms"):
                 raise NotImplementedError(
                     f"{caller}: the {part.slot} part {type(part).__name__} does not support the nonlinear model yet"
                 )
@@ -56,7 +58,8 @@ def steer_terms(model: Any) -> SteerTerms | None:
     """The parts' `SteerTerms` (None for a bare base or a `Bicycle` without such parts)."""
     if not isinstance(model, Bicycle):
         return None
-    terms = [SteerTerms(*(jnp.asarray(x, jnp.float64) for x in part.steer_terms())) for part in model.parts().values()]
+    parts = [part for part in model.parts().values() if hasattr(part, "steer_terms")]
+    terms = [SteerTerms(*(jnp.asarray(x, jnp.float64) for x in part.steer_terms())) for part in parts]
     if not terms:
         return None
     return SteerTerms(*(sum(column[1:], column[0]) for column in zip(*terms)))
@@ -64,10 +67,12 @@ def steer_terms(model: Any) -> SteerTerms | None:
 
 def composed_rig(model: Any) -> reduced.Rig:
     """The `reduced.Rig` of a model whose base is a `Multibody`, with the parts' steer
-    inertia."""
+    inertia and its tyres part's laws."""
     base = model.base if isinstance(model, Bicycle) else model
     if not isinstance(base, Multibody):
         raise TypeError(f"composed_rig: the base must be a Multibody (nonlinear_base), got {type(base).__name__}")
     r = reduced.rig(base)
+    tyres = model.tyres if isinstance(model, Bicycle) else None
+    r = r if tyres is None else r._replace(tyres=tyres)
     terms = steer_terms(model)
     return r if terms is None else r._replace(steer_inertia=terms.inertia)

@@ -67,8 +67,24 @@ X, Y, YAW, LEAN, STEER, PITCH, REAR_SPIN, FRONT_SPIN, LEAN_RATE, STEER_RATE, REA
 _DEPENDENT = (0, 3, 5)  # yaw, pitch, front spin among the six angle rates (yaw, lean, steer, pitch, rear, front)
 
 
-def state_size(mode: Mode) -> int:
-    return 11 if mode == "coast" else 10
+def state_size(mode: Mode, slip: bool = False) -> int:
+    """The state's length: 10 driven, 11 coasting, and with slipping tyres (`Rig.tyres`)
+    the two lateral slip velocities and the four tyre loads after them (`SLIP_STATES`)."""
+    return (11 if mode == "coast" else 10) + (len(SLIP_STATES) if slip else 0)
+
+
+SLIP_STATES: tuple[str, ...] = (
+    "rear lateral velocity",
+    "front lateral velocity",
+    "rear lateral force",
+    "front lateral force",
+    "rear aligning moment",
+    "front aligning moment",
+)
+"""The states that slipping tyres add after the rates (module docstring, "Slip"), in the
+global axes' sense (y left, z up): [m/s, m/s, N, N, N m, N m]."""
+_SLIP_RATES = 2  # the lateral slip velocities among them: independent rates of Kane's equations
+_REAR_SLIP, _VERTICAL = 6, 7  # the slip partial velocities after the six angle rates' (`_slip_partials`)
 
 
 def _independent(mode: Mode) -> tuple[int, ...]:
@@ -89,6 +105,12 @@ class Rig(NamedTuple):
     g3_to_front_axle: Array  # front axle from the front frame mass centre
     g: Array  # [m/s^2]
     steer_inertia: Array | float = 0.0  # [kg m^2] added to the steer rate's generalized mass (a part's, e.g. the arms')
+    tyres: Any = None  # slipping tyres: a pair of laws `.rear`, `.front` (a `Tyres` part); None: no lateral slip
+
+
+def slipping(r: Rig) -> bool:
+    """Whether the rig has slipping tyres (static: the pytree's structure)."""
+    return r.tyres is not None
 
 
 def rig(mb: Multibody) -> Rig:
@@ -183,6 +205,33 @@ def _partial_velocities(ops: Ops, pose: _Pose) -> tuple[tuple[Any, Any, Any], ..
     )
 
 
+def _rear_lateral(ops: Ops, pose: _Pose):
+    """The rear wheel's horizontal lateral direction (left of its heading `pose.lean_axis`)."""
+    return ops.cross(ops.EZ, pose.lean_axis)
+
+
+def _front_lateral(ops: Ops, pose: _Pose):
+    """The front wheel's horizontal lateral direction: its axle's horizontal part, unit."""
+    axle = pose.front_axle
+    horizontal = ops.sub(axle, ops.scale(axle[2], ops.EZ))
+    return ops.scale(jax.lax.rsqrt(ops.dot(horizontal, horizontal)), horizontal)
+
+
+def _slip_partials(ops: Ops, pose: _Pose) -> tuple[tuple[Any, Any, Any], ...]:
+    """With slipping tyres, two partial velocities after the six angle rates' (same
+    layout): every body translated along the rear wheel's lateral direction (the rear
+    contact's slip velocity, index `_REAR_SLIP`) and along the vertical (the rear contact's
+    normal velocity, index `_VERTICAL`, for its normal load only)."""
+    still = ops.collect((ops.ZERO,) * 4)
+    return tuple((ops.collect((d,) * 4), d, still) for d in (_rear_lateral(ops, pose), ops.EZ))
+
+
+def _partials(ops: Ops, r: Rig, pose: _Pose) -> tuple[tuple[Any, Any, Any], ...]:
+    """The partial velocities of the rates (`_partial_velocities`, then `_slip_partials`)."""
+    partials = _partial_velocities(ops, pose)
+    return partials + _slip_partials(ops, pose) if slipping(r) else partials
+
+
 def _combine(ops: Ops, partials, weights) -> tuple[Any, Any]:
     """Body velocities (4 mass centres) and angular velocities for the six angle rates."""
     return ops.combine(weights, [p[0] for p in partials]), ops.combine(weights, [p[2] for p in partials])
@@ -198,8 +247,8 @@ def _rate_solver(ops: Ops, partials):
     return contact, lambda b: ops.each(lambda row: ops.dot(row, b) * inverse_det, rows)
 
 
-def _with_dependent(independent_rates: dict[int, Any], dependent: tuple) -> tuple:
-    rates = [0.0] * 6
+def _with_dependent(independent_rates: dict[int, Any], dependent: tuple, size: int = 6) -> tuple:
+    rates = [0.0] * size
     for i, value in independent_rates.items():
         rates[i] = value
     for i, value in zip(_DEPENDENT, dependent):
@@ -207,32 +256,50 @@ def _with_dependent(independent_rates: dict[int, Any], dependent: tuple) -> tupl
     return tuple(rates)
 
 
-def _angle_rates(ops: Ops, partials, u: tuple, spin, mode: Mode) -> tuple:
-    """The six angle rates from the independent rates u (and the drive's spin rate)."""
+def _angle_rates(ops: Ops, partials, u: tuple, spin, mode: Mode, front_lateral=None) -> tuple:
+    """The six angle rates from the independent rates u (and the drive's spin rate); with
+    slipping tyres (`front_lateral` the front wheel's lateral direction) u ends with the
+    rear and front slip velocities, and the rear one and a zero follow the six (the
+    weights of `_slip_partials`)."""
     contact, solve = _rate_solver(ops, partials)
-    given = dict(zip(_independent(mode), u))
+    independent = _independent(mode) + ((_REAR_SLIP,) if front_lateral is not None else ())
+    given = dict(zip(independent, u))
     if mode == "driven":
         given[4] = spin
     b = ops.weighted_sum(tuple(given.values()), [contact[i] for i in given])
-    return _with_dependent(given, solve(b))
+    if front_lateral is not None:  # the front contact slips at u[-1] along its lateral direction
+        b = ops.sub(b, ops.scale(u[-1], front_lateral))
+    return _with_dependent(given, solve(b), len(partials))
 
 
-def _split(y: State) -> tuple[tuple, tuple]:
-    """(the six angles, the independent rates) of a state (a tuple or a 1-d array)."""
-    return tuple(y[i] for i in range(YAW, FRONT_SPIN + 1)), tuple(y[i] for i in range(LEAN_RATE, len(y)))
+def _split(y: State, slip: bool = False) -> tuple[tuple, tuple]:
+    """(the six angles, the independent rates) of a state (a tuple or a 1-d array); with
+    `slip` the rates end with the slip velocities and the four tyre loads are left out."""
+    end = len(y) - (len(SLIP_STATES) - _SLIP_RATES if slip else 0)
+    return tuple(y[i] for i in range(YAW, FRONT_SPIN + 1)), tuple(y[i] for i in range(LEAN_RATE, end))
+
+
+def _kinematics(ops: Ops, r: Rig, angles: tuple, u: tuple, spin, mode: Mode):
+    """(the angle rates (`_angle_rates`), the pose, the partial velocities) at a state."""
+    pose = _pose(ops, r, *angles[:4])
+    partials = _partials(ops, r, pose)
+    lateral = _front_lateral(ops, pose) if slipping(r) else None
+    return _angle_rates(ops, partials, u, spin, mode, lateral), pose, partials
 
 
 def _motion(ops: Ops, r: Rig, angles: tuple, u: tuple, spin, mode: Mode):
-    pose = _pose(ops, r, *angles[:4])
-    partials = _partial_velocities(ops, pose)
-    rates = _angle_rates(ops, partials, u, spin, mode)
+    rates, pose, partials = _kinematics(ops, r, angles, u, spin, mode)
     return _combine(ops, partials, rates), (rates, pose, partials)
 
 
 def _contact_rates(r: Rig, yaw, angle_rates) -> tuple:
-    """(x', y') of the rear contact point: rolling along the heading."""
+    """(x', y') of the rear contact point: rolling along the heading, and slipping
+    sideways at the rate after the six angle rates where the tyres slip."""
     speed = r.radii[0] * (angle_rates[3] + angle_rates[4])
-    return (speed * jnp.cos(yaw), speed * jnp.sin(yaw))
+    if len(angle_rates) == 6:
+        return (speed * jnp.cos(yaw), speed * jnp.sin(yaw))
+    slip = angle_rates[_REAR_SLIP]
+    return (speed * jnp.cos(yaw) - slip * jnp.sin(yaw), speed * jnp.sin(yaw) + slip * jnp.cos(yaw))
 
 
 def _stack(scalars: tuple) -> Array:
@@ -241,9 +308,9 @@ def _stack(scalars: tuple) -> Array:
 
 
 def _rates(ops: Ops, r: Rig, y: State, spin, mode: Mode) -> Array:
-    angles, u = _split(y)
-    angle_rates = _angle_rates(ops, _partial_velocities(ops, _pose(ops, r, *angles[:4])), u, spin, mode)
-    return _stack(_contact_rates(r, angles[0], angle_rates) + angle_rates)
+    angles, u = _split(y, slipping(r))
+    angle_rates = _kinematics(ops, r, angles, u, spin, mode)[0]
+    return _stack(_contact_rates(r, angles[0], angle_rates) + angle_rates[:6])
 
 
 def _accelerations(ops: Ops, r: Rig, angles, u, spin, mode):
@@ -256,14 +323,37 @@ def _accelerations(ops: Ops, r: Rig, angles, u, spin, mode):
     return motion, accelerations
 
 
+class _TyreTerms(NamedTuple):
+    """What the tyre laws need at a state, per wheel (rear, front), in the global axes'
+    sense (y left, z up): for each normal load, the generalized force at u' = 0 and the
+    generalized masses against the independent rates of the contact's normal velocity
+    (the load is `masses . u' - force`); the contact's lateral slip velocity [m/s], the
+    wheel centre's forward speed [m/s] and the camber [rad] (top towards +y positive)."""
+
+    reactions: tuple[tuple[Any, tuple[Any, ...]], ...]
+    lateral: tuple[Any, Any]
+    forward: tuple[Any, Any]
+    camber: tuple[Any, Any]
+
+
 def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
-    """(the six angle rates, the reduced mass matrix (rows of scalars), the generalized
-    forces without the applied torques) of Kane's equations at the state y."""
-    angles, u = _split(y)
-    ((_, omega), (angle_rates, pose, partials)), (acc, alpha) = _accelerations(ops, r, angles, u, spin, mode)
+    """(the angle rates, the reduced mass matrix (rows of scalars), the generalized forces
+    without the applied torques, and with slipping tyres their `_TyreTerms` (else None)) of
+    Kane's equations at the state y."""
+    slip = slipping(r)
+    angles, u = _split(y, slip)
+    ((velocity, omega), (angle_rates, pose, partials)), (acc, alpha) = _accelerations(ops, r, angles, u, spin, mode)
     contact, solve = _rate_solver(ops, partials)
+    size = len(partials)
+
+    def column(given: dict[int, float], b: Any) -> tuple[Any, Any]:  # body velocities of one rate, constraints kept
+        return _combine(ops, partials, _with_dependent(given, solve(b), size))
+
     # null-space columns: body velocities per unit independent rate (drive excluded)
-    columns = [_combine(ops, partials, _with_dependent({k: 1.0}, solve(contact[k]))) for k in _independent(mode)]
+    columns = [column({k: 1.0}, contact[k]) for k in _independent(mode)]
+    if slip:  # the slip velocities: the rear translates everything, the front moves its contact sideways
+        front_lateral = _front_lateral(ops, pose)
+        columns += [column({_REAR_SLIP: 1.0}, contact[_REAR_SLIP]), column({}, ops.scale(-1.0, front_lateral))]
     rotations = ops.collect(
         (
             ops.matmul(pose.rear_frame, ops.rot_y(angles[4])),
@@ -293,14 +383,73 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     steer_row = (reduced_mass[1][0], reduced_mass[1][1] + r.steer_inertia, *reduced_mass[1][2:])
     reduced_mass = (reduced_mass[0], steer_row, *reduced_mass[2:])
     generalized = tuple(power(ck, force, torque) for ck in columns)
-    return angle_rates, reduced_mass, generalized
+    if not slip:
+        return angle_rates, reduced_mass, generalized, None
+    loads = tuple(y[i] for i in range(len(y) - 4, len(y)))  # F_y rear, F_y front, M_z rear, M_z front
+
+    def tyres(col):  # the power of the aligning moments (about up, on the wheels) per unit rate
+        return loads[2] * col[1][0][2] + loads[3] * col[1][3][2]
+
+    n = len(columns)  # the lateral forces work on the slip velocities only (the last two columns)
+    generalized = tuple(
+        g + tyres(c) + (loads[k - n + 2] if k >= n - 2 else 0.0) for k, (g, c) in enumerate(zip(generalized, columns))
+    )
+    # normal loads: columns lifting the rear contact (all bodies up) or the front one, the other contact kept
+    normal = [column({_VERTICAL: 1.0}, contact[_VERTICAL]), column({}, ops.scale(-1.0, ops.EZ))]
+    reactions = tuple(
+        (power(c, force, torque) + tyres(c), tuple(power(c, *momentum) for momentum in momenta)) for c in normal
+    )
+    forward = (pose.lean_axis, ops.cross(front_lateral, ops.EZ))
+    terms = _TyreTerms(
+        reactions=reactions,
+        lateral=(u[-2], u[-1]),
+        forward=(ops.dot(forward[0], velocity[0]), ops.dot(forward[1], velocity[3])),
+        camber=(-jnp.arcsin(pose.rear_axle[2]), -jnp.arcsin(pose.front_axle[2])),
+    )
+    return angle_rates, reduced_mass, generalized, terms
+
+
+def _tyre_laws(r: Rig, terms: _TyreTerms, u_rates: tuple) -> tuple[tuple[Any, ...], ...]:
+    """Per wheel (rear, front): (slip angle, camber, normal load, steady F_y, steady M_z,
+    the relaxation rate |v_x| / sigma) in the global axes' sense, from the accelerations
+    `u_rates` (module docstring, "Slip"). The laws see the load clipped at zero, and their
+    offsets at zero slip and camber are taken off (straight running stays an equilibrium,
+    as in the linear model)."""
+    out = []
+    for (force, masses), law, vy, vx, camber in zip(
+        terms.reactions, (r.tyres.rear, r.tyres.front), terms.lateral, terms.forward, terms.camber
+    ):
+        load = sum(m * a for m, a in zip(masses, u_rates)) - force
+        pressing = jnp.maximum(load, 0.0)
+        slip = jnp.arctan2(-vy, vx)
+        lateral = law.lateral_force(pressing, slip, camber) - law.lateral_force(pressing, 0.0, 0.0)
+        aligning = law.aligning_moment(pressing, slip, camber) - law.aligning_moment(pressing, 0.0, 0.0)
+        out.append((slip, camber, load, lateral, aligning, jnp.abs(vx) / law.relaxation))
+    return tuple(zip(*out))
+
+
+def _accelerations_of(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode):
+    """(the angle rates, the independent rates' u', the `_TyreTerms` or None) at y."""
+    angle_rates, reduced_mass, generalized, terms = _kane(ops, r, y, spin, mode)
+    generalized = (generalized[0] + tau[0], generalized[1] + tau[1], *generalized[2:])
+    return angle_rates, ops.solve(reduced_mass, generalized), terms
 
 
 def _derivative(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
-    angle_rates, reduced_mass, generalized = _kane(ops, r, y, spin, mode)
-    generalized = (generalized[0] + tau[0], generalized[1] + tau[1], *generalized[2:])
-    u_rates = ops.solve(reduced_mass, generalized)
-    return _stack(_contact_rates(r, y[YAW], angle_rates) + angle_rates + u_rates)
+    angle_rates, u_rates, terms = _accelerations_of(ops, r, y, spin, tau, mode)
+    rates = _contact_rates(r, y[YAW], angle_rates) + angle_rates[:6] + u_rates
+    if terms is not None:  # the first-order lag of the tyre loads
+        _, _, _, lateral, aligning, relax = _tyre_laws(r, terms, u_rates)
+        steady = (*lateral, *aligning)
+        rates = rates + tuple(relax[i % 2] * (steady[i] - y[len(y) - 4 + i]) for i in range(4))
+    return _stack(rates)
+
+
+def _tyre_outputs(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
+    """(slip angles, cambers, normal loads) (3, 2) [rad, rad, N] of slipping tyres at y."""
+    _, u_rates, terms = _accelerations_of(ops, r, y, spin, tau, mode)
+    slip, camber, load, *_ = _tyre_laws(r, terms, u_rates)
+    return jnp.stack([_stack(slip), _stack(camber), _stack(load)])
 
 
 # --------------------------------------------------------------------------- the two forms
@@ -363,6 +512,15 @@ def derivative(r: Rig, y: State, spin, tau: tuple, mode: Mode) -> Array:
     return _derivative(tuple_ops, r, y, spin, tau, mode)
 
 
+def tyre_outputs(r: Rig, y: State, spin, tau: tuple, mode: Mode) -> Array:
+    """(slip angles, cambers, normal loads) (3, 2), rear then front [rad, rad, N], of a rig
+    with slipping tyres at the state y under the torques `tau`, in the global axes' sense
+    (y left, z up: the camber positive with the wheel's top to the left). The normal
+    loads are the rigid contacts' constraint forces (module docstring, "Slip"). The array
+    form (per saved sample: it compiles fast)."""
+    return _tyre_outputs(array_ops, r, y, spin, tau, mode)
+
+
 rates.defjvp(_array_jvp(_rates))
 derivative.defjvp(_array_jvp(_derivative))
 _rates_arrays = functools.partial(_rates, array_ops)  # the array forms alone: tests and benchmarks
@@ -375,7 +533,7 @@ def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, A
     forces of the lean and steer rates (the roll and steer torques, zero for the spin):
     `derivative`'s last n entries are `M^-1 (f + tau)`. The array form (it compiles fast
     under any differentiation; `derivative` is the faster primal)."""
-    _, reduced_mass, generalized = _kane(array_ops, r, y, spin, mode)
+    _, reduced_mass, generalized, _ = _kane(array_ops, r, y, spin, mode)
     return jnp.stack([_stack(row) for row in reduced_mass]), _stack(generalized)
 
 
