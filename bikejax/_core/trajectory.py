@@ -9,7 +9,24 @@ from jaxtyping import Array
 
 from .results import RESULTS
 
-__all__ = ["Trajectory"]
+__all__ = ["Trajectory", "TyreOutputs"]
+
+
+class TyreOutputs(NamedTuple):
+    """The tyres of a run with slip, one row per saved sample and a column per wheel (rear,
+    front), in Meijaard's signs (y right, z down; `docs/tyres.md`): `slip_angle` and
+    `camber` [rad] (the camber positive with the wheel's top to the right: the rear's is
+    the roll), `normal_load` [N] (the rigid contact's constraint force, > 0 pressing),
+    `lateral_force` [N] (positive to the right) and `aligning_moment` [N m] (positive
+    turning the wheel to the right), both the relaxed tyre loads, and `lateral_velocity`
+    [m/s] of the wheel's material contact point (positive to the right)."""
+
+    slip_angle: Array
+    camber: Array
+    normal_load: Array
+    lateral_force: Array
+    aligning_moment: Array
+    lateral_velocity: Array
 
 
 class Trajectory(NamedTuple):
@@ -29,6 +46,7 @@ class Trajectory(NamedTuple):
     `qdot`, `front_contact`, `constraint_residual` and `energy` are None. A run that
     stopped early repeats its final state (and time) in the later samples.
     `controller_state` (n, nz) the states of a controller in the loop (None without one).
+    `tyres` the `TyreOutputs` of a run on slipping tyres (None without them).
     """
 
     t: Array
@@ -50,6 +68,7 @@ class Trajectory(NamedTuple):
     steps: Array
     rejected: Array
     controller_state: Array | None = None
+    tyres: TyreOutputs | None = None
 
     @property
     def result(self) -> RESULTS:

@@ -2,7 +2,8 @@
 projection after a step, and the initial state.
 
 The state is an array `y = (x, y, yaw, lean, steer, pitch, rear_spin, front_spin,
-lean_rate, steer_rate[, rear_spin_rate])` (`reduced`'s partitioned coordinates).
+lean_rate, steer_rate[, rear_spin_rate])` (`reduced`'s partitioned coordinates), with
+slipping tyres followed by `reduced.SLIP_STATES`.
 Torques (`bikejax/_core/torques.py`): `roll_torque` acts between the ground and the rear frame about the roll (lean)
 coordinate, `steer_torque` between the rear and front frames about the steer axis
 (Meijaard's T_phi, T_delta).
@@ -22,7 +23,7 @@ from .._multibody import reduced as reduced
 from .._multibody.composed import SteerTerms
 from .._multibody.pitch import upright_pitch
 
-__all__ = ["Drive", "control_state", "initial_state", "observed", "project", "vector_field"]
+__all__ = ["Drive", "applied_torques", "control_state", "initial_state", "observed", "project", "vector_field"]
 
 
 NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
@@ -55,17 +56,24 @@ def control_state(drive: Drive, y: Array) -> Array:
     )
 
 
+def applied_torques(drive: Drive, t: Array, y: Array) -> tuple[Array, Array]:
+    """The roll and steer torques [N m] at (t, y): the run's torques and the parts' steer
+    terms (a controller's apart)."""
+    x = observed(y)
+    roll = torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x)
+    steer = torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x)
+    if drive.arms is not None:
+        steer = steer + drive.arms.torque(x[1], x[3])
+    return roll, steer
+
+
 def vector_field(drive: Drive) -> Callable[[Array, Array], Array]:
     """f(t, y) = y' (an array) of the equations of motion (`reduced.derivative`), with a
     controller's state rates after the bicycle's and its torques added to the others."""
-    n = reduced.state_size(drive.mode)
+    n = reduced.state_size(drive.mode, reduced.slipping(drive.rig))
 
     def rhs(t: Array, y: Array) -> Array:
-        x = observed(y)
-        roll = torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x)
-        steer = torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x)
-        if drive.arms is not None:
-            steer = steer + drive.arms.torque(x[1], x[3])
+        roll, steer = applied_torques(drive, t, y)
         rates = y[n:]
         if drive.controller is not None:
             state, z = control_state(drive, y), y[n:]
@@ -91,8 +99,11 @@ def project(drive: Drive, t: Array, y: Array) -> tuple[Array, Array]:
 
 def initial_state(r: reduced.Rig, roll, steer, roll_rate, steer_rate, spin_rate, mode: Mode) -> Array:
     """The state at t = 0: positions, yaw and wheel angles zero, the pitch solved from
-    upright (`_multibody.pitch.upright_pitch`)."""
+    upright (`_multibody.pitch.upright_pitch`); slipping tyres start with no slip
+    velocity and no lateral load."""
     zero = jnp.zeros((), jnp.float64)
     pitch, _ = upright_pitch(r, roll, steer)
     rates = (roll_rate, steer_rate, spin_rate)[: reduced.state_size(mode) - 8]
-    return jnp.stack(jnp.broadcast_arrays(zero, zero, zero, roll, steer, pitch, zero, zero, *rates)).astype(jnp.float64)
+    tyres = (zero,) * len(reduced.SLIP_STATES) if reduced.slipping(r) else ()
+    y = jnp.broadcast_arrays(zero, zero, zero, roll, steer, pitch, zero, zero, *rates, *tyres)
+    return jnp.stack(y).astype(jnp.float64)

@@ -88,14 +88,19 @@ def _setup(model, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, s
     return drive, y0, parts
 
 
-def _bicycle_conditions(conditions: Callable[[Any, Any], Any], mode: Mode) -> Callable[[Any, Any], Any]:
-    n = reduced.state_size(mode)
+def _bicycle_size(drive: Drive) -> int:
+    """The bicycle's share of the integrated state (a controller's states follow it)."""
+    return reduced.state_size(drive.mode, reduced.slipping(drive.rig))
+
+
+def _bicycle_conditions(conditions: Callable[[Any, Any], Any], drive: Drive) -> Callable[[Any, Any], Any]:
+    n = _bicycle_size(drive)
     return lambda t, y: conditions(t, y[:n])
 
 
 def _output(parts, drive: Drive, run: Any, static: _Static) -> Trajectory:
     """The trajectory, the bicycle's state and the controller's apart."""
-    n = reduced.state_size(static.mode)
+    n = _bicycle_size(drive)
     out = trajectory(parts, drive.rig.g, drive, run._replace(y=run.y[:, :n]), len(static.events))
     return out if drive.controller is None else out._replace(controller_state=run.y[:, n:])
 
@@ -105,7 +110,7 @@ def _adaptive_run(
     save_t, static: _Static,
 ):  # fmt: skip
     drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static)
-    conditions = _bicycle_conditions(event_functions(fall_angle, static.events, spin_rate), static.mode)
+    conditions = _bicycle_conditions(event_functions(fall_angle, static.events, spin_rate), drive)
     controller = PIController(solver.rtol, solver.atol)
     run = integrate_adaptive(
         drive, solver.tableau, y0, t_final, controller, solver.max_steps, solver.dt0, conditions, save_t
@@ -115,7 +120,7 @@ def _adaptive_run(
 
 def _fixed_run(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, dt, fall_angle, static: _Static):
     drive, y0, parts = _setup(mb, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, static)
-    conditions = _bicycle_conditions(event_functions(fall_angle, static.events, spin_rate), static.mode)
+    conditions = _bicycle_conditions(event_functions(fall_angle, static.events, spin_rate), drive)
     run = integrate_fixed(drive, y0, dt, static.n_save, static.save_every, conditions, static.unroll)
     return _output(parts, drive, run, static)
 
@@ -195,7 +200,9 @@ def simulate(
       `-k steer - c steer_rate` added to `steer_torque`, their inertia to the steer's) and
       a controller (`bikejax.control`: the closed loop, the controller's states integrated
       with the bicycle's under the same error control, its torques added to `roll_torque`
-      and `steer_torque`; `Trajectory.controller_state` holds them).
+      and `steer_torque`; `Trajectory.controller_state` holds them), and `Tyres` (slipping
+      tyres: the lateral no-slip conditions replaced by the tyre loads, `docs/tyres.md`;
+      `Trajectory.tyres` holds the slip and camber angles, normal loads and tyre loads).
     - `speed` [m/s]: sets the rear-wheel spin rate relative to the rear frame to
       `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
     - `t_final` [s]: the run's end (traced with the adaptive solvers; with `RK4` a
@@ -258,6 +265,10 @@ def simulate(
     law = controller_of(caller, mb)
     model = as_float64(mb, f"{caller}: mb")
     mb = nonlinear_base(caller, model)
+    if parts_of(model).get("tyres") is not None and (law is not None or turn is not None):
+        raise NotImplementedError(
+            f"{caller}: slipping tyres (the tyres part) do not combine with a controller or turn= yet"
+        )
     model = model.replace(base=mb, controller=None) if isinstance(model, Bicycle) else mb
     start = None
     if turn is not None:

@@ -1,6 +1,6 @@
 """The per-sample outputs of a multibody run: Meijaard's angles, the speed, heading and
-contact paths, and with the diagnostics the 24 coordinates, the constraint residual and
-the energy.
+contact paths, the tyres of a run with slip, and with the diagnostics the 24
+coordinates, the constraint residual and the energy.
 
 The bodies (`bicycle.parts`) are derived once per run and passed down to every sample's
 diagnostics (they depend on the bicycle only). Conventions: `bikejax/_simulate/integrate.py`.
@@ -15,12 +15,13 @@ from jaxtyping import Array
 
 from .._core.checks import Mode
 from .._core.results import RESULTS
-from .._core.trajectory import Trajectory
+from .._core.trajectory import Trajectory, TyreOutputs
 from .._multibody import bicycle as bicycle
 from .._multibody import bodies as mbd
 from .._multibody import reduced as reduced
+from .._multibody.slip import wheel_kinematics
 from .adaptive import Run
-from .field import Drive, project
+from .field import Drive, applied_torques, project
 
 __all__ = ["coordinates", "trajectory"]
 
@@ -51,16 +52,20 @@ def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Ar
         roll=y[reduced.LEAN], steer=y[reduced.STEER], roll_rate=y[reduced.LEAN_RATE],
         steer_rate=y[reduced.STEER_RATE], speed=rolling, heading=-yaw, rear_contact=y[:2],
     )  # fmt: skip
+    slip = reduced.slipping(r)
+    if slip:
+        out["tyres"] = _tyres(drive, y, t)
     if parts is not None:
         q, qdot = coordinates(r, y, spin_rate, mode)
         front_wheel = bicycle.body(parts, 3)
         up = jnp.asarray(_EZ)
         front_contact = mbd.disc_contact_point(q[18:21], mbd.attitude(front_wheel, q[21:24]) @ up, r.radii[1], up)
+        velocity = bicycle.parts_velocity_constraint_residual(parts, q, qdot, t, mode=mode, spin_rate=spin_rate)
+        if slip:  # the tyres slip sideways: the holonomic rates and the longitudinal no-slip conditions
+            velocity = jnp.concatenate([velocity[:-4], wheel_kinematics(parts, q, qdot)[:, 0]])
         residual = jnp.maximum(
             jnp.max(jnp.abs(bicycle.parts_holonomic_residual(parts, q, t, mode=mode, spin_rate=spin_rate))),
-            jnp.max(
-                jnp.abs(bicycle.parts_velocity_constraint_residual(parts, q, qdot, t, mode=mode, spin_rate=spin_rate))
-            ),
+            jnp.max(jnp.abs(velocity)),
         )
         out |= dict(
             q=q, qdot=qdot, front_contact=front_contact[:2], constraint_residual=residual,
@@ -69,6 +74,20 @@ def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Ar
         if drive.arms is not None:
             out["energy"] = out["energy"] + drive.arms.energy(y[reduced.STEER], y[reduced.STEER_RATE])
     return out
+
+
+def _tyres(drive: Drive, y: Array, t: Array) -> TyreOutputs:
+    """The `TyreOutputs` of one sample: `reduced.tyre_outputs` and the tyre states, turned
+    into Meijaard's signs (y right, z down)."""
+    r, mode = drive.rig, drive.mode
+    angles = reduced.tyre_outputs(
+        r, tuple(y[i] for i in range(y.shape[0])), drive.spin_rate, applied_torques(drive, t, y), mode
+    )
+    k = reduced.state_size(mode)
+    return TyreOutputs(
+        slip_angle=-angles[0], camber=-angles[1], normal_load=angles[2], lateral_force=-y[k + 2 : k + 4],
+        aligning_moment=-y[k + 4 : k + 6], lateral_velocity=-y[k : k + 2],
+    )  # fmt: skip
 
 
 def trajectory(parts: bicycle.Parts | None, g: Array, drive: Drive, run: Run, user_events: int) -> Trajectory:
