@@ -412,18 +412,19 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
 def _tyre_laws(r: Rig, terms: _TyreTerms, u_rates: tuple) -> tuple[tuple[Any, ...], ...]:
     """Per wheel (rear, front): (slip angle, camber, normal load, steady F_y, steady M_z,
     the relaxation rate |v_x| / sigma) in the global axes' sense, from the accelerations
-    `u_rates` (module docstring, "Slip"). The laws see the load clipped at zero, and their
-    offsets at zero slip and camber are taken off (straight running stays an equilibrium,
-    as in the linear model)."""
+    `u_rates` (module docstring, "Slip"). The laws are evaluated in Meijaard's axes (y right,
+    z down), as in the linear model (a fitted law need not be odd in slip and camber), on
+    the load clipped at zero, and their offsets at zero slip and camber are taken off
+    (straight running stays an equilibrium, as in the linear model)."""
     out = []
     for (force, masses), law, vy, vx, camber in zip(
         terms.reactions, (r.tyres.rear, r.tyres.front), terms.lateral, terms.forward, terms.camber
     ):
         load = sum(m * a for m, a in zip(masses, u_rates)) - force
         pressing = jnp.maximum(load, 0.0)
-        slip = jnp.arctan2(-vy, vx)
-        lateral = law.lateral_force(pressing, slip, camber) - law.lateral_force(pressing, 0.0, 0.0)
-        aligning = law.aligning_moment(pressing, slip, camber) - law.aligning_moment(pressing, 0.0, 0.0)
+        slip = jnp.arctan2(-vy, vx)  # the global axes' sense; Meijaard's are -slip, -camber, -F_y, -M_z
+        lateral = law.lateral_force(pressing, 0.0, 0.0) - law.lateral_force(pressing, -slip, -camber)
+        aligning = law.aligning_moment(pressing, 0.0, 0.0) - law.aligning_moment(pressing, -slip, -camber)
         out.append((slip, camber, load, lateral, aligning, jnp.abs(vx) / law.relaxation))
     return tuple(zip(*out))
 
