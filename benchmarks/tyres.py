@@ -7,9 +7,14 @@ against the Whipple model's, measured in the same run.
 - throughput: `state_space` of the crowned bicycle and of the slipping bicycle at a grid of
   speeds (after compilation), against the Whipple bicycle's `state_space`.
 
+The nonlinear slip section (`slip_section`): `simulate` on slipping tyres (the kickplate
+model's linear tyre, RK4 at 1 ms, driven at 5 m/s from a roll rate of 0.5 rad/s) and the
+batched right-hand side (`reduced.derivative` under `jit(vmap)`, 1024 random states),
+compile times and run times against the same programs of the Whipple bicycle.
+
 Each program compiles from scratch (the persistent compilation cache is off here).
 
-    python benchmarks/tyres.py [--quick] [--json FILE]
+    python benchmarks/tyres.py [--quick] [--json FILE] [--only linear|slip]
 """
 
 from __future__ import annotations
@@ -18,27 +23,40 @@ import os
 
 os.environ["JAX_COMPILATION_CACHE_DIR"] = ""  # time the compilations themselves
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 from _timing import best_time, compile_time, report
 from _timing import parser as benchmark_parser
 
 import bikejax
-from bikejax._multibody import slip
+from bikejax._multibody import reduced, slip
+from bikejax._multibody.composed import composed_rig
+
+KICKPLATE = bikejax.LinearTyre(cornering=11.46, camber=0.573, aligning=0.0, relaxation=0.175)
 
 
 def main() -> None:
-    args = benchmark_parser(__doc__.splitlines()[0]).parse_args()
+    parser = benchmark_parser(__doc__.splitlines()[0])
+    parser.add_argument("--only", choices=("linear", "slip"), help="one section (default: both)")
+    args = parser.parse_args()
+    if args.only != "slip":
+        linear_section(args)
+    if args.only != "linear":
+        slip_section(args)
+
+
+def linear_section(args) -> None:
     bench, wheels = bikejax.toroidal_benchmark()
     mb = bikejax.to_multibody(bench)
     knife = compile_time(lambda: bikejax.linearize(mb))
     crowned = compile_time(lambda: bikejax.linearize(bikejax.Bicycle(mb, wheels=wheels)))
     slipping = compile_time(lambda: slip.slip_model(bench))
     speeds = np.linspace(0.5, 10.0, 20 if args.quick else 200)
-    tyre = bikejax.LinearTyre(cornering=11.46, camber=0.573, aligning=0.0, relaxation=0.175)
     models = {
         "whipple": bench,
         "crowned": bikejax.Bicycle(bench, wheels=wheels),
-        "slipping": bikejax.Bicycle(bench, tyres=bikejax.Tyres(tyre)),
+        "slipping": bikejax.Bicycle(bench, tyres=bikejax.Tyres(KICKPLATE)),
     }
     times = {}
     for name, model in models.items():
@@ -61,6 +79,44 @@ def main() -> None:
         },
         args.json,
     )
+
+
+# --------------------------------------------------------------------------- nonlinear slip
+
+
+def slip_section(args) -> None:
+    """The nonlinear model on slipping tyres against the Whipple bicycle's (module docstring)."""
+    mb = bikejax.to_multibody(bikejax.benchmark())
+    models = {"whipple": mb, "slipping": bikejax.Bicycle(mb, tyres=bikejax.Tyres(KICKPLATE))}
+    t_final = 1.0 if args.quick else 5.0
+    solver = bikejax.RK4(dt=1e-3, save_every=10)
+    figures: dict[str, object] = {"machine": "2-core shared CPU, loaded", "simulate RK4 steps": int(t_final / 1e-3)}
+    runs, rhs = {}, {}
+    for name, model in models.items():
+        run = lambda model=model: bikejax.simulate(model, 5.0, t_final, roll_rate=0.5, solver=solver)  # noqa: E731
+        first = compile_time(run)
+        runs[name] = best_time(run)
+        figures[f"simulate {name}: compile [s]"] = first - runs[name]
+        figures[f"simulate {name}: run [s]"] = runs[name]
+    for name, model in models.items():
+        r = composed_rig(model)
+        n = reduced.state_size("driven", reduced.slipping(r))
+        states = jnp.asarray(np.random.default_rng(0).normal(size=(1024, n)) * 0.1)
+        field = jax.jit(
+            jax.vmap(
+                lambda y, r=r, n=n: reduced.derivative(r, tuple(y[i] for i in range(n)), 16.0, (0.0, 0.0), "driven")
+            )
+        )
+        first = compile_time(lambda field=field, states=states: field(states))
+        rhs[name] = best_time(lambda field=field, states=states: field(states))
+        figures[f"rhs batch 1024 {name}: compile [s]"] = first - rhs[name]
+        figures[f"rhs batch 1024 {name}: per state [us]"] = rhs[name] / 1024 * 1e6
+    for what in ("simulate", "rhs batch 1024"):
+        compile_ratio = figures[f"{what} slipping: compile [s]"] / figures[f"{what} whipple: compile [s]"]  # type: ignore[operator]
+        figures[f"{what}: compile ratio slipping / whipple"] = compile_ratio
+    figures["simulate: run ratio slipping / whipple"] = runs["slipping"] / runs["whipple"]
+    figures["rhs batch 1024: time ratio slipping / whipple"] = rhs["slipping"] / rhs["whipple"]
+    report(figures, args.json and args.json.removesuffix(".json") + "_slip.json")  # beside the linear section's
 
 
 if __name__ == "__main__":

@@ -14,10 +14,12 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._multibody.slip import Tyres
 from .._parameters.arms import LITERATURE_ARMS, PassiveArms
 from .._parameters.benchmark import Benchmark, benchmark, riderless
 from .._parameters.composed import Bicycle
 from .._parameters.io import load
+from .._parameters.tyres import SCHWALBE_T03_PRESSURES, LinearTyre, MagicFormula89, schwalbe_t03
 
 __all__ = [
     "BUILTIN_BIKES",
@@ -26,6 +28,7 @@ __all__ = [
     "CommandError",
     "Grid",
     "add_bike_argument",
+    "add_tyre_argument",
     "angle",
     "bike_from_argument",
     "finite",
@@ -34,6 +37,7 @@ __all__ = [
     "kappa_grid",
     "parse_grid",
     "speed_grid",
+    "with_tyre",
 ]
 
 BUILTIN_BIKES: dict[str, Callable[[], Benchmark]] = {"benchmark": benchmark, "riderless": riderless}
@@ -88,6 +92,32 @@ def with_arms(bike: Benchmark, text: str | None) -> Benchmark | Bicycle:
         return Bicycle(bike, arms=PassiveArms(stiffness=k, damping=c, inertia=inertia))
     except ValueError as error:
         raise CommandError(f"--arms: {error}") from error
+
+
+TYRES = ("linear", *(f"schwalbe-{p}" for p in SCHWALBE_T03_PRESSURES))
+
+
+def add_tyre_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--tyre",
+        choices=TYRES,
+        help="slipping tyres on both wheels (docs/tyres.md): linear (the kickplate model's cornering 11.46 /rad, "
+        "camber 0.573 /rad, relaxation 0.175 m) or schwalbe-P (the measured Schwalbe T03 at P kPa)",
+    )
+
+
+def with_tyre(bike: Benchmark | Bicycle, text: str | None) -> Benchmark | Bicycle:
+    """`bike`, or with `--tyre` on that tyre's `Tyres`."""
+    if text is None:
+        return bike
+    law: LinearTyre | MagicFormula89
+    if text == "linear":
+        law = LinearTyre(cornering=11.46, camber=0.573, aligning=0.0, relaxation=0.175)
+    else:
+        law = schwalbe_t03(int(text.removeprefix("schwalbe-")))
+    if isinstance(bike, Bicycle):
+        raise CommandError(f"--tyre does not combine with the {', '.join(bike.parts())} part(s) yet, got --tyre {text}")
+    return Bicycle(bike, tyres=Tyres(law))
 
 
 class Grid(NamedTuple):

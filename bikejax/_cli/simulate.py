@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from .arguments import CommandError, add_bike_argument, bike_from_argument, integer_in
+from .arguments import CommandError, add_bike_argument, add_tyre_argument, bike_from_argument, integer_in, with_tyre
 from .experiment import add_animate_argument, check_animation, write_animation
 from .output import add_outputs, save_plot, write_output
 
@@ -26,6 +26,7 @@ def add_parser(commands: Any) -> None:
         "the same perturbation (Pappalardo et al. 2021, Section 3.3, Figures 5-8).",
     )
     add_bike_argument(parser)
+    add_tyre_argument(parser)
     parser.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
     parser.add_argument("--t-final", type=float, default=5.0, help="duration in s (default: 5)")
     parser.add_argument("--dt", type=float, default=1e-3, help="time step in s (default: 0.001)")
@@ -72,16 +73,20 @@ def run(args: argparse.Namespace) -> None:
     )
     torques: dict[str, Any] = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
     solver = RK4(dt=args.dt, save_every=args.save_every)
-    model = _closed_loop(bike, args.controller)
+    if args.tyre is not None and args.controller != "none":
+        raise CommandError(f"--tyre does not combine with --controller yet, got --controller {args.controller}")
+    model = with_tyre(_closed_loop(bike, args.controller), args.tyre)
     run = simulate(model, args.speed, args.t_final, solver=solver, mode=args.mode, **common, **torques)
     linear = (
         simulate_linear(bike, args.speed, args.t_final, args.dt, save_every=args.save_every, **common, **torques)
-        if args.controller == "none"
+        if args.controller == "none" and args.tyre is None
         else None
     )
     status = RESULTS(int(run.status))
     t, roll, steer = (np.asarray(x) for x in (run.t, run.roll, run.steer))
-    print(f"bicycle             {args.bike}" + ("" if linear is not None else f", controller {args.controller}"))
+    print(f"bicycle             {args.bike}" + ("" if args.controller == "none" else f", controller {args.controller}"))
+    if run.tyres is not None:
+        print(f"tyres               {args.tyre} (lateral slip; the linear model is not run)")
     if status is RESULTS.ok:
         print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
         print(f"status              {status.name}")
@@ -102,12 +107,24 @@ def run(args: argparse.Namespace) -> None:
     print(f"max residual        {float(np.max(np.asarray(run.constraint_residual))):.3g}")
     energy = np.asarray(run.energy)
     print(f"energy drift        {float(np.max(np.abs(energy - energy[0])) / abs(energy[0])):.3g} (relative)")
+    if run.tyres is not None:
+        slip, load = np.asarray(run.tyres.slip_angle), np.asarray(run.tyres.normal_load)
+        print(
+            f"max |slip angle|    {np.max(np.abs(slip[:, 0])):.6g}, {np.max(np.abs(slip[:, 1])):.6g} rad (rear, front)"
+        )
+        print(
+            f"normal loads        {np.min(load[:, 0]):.6g} to {np.max(load[:, 0]):.6g} N rear, "
+            f"{np.min(load[:, 1]):.6g} to {np.max(load[:, 1]):.6g} N front"
+        )
     if args.csv:
         names = ["t", "roll", "steer", "roll_rate", "steer_rate", "speed", "heading"]
         columns = [np.asarray(getattr(run, n)) for n in names]
         rear, front = np.asarray(run.rear_contact), np.asarray(run.front_contact)
         extra = {"rear_x": rear[:, 0], "rear_y": rear[:, 1], "front_x": front[:, 0], "front_y": front[:, 1]}
         extra |= {"constraint_residual": np.asarray(run.constraint_residual), "energy": energy}
+        if run.tyres is not None:
+            for name, values in run.tyres._asdict().items():
+                extra |= {f"{wheel}_{name}": np.asarray(values)[:, i] for i, wheel in enumerate(("rear", "front"))}
         if linear is not None:
             extra |= {"linear_roll": np.asarray(linear.roll), "linear_steer": np.asarray(linear.steer)}
 

@@ -18,10 +18,12 @@ from .arguments import (
     Grid,
     add_arms_argument,
     add_bike_argument,
+    add_tyre_argument,
     bike_from_argument,
     json_number,
     speed_grid,
     with_arms,
+    with_tyre,
 )
 from .experiment import add_all_bikes_argument, all_bikes_command
 from .output import add_outputs, save_plot, write_output
@@ -42,6 +44,7 @@ def add_parser(commands: Any) -> None:
     )
     add_bike_argument(parser)
     add_arms_argument(parser)
+    add_tyre_argument(parser)
     parser.add_argument(
         "--speeds",
         default="0:10:201",
@@ -75,7 +78,7 @@ def run(args: argparse.Namespace) -> None:
     if args.all_bikes:
         all_bikes_command(args)
         return
-    bike = with_arms(bike_from_argument(args.bike), args.arms)
+    bike = with_tyre(with_arms(bike_from_argument(args.bike), args.arms), args.tyre)
     grid = speed_grid(args.speeds)
     if (args.json or args.plot) and grid.count > MAX_HELD_SPEEDS:
         raise CommandError(
@@ -87,6 +90,8 @@ def run(args: argparse.Namespace) -> None:
     print(f"bicycle        {args.bike}")
     if args.arms is not None:
         print(f"arms           {args.arms} (stiffness N m/rad, damping N m s/rad, inertia kg m^2)")
+    if args.tyre is not None:
+        print(f"tyres          {args.tyre} (lateral slip, docs/tyres.md)")
     print(
         f"weave speed    {weave:.12g} m/s"
         if np.isfinite(weave)

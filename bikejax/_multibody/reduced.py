@@ -40,6 +40,16 @@ velocities along the rates), `J_b` the inertia tensors in global axes. The reduc
 matrix is 2x2 driven, 3x3 coasting (`mass_matrix_and_forces`). `tests/simulate/test_integrate.py`
 checks the resulting q'' against the augmented solve of `bicycle.accelerations`.
 
+**Slip.** A rig with tyres (`Rig.tyres`, `docs/tyres.md`) drops the lateral no-slip
+conditions: the lateral velocities of the wheels' material contact points (y left of each
+wheel's heading) become independent rates after the others, the rear one translating every
+body, the front one the velocity the rate solve gives the front contact, and the tyre loads
+(F_y along that direction, M_z about up, on each wheel) follow as states by their laws'
+first-order lag, `SLIP_STATES`. The lateral forces are the generalized forces of their own
+slip rates; the moments enter every column through the wheels' angular velocities. The
+normal loads are the constraint forces of the rigid contacts: per contact a column that
+lifts it alone, `F_z = M_c u' - Q_c`.
+
 **Derivatives.** `derivative` and `rates` are the tuple form with custom JVPs computed by
 the array form of the same source, because XLA compiles the reverse pass of the scalar
 graphs pathologically slowly; `solve_pitch` is differentiated implicitly (array form).

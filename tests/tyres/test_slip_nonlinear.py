@@ -71,7 +71,9 @@ def test_both_forms_and_the_reference_kinematics_agree_on_a_slipping_state():
     state = tuple(y[i] for i in range(y.shape[0]))
     tau = tuple(rng.normal(size=2))
     tuple_form = jax.jit(lambda s: reduced.derivative(r, s, 0.0, tau, "coast"))(state)
-    np.testing.assert_allclose(tuple_form, reduced._derivative_arrays(r, state, 0.0, tau, "coast"), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        tuple_form, reduced._derivative_arrays(r, state, 0.0, tau, "coast"), rtol=1e-12, atol=1e-12
+    )
     pdot = reduced.rates(r, state, 0.0, "coast")
     q, qdot = jax.jvp(lambda p: reduced.coordinates(r, p), (y[:8],), (pdot,))
     kinematics = wheel_kinematics(bicycle.parts(MB), q, qdot)  # Meijaard's axes: lateral velocity to the right
@@ -89,7 +91,9 @@ def test_coasting_on_cornering_tyres_never_creates_energy():
     tyre = bikejax.LinearTyre(cornering=11.46, camber=0.0, aligning=0.0, relaxation=0.175)
     bike = bikejax.Bicycle(bikejax.benchmark(), tyres=bikejax.Tyres(tyre))
     run = bikejax.simulate(bike, 6.0, 3.0, roll_rate=0.5, mode="coast", saveat=301, diagnostics=True, throw=True)
-    stored = jnp.sum(run.tyres.lateral_force**2 * tyre.relaxation / (tyre.cornering * run.tyres.normal_load), axis=1) / 2
+    stored = (
+        jnp.sum(run.tyres.lateral_force**2 * tyre.relaxation / (tyre.cornering * run.tyres.normal_load), axis=1) / 2
+    )
     energy = np.asarray(run.energy + stored)
     drops = np.diff(energy)
     assert np.max(drops) < 1e-9 * energy[0]  # never rises (to the integration's tolerance)
