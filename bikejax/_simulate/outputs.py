@@ -8,6 +8,8 @@ diagnostics (they depend on the bicycle only). Conventions: `bikejax/_simulate/i
 
 from __future__ import annotations
 
+from typing import Any
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -36,7 +38,7 @@ def coordinates(r: reduced.Rig, y: Array, spin_rate: Array, mode: Mode) -> tuple
     return jax.jvp(lambda p: reduced.coordinates(r, p), (y[:8],), (pdot,))
 
 
-def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Array) -> dict[str, Array]:
+def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Array) -> dict[str, Any]:
     """One sample's outputs (mapped over the saved samples by the caller); with `parts`
     (the diagnostics) the state is projected first (dense output lies off the constraint
     by the local error); without, only the pitch would change, which no output shows."""
@@ -48,7 +50,7 @@ def _sample(g: Array, parts: bicycle.Parts | None, drive: Drive, y: Array, t: Ar
     # the rear wheel centre's velocity along the heading: the contact's, plus the lean's lift turning with the yaw
     lean = y[reduced.LEAN]
     rolling = r.radii[0] * (pdot[reduced.PITCH] + pdot[reduced.REAR_SPIN] + pdot[reduced.YAW] * jnp.sin(lean))
-    out = dict(
+    out: dict[str, Any] = dict(
         roll=y[reduced.LEAN], steer=y[reduced.STEER], roll_rate=y[reduced.LEAN_RATE],
         steer_rate=y[reduced.STEER_RATE], speed=rolling, heading=-yaw, rear_contact=y[:2],
     )  # fmt: skip
