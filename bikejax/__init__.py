@@ -32,6 +32,7 @@ from ._core.precision import Float32InputWarning as Float32InputWarning  # noqa:
 from ._core.precision import Float64Error as Float64Error  # noqa: E402
 from ._core.results import RESULTS as RESULTS  # noqa: E402
 from ._core.trajectory import Trajectory as Trajectory  # noqa: E402
+from ._core.trajectory import TyreOutputs as TyreOutputs  # noqa: E402
 from ._handling.quality import LEVELS as LEVELS  # noqa: E402
 from ._handling.quality import HandlingQuality as HandlingQuality  # noqa: E402
 from ._handling.quality import handling_bounds as handling_bounds  # noqa: E402
@@ -244,6 +245,7 @@ __all__ = [
     "TurnCurve",
     "TurnMap",
     "TurnRegion",
+    "TyreOutputs",
     "Tyres",
     "band_width",
     "batch_sharding",

@@ -113,3 +113,14 @@ def test_stiffening_tyres_converge_to_the_whipple_run():
         errors.append(float(jnp.max(jnp.abs(run.roll - whipple.roll)) + jnp.max(jnp.abs(run.steer - whipple.steer))))
     assert errors[1] < errors[0] / 7  # first order: a tenth, with room
     assert errors[1] < 2e-3  # [rad]
+
+
+def test_the_command_line_tyre_option():
+    """--tyre names a law for both wheels; with another part it is refused in one line."""
+    from bikejax._cli.arguments import CommandError, with_tyre
+
+    bike = with_tyre(bikejax.benchmark(), "schwalbe-300")
+    np.testing.assert_array_equal(bike.tyres.front.Fy, bikejax.schwalbe_t03(300).Fy)
+    assert with_tyre(bikejax.benchmark(), "linear").tyres.rear.cornering == 11.46
+    with pytest.raises(CommandError, match="--tyre does not combine with the arms part"):
+        with_tyre(bikejax.Bicycle(bikejax.benchmark(), arms=bikejax.PassiveArms.literature("bulsink")), "linear")
