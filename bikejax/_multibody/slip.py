@@ -260,7 +260,9 @@ class Tyres:
     constraints replaced by the tyre forces of the laws `rear` and `front` (a `LinearTyre`
     or a `MagicFormula89`, linearized at the static normal load for the linear model;
     `front` defaults to `rear`). Its states and signs: `STATES` and the module docstring.
-    It combines with `ToroidalWheels` in the wheels slot, not yet with other parts.
+    In the linear model it combines with `ToroidalWheels` in the wheels slot, not yet with
+    other parts; `simulate` runs the nonlinear model on these laws (`reduced.Rig.tyres`,
+    `docs/tyres.md`).
 
         bike = bikejax.Bicycle(bikejax.benchmark(), tyres=bikejax.Tyres(bikejax.schwalbe_t03(400)))
         A, B = bikejax.state_space(bike, 5.0)  # 10 x 10, 10 x 2
