@@ -41,12 +41,14 @@ class SteerTerms(NamedTuple):
         return 0.5 * self.inertia * steer_rate**2 + 0.5 * self.stiffness * steer**2
 
 
-def nonlinear_base(caller: str, model: Benchmark | Multibody | Bicycle) -> Multibody:
+def nonlinear_base(caller: str, model: Benchmark | Multibody | Bicycle, *, slip: bool = False) -> Multibody:
     """The base of a model as a `Multibody`; NotImplementedError naming a part that has no
-    nonlinear hook (a controller is the integrator's: `_simulate/integrate.py::controller_of`)."""
+    nonlinear hook (a controller is the integrator's: `_simulate/integrate.py::controller_of`;
+    the tyres part is the rig's, `composed_rig`, accepted where the caller runs it: `slip`)."""
     if isinstance(model, Bicycle):
         for slot, part in model.parts().items():
-            if slot not in ("controller", "tyres") and not hasattr(part, "steer_terms"):
+            held = slot == "controller" or (slip and slot == "tyres")
+            if not held and not hasattr(part, "steer_terms"):
                 raise NotImplementedError(
                     f"{caller}: the {part.slot} part {type(part).__name__} does not support the nonlinear model yet"
                 )

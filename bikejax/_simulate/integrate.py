@@ -264,7 +264,7 @@ def simulate(
     mode = check_mode(caller, mode)
     law = controller_of(caller, mb)
     model = as_float64(mb, f"{caller}: mb")
-    mb = nonlinear_base(caller, model)
+    mb = nonlinear_base(caller, model, slip=True)
     if parts_of(model).get("tyres") is not None and (law is not None or turn is not None):
         raise NotImplementedError(
             f"{caller}: slipping tyres (the tyres part) do not combine with a controller or turn= yet"
