@@ -146,7 +146,7 @@ PUBLIC = {
     "control", "INPUTS", "LQR", "SENSORS", "BalanceAssist", "Controllability", "LQRResult", "RiderController",
     "StateFeedback", "closed_loop_cost", "controllability", "lqr", "observability",
     # tyres: the laws, the measured Schwalbe T03, the slipping-tyre part
-    "LinearTyre", "MagicFormula89", "SCHWALBE_T03_PRESSURES", "SLIP_STATES", "Tyres", "schwalbe_t03",
+    "LinearTyre", "MagicFormula89", "SCHWALBE_T03_PRESSURES", "SLIP_STATES", "Tyres", "TyreOutputs", "schwalbe_t03",
     # toroidal crowns
     "OBD_CROWNS", "ToroidalWheels", "toroidal_benchmark",
     # the rider's passive arms; a part's parameters by name; where the stable range closes
