@@ -58,6 +58,7 @@ graphs pathologically slowly; `solve_pitch` is differentiated implicitly (array 
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from types import ModuleType
 from typing import Any, Literal, NamedTuple
 
@@ -335,12 +336,11 @@ def _accelerations(ops: Ops, r: Rig, angles, u, spin, mode):
 
 class _TyreTerms(NamedTuple):
     """What the tyre laws need at a state, per wheel (rear, front), in the global axes'
-    sense (y left, z up): for each normal load, the generalized force at u' = 0 and the
-    generalized masses against the independent rates of the contact's normal velocity
-    (the load is `masses . u' - force`); the contact's lateral slip velocity [m/s], the
+    sense (y left, z up): the normal loads as a function of the accelerations u' (`M_c u' -
+    Q_c` of the column lifting each contact); the contact's lateral slip velocity [m/s], the
     wheel centre's forward speed [m/s] and the camber [rad] (top towards +y positive)."""
 
-    reactions: tuple[tuple[Any, tuple[Any, ...]], ...]
+    reactions: Callable[[tuple], tuple]
     lateral: tuple[Any, Any]
     forward: tuple[Any, Any]
     camber: tuple[Any, Any]
@@ -389,7 +389,13 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
 
     # M_kl: the power of column k against the momenta of column l
     momenta = [(ops.each(ops.scale, mass, v), ops.each(ops.matvec, inertia, w)) for v, w in columns]
-    reduced_mass = tuple(tuple(power(ck, *momentum) for momentum in momenta) for ck in columns)
+    if not slip:
+        reduced_mass = tuple(tuple(power(ck, *momentum) for momentum in momenta) for ck in columns)
+    else:  # symmetric: the upper triangle once
+        upper = {(k, l): power(columns[k], *momenta[l]) for k in range(len(columns)) for l in range(k, len(columns))}
+        reduced_mass = tuple(
+            tuple(upper[min(k, l), max(k, l)] for l in range(len(columns))) for k in range(len(columns))
+        )
     steer_row = (reduced_mass[1][0], reduced_mass[1][1] + r.steer_inertia, *reduced_mass[1][2:])
     reduced_mass = (reduced_mass[0], steer_row, *reduced_mass[2:])
     generalized = tuple(power(ck, force, torque) for ck in columns)
@@ -406,9 +412,12 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     )
     # normal loads: columns lifting the rear contact (all bodies up) or the front one, the other contact kept
     normal = [column({_VERTICAL: 1.0}, contact[_VERTICAL]), column({}, ops.scale(-1.0, ops.EZ))]
-    reactions = tuple(
-        (power(c, force, torque) + tyres(c), tuple(power(c, *momentum) for momentum in momenta)) for c in normal
-    )
+    at_rest = [power(c, force, torque) + tyres(c) for c in normal]
+
+    def reactions(u_rates: tuple) -> tuple:  # the normal loads: each column's power against the momenta of u'
+        accelerated = [ops.combine(u_rates, [momentum[i] for momentum in momenta]) for i in (0, 1)]
+        return tuple(power(c, *accelerated) - q for c, q in zip(normal, at_rest))
+
     forward = (pose.lean_axis, ops.cross(front_lateral, ops.EZ))
     terms = _TyreTerms(
         reactions=reactions,
@@ -427,10 +436,9 @@ def _tyre_laws(r: Rig, terms: _TyreTerms, u_rates: tuple) -> tuple[tuple[Any, ..
     the load clipped at zero, and their offsets at zero slip and camber are taken off
     (straight running stays an equilibrium, as in the linear model)."""
     out = []
-    for (force, masses), law, vy, vx, camber in zip(
-        terms.reactions, (r.tyres.rear, r.tyres.front), terms.lateral, terms.forward, terms.camber
+    for load, law, vy, vx, camber in zip(
+        terms.reactions(u_rates), (r.tyres.rear, r.tyres.front), terms.lateral, terms.forward, terms.camber
     ):
-        load = sum(m * a for m, a in zip(masses, u_rates)) - force
         pressing = jnp.maximum(load, 0.0)
         slip = jnp.arctan2(-vy, vx)  # the global axes' sense; Meijaard's are -slip, -camber, -F_y, -M_z
         lateral = law.lateral_force(pressing, 0.0, 0.0) - law.lateral_force(pressing, -slip, -camber)
