@@ -389,13 +389,7 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
 
     # M_kl: the power of column k against the momenta of column l
     momenta = [(ops.each(ops.scale, mass, v), ops.each(ops.matvec, inertia, w)) for v, w in columns]
-    if not slip:
-        reduced_mass = tuple(tuple(power(ck, *momentum) for momentum in momenta) for ck in columns)
-    else:  # symmetric: the upper triangle once
-        upper = {(k, l): power(columns[k], *momenta[l]) for k in range(len(columns)) for l in range(k, len(columns))}
-        reduced_mass = tuple(
-            tuple(upper[min(k, l), max(k, l)] for l in range(len(columns))) for k in range(len(columns))
-        )
+    reduced_mass = tuple(tuple(power(ck, *momentum) for momentum in momenta) for ck in columns)
     steer_row = (reduced_mass[1][0], reduced_mass[1][1] + r.steer_inertia, *reduced_mass[1][2:])
     reduced_mass = (reduced_mass[0], steer_row, *reduced_mass[2:])
     generalized = tuple(power(ck, force, torque) for ck in columns)
@@ -413,10 +407,10 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     # normal loads: columns lifting the rear contact (all bodies up) or the front one, the other contact kept
     normal = [column({_VERTICAL: 1.0}, contact[_VERTICAL]), column({}, ops.scale(-1.0, ops.EZ))]
     at_rest = [power(c, force, torque) + tyres(c) for c in normal]
+    masses = [tuple(power(c, *momentum) for momentum in momenta) for c in normal]
 
-    def reactions(u_rates: tuple) -> tuple:  # the normal loads: each column's power against the momenta of u'
-        accelerated = [ops.combine(u_rates, [momentum[i] for momentum in momenta]) for i in (0, 1)]
-        return tuple(power(c, *accelerated) - q for c, q in zip(normal, at_rest))
+    def reactions(u_rates: tuple) -> tuple:  # the normal loads M_c u' - Q_c (the masses computed before the solve)
+        return tuple(sum(m * a for m, a in zip(row, u_rates)) - q for row, q in zip(masses, at_rest))
 
     forward = (pose.lean_axis, ops.cross(front_lateral, ops.EZ))
     terms = _TyreTerms(
