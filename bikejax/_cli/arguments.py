@@ -14,11 +14,13 @@ from typing import NamedTuple
 
 import numpy as np
 
+from .._multibody.slip import Tyres
 from .._parameters.arms import LITERATURE_ARMS, PassiveArms
 from .._parameters.benchmark import Benchmark, benchmark, riderless
 from .._parameters.composed import Bicycle
 from .._parameters.io import load, load_bicycle
 from .._parameters.leaning_rider import LeaningRider
+from .._parameters.tyres import SCHWALBE_T03_PRESSURES, LinearTyre, MagicFormula89, schwalbe_t03
 from .._parameters.wheels import OBD_CROWNS, ToroidalWheels
 
 __all__ = [
@@ -30,6 +32,7 @@ __all__ = [
     "add_arms_argument",
     "add_bike_argument",
     "add_rider_argument",
+    "add_tyre_argument",
     "angle",
     "bike_from_argument",
     "finite",
@@ -41,6 +44,7 @@ __all__ = [
     "parse_grid",
     "speed_grid",
     "with_arms",
+    "with_tyre",
 ]
 
 BUILTIN_BIKES: dict[str, Callable[[], Benchmark]] = {"benchmark": benchmark, "riderless": riderless}
@@ -109,8 +113,8 @@ def add_rider_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def model_from_arguments(args: argparse.Namespace) -> Benchmark | Bicycle:
-    """The bicycle of `--bike` or `--rider`, with the arms of `--arms` and the wheels of `--wheels` (options a
-    command lacks count as absent)."""
+    """The bicycle of `--bike` or `--rider`, with the arms of `--arms`, the wheels of `--wheels` and the tyres of
+    `--tyre` (options a command lacks count as absent)."""
     rider = getattr(args, "rider", None)
     if rider is None:
         bike: Benchmark | Bicycle = bike_from_argument(args.bike)
@@ -126,7 +130,8 @@ def model_from_arguments(args: argparse.Namespace) -> Benchmark | Bicycle:
             raise CommandError(f"--rider: {error}") from error
         if not isinstance(bike.rider, LeaningRider):
             raise CommandError(f"--rider must be a MooreRiderLean2012 file (a leaning rider), got {rider!r}")
-    return with_wheels(with_arms(bike, getattr(args, "arms", None)), getattr(args, "wheels", None))
+    bike = with_wheels(with_arms(bike, getattr(args, "arms", None)), getattr(args, "wheels", None))
+    return with_tyre(bike, getattr(args, "tyre", None))
 
 
 def model_name(args: argparse.Namespace) -> str:
@@ -154,6 +159,32 @@ def with_wheels(bike: Benchmark | Bicycle, text: str | None) -> Benchmark | Bicy
     except ValueError as error:
         raise CommandError(f"--wheels must be T_R,T_F (two crown radii in m) or toroidal, got {text!r}") from error
     return bike.replace(wheels=wheels) if isinstance(bike, Bicycle) else Bicycle(bike, wheels=wheels)
+
+
+TYRES = ("linear", *(f"schwalbe-{p}" for p in SCHWALBE_T03_PRESSURES))
+
+
+def add_tyre_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--tyre",
+        choices=TYRES,
+        help="slipping tyres on both wheels (docs/tyres.md): linear (the kickplate model's cornering 11.46 /rad, "
+        "camber 0.573 /rad, relaxation 0.175 m) or schwalbe-P (the measured Schwalbe T03 at P kPa)",
+    )
+
+
+def with_tyre(bike: Benchmark | Bicycle, text: str | None) -> Benchmark | Bicycle:
+    """`bike`, or with `--tyre` on that tyre's `Tyres`."""
+    if text is None:
+        return bike
+    law: LinearTyre | MagicFormula89
+    if text == "linear":
+        law = LinearTyre(cornering=11.46, camber=0.573, aligning=0.0, relaxation=0.175)
+    else:
+        law = schwalbe_t03(int(text.removeprefix("schwalbe-")))
+    if isinstance(bike, Bicycle):
+        raise CommandError(f"--tyre does not combine with the {', '.join(bike.parts())} part(s) yet, got --tyre {text}")
+    return Bicycle(bike, tyres=Tyres(law))
 
 
 class Grid(NamedTuple):

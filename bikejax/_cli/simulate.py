@@ -14,6 +14,7 @@ from .arguments import (
     CommandError,
     add_arms_argument,
     add_bike_argument,
+    add_tyre_argument,
     add_wheels_argument,
     integer_in,
     model_from_arguments,
@@ -37,6 +38,7 @@ def add_parser(commands: Any) -> None:
     add_bike_argument(parser)
     add_arms_argument(parser)
     add_wheels_argument(parser)
+    add_tyre_argument(parser)
     parser.add_argument("--speed", type=float, default=5.0, help="forward speed in m/s (default: 5)")
     parser.add_argument("--t-final", type=float, default=5.0, help="duration in s (default: 5)")
     parser.add_argument("--dt", type=float, default=1e-3, help="time step in s (default: 0.001)")
@@ -83,6 +85,8 @@ def run(args: argparse.Namespace) -> None:
     )
     torques: dict[str, Any] = dict(roll_torque=args.roll_torque or None, steer_torque=args.steer_torque or None)
     solver = RK4(dt=args.dt, save_every=args.save_every)
+    if args.tyre is not None and args.controller != "none":
+        raise CommandError(f"--tyre does not combine with --controller yet, got --controller {args.controller}")
     model = _closed_loop(bike, args.controller)
     run = simulate(model, args.speed, args.t_final, solver=solver, mode=args.mode, **common, **torques)
     linear = (  # the linear model of the bare bicycle (without arms or a controller)
@@ -97,6 +101,8 @@ def run(args: argparse.Namespace) -> None:
     print(f"bicycle             {args.bike}{arms}{controller}")
     if args.wheels is not None:
         print(f"wheels              {args.wheels} (toroidal crown radii t_R, t_F in m; no linear run beside)")
+    if run.tyres is not None:
+        print(f"tyres               {args.tyre} (lateral slip; the linear model is not run)")
     if status is RESULTS.ok:
         print(f"mode                {args.mode}, v = {args.speed:g} m/s, {len(t) - 1} saved steps to t = {t[-1]:g} s")
         print(f"status              {status.name}")
@@ -117,12 +123,24 @@ def run(args: argparse.Namespace) -> None:
     print(f"max residual        {float(np.max(np.asarray(run.constraint_residual))):.3g}")
     energy = np.asarray(run.energy)
     print(f"energy drift        {float(np.max(np.abs(energy - energy[0])) / abs(energy[0])):.3g} (relative)")
+    if run.tyres is not None:
+        slip, load = np.asarray(run.tyres.slip_angle), np.asarray(run.tyres.normal_load)
+        print(
+            f"max |slip angle|    {np.max(np.abs(slip[:, 0])):.6g}, {np.max(np.abs(slip[:, 1])):.6g} rad (rear, front)"
+        )
+        print(
+            f"normal loads        {np.min(load[:, 0]):.6g} to {np.max(load[:, 0]):.6g} N rear, "
+            f"{np.min(load[:, 1]):.6g} to {np.max(load[:, 1]):.6g} N front"
+        )
     if args.csv:
         names = ["t", "roll", "steer", "roll_rate", "steer_rate", "speed", "heading"]
         columns = [np.asarray(getattr(run, n)) for n in names]
         rear, front = np.asarray(run.rear_contact), np.asarray(run.front_contact)
         extra = {"rear_x": rear[:, 0], "rear_y": rear[:, 1], "front_x": front[:, 0], "front_y": front[:, 1]}
         extra |= {"constraint_residual": np.asarray(run.constraint_residual), "energy": energy}
+        if run.tyres is not None:
+            for name, values in run.tyres._asdict().items():
+                extra |= {f"{wheel}_{name}": np.asarray(values)[:, i] for i, wheel in enumerate(("rear", "front"))}
         if linear is not None:
             extra |= {"linear_roll": np.asarray(linear.roll), "linear_steer": np.asarray(linear.steer)}
 

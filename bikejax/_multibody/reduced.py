@@ -50,6 +50,22 @@ velocities along the rates), `J_b` the inertia tensors in global axes. The reduc
 matrix is 2x2 driven, 3x3 coasting (`mass_matrix_and_forces`). `tests/simulate/test_integrate.py`
 checks the resulting q'' against the augmented solve of `bicycle.accelerations`.
 
+**Slip.** A rig with tyres (`Rig.tyres`, `docs/tyres.md`) drops the lateral no-slip
+conditions: the lateral velocities of the wheels' material contact points (y left of each
+wheel's heading) become independent rates after the others, the rear one translating every
+body, the front one the velocity the rate solve gives the front contact, and the tyre loads
+(F_y along that direction, M_z about up, on each wheel) follow as states by their laws'
+first-order lag, `SLIP_STATES`. The lateral forces are the generalized forces of their own
+slip rates; the moments enter every column through the wheels' angular velocities. The
+normal loads are the constraint forces of the rigid contacts: per contact a column that
+lifts it alone, `F_z = M_c u' - Q_c`.
+
+**State.** One layout for every part: the Whipple state above (10 driven, 11 coasting
+entries), then a leaning rider's lean and lean rate (`Rig.upper`, `RIDER_LEAN`), then
+slipping tyres' `SLIP_STATES` (`state_size`, `_split`). The core computes a rider with
+knife-edge or crowned wheels, and slipping tyres on knife edges without a rider; the
+entry point (`_multibody/composed.py`) refuses slip with a leaning rider or with crowns.
+
 **Derivatives.** `derivative` and `rates` are the tuple form with custom JVPs computed by
 the array form of the same source, because XLA compiles the reverse pass of the scalar
 graphs pathologically slowly; `solve_pitch` is differentiated implicitly (array form).
@@ -58,6 +74,7 @@ graphs pathologically slowly; `solve_pitch` is differentiated implicitly (array 
 from __future__ import annotations
 
 import functools
+from collections.abc import Callable
 from types import ModuleType
 from typing import Any, Literal, NamedTuple
 
@@ -77,9 +94,25 @@ X, Y, YAW, LEAN, STEER, PITCH, REAR_SPIN, FRONT_SPIN, LEAN_RATE, STEER_RATE, REA
 _DEPENDENT = (0, 3, 5)  # yaw, pitch, front spin among the six angle rates (yaw, lean, steer, pitch, rear, front)
 
 
-def state_size(mode: Mode, rider: bool = False) -> int:
-    """The state's length: 10 driven, 11 coasting, 2 more with a leaning rider (`Upper`)."""
-    return (11 if mode == "coast" else 10) + (2 if rider else 0)
+def state_size(mode: Mode, rider: bool = False, slip: bool = False) -> int:
+    """The state's length: 10 driven, 11 coasting, 2 more with a leaning rider (`Upper`),
+    and with slipping tyres (`Rig.tyres`) the two lateral slip velocities and the four tyre
+    loads (`SLIP_STATES`) last (module docstring, "State")."""
+    return (11 if mode == "coast" else 10) + (2 if rider else 0) + (len(SLIP_STATES) if slip else 0)
+
+
+SLIP_STATES: tuple[str, ...] = (
+    "rear lateral velocity",
+    "front lateral velocity",
+    "rear lateral force",
+    "front lateral force",
+    "rear aligning moment",
+    "front aligning moment",
+)
+"""The states that slipping tyres add after the rates (module docstring, "Slip"), in the
+global axes' sense (y left, z up): [m/s, m/s, N, N, N m, N m]."""
+_SLIP_RATES = 2  # the lateral slip velocities among them: independent rates of Kane's equations
+_REAR_SLIP, _VERTICAL = 6, 7  # the slip partial velocities after the six angle rates' (`_slip_partials`)
 
 
 RIDER_LEAN = 6  # the rider's lean among the angles (and its rate among the angle rates), after the six
@@ -119,6 +152,12 @@ class Rig(NamedTuple):
     steer_inertia: Array | float = 0.0  # [kg m^2] added to the steer rate's generalized mass (a part's, e.g. the arms')
     crowns: Array | None = None  # (t_R, t_F) [m] toroidal crown radii (a `ToroidalWheels`'); None: knife edges
     upper: Upper | None = None  # a leaning rider's upper body (None: the Whipple bicycle, the program of four bodies)
+    tyres: Any = None  # slipping tyres: a pair of laws `.rear`, `.front` (a `Tyres` part); None: no lateral slip
+
+
+def slipping(r: Rig) -> bool:
+    """Whether the rig has slipping tyres (static: the pytree's structure)."""
+    return r.tyres is not None
 
 
 def rig(mb: Multibody, crowns: Array | None = None) -> Rig:
@@ -248,6 +287,33 @@ def _partial_velocities(ops: Ops, pose: _Pose, upper: _UpperPose | None = None) 
     return (*partials, turn(upper.axis, upper.hinge, flags((0, 0, 0, 0), 1, 0)))  # the rider's lean
 
 
+def _rear_lateral(ops: Ops, pose: _Pose):
+    """The rear wheel's horizontal lateral direction (left of its heading `pose.lean_axis`)."""
+    return ops.cross(ops.EZ, pose.lean_axis)
+
+
+def _front_lateral(ops: Ops, pose: _Pose):
+    """The front wheel's horizontal lateral direction: its axle's horizontal part, unit."""
+    axle = pose.front_axle
+    horizontal = ops.sub(axle, ops.scale(axle[2], ops.EZ))
+    return ops.scale(jax.lax.rsqrt(ops.dot(horizontal, horizontal)), horizontal)
+
+
+def _slip_partials(ops: Ops, pose: _Pose) -> tuple[tuple[Any, Any, Any], ...]:
+    """With slipping tyres, two partial velocities after the six angle rates' (same
+    layout): every body translated along the rear wheel's lateral direction (the rear
+    contact's slip velocity, index `_REAR_SLIP`) and along the vertical (the rear contact's
+    normal velocity, index `_VERTICAL`, for its normal load only)."""
+    still = ops.collect((ops.ZERO,) * 4)
+    return tuple((ops.collect((d,) * 4), d, still) for d in (_rear_lateral(ops, pose), ops.EZ))
+
+
+def _partials(ops: Ops, r: Rig, pose: _Pose, upper: _UpperPose | None = None) -> tuple[tuple[Any, Any, Any], ...]:
+    """The partial velocities of the rates (`_partial_velocities`, then `_slip_partials`)."""
+    partials = _partial_velocities(ops, pose, upper)
+    return partials + _slip_partials(ops, pose) if slipping(r) else partials
+
+
 def _combine(ops: Ops, partials, weights) -> tuple[Any, Any]:
     """Body velocities (4 mass centres) and angular velocities for the six angle rates."""
     return ops.combine(weights, [p[0] for p in partials]), ops.combine(weights, [p[2] for p in partials])
@@ -272,24 +338,32 @@ def _with_dependent(independent_rates: dict[int, Any], dependent: tuple, count: 
     return tuple(rates)
 
 
-def _angle_rates(ops: Ops, partials, u: tuple, spin, mode: Mode) -> tuple:
-    """The six (seven) angle rates from the independent rates u (and the drive's spin rate)."""
+def _angle_rates(ops: Ops, partials, u: tuple, spin, mode: Mode, rider: bool = False, front_lateral=None) -> tuple:
+    """The six angle rates (seven with a leaning rider) from the independent rates u (and
+    the drive's spin rate); with slipping tyres (`front_lateral` the front wheel's lateral
+    direction) u ends with the rear and front slip velocities, and the rear one and a zero
+    follow the six (the weights of `_slip_partials`)."""
     contact, solve = _rate_solver(ops, partials)
-    rider = len(partials) > 6
-    given = dict(zip(_independent(mode, rider), u))
+    independent = _independent(mode, rider) + ((_REAR_SLIP,) if front_lateral is not None else ())
+    given = dict(zip(independent, u))
     if mode == "driven":
         given[4] = spin
     b = ops.weighted_sum(tuple(given.values()), [contact[i] for i in given])
+    if front_lateral is not None:  # the front contact slips at u[-1] along its lateral direction
+        b = ops.sub(b, ops.scale(u[-1], front_lateral))
     return _with_dependent(given, solve(b), len(partials))
 
 
-def _split(y: State, rider: bool = False) -> tuple[tuple, tuple]:
-    """(the six angles, the independent rates) of a state (a tuple or a 1-d array); with a
-    leaning rider its lean and lean rate, the state's last two entries, are appended to each."""
-    n = len(y) - (2 if rider else 0)
+def _split(y: State, rider: bool = False, slip: bool = False) -> tuple[tuple, tuple]:
+    """(the six angles, the independent rates) of a state (a tuple or a 1-d array) in the
+    layout of the module docstring ("State"): with a leaning rider its lean and lean rate
+    are appended to each; with `slip` the rates end with the slip velocities and the four
+    tyre loads are left out."""
+    n = len(y) - (2 if rider else 0) - (len(SLIP_STATES) if slip else 0)  # the Whipple state's length
     extra = (n,) if rider else ()
     angles = tuple(y[i] for i in (*range(YAW, FRONT_SPIN + 1), *extra))
-    return angles, tuple(y[i] for i in (*range(LEAN_RATE, n), *(n + 1 for _ in extra)))
+    slips = range(n + len(extra) * 2, n + len(extra) * 2 + (_SLIP_RATES if slip else 0))
+    return angles, tuple(y[i] for i in (*range(LEAN_RATE, n), *(n + 1 for _ in extra), *slips))
 
 
 def _posed(r: Rig) -> tuple[int, ...]:
@@ -297,11 +371,18 @@ def _posed(r: Rig) -> tuple[int, ...]:
     return (0, 1, 2, 3) if r.upper is None else (0, 1, 2, 3, RIDER_LEAN)
 
 
-def _motion(ops: Ops, r: Rig, angles: tuple, u: tuple, spin, mode: Mode):
+def _kinematics(ops: Ops, r: Rig, angles: tuple, u: tuple, spin, mode: Mode):
+    """(the angle rates (`_angle_rates`), the pose, the partial velocities, a leaning rider's
+    `_UpperPose` or None) at a state."""
     pose = _pose(ops, r, *angles[:4])
     upper = None if r.upper is None else _upper_pose(ops, r.upper, pose, angles[RIDER_LEAN])
-    partials = _partial_velocities(ops, pose, upper)
-    rates = _angle_rates(ops, partials, u, spin, mode)
+    partials = _partials(ops, r, pose, upper)
+    lateral = _front_lateral(ops, pose) if slipping(r) else None
+    return _angle_rates(ops, partials, u, spin, mode, upper is not None, lateral), pose, partials, upper
+
+
+def _motion(ops: Ops, r: Rig, angles: tuple, u: tuple, spin, mode: Mode):
+    rates, pose, partials, upper = _kinematics(ops, r, angles, u, spin, mode)
     return _combine(ops, partials, rates), (rates, pose, partials, upper)
 
 
@@ -329,11 +410,12 @@ def rear_centre_speed(r: Rig, lean, p_rates) -> Array:
 
 def _contact_rates(r: Rig, yaw, lean, angle_rates) -> tuple:
     """(x', y') of the rear contact point: rolling along the heading, and with a crown
-    moving t_R lean' to the right (module docstring)."""
+    moving t_R lean' to the right, or with slipping tyres slipping sideways at the rate
+    after the six angle rates (module docstring)."""
     speed = rolling_radius(r, lean) * (angle_rates[3] + angle_rates[4])
-    if r.crowns is None:
+    if r.crowns is None and not slipping(r):
         return (speed * jnp.cos(yaw), speed * jnp.sin(yaw))
-    left = -r.crowns[0] * angle_rates[1]  # along the yawed Y axis
+    left = angle_rates[_REAR_SLIP] if r.crowns is None else -r.crowns[0] * angle_rates[1]  # along the yawed Y axis
     return (speed * jnp.cos(yaw) - left * jnp.sin(yaw), speed * jnp.sin(yaw) + left * jnp.cos(yaw))
 
 
@@ -343,11 +425,10 @@ def _stack(scalars: tuple) -> Array:
 
 
 def _rates(ops: Ops, r: Rig, y: State, spin, mode: Mode) -> Array:
-    angles, u = _split(y, r.upper is not None)
-    pose = _pose(ops, r, *angles[:4])
-    upper = None if r.upper is None else _upper_pose(ops, r.upper, pose, angles[RIDER_LEAN])
-    angle_rates = _angle_rates(ops, _partial_velocities(ops, pose, upper), u, spin, mode)
-    return _stack(_contact_rates(r, angles[0], angles[1], angle_rates) + angle_rates)
+    angles, u = _split(y, r.upper is not None, slipping(r))
+    angle_rates = _kinematics(ops, r, angles, u, spin, mode)[0]
+    rotations = len(angle_rates) - (_SLIP_RATES if slipping(r) else 0)  # six, seven with a leaning rider
+    return _stack(_contact_rates(r, angles[0], angles[1], angle_rates) + angle_rates[:rotations])
 
 
 def _accelerations(ops: Ops, r: Rig, angles, u, spin, mode):
@@ -365,19 +446,38 @@ def _accelerations(ops: Ops, r: Rig, angles, u, spin, mode):
     return motion, accelerations
 
 
+class _TyreTerms(NamedTuple):
+    """What the tyre laws need at a state, per wheel (rear, front), in the global axes'
+    sense (y left, z up): the normal loads as a function of the accelerations u' (`M_c u' -
+    Q_c` of the column lifting each contact); the contact's lateral slip velocity [m/s], the
+    wheel centre's forward speed [m/s] and the camber [rad] (top towards +y positive)."""
+
+    reactions: Callable[[tuple], tuple]
+    lateral: tuple[Any, Any]
+    forward: tuple[Any, Any]
+    camber: tuple[Any, Any]
+
+
 def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     """(the six (seven) angle rates, the reduced mass matrix (rows of scalars), the
     generalized forces without the applied torques, with a leaning rider's passive lean
-    torque) of Kane's equations at the state y."""
-    rider = r.upper is not None
-    angles, u = _split(y, rider)
-    ((_, omega), (angle_rates, pose, partials, upper)), (acc, alpha) = _accelerations(ops, r, angles, u, spin, mode)
+    torque, and with slipping tyres their `_TyreTerms` (else None)) of Kane's equations at
+    the state y."""
+    rider, slip = r.upper is not None, slipping(r)
+    angles, u = _split(y, rider, slip)
+    motion, (acc, alpha) = _accelerations(ops, r, angles, u, spin, mode)
+    (velocity, omega), (angle_rates, pose, partials, upper) = motion
     contact, solve = _rate_solver(ops, partials)
+    size = len(partials)
+
+    def column(given: dict[int, float], b: Any) -> tuple[Any, Any]:  # body velocities of one rate, constraints kept
+        return _combine(ops, partials, _with_dependent(given, solve(b), size))
+
     # null-space columns: body velocities per unit independent rate (drive excluded)
-    columns = [
-        _combine(ops, partials, _with_dependent({k: 1.0}, solve(contact[k]), len(partials)))
-        for k in _independent(mode, rider)
-    ]
+    columns = [column({k: 1.0}, contact[k]) for k in _independent(mode, rider)]
+    if slip:  # the slip velocities: the rear translates everything, the front moves its contact sideways
+        front_lateral = _front_lateral(ops, pose)
+        columns += [column({_REAR_SLIP: 1.0}, contact[_REAR_SLIP]), column({}, ops.scale(-1.0, front_lateral))]
     rotations = ops.collect(
         (
             ops.matmul(pose.rear_frame, ops.rot_y(angles[4])),
@@ -415,20 +515,82 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     if r.upper is not None:  # the passive lean torque, on the upper body and reversed on the rear frame
         passive = -r.upper.stiffness * angles[RIDER_LEAN] - r.upper.damping * u[-1]
         generalized = (*generalized[:-1], generalized[-1] + passive)
-    return angle_rates, reduced_mass, generalized
+    if not slip:
+        return angle_rates, reduced_mass, generalized, None
+    loads = tuple(y[i] for i in range(len(y) - 4, len(y)))  # F_y rear, F_y front, M_z rear, M_z front
+
+    def tyres(col):  # the power of the aligning moments (about up, on the wheels) per unit rate
+        return loads[2] * col[1][0][2] + loads[3] * col[1][3][2]
+
+    n = len(columns)  # the lateral forces work on the slip velocities only (the last two columns)
+    generalized = tuple(
+        g + tyres(c) + (loads[k - n + 2] if k >= n - 2 else 0.0) for k, (g, c) in enumerate(zip(generalized, columns))
+    )
+    # normal loads: columns lifting the rear contact (all bodies up) or the front one, the other contact kept
+    normal = [column({_VERTICAL: 1.0}, contact[_VERTICAL]), column({}, ops.scale(-1.0, ops.EZ))]
+    at_rest = [power(c, force, torque) + tyres(c) for c in normal]
+    lifting = [tuple(power(c, *momentum) for momentum in momenta) for c in normal]
+
+    def reactions(u_rates: tuple) -> tuple:  # the normal loads M_c u' - Q_c (the masses computed before the solve)
+        return tuple(sum(m * a for m, a in zip(row, u_rates)) - q for row, q in zip(lifting, at_rest))
+
+    forward = (pose.lean_axis, ops.cross(front_lateral, ops.EZ))
+    terms = _TyreTerms(
+        reactions=reactions,
+        lateral=(u[-2], u[-1]),
+        forward=(ops.dot(forward[0], velocity[0]), ops.dot(forward[1], velocity[3])),
+        camber=(-jnp.arcsin(pose.rear_axle[2]), -jnp.arcsin(pose.front_axle[2])),
+    )
+    return angle_rates, reduced_mass, generalized, terms
 
 
-def _derivative(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
-    angle_rates, reduced_mass, generalized = _kane(ops, r, y, spin, mode)
+def _tyre_laws(r: Rig, terms: _TyreTerms, u_rates: tuple) -> tuple[tuple[Any, ...], ...]:
+    """Per wheel (rear, front): (slip angle, camber, normal load, steady F_y, steady M_z,
+    the relaxation rate |v_x| / sigma) in the global axes' sense, from the accelerations
+    `u_rates` (module docstring, "Slip"). The laws are evaluated in Meijaard's axes (y right,
+    z down), as in the linear model (a fitted law need not be odd in slip and camber), on
+    the load clipped at zero, and their offsets at zero slip and camber are taken off
+    (straight running stays an equilibrium, as in the linear model)."""
+    out = []
+    for load, law, vy, vx, camber in zip(
+        terms.reactions(u_rates), (r.tyres.rear, r.tyres.front), terms.lateral, terms.forward, terms.camber
+    ):
+        pressing = jnp.maximum(load, 0.0)
+        slip = jnp.arctan2(-vy, vx)  # the global axes' sense; Meijaard's are -slip, -camber, -F_y, -M_z
+        lateral = law.lateral_force(pressing, 0.0, 0.0) - law.lateral_force(pressing, -slip, -camber)
+        aligning = law.aligning_moment(pressing, 0.0, 0.0) - law.aligning_moment(pressing, -slip, -camber)
+        out.append((slip, camber, load, lateral, aligning, jnp.abs(vx) / law.relaxation))
+    return tuple(zip(*out))
+
+
+def _accelerations_of(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode):
+    """(the angle rates, the independent rates' u', the `_TyreTerms` or None) at y."""
+    angle_rates, reduced_mass, generalized, terms = _kane(ops, r, y, spin, mode)
     generalized = (generalized[0] + tau[0], generalized[1] + tau[1], *generalized[2:])
     if r.upper is not None and len(tau) > 2:  # the rider's lean torque
         generalized = (*generalized[:-1], generalized[-1] + tau[2])
-    u_rates = ops.solve(reduced_mass, generalized)
-    if r.upper is None:
-        return _stack(_contact_rates(r, y[YAW], y[LEAN], angle_rates) + angle_rates + u_rates)
-    # the state's order: the Whipple state's rates, then the rider's lean rate and acceleration
-    whipple = _contact_rates(r, y[YAW], y[LEAN], angle_rates) + angle_rates[:RIDER_LEAN] + u_rates[:-1]
-    return _stack((*whipple, angle_rates[RIDER_LEAN], u_rates[-1]))
+    return angle_rates, ops.solve(reduced_mass, generalized), terms
+
+
+def _derivative(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
+    angle_rates, u_rates, terms = _accelerations_of(ops, r, y, spin, tau, mode)
+    contact = _contact_rates(r, y[YAW], y[LEAN], angle_rates)
+    if r.upper is not None:  # the state's order: the Whipple state's rates, then the rider's lean rate and acceleration
+        whipple = contact + angle_rates[:RIDER_LEAN] + u_rates[:-1]
+        return _stack((*whipple, angle_rates[RIDER_LEAN], u_rates[-1]))
+    rates = contact + angle_rates[:6] + u_rates
+    if terms is not None:  # the first-order lag of the tyre loads
+        _, _, _, lateral, aligning, relax = _tyre_laws(r, terms, u_rates)
+        steady = (*lateral, *aligning)
+        rates = rates + tuple(relax[i % 2] * (steady[i] - y[len(y) - 4 + i]) for i in range(4))
+    return _stack(rates)
+
+
+def _tyre_outputs(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
+    """(slip angles, cambers, normal loads) (3, 2) [rad, rad, N] of slipping tyres at y."""
+    _, u_rates, terms = _accelerations_of(ops, r, y, spin, tau, mode)
+    slip, camber, load, *_ = _tyre_laws(r, terms, u_rates)
+    return jnp.stack([_stack(slip), _stack(camber), _stack(load)])
 
 
 # --------------------------------------------------------------------------- the two forms
@@ -493,6 +655,15 @@ def derivative(r: Rig, y: State, spin, tau: tuple, mode: Mode) -> Array:
     return _derivative(tuple_ops, r, y, spin, tau, mode)
 
 
+def tyre_outputs(r: Rig, y: State, spin, tau: tuple, mode: Mode) -> Array:
+    """(slip angles, cambers, normal loads) (3, 2), rear then front [rad, rad, N], of a rig
+    with slipping tyres at the state y under the torques `tau`, in the global axes' sense
+    (y left, z up: the camber positive with the wheel's top to the left). The normal
+    loads are the rigid contacts' constraint forces (module docstring, "Slip"). The array
+    form (per saved sample: it compiles fast)."""
+    return _tyre_outputs(array_ops, r, y, spin, tau, mode)
+
+
 rates.defjvp(_array_jvp(_rates))
 derivative.defjvp(_array_jvp(_derivative))
 _rates_arrays = functools.partial(_rates, array_ops)  # the array forms alone: tests and benchmarks
@@ -506,7 +677,7 @@ def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, A
     forces of the lean and steer rates (the roll and steer torques, zero for the spin, the
     lean torque): `derivative`'s accelerations are `M^-1 (f + tau)`. The array form (it compiles fast
     under any differentiation; `derivative` is the faster primal)."""
-    _, reduced_mass, generalized = _kane(array_ops, r, y, spin, mode)
+    _, reduced_mass, generalized, _ = _kane(array_ops, r, y, spin, mode)
     return jnp.stack([_stack(row) for row in reduced_mass]), _stack(generalized)
 
 

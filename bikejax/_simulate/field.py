@@ -3,7 +3,8 @@ projection after a step, and the initial state.
 
 The state is an array `y = (x, y, yaw, lean, steer, pitch, rear_spin, front_spin,
 lean_rate, steer_rate[, rear_spin_rate][, rider_lean, rider_lean_rate])` (`reduced`'s
-partitioned coordinates; the rider's lean with a leaning rider, `reduced.Upper`).
+partitioned coordinates; the rider's lean with a leaning rider, `reduced.Upper`), with
+slipping tyres followed by `reduced.SLIP_STATES` (the layout of `reduced`'s docstring, "State").
 Torques (`bikejax/_core/torques.py`): `roll_torque` acts between the ground and the rear frame about the roll (lean)
 coordinate, `steer_torque` between the rear and front frames about the steer axis
 (Meijaard's T_phi, T_delta), `lean_torque` between the rear frame and the rider's upper body
@@ -24,7 +25,16 @@ from .._multibody import reduced as reduced
 from .._multibody.composed import SteerTerms
 from .._multibody.pitch import upright_pitch
 
-__all__ = ["Drive", "control_state", "initial_state", "observed", "project", "state_size", "vector_field"]
+__all__ = [
+    "Drive",
+    "applied_torques",
+    "control_state",
+    "initial_state",
+    "observed",
+    "project",
+    "state_size",
+    "vector_field",
+]
 
 
 NEWTON = 2  # Newton iterations of the pitch per projection (quadratic from a close guess)
@@ -48,7 +58,7 @@ class Drive(NamedTuple):
 
 def state_size(drive: Drive) -> int:
     """The bicycle's state's length (`reduced.state_size`; the controller's states follow)."""
-    return reduced.state_size(drive.mode, drive.rig.upper is not None)
+    return reduced.state_size(drive.mode, drive.rig.upper is not None, reduced.slipping(drive.rig))
 
 
 def observed(y: Array, rider: bool = False) -> Array:
@@ -69,27 +79,33 @@ def control_state(drive: Drive, y: Array) -> Array:
     )
 
 
+def applied_torques(drive: Drive, t: Array, y: Array) -> tuple[Array, ...]:
+    """The roll and steer torques [N m] at (t, y), y the bicycle's state: the run's torques
+    and the parts' steer terms (a controller's apart), with a leaning rider its lean torque."""
+    rider = drive.rig.upper is not None
+    x = observed(y, rider)
+    roll = torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x)
+    steer = torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x)
+    if drive.arms is not None:
+        steer = steer + drive.arms.torque(x[1], x[3])
+    if not rider:
+        return roll, steer
+    return roll, steer, torque_value("lean_torque", drive.lean_torque, jnp.asarray(drive.lean_value), t, x)
+
+
 def vector_field(drive: Drive) -> Callable[[Array, Array], Array]:
     """f(t, y) = y' (an array) of the equations of motion (`reduced.derivative`), with a
     controller's state rates after the bicycle's and its torques added to the others."""
     n = state_size(drive)
-    rider = drive.rig.upper is not None
 
     def rhs(t: Array, y: Array) -> Array:
-        x = observed(y[:n] if rider else y, rider)
-        roll = torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x)
-        steer = torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x)
-        if drive.arms is not None:
-            steer = steer + drive.arms.torque(x[1], x[3])
+        tau = applied_torques(drive, t, y[:n])
         rates = y[n:]
         if drive.controller is not None:
             state, z = control_state(drive, y), y[n:]
             roll_c, steer_c = drive.controller.torques(t, state, z)
-            roll, steer = roll + roll_c, steer + steer_c
+            tau = (tau[0] + roll_c, tau[1] + steer_c, *tau[2:])
             rates = jnp.asarray(drive.controller.rates(t, state, z), jnp.float64).reshape(z.shape)
-        tau: tuple[Array, ...] = (roll, steer)
-        if rider:
-            tau = (*tau, torque_value("lean_torque", drive.lean_torque, jnp.asarray(drive.lean_value), t, x))
         q = tuple(y[i] for i in range(n))
         return jnp.concatenate([reduced.derivative(drive.rig, q, drive.spin_rate, tau, drive.mode), rates])
 
@@ -112,10 +128,12 @@ def initial_state(
 ) -> Array:
     """The state at t = 0: positions, yaw and wheel angles zero, the pitch solved from
     upright (`_multibody.pitch.upright_pitch`); a leaning rider's `lean` [rad] and
-    `lean_rate` [rad/s] last (ignored without one)."""
+    `lean_rate` [rad/s] next (ignored without one); slipping tyres start with no slip
+    velocity and no lateral load."""
     zero = jnp.zeros((), jnp.float64)
     pitch, _ = upright_pitch(r, roll, steer)
     rates = (roll_rate, steer_rate, spin_rate)[: reduced.state_size(mode) - 8]
     rider = (lean, lean_rate) if r.upper is not None else ()
-    values = (zero, zero, zero, roll, steer, pitch, zero, zero, *rates, *rider)
+    tyres = (zero,) * len(reduced.SLIP_STATES) if reduced.slipping(r) else ()
+    values = (zero, zero, zero, roll, steer, pitch, zero, zero, *rates, *rider, *tyres)
     return jnp.stack(jnp.broadcast_arrays(*values)).astype(jnp.float64)

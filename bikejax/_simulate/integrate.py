@@ -96,7 +96,7 @@ def _setup(model, roll, steer, roll_rate, steer_rate, spin_rate, torques, law, l
 
 
 def _bicycle_conditions(conditions: Callable[[Any, Any], Any], mode: Mode) -> Callable[[Any, Any], Any]:
-    n = reduced.state_size(mode)  # the Whipple bicycle's state: a leaning rider's and a controller's follow
+    n = reduced.state_size(mode)  # the Whipple state: a rider's, slipping tyres' and a controller's follow
     return lambda t, y: conditions(t, y[:n])
 
 
@@ -208,10 +208,13 @@ def simulate(
       on one with parts that act on the nonlinear model: a `LeaningRider` (its upper body
       a fifth body on its lean joint, `docs/rider.md`), `PassiveArms` (their torque
       `-k steer - c steer_rate` added to `steer_torque`, their inertia to the steer's),
-      `ToroidalWheels` (the crowned contacts, `docs/tyres.md`) and a controller
-      (`bikejax.control`: the closed loop, the controller's states integrated with the
-      bicycle's under the same error control, its torques added to `roll_torque` and
-      `steer_torque`; `Trajectory.controller_state` holds them).
+      `ToroidalWheels` (the crowned contacts, `docs/tyres.md`), `Tyres` (slipping tyres:
+      the lateral no-slip conditions replaced by the tyre loads, `docs/tyres.md`, not yet
+      with a `LeaningRider` or `ToroidalWheels`; `Trajectory.tyres` holds the slip and
+      camber angles, normal loads and tyre loads) and a controller (`bikejax.control`: the
+      closed loop, the controller's states integrated with the bicycle's under the same
+      error control, its torques added to `roll_torque` and `steer_torque`;
+      `Trajectory.controller_state` holds them).
     - `speed` [m/s]: sets the rear-wheel spin rate relative to the rear frame to
       `speed / R_r` (Pappalardo et al.'s v = R_r omega); held constant in mode "driven".
     - `t_final` [s]: the run's end (traced with the adaptive solvers; with `RK4` a
@@ -278,7 +281,11 @@ def simulate(
     mode = check_mode(caller, mode)
     law = controller_of(caller, mb)
     model = as_float64(mb, f"{caller}: mb")
-    mb = nonlinear_base(caller, model)
+    mb = nonlinear_base(caller, model, slip=True)
+    if parts_of(model).get("tyres") is not None and (law is not None or turn is not None):
+        raise NotImplementedError(
+            f"{caller}: slipping tyres (the tyres part) do not combine with a controller or turn= yet"
+        )
     model = model.replace(base=mb, controller=None) if isinstance(model, Bicycle) else mb
     start = None
     if turn is not None:
