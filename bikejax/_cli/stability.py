@@ -21,6 +21,7 @@ from .arguments import (
     add_arms_argument,
     add_bike_argument,
     add_rider_argument,
+    add_tyre_argument,
     add_wheels_argument,
     json_number,
     model_from_arguments,
@@ -59,6 +60,7 @@ def add_parser(commands: Any) -> None:
     add_rider_argument(parser)
     add_arms_argument(parser)
     add_wheels_argument(parser)
+    add_tyre_argument(parser)
     parser.add_argument(
         "--speeds",
         default="0:10:201",
@@ -107,6 +109,8 @@ def run(args: argparse.Namespace) -> None:
         print(f"arms           {args.arms} (stiffness N m/rad, damping N m s/rad, inertia kg m^2)")
     if args.wheels is not None:
         print(f"wheels         {args.wheels} (toroidal crown radii t_R, t_F in m)")
+    if args.tyre is not None:
+        print(f"tyres          {args.tyre} (lateral slip, docs/tyres.md)")
     print(
         f"weave speed    {weave:.12g} m/s"
         if np.isfinite(weave)

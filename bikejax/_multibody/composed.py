@@ -11,6 +11,9 @@ part acts through the hook `crowns() -> (t_R, t_F)`, the toroidal crown radii [m
 A `LeaningRider` in the rider slot is a body of the equations themselves: its upper body
 (`reduced.Upper`, `upper_body`) is the fifth body of the fast core, on its lean joint, with
 the lean and its rate appended to the state (`docs/rider.md`).
+The tyres part (`Tyres`, slot "tyres") replaces the lateral no-slip conditions: its laws
+go into the rig (`reduced.Rig.tyres`, `docs/tyres.md`). Slipping tyres are not combined
+with a leaning rider or with crowned wheels yet (`nonlinear_base` refuses them).
 """
 
 from __future__ import annotations
@@ -59,19 +62,29 @@ class SteerTerms(NamedTuple):
         return 0.5 * self.inertia * steer_rate**2 + 0.5 * self.stiffness * steer**2
 
 
-def nonlinear_base(caller: str, model: Benchmark | Multibody | Bicycle) -> Multibody:
+def nonlinear_base(caller: str, model: Benchmark | Multibody | Bicycle, *, slip: bool = False) -> Multibody:
     """The base of a model as a `Multibody`; NotImplementedError naming a part that has no
-    nonlinear hook (a controller is the integrator's: `_simulate/integrate.py::controller_of`)."""
+    nonlinear hook (a controller is the integrator's: `_simulate/integrate.py::controller_of`;
+    the tyres part is the rig's, `composed_rig`, accepted where the caller runs it: `slip`,
+    not yet with a leaning rider or crowned wheels)."""
     if isinstance(model, Bicycle):
         for slot, part in model.parts().items():
+            held = slot == "controller" or (slip and slot == "tyres")
             if (
-                slot != "controller"
+                not held
                 and not any(hasattr(part, hook) for hook in NONLINEAR_HOOKS)
                 and not isinstance(part, LeaningRider)
             ):
                 raise NotImplementedError(
                     f"{caller}: the {part.slot} part {type(part).__name__} does not support the nonlinear model yet"
                 )
+        if model.tyres is not None:
+            for other in (leaning_rider(model), model.wheels if crowns_of(model) is not None else None):
+                if other is not None:
+                    raise NotImplementedError(
+                        f"{caller}: slipping tyres ({type(model.tyres).__name__}) with {type(other).__name__} "
+                        "are not supported by the nonlinear model yet"
+                    )
         return as_multibody(model.base)
     return as_multibody(model)
 
@@ -120,11 +133,13 @@ def upper_body(mb: Multibody, rider: LeaningRider) -> reduced.Upper:
 
 def composed_rig(model: Any) -> reduced.Rig:
     """The `reduced.Rig` of a model whose base is a `Multibody`, with the parts' steer
-    inertia, the wheels' crowns and a leaning rider's upper body."""
+    inertia, the wheels' crowns, a leaning rider's upper body and its tyres part's laws."""
     base = model.base if isinstance(model, Bicycle) else model
     if not isinstance(base, Multibody):
         raise TypeError(f"composed_rig: the base must be a Multibody (nonlinear_base), got {type(base).__name__}")
     r = reduced.rig(base, crowns_of(model))
+    tyres = model.tyres if isinstance(model, Bicycle) else None
+    r = r if tyres is None else r._replace(tyres=tyres)
     terms = steer_terms(model)
     r = r if terms is None else r._replace(steer_inertia=terms.inertia)
     rider = leaning_rider(model)

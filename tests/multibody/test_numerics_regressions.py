@@ -21,6 +21,7 @@ from bikejax import bicycle
 from bikejax._core import rotations
 from bikejax._multibody import bodies as mbd
 from bikejax._multibody import reduced, slip
+from bikejax._multibody.pitch import upright_pitch
 
 MB = bikejax.to_multibody(bikejax.benchmark())
 RIG = reduced.rig(MB)
@@ -82,6 +83,16 @@ def _moore_geometry(x):
     return jnp.stack([bench.w, bench.c, bench.lam])
 
 
+TYRE = bikejax.LinearTyre(cornering=11.46, camber=0.573, aligning=0.021, relaxation=0.175)
+SLIP_RIG = RIG._replace(tyres=bikejax.Tyres(TYRE))
+SLIP_Y0 = jnp.zeros(16).at[reduced.PITCH].set(upright_pitch(RIG, 0.0, 0.0)[0])  # upright, then the slip states
+
+
+def _tyre_outputs(x):  # slip and camber angles and normal loads of a driven run at 5 m/s
+    y = SLIP_Y0 + x
+    return reduced.tyre_outputs(SLIP_RIG, tuple(y[i] for i in range(16)), 5.0 / MB.R_r, (0.0, 0.0), "driven").ravel()
+
+
 # name: (function of a flat vector, the functions it reaches, sampler (rng, n) -> (n, d))
 CASES = {
     "rotation_angles": (
@@ -112,6 +123,7 @@ CASES = {
         {"wheel_kinematics"},
         _around_zero(24, 0.3),
     ),
+    "tyre_outputs": (_tyre_outputs, {"_tyre_laws", "_front_lateral"}, _around_zero(16, 0.3)),
     "eigenvalues": (
         _eigenvalues,
         {"_quartic_mode_roots", "_largest_cubic_root", "_safe_sqrt"},
