@@ -246,7 +246,7 @@ def _simulate_turn(turn, i, kick, t_final, *, through_turn=False):
     """A coasting run at dt = 1 ms started exactly at turn i, with a roll-rate kick [rad/s]:
     by main's arguments (`speed = R_r s`, the pitch and the dependent rates solved by
     `simulate`), or by `simulate(..., turn=)` where it exists."""
-    one = type(turn)(*(np.asarray(x)[i] for x in turn))
+    one = jax.tree.map(lambda x: np.asarray(x)[i], turn)  # a rider's lean is None without one
     if through_turn:
         return bikejax.simulate(
             BENCH, None, t_final, turn=one, roll_rate=kick, mode="coast", solver=bikejax.RK4(dt=1e-3, save_every=100)
