@@ -357,19 +357,13 @@ def hands_free_turn(r: reduced.Rig, roll) -> SteadyTurn:
 Model = Multibody | Bicycle  # what the kernels take: a Multibody, or a Bicycle on one with a LeaningRider or wheels
 
 
-def bicycle_argument(caller: str, bike: Any) -> Model:
+def bicycle_argument(caller: str, bike: Any, *, rider: bool = False) -> Model:
     """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` without parts
-    but its wheels) as a `Multibody` (in a `Bicycle` with its wheels part) with float64
-    array leaves (one type for every input: no recompilation for NumPy or Python numbers),
-    the kernels' model (`composed_rig`); ValueError naming the caller for anything else, and
-    NotImplementedError for a `Bicycle` with other parts (`arms_argument` serves the turns
-    that take them)."""
-    return core_argument(caller, bike)
-
-
-def core_argument(caller: str, bike: Any, *, rider: bool = False) -> Model:
-    """`bicycle_argument`, and where `rider` a `Bicycle` with a `LeaningRider` (besides its
-    wheels) as that `Bicycle` on a `Multibody` with float64 array leaves."""
+    but its wheels and, where `rider`, a `LeaningRider`) as a `Multibody` (in a `Bicycle`
+    with those parts) with float64 array leaves (one type for every input: no recompilation
+    for NumPy or Python numbers), the kernels' model (`composed_rig`); ValueError naming the
+    caller for anything else, and NotImplementedError for a `Bicycle` with other parts
+    (`arms_argument` serves the turns that take them)."""
     parts: dict[str, Any] = {}
     if isinstance(bike, Bicycle):
         for part in bike.parts().values():
@@ -389,11 +383,11 @@ def arms_argument(caller: str, bike: Any, *, rider: bool = False) -> tuple[Model
     parts' (inertia, stiffness, damping) about the steer axis as arrays of the bicycle's
     batch shape, or () without such parts)."""
     if not isinstance(bike, Bicycle):
-        return core_argument(caller, bike), ()
+        return bicycle_argument(caller, bike), ()
     nonlinear_base(caller, bike)
     terms = steer_terms(as_float64(bike, f"{caller}: bike"))
     steering = {slot: None for slot, part in bike.parts().items() if hasattr(part, "steer_terms")}
-    return core_argument(caller, bike.replace(**steering), rider=rider), () if terms is None else tuple(terms)
+    return bicycle_argument(caller, bike.replace(**steering), rider=rider), () if terms is None else tuple(terms)
 
 
 def _with_arms(turn: SteadyTurn, arms: tuple[Array, ...]) -> SteadyTurn:
