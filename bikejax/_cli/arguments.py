@@ -155,9 +155,12 @@ def with_wheels(bike: Benchmark | Bicycle, text: str | None) -> Benchmark | Bicy
         return bike
     try:
         rear, front = OBD_CROWNS if text == "toroidal" else (float(x) for x in text.split(","))
+    except ValueError:
+        raise CommandError(f"--wheels must be T_R,T_F (two crown radii in m) or toroidal, got {text!r}") from None
+    try:
         wheels = ToroidalWheels(rear=rear, front=front)
     except ValueError as error:
-        raise CommandError(f"--wheels must be T_R,T_F (two crown radii in m) or toroidal, got {text!r}") from error
+        raise CommandError(f"--wheels: {error}") from error
     return bike.replace(wheels=wheels) if isinstance(bike, Bicycle) else Bicycle(bike, wheels=wheels)
 
 

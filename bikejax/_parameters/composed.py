@@ -77,6 +77,11 @@ class Bicycle:
                 raise InvalidParameterError(
                     f"Bicycle: {slot} must be a part for the {slot} slot, got {type(part).__name__} ({what})"
                 )
+            misfit = part.misfit(self.base) if hasattr(part, "misfit") else None
+            if misfit:
+                raise InvalidParameterError(
+                    f"Bicycle: the {slot} part {type(part).__name__} does not fit the base: {misfit}"
+                )
 
     def parts(self) -> dict[str, Any]:
         """The filled slots, `{slot: part}`, in `SLOTS` order."""
@@ -105,6 +110,8 @@ class Bicycle:
         for part in self.parts().values():
             if hasattr(part, "valid"):
                 flag = flag & part.valid()
+            if hasattr(part, "fits"):
+                flag = flag & part.fits(self.base)
         return flag
 
     def __repr__(self) -> str:

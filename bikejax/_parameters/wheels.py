@@ -13,8 +13,10 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array
 
+from .._core.checks import is_traced
 from .benchmark import Benchmark, benchmark
 from .composed import Bicycle, base_of
 from .multibody import Multibody, to_benchmark
@@ -34,6 +36,11 @@ def static_loads(model: Benchmark | Multibody | Bicycle) -> Array:
     return jnp.stack([bench.g * sum(masses) - front, front]).astype(jnp.float64)
 
 
+def _wheel_radii(base: Benchmark | Multibody) -> tuple[Any, Any]:
+    """(rear, front) wheel radii [m] of a base."""
+    return (base.R_r, base.R_f) if isinstance(base, Multibody) else (base.rR, base.rF)
+
+
 @parameter_set
 class ToroidalWheels(ParameterSet):
     """Toroidal crowns on both wheels (slot `wheels`): `rear` t_R and `front` t_F, the crown
@@ -50,6 +57,20 @@ class ToroidalWheels(ParameterSet):
     units = {"rear": "m", "front": "m"}
     descriptions = {"rear": "rear crown radius t_R", "front": "front crown radius t_F"}
     validity = Validity(positive=(), intervals={}, inertias={}, nonnegative=("rear", "front"))
+
+    def fits(self, base: Benchmark | Multibody) -> Array:
+        """Whether each crown radius is smaller than its wheel's radius (traceable; `Bicycle.valid`)."""
+        radii = _wheel_radii(base)
+        return (jnp.asarray(self.rear) < radii[0]) & (jnp.asarray(self.front) < radii[1])
+
+    def misfit(self, base: Benchmark | Multibody) -> str | None:
+        """Why the crowns do not fit the concrete `base` (a crown radius not below its wheel's
+        radius), or None; checked when a `Bicycle` is made, skipped for traced values."""
+        radii = _wheel_radii(base)
+        for name, crown, radius in (("rear", self.rear, radii[0]), ("front", self.front, radii[1])):
+            if not is_traced((crown, radius)) and np.any(np.asarray(crown) >= np.asarray(radius)):
+                return f"the {name} crown radius must be smaller than its wheel's radius {radius}, got {crown}"
+        return None
 
     def crowns(self) -> Array:
         """(t_R, t_F) [m]: the hook of the nonlinear models (`bikejax/_multibody/composed.py`)."""

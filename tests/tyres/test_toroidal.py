@@ -91,3 +91,14 @@ def test_closed_form_agrees_with_the_linearized_multibody_model():
             for name in ("M", "C1", "K0", "K2"):
                 a, b = getattr(closed, name), getattr(exact, name)
                 np.testing.assert_allclose(a, b, rtol=0, atol=1e-10, err_msg=f"{name} {rear} {front}")
+
+
+def test_a_crown_not_below_its_wheel_radius_is_refused_and_invalid_when_traced():
+    """A crown radius must be smaller than its wheel's radius (R - t is the crown circle's):
+    refused with the part and the wheel named when the bicycle is made, False in `valid`
+    when traced (a batch flags it, never raises)."""
+    bike = bikejax.benchmark()
+    with pytest.raises(ValueError, match="front crown radius must be smaller than its wheel's radius"):
+        bikejax.Bicycle(bike, wheels=bikejax.ToroidalWheels(rear=0.01, front=float(bike.rF)))
+    valid = jax.jit(lambda t: bikejax.Bicycle(bike, wheels=bikejax.ToroidalWheels(rear=t, front=0.01)).valid())
+    assert bool(valid(0.29)) and not bool(valid(0.31))
