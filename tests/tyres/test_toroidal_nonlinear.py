@@ -201,9 +201,11 @@ def test_cli_wheels_option():
     arms = bikejax.Bicycle(bench, arms=bikejax.PassiveArms(stiffness=5.0, damping=0.9, inertia=0.0))
     both = with_wheels(arms, "0.01,0.02")
     assert both.arms is arms.arms and (float(both.wheels.rear), float(both.wheels.front)) == (0.01, 0.02)
-    for bad in ("0.01", "a,b", "-0.01,0.0", "0.01,0.02,0.03"):
+    for bad in ("0.01", "a,b", "0.01,0.02,0.03"):
         with pytest.raises(CommandError, match="--wheels must be T_R,T_F"):
             with_wheels(bench, bad)
+    with pytest.raises(CommandError, match="--wheels: ToroidalWheels: rear must be >= 0"):  # the crown's own reason
+        with_wheels(bench, "-0.01,0.0")
 
 
 def test_cli_stability_with_wheels(capsys):
