@@ -463,6 +463,10 @@ def _peak_on_host(mode: Mode, mb: Multibody | Bicycle) -> np.ndarray:
 
 
 def _peak_of(mode: Mode, mb: Multibody | Bicycle) -> Array:
+    """The peak on the host: directly for a concrete bicycle (no JAX work nested inside a
+    running computation's callback), through `jax.pure_callback` under `jit` or `vmap`."""
+    if not is_traced(mb):
+        return jnp.asarray(_peak_on_host(mode, mb))
     shape = jax.ShapeDtypeStruct((5,), jnp.float64)
     return jax.pure_callback(functools.partial(_peak_on_host, mode), shape, mb, vmap_method="sequential")
 
