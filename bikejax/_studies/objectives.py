@@ -162,8 +162,8 @@ OBJECTIVES: dict[str, str] = {
     "handling-range": "minimize worst_peak_hqm, a smooth max of peak_hqm over 3-8 m/s [-]",
     "largest-stable-roll": "maximize the largest roll of a stable steady turn of the tongue from upright, coasting "
     "(turn_region(...).largest_roll) [rad]",
-    "largest-stable-roll-all": "maximize the largest roll of any stable steady turn, every component, coasting "
-    "(overall_largest_roll) [rad]",
+    "largest-stable-roll-all": "maximize the largest roll of any stable steady turn up to 20 m/s (the map's "
+    "speed edge), every component, coasting (overall_largest_roll) [rad]",
 }
 """The objectives by name (command line), each with its default sense."""
 
