@@ -24,12 +24,13 @@ from .._core.checks import is_traced, real_array
 from .._core.precision import as_float64
 from .._parameters.composed import Bicycle, get_parameter, with_parameter
 from . import polynomials
-from .system import Model, linear_system, state_space
+from .system import LinearSystem, Model, linear_system, state_space
 
 __all__ = [
     "SPEED_GRID",
     "SPEED_SCALE",
     "StableRange",
+    "characteristic_coefficients",
     "closing_value",
     "composed_characteristic_polynomial",
     "composed_eigenvalues",
@@ -61,11 +62,17 @@ def _charpoly(A: Array) -> Array:
     return jnp.stack(coefficients)
 
 
+def _first_order_terms(bike: Bicycle) -> bool:
+    """Whether a part changes the first-order form (`state_space_terms`): then the state
+    matrix is no longer a polynomial in v given by `linear_system` alone."""
+    return any(hasattr(part, "state_space_terms") for part in bike.parts().values())
+
+
 def _state_matrices(bike: Bicycle) -> Callable[[Array], Array]:
     """v -> A(v) of one bicycle. Without a part that changes the first-order form
     (`state_space_terms`), M^-1 is found once (plain XLA, no LAPACK call per speed) and
     A(v) is assembled from the second-order terms; else `state_space` at each speed."""
-    if any(hasattr(part, "state_space_terms") for part in bike.parts().values()):
+    if _first_order_terms(bike):
         return lambda v: state_space(bike, v)[0]
     system = linear_system(bike)
     n = system.coordinates
@@ -81,12 +88,54 @@ def _state_matrices(bike: Bicycle) -> Callable[[Array], Array]:
     return at
 
 
+def _times(p: Array, q: Array) -> Array:
+    """The product of two polynomials in (s, v), coefficient arrays [power of s, power of v]."""
+    (a, b), (c, d) = p.shape, q.shape
+    shift_s = np.zeros((a, c, a + c - 1))
+    shift_s[np.arange(a)[:, None], np.arange(c)[None, :], np.arange(a)[:, None] + np.arange(c)[None, :]] = 1.0
+    shift_v = np.zeros((b, d, b + d - 1))
+    shift_v[np.arange(b)[:, None], np.arange(d)[None, :], np.arange(b)[:, None] + np.arange(d)[None, :]] = 1.0
+    return jnp.einsum("ij,kl,ikm,jln->mn", p, q, shift_s, shift_v)
+
+
+def _determinant(entries: Array, row: int, columns: tuple[int, ...], memo: dict[tuple[int, ...], Array]) -> Array:
+    """det of the rows row... and `columns` of a matrix of polynomials (Laplace expansion
+    along the first row, the minors shared through `memo`)."""
+    if len(columns) == 1:
+        return entries[row, columns[0]]
+    if columns not in memo:
+        terms = [
+            _times(entries[row, j], _determinant(entries, row + 1, columns[:k] + columns[k + 1 :], memo))
+            for k, j in enumerate(columns)
+        ]
+        memo[columns] = sum(terms[0::2]) - sum(terms[1::2])
+    return memo[columns]
+
+
+def characteristic_coefficients(system: LinearSystem) -> Float[Array, "N+1 N+1"]:
+    """d[p, k], the coefficient of s^p v^k in det(M s^2 + (C0 + v C1) s + K + g K0 + v^2 K2)
+    of one bicycle (N = 2 n for n coordinates), which is det(M) det(s I - A(v)): exact
+    polynomial products (each entry has degree 2 in s and in v), no interpolation, no
+    LAPACK call."""
+    K, zero = system.K + system.g * system.K0, jnp.zeros_like(system.M)
+    entries = jnp.stack(
+        [jnp.stack([K, zero, system.K2], -1), jnp.stack([system.C0, system.C1, zero], -1),
+         jnp.stack([system.M, zero, zero], -1)], -2,
+    )  # fmt: skip
+    return _determinant(entries, 0, tuple(range(system.coordinates)), {})
+
+
 def composed_characteristic_polynomial(bike: Bicycle, speeds: Array) -> Float[Array, "*batch n N+1"]:
-    """det(M) det(s I - A(v)) at each speed, highest power first: for two coordinates and no
-    added states, the coefficients of det(M s^2 + (C0 + v C1) s + K + g K0 + v^2 K2)."""
+    """det(M) det(s I - A(v)) at each speed, highest power first: without a part that changes
+    the first-order form, the coefficients of det(M s^2 + (C0 + v C1) s + K + g K0 + v^2 K2)
+    (`characteristic_coefficients`)."""
 
     def one(b: Bicycle) -> Array:
-        scale = jnp.linalg.det(linear_system(b).M)
+        system = linear_system(b)
+        if not _first_order_terms(b):
+            d = characteristic_coefficients(system)
+            return polynomials.evaluate(d, speeds[:, None])[:, ::-1]
+        scale = _leading_minors(system.M)[-1]  # det M: the mass matrix needs no row exchanges
         family = _state_matrices(b)
         return jax.vmap(lambda v: scale * _charpoly(family(v)))(speeds)
 
@@ -193,11 +242,11 @@ def speed_polynomials(bike: Bicycle) -> tuple[Float[Array, "N+1 N+1"], Float[Arr
     """(a, h) of one bicycle whose state matrix is `linear_system`'s: a[j, k] the coefficient
     of s^(N-j) u^k in the monic characteristic polynomial of A(v), u = v / SPEED_SCALE (of
     degree at most j in u), and h[k] that of u^k in its Hurwitz determinant H_{N-1} (of
-    degree at most N (N - 1) / 2), both interpolated on circles of complex speeds."""
-    family = _state_matrices(bike)
-    N = 2 * linear_system(bike).coordinates
-    values = jax.vmap(lambda u: _charpoly(family(SPEED_SCALE * u)))(jnp.asarray(polynomials.circle(N)))
-    a = polynomials.from_circle(values.T)
+    degree at most N (N - 1) / 2): a from `characteristic_coefficients`, h interpolated on a
+    circle of complex speeds."""
+    d = characteristic_coefficients(linear_system(bike))
+    N = d.shape[0] - 1
+    a = d[::-1] * SPEED_SCALE ** np.arange(N + 1) / d[N, 0]
     nodes = jnp.asarray(polynomials.circle(N * (N - 1) // 2))
     h = jax.vmap(lambda u: _hurwitz_determinant(polynomials.evaluate(a, u))[-1])(nodes)
     return a, polynomials.from_circle(h)
@@ -219,8 +268,10 @@ def _exact_range_one(bike: Bicycle) -> StableRange:
     ends are polished, with their derivatives, on the two polynomials."""
     a, h = speed_polynomials(bike)
     conditions = jnp.stack([jnp.zeros_like(h).at[: a.shape[-1]].set(a[-1]), h])  # a_0 padded to H_{N-1}'s degree
-    candidates = jax.vmap(polynomials.roots)(conditions).ravel()
-    kinds = jnp.repeat(jnp.arange(2), h.shape[-1] - 1)
+    # a_0 = det(K + g K0 + v^2 K2) / det(M) is a polynomial in u^2 of degree n: its roots there (n slots, not H's)
+    squares = polynomials.roots(a[-1, 0::2])
+    candidates = jnp.concatenate([jnp.sqrt(squares), polynomials.roots(h)])
+    kinds = jnp.concatenate([jnp.zeros(squares.shape[-1], int), jnp.ones(h.shape[-1] - 1, int)])
     ends = jnp.where(_is_real_positive(candidates), SPEED_SCALE * candidates.real, jnp.inf)
     order = jnp.argsort(ends)
     ends, kinds = ends[order], kinds[order]
@@ -261,7 +312,7 @@ def _grid_range_one(bike: Bicycle, grid: Array) -> StableRange:
 
 
 def _stable_range_one(bike: Bicycle, grid: Array | None) -> StableRange:
-    if grid is None and not any(hasattr(part, "state_space_terms") for part in bike.parts().values()):
+    if grid is None and not _first_order_terms(bike):
         return _exact_range_one(bike)
     return _grid_range_one(bike, jnp.asarray(SPEED_GRID if grid is None else grid, jnp.float64))
 

@@ -39,13 +39,31 @@ def evaluate(coefficients: Array, x: Array) -> Array:
     return value
 
 
+def _horner(coefficients: Array, x: Array, y: Array) -> tuple[Array, Array]:
+    """(real, imaginary) parts of the real polynomial at the complex points x + i y."""
+    re, im = jnp.zeros_like(x), jnp.zeros_like(x)
+    for k in range(coefficients.shape[-1] - 1, -1, -1):
+        re, im = re * x - im * y + coefficients[k], re * y + im * x
+    return re, im
+
+
+def _divide(a: Array, b: Array, c: Array, d: Array) -> tuple[Array, Array]:
+    """(a + i b) / (c + i d) in real arithmetic, the divisor scaled to its largest part
+    against overflow."""
+    scale = 1.0 / jnp.maximum(jnp.abs(c), jnp.abs(d))
+    cs, ds = c * scale, d * scale
+    inverse = 1.0 / (c * cs + d * ds)
+    return (a * cs + b * ds) * inverse, (b * cs - a * ds) * inverse
+
+
 def roots(coefficients: Float[Array, " d1"]) -> Complex[Array, " d"]:
     """All the roots of one real polynomial of degree at most d (d + 1 coefficients, lowest
     first), in d slots: a polynomial of lower degree k (its leading coefficients zero, or
     below 1e-12 of the largest) fills k slots and leaves the others NaN. Not differentiable
     (held constant); a root's derivative is the implicit function theorem's, taken by the
     caller. Aberth-Ehrlich from a circle: each slot takes the Newton step of p divided by
-    the others' repulsion, until every step is at rounding.
+    the others' repulsion, until every step is at rounding. Real and imaginary parts are
+    carried apart (complex division in XLA costs several times the real operations).
     """
     c = jax.lax.stop_gradient(coefficients)
     d = c.shape[-1] - 1
@@ -59,22 +77,25 @@ def roots(coefficients: Float[Array, " d1"]) -> Complex[Array, " d"]:
     lower = k < degree
     bound = jnp.max(jnp.where(lower, jnp.abs(c) ** (1.0 / jnp.where(lower, degree - k, 1)), 0.0))
     radius = jnp.where(bound > 0, bound, 1.0)
-    start = radius * jnp.exp(1j * (2 * np.pi * np.arange(d) / d + 0.4))
-    others = ~np.eye(d, dtype=bool)
+    angle = 2 * np.pi * np.arange(d) / d + 0.4
+    pair = ~np.eye(d, dtype=bool) & active[None, :]
 
-    def step(state: tuple[Array, Array, Array]) -> tuple[Array, Array, Array]:
-        z, _, count = state
-        ratio = evaluate(c, z) / evaluate(slope, z)
-        gaps = z[:, None] - z[None, :]
-        pair = others & active[None, :]
-        repulsion = jnp.sum(jnp.where(pair, 1.0 / jnp.where(pair, gaps, 1.0), 0.0), axis=1)
-        correction = ratio / (1.0 - ratio * repulsion)
-        correction = jnp.where(active & jnp.isfinite(correction), correction, 0.0)
-        done = jnp.all(jnp.abs(correction) <= _TOLERANCE * jnp.maximum(jnp.abs(z), 1.0))
-        return z - correction, done, count + 1
+    def step(state: tuple[Array, Array, Array, Array]) -> tuple[Array, Array, Array, Array]:
+        x, y, _, count = state
+        ratio = _divide(*_horner(c, x, y), *_horner(slope, x, y))
+        gx, gy = x[:, None] - x[None, :], y[:, None] - y[None, :]
+        gaps = jnp.where(pair, gx * gx + gy * gy, 1.0)
+        rx = jnp.sum(jnp.where(pair, gx / gaps, 0.0), axis=1)  # the repulsion sum_j 1 / (z - z_j)
+        ry = jnp.sum(jnp.where(pair, -gy / gaps, 0.0), axis=1)
+        cx, cy = _divide(*ratio, 1.0 - (ratio[0] * rx - ratio[1] * ry), -(ratio[0] * ry + ratio[1] * rx))
+        finite = active & jnp.isfinite(cx) & jnp.isfinite(cy)
+        cx, cy = jnp.where(finite, cx, 0.0), jnp.where(finite, cy, 0.0)
+        done = jnp.all(cx * cx + cy * cy <= _TOLERANCE**2 * jnp.maximum(x * x + y * y, 1.0))
+        return x - cx, y - cy, done, count + 1
 
-    def going(state: tuple[Array, Array, Array]) -> Array:
-        return ~state[1] & (state[2] < _ITERATIONS)
+    def going(state: tuple[Array, Array, Array, Array]) -> Array:
+        return ~state[2] & (state[3] < _ITERATIONS)
 
-    z, _, _ = jax.lax.while_loop(going, step, (start, jnp.array(False), jnp.array(0)))
-    return jnp.where(active, z, jnp.nan)
+    start = (radius * np.cos(angle), radius * np.sin(angle), jnp.array(False), jnp.array(0))
+    x, y, _, _ = jax.lax.while_loop(going, step, start)
+    return jnp.where(active, x + 1j * y, jnp.nan)
