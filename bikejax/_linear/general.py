@@ -3,9 +3,10 @@ polynomial of its state matrix, eigenvalues by mode, the ends of the self-stable
 range as exact roots, and the value of a parameter at which that range closes.
 
 The bare Whipple bicycle keeps its closed forms (`stability.py`); these serve any
-`state_space`, of any size N. Method (Faddeev-LeVerrier, the Hurwitz conditions as
-polynomials in v interpolated on circles of complex speeds, their roots by Aberth-Ehrlich,
-implicit derivatives): `docs/linear_stability.md`.
+`state_space`, of any size N. Method (the characteristic polynomial as exact polynomial
+products in s and v, the Hurwitz determinant as a polynomial in v interpolated on a circle
+of complex speeds, their roots by Aberth-Ehrlich, implicit derivatives):
+`docs/linear_stability.md`.
 """
 
 from __future__ import annotations
