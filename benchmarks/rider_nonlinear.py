@@ -6,7 +6,9 @@ passive arms against the plain bicycle, measured in the same run.
 - the right-hand side `reduced.derivative` (coasting), batched (`jit(vmap)`): compile and
   states per second;
 - a batch of `simulate` runs (RK4 at 2 ms over 1 s, `jit(vmap)` over the initial roll
-  rate): compile and runs per second.
+  rate): compile and runs per second. With `--quick`, one run (`jit` without `vmap`): the
+  batched program of the leaning rider is the slow one to compile (667 s against 49 s for
+  the plain bicycle on the loaded 2-core machine, where one run's takes 132 s against 43 s).
 
 The models: the benchmark bicycle (plain), with Bulsink's arms, and the Browser + Jason
 leaning-rider set (`mooreriderlean2012-browserjason.yml`, de Lorenzo's lean stiffness and
@@ -48,7 +50,7 @@ def _models() -> dict[str, object]:
 
 def main() -> None:
     args = parser(__doc__.splitlines()[0]).parse_args()
-    repeats, n_states, n_runs = (3, 1024, 64) if args.quick else (5, 16384, 512)
+    repeats, n_states, n_runs = (3, 1024, 1) if args.quick else (5, 16384, 512)
     rng = np.random.default_rng(0)
     figures: dict[str, float] = {}
     solver = bikejax.RK4(dt=2e-3, save_every=50)
@@ -64,7 +66,7 @@ def main() -> None:
 
         def runs(m: object = model) -> jax.Array:
             one = lambda kick: bikejax.simulate(m, 5.0, 1.0, roll_rate=kick, solver=solver, diagnostics=False).roll  # noqa: E731
-            return jax.vmap(one)(kicks)
+            return one(kicks[0]) if args.quick else jax.vmap(one)(kicks)
 
         batched = jax.jit(runs)
         figures[f"simulate {label} compile [s]"] = compile_time(batched)

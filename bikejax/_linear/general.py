@@ -109,7 +109,7 @@ def _determinant(entries: Array, row: int, columns: tuple[int, ...], memo: dict[
             _times(entries[row, j], _determinant(entries, row + 1, columns[:k] + columns[k + 1 :], memo))
             for k, j in enumerate(columns)
         ]
-        memo[columns] = sum(terms[0::2]) - sum(terms[1::2])
+        memo[columns] = sum(terms[2::2], terms[0]) - sum(terms[3::2], terms[1])
     return memo[columns]
 
 

@@ -300,14 +300,16 @@ def upright_balance(r: reduced.Rig) -> tuple[Array, Array, Array]:
         return bal.a0, bal.a1, bal.b
 
     a0, a1, b = jax.vmap(at)(points)
+    a0, a1, b = a0[:, :2], a1[:, :2], b[:, :2]  # the roll and steer rows (a leaning rider held upright)
     columns = lambda a: jnp.stack([a[0] - a[1], a[2] - a[3]], axis=1) / (2 * h)  # noqa: E731
     return columns(a0), columns(a1), jnp.mean(b, axis=0)
 
 
 def _speed_residual(steer, r: reduced.Rig, roll, spin) -> Array:
     """Zero where some steer torque holds the turn at (roll, steer) with spin rate `spin`:
-    a0 + s^2 a1 parallel to b."""
-    return held_torque(balance(r, roll, steer), spin)[1]
+    a0 + s^2 a1 parallel to b (in the roll and steer rows, a leaning rider's lean in
+    equilibrium at the turn, `turn_lean`)."""
+    return held_torque(balance(r, roll, steer, turn_lean(r, roll, steer)), spin)[1]
 
 
 def turn_at_speed(r: reduced.Rig, speed, roll) -> SteadyTurn:
@@ -318,16 +320,21 @@ def turn_at_speed(r: reduced.Rig, speed, roll) -> SteadyTurn:
     slope = -c[0] / jnp.where(c[1] == 0, 1.0, c[1])
     steer = _continued(lambda at, d: _speed_residual(d, r, at, spin), roll, slope)
     steer = implicit_root(_speed_residual, steer, r, roll, spin)
-    bal = balance(r, roll, steer)
+    lean = turn_lean(r, roll, steer)
+    bal = balance(r, roll, steer, lean)
     torque, residual = held_torque(bal, spin)  # least squares: exact at the root
     scale = (jnp.linalg.norm(bal.a0 + spin * spin * bal.a1) + 1e-6) * jnp.linalg.norm(bal.b)
     exists = bal.converged & (jnp.abs(roll) < math.pi / 2) & (speed > 0) & (jnp.abs(residual) <= 1e-8 * scale)
-    return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists)
+    if lean is not None:  # the lean row balances too
+        acc = bal.a0 + spin * spin * bal.a1 + torque * bal.b
+        exists = exists & (jnp.abs(acc[2]) <= 1e-8 * scale)
+    return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists, lean)
 
 
 def _hands_free_residual(steer, r: reduced.Rig, roll) -> Array:
-    """Zero where the turn at (roll, steer) needs no steer torque: a0 parallel to a1."""
-    bal = balance(r, roll, steer)
+    """Zero where the turn at (roll, steer) needs no steer torque: a0 parallel to a1 (in
+    the roll and steer rows, a leaning rider's lean in equilibrium at the turn, `turn_lean`)."""
+    bal = balance(r, roll, steer, turn_lean(r, roll, steer))
     return _cross(bal.a1, bal.a0)
 
 
@@ -348,7 +355,7 @@ def hands_free_turn(r: reduced.Rig, roll) -> SteadyTurn:
     steer = implicit_root(_hands_free_residual, steer, r, roll)
     bal, spin, torque, exists = _solve_angles(r, roll, steer)
     exists = exists & (jnp.abs(torque) <= 1e-9)
-    return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists)
+    return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists, bal.lean)
 
 
 # --------------------------------------------------------------------------- batching and checks
@@ -490,7 +497,7 @@ def steady_turn_at_speed(bike: Benchmark | Multibody, speed: ArrayLike, roll: Ar
     `steady_turn`; `exists` is False where the Newton iteration did not converge.
     """
     caller = "steady_turn_at_speed"
-    mb, arms = arms_argument(caller, bike)
+    mb, arms = arms_argument(caller, bike, rider=True)
     speed = angle_argument(caller, "speed", speed)
     roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
     check_broadcast(caller, mb, speed=speed, roll=roll)
@@ -504,11 +511,12 @@ def hands_free_turns(bike: Benchmark | Multibody, roll: ArrayLike) -> SteadyTurn
 
     The steer at each roll is the root of the zero-torque condition, followed by secant
     continuation in roll from upright; differentiable (implicitly). `exists` is False where
-    the branch has no turn at that roll or the iteration did not converge. Batched and
-    checked like `steady_turn`.
+    the branch has no turn at that roll or the iteration did not converge. With a
+    `LeaningRider` the lean is in equilibrium with its stiffness (`steady_turn`'s lean).
+    Batched and checked like `steady_turn`.
     """
     caller = "hands_free_turns"
-    mb = bicycle_argument(caller, bike)
+    mb = bicycle_argument(caller, bike, rider=True)
     roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
     check_broadcast(caller, mb, roll=roll)
     return turn_batch(caller, hands_free_turn, mb, roll)

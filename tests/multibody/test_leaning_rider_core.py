@@ -172,3 +172,33 @@ def test_turn_eigenvalues_at_small_roll_approach_the_linear_model(browser_jason)
     linear = np.asarray(bikejax.eigenvalues(bike, float(turn.speed)))[0]
     assert nonlinear.shape == linear.shape == (6,)
     np.testing.assert_allclose(nonlinear, linear, rtol=0, atol=1e-6 * np.abs(linear).max())
+
+
+@pytest.mark.slow
+def test_a_turn_at_speed_with_a_leaning_rider_is_the_steady_turn_at_its_angles(browser_jason):
+    """`steady_turn_at_speed` with the lean in equilibrium: at its roll and steer,
+    `steady_turn` (which solves for the speed instead) gives back the speed, the steer
+    torque and the lean."""
+    bike = browser_jason.replace(rider=browser_jason.rider.replace(stiffness=128.0, damping=50.0))
+    turn = bikejax.steady_turn_at_speed(bike, np.array([3.0, 6.0]), np.array([0.05, 0.2]))
+    assert np.all(np.asarray(turn.exists))
+    check = bikejax.steady_turn(bike, turn.roll, turn.steer)
+    np.testing.assert_allclose(np.asarray(check.speed), [3.0, 6.0], rtol=1e-9)
+    np.testing.assert_allclose(np.asarray(check.steer_torque), np.asarray(turn.steer_torque), rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(check.lean), np.asarray(turn.lean), rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_hands_free_turns_with_a_leaning_rider_leave_upright_at_its_capsize_speed(browser_jason):
+    """The hands-free branch with the lean in equilibrium: it needs no steer torque at its
+    angles (`steady_turn`), and at a small roll it starts at the linear model's capsize
+    speed (a real root crossing, a_0 = 0, `critical_speeds`), to second order in the roll."""
+    bike = browser_jason.replace(rider=browser_jason.rider.replace(stiffness=128.0, damping=50.0))
+    turn = bikejax.hands_free_turns(bike, np.array([1e-3, 0.1]))
+    assert np.all(np.asarray(turn.exists))
+    check = bikejax.steady_turn(bike, turn.roll, turn.steer)
+    np.testing.assert_allclose(np.asarray(check.steer_torque), 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(check.speed), np.asarray(turn.speed), rtol=1e-9)
+    capsize = float(bikejax.critical_speeds(bike).capsize)
+    assert abs(float(turn.speed[0]) - capsize) < 1e-4 * capsize
+    assert abs(float(turn.speed[1]) - capsize) > 1e-3 * capsize  # the branch leaves it (the test can fail)
