@@ -49,14 +49,20 @@ _RULES: dict[str, tuple[Callable[[np.ndarray], np.ndarray], str]] = {
 _FINITE = (np.isfinite, "finite")
 
 
-def _run_chunk(tree: dict[str, Any], times: Any, static: tuple) -> Trajectory:
-    """The vmapped runs of a chunk; `times` the traced save times, or None where `static`
-    holds the number of samples as "saveat" (it sets the output shape)."""
+def _run_chunk(per_run: list[Any], shared: list[Any], times: Any, static: tuple) -> Trajectory:
+    """The vmapped runs of a chunk: `per_run` the leaves with one value per run, `shared`
+    those common to the batch (unbatched under `vmap`: a bicycle, solver or controller
+    shared by every run is derived once, not once per run), merged by the static
+    "layout"; `times` the traced save times, or None where `static` holds the number of
+    samples as "saveat" (it sets the output shape)."""
     options = dict(static)
     saveat = options.pop("saveat", times)
     kind, fixed = options.pop("solver")
+    treedef, batched = options.pop("layout")
 
-    def one(member: dict[str, Any]) -> Trajectory:
+    def one(leaves: list[Any], common: list[Any]) -> Trajectory:
+        own, rest = iter(leaves), iter(common)
+        member = jax.tree.unflatten(treedef, [next(own) if b else next(rest) for b in batched])
         values = dict(member["values"])
         if kind is RK4:
             solver, t_final = RK4(*fixed[1:]), fixed[0]
@@ -67,7 +73,7 @@ def _run_chunk(tree: dict[str, Any], times: Any, static: tuple) -> Trajectory:
             model = model.replace(controller=law) if isinstance(model, Bicycle) else Bicycle(model, controller=law)
         return simulate(model, values.pop("speed"), t_final, solver=solver, saveat=saveat, **values, **options)
 
-    return jax.vmap(one)(tree)
+    return jax.vmap(one, in_axes=(0, None))(per_run, shared)
 
 
 @functools.cache
@@ -173,9 +179,9 @@ def simulate_batch(
         raise ValueError(f"{CALLER}: no member has valid arguments (each number must be finite and in range)")
     first = int(np.argmax(valid)) if n else 0
 
-    def members(x: np.ndarray) -> np.ndarray:  # one value per run; the invalid ones replaced by a valid member's
-        x = np.broadcast_to(x, (n,))
-        return np.where(valid, x, x[first]) if n else x
+    def members(x: np.ndarray) -> np.ndarray:  # per run: the invalid ones replaced by a valid member's; else shared
+        x = np.asarray(x)
+        return np.where(valid, x, x[first]) if x.ndim and n else x
 
     arrays = {k: members(v) for k, v in arrays.items()}
     if "max_steps" in arrays:
@@ -184,8 +190,15 @@ def simulate_batch(
         "mb": jax.tree.map(members, bikes),
         "values": {k: v for k, v in arrays.items() if k not in leaves},
         "solver": tuple(arrays[k] for k in leaves),
-        "controller": None if law is None else jax.tree.map(lambda x: _per_run(x, n, first, valid, batched_law), law),
+        "controller": None if law is None else jax.tree.map(lambda x: _per_run(x, first, valid, batched_law), law),
     }
+    leaves, treedef = jax.tree.flatten(tree)
+    per_member = {k: jax.tree.map(lambda x: bool(np.ndim(x)), v) for k, v in tree.items() if k != "controller"}
+    per_member["controller"] = jax.tree.map(lambda _: batched_law, tree["controller"])
+    batched = tuple(jax.tree.leaves(per_member))
+    if not any(batched):  # nothing varies: a batch of one
+        batched = (True,) * len(leaves)
+        leaves = [np.asarray(x)[None] for x in leaves]
     saveat = kwargs.pop("saveat", None)
     times = None
     if isinstance(saveat, (int, np.integer)):  # a number of samples sets the output shape: static
@@ -193,21 +206,24 @@ def simulate_batch(
     elif saveat is not None:  # save times are traced
         times = np.asarray(saveat, dtype=np.float64)
     kwargs["solver"] = (type(solver), fixed)
+    kwargs["layout"] = (treedef, batched)
     static = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in kwargs.items()))
-    run = functools.partial(_compiled(), times=times, static=static)
-    out = map_chunks(CALLER, run, tree, chunk_size=chunk_size, sharding=sharding, progress=progress)
+    shared = [x for x, b in zip(leaves, batched) if not b]
+    run = functools.partial(_compiled(), shared=shared, times=times, static=static)
+    per_run = [x for x, b in zip(leaves, batched) if b]
+    out = map_chunks(CALLER, run, per_run, chunk_size=chunk_size, sharding=sharding, progress=progress)
     if valid.all():
         return out
     return _flag(out, valid)
 
 
-def _per_run(leaf: Any, n: int, first: int, valid: np.ndarray, batched: bool) -> np.ndarray:
-    """A controller leaf with one value per run: batched (n first: the controller's
-    `batch_shape`) or shared."""
+def _per_run(leaf: Any, first: int, valid: np.ndarray, batched: bool) -> np.ndarray:
+    """A controller leaf: one value per run (n first: the controller's `batch_shape`), the
+    invalid members' replaced by a valid one's, or shared by the batch."""
     x = np.asarray(leaf, dtype=np.float64)
     if batched:
         return np.where(valid.reshape(-1, *([1] * (x.ndim - 1))), x, x[first])
-    return np.broadcast_to(x, (n, *x.shape))
+    return x
 
 
 def _flag(run: Trajectory, valid: np.ndarray) -> Trajectory:
