@@ -32,16 +32,23 @@ def _combine(weights: Array, k: Array) -> Array:
 
 
 def rk_stages(rhs: RHS, tableau: Tableau, t: Array, y: Array, h: Array) -> Array:
-    """The stage derivatives k (s, n) of one step of size h from (t, y)."""
-    a, c = jnp.asarray(tableau.a), jnp.asarray(tableau.c)
+    """The stage derivatives k (s, n) of one step of size h from (t, y).
 
-    def stage(k, row):
-        i, a_i, c_i = row
-        k_i = rhs(t + c_i * h, y + h * _combine(a_i, k))
-        return k.at[i].set(k_i), None
+    The scan carries each stage's state besides the stages: computed once where its stage
+    ends, it is read from memory by the right-hand side of the next (a state computed in
+    the same loop body would be fused into, and recomputed by, each of the right-hand
+    side's kernels that reads it: about 2x the cost of a batched stage)."""
+    a, c = jnp.asarray(tableau.a), jnp.asarray(tableau.c)
+    following = jnp.roll(a, -1, axis=0)  # row i + 1: the weights of the next stage's state
+
+    def stage(carry, row):
+        k, y_i = carry
+        i, a_next, c_i = row
+        k = k.at[i].set(rhs(t + c_i * h, y_i))
+        return (k, y + h * _combine(a_next, k)), None
 
     k0 = jnp.zeros((len(tableau.c), y.shape[0]), y.dtype)
-    k, _ = jax.lax.scan(stage, k0, (jnp.arange(len(tableau.c)), a, c))
+    (k, _), _ = jax.lax.scan(stage, (k0, y), (jnp.arange(len(tableau.c)), following, c))
     return k
 
 
@@ -70,10 +77,14 @@ def error_norm(tableau: Tableau, y0: Array, y1: Array, h: Array, k: Array, rtol:
 
 
 def interpolate(tableau: Tableau, y0: Array, h: Array, k: Array, theta: Array) -> Array:
-    """The dense output y(t0 + theta h), 0 <= theta <= 1, of a step (`Tableau.p`)."""
-    p = jnp.asarray(tableau.p)
-    powers = theta ** jnp.arange(1, p.shape[1] + 1)
-    return y0 + h * _combine(jnp.sum(p * powers, axis=1), k)
+    """The dense output y(t0 + theta h), 0 <= theta <= 1, of a step (`Tableau.p`): the
+    polynomial's coefficients (degree, n) by one contraction of the stages (independent
+    of theta: under `vmap` over save times it is done once), then Horner's rule in theta."""
+    d = jnp.tensordot(jnp.asarray(tableau.p).T, k, axes=1)
+    acc = d[-1]
+    for d_j in d[-2::-1]:
+        acc = d_j + theta * acc
+    return y0 + h * theta * acc
 
 
 def fixed_scan(

@@ -129,22 +129,27 @@ def integrate_adaptive(
         inside = jax.vmap(lambda th: interpolate(tableau, y_start, h, k, th))(theta)
         return jnp.where(((h > 0) & (ts < t_end))[:, None], inside, y_end)
 
+    def flush(c: _Carry, ts: Array, buffer: Array, written: Array) -> tuple[Array, Array]:
+        """Write the save times `ts` that the last kept step covers (up to `c.t`) into the
+        buffer, by its dense output from the carry: the step's values are read from the
+        loop's carried arrays, not recomputed inside the interpolation's kernels."""
+        write = ~written & (ts <= c.t)
+        values = dense(c.step_t, c.step_h, c.step_y, c.step_k, ts, c.t, c.y)
+        return jnp.where(write[:, None], values, buffer), written | write
+
     def stepping(state: tuple[_Carry, Array, Array, Array]) -> tuple[_Carry, Array, Array, Array]:
-        """One step; it writes the chunk's save times `ts` it covers into the buffer."""
+        """The save times the last step covers, then one step."""
         c, ts, buffer, written = state
-        new = body(c)
-        moved = new.t > c.t  # an accepted, projected step (a stop leaves t unchanged)
-        write = moved & ~written & (ts <= new.t)
-        values = dense(c.t, new.step_h, c.y, new.step_k, ts, new.t, new.y)
-        return new, ts, jnp.where(write[:, None], values, buffer), written | write
+        buffer, written = flush(c, ts, buffer, written)
+        return body(c), ts, buffer, written
 
     def chunk(c: _Carry, ts: Array) -> tuple[_Carry, tuple[Array, Array]]:
         """The samples at the save times `ts` (SAVE_CHUNK,), nondecreasing."""
-        written = ts <= c.t  # covered by the last step of the chunks before
-        buffer = dense(c.step_t, c.step_h, c.step_y, c.step_k, ts, c.t, c.y)
+        empty = (jnp.zeros((ts.shape[0], c.y.shape[0]), c.y.dtype), jnp.zeros(ts.shape, bool))
         c, _, buffer, written = jax.lax.while_loop(
-            lambda state: running(state[0]) & (state[0].t < ts[-1]), stepping, (c, ts, buffer, written)
+            lambda state: running(state[0]) & (state[0].t < ts[-1]), stepping, (c, ts, *empty)
         )
+        buffer, written = flush(c, ts, buffer, written)  # the last step's
         # save times after a stop: the final time and state
         return c, (jnp.where(written, ts, c.t), jnp.where(written[:, None], buffer, c.y))
 
