@@ -32,23 +32,16 @@ def _combine(weights: Array, k: Array) -> Array:
 
 
 def rk_stages(rhs: RHS, tableau: Tableau, t: Array, y: Array, h: Array) -> Array:
-    """The stage derivatives k (s, n) of one step of size h from (t, y).
-
-    The scan carries each stage's state besides the stages: computed once where its stage
-    ends, it is read from memory by the right-hand side of the next (a state computed in
-    the same loop body would be fused into, and recomputed by, each of the right-hand
-    side's kernels that reads it: about 2x the cost of a batched stage)."""
+    """The stage derivatives k (s, n) of one step of size h from (t, y)."""
     a, c = jnp.asarray(tableau.a), jnp.asarray(tableau.c)
-    following = jnp.roll(a, -1, axis=0)  # row i + 1: the weights of the next stage's state
 
-    def stage(carry, row):
-        k, y_i = carry
-        i, a_next, c_i = row
-        k = k.at[i].set(rhs(t + c_i * h, y_i))
-        return (k, y + h * _combine(a_next, k)), None
+    def stage(k, row):
+        i, a_i, c_i = row
+        k_i = rhs(t + c_i * h, y + h * _combine(a_i, k))
+        return k.at[i].set(k_i), None
 
     k0 = jnp.zeros((len(tableau.c), y.shape[0]), y.dtype)
-    (k, _), _ = jax.lax.scan(stage, (k0, y), (jnp.arange(len(tableau.c)), following, c))
+    k, _ = jax.lax.scan(stage, k0, (jnp.arange(len(tableau.c)), a, c))
     return k
 
 

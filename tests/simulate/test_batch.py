@@ -1,5 +1,6 @@
 """`simulate_batch`: every solver, members that end on their own, and bad members flagged
-(not run) while a bad value shared by the batch is refused, naming it.
+(not run) while a bad value shared by the batch is refused, naming it; a value shared by
+the batch runs as the same value given per run.
 
 Independent truth: single `simulate` runs. The adaptive batches are chunks of one run
 with 5 samples, the compiled program of `test_adaptive.py`."""
@@ -65,3 +66,20 @@ def test_bad_members_are_flagged_and_the_others_run():
 def test_bad_shared_arguments_are_refused_naming_them(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+@pytest.mark.slow
+def test_a_shared_bicycle_runs_as_the_same_bicycle_given_per_run():
+    """A bicycle (and speed, solver) shared by the batch is one unbatched value in the
+    compiled batch; given per run (arrays of equal values) it is batched: the runs agree,
+    and a batch with nothing per run is a batch of one."""
+    rates = [0.2, 0.5]
+    shared = bikejax.simulate_batch(MB, 2.0, 1.5, roll_rate=rates, saveat=5)
+    per_run = jax.tree.map(lambda x: np.full(2, x), MB)
+    given = bikejax.simulate_batch(per_run, [2.0, 2.0], 1.5, roll_rate=rates, saveat=5)
+    assert [RESULTS(int(s)) for s in shared.status] == [RESULTS.ok] * 2
+    np.testing.assert_allclose(shared.roll, given.roll, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(shared.steer, given.steer, rtol=0, atol=1e-13)
+    one = bikejax.simulate_batch(MB, 2.0, 1.5, roll_rate=0.2, saveat=5)
+    assert one.roll.shape == (1, 5)
+    np.testing.assert_allclose(one.roll[0], shared.roll[0], rtol=0, atol=1e-13)
