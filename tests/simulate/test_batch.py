@@ -73,7 +73,7 @@ def test_a_shared_bicycle_runs_as_the_same_bicycle_given_per_run():
     """A bicycle (and speed, solver) shared by the batch is one unbatched value in the
     compiled batch; given per run (arrays of equal values) it is batched: the runs agree,
     and a batch with nothing per run is a batch of one."""
-    rates = [0.2, 0.5]
+    rates = [0.1, 0.2]
     shared = bikejax.simulate_batch(MB, 2.0, 1.5, roll_rate=rates, saveat=5)
     per_run = jax.tree.map(lambda x: np.full(2, x), MB)
     given = bikejax.simulate_batch(per_run, [2.0, 2.0], 1.5, roll_rate=rates, saveat=5)
@@ -82,4 +82,4 @@ def test_a_shared_bicycle_runs_as_the_same_bicycle_given_per_run():
     np.testing.assert_allclose(shared.steer, given.steer, rtol=0, atol=1e-13)
     one = bikejax.simulate_batch(MB, 2.0, 1.5, roll_rate=0.2, saveat=5)
     assert one.roll.shape == (1, 5)
-    np.testing.assert_allclose(one.roll[0], shared.roll[0], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(one.roll[0], shared.roll[1], rtol=0, atol=1e-13)
