@@ -192,13 +192,13 @@ def simulate_batch(
         "solver": tuple(arrays[k] for k in leaves),
         "controller": None if law is None else jax.tree.map(lambda x: _per_run(x, first, valid, batched_law), law),
     }
-    leaves, treedef = jax.tree.flatten(tree)
+    flat, treedef = jax.tree.flatten(tree)
     per_member = {k: jax.tree.map(lambda x: bool(np.ndim(x)), v) for k, v in tree.items() if k != "controller"}
     per_member["controller"] = jax.tree.map(lambda _: batched_law, tree["controller"])
     batched = tuple(jax.tree.leaves(per_member))
     if not any(batched):  # nothing varies: a batch of one
-        batched = (True,) * len(leaves)
-        leaves = [np.asarray(x)[None] for x in leaves]
+        batched = (True,) * len(flat)
+        flat = [np.asarray(x)[None] for x in flat]
     saveat = kwargs.pop("saveat", None)
     times = None
     if isinstance(saveat, (int, np.integer)):  # a number of samples sets the output shape: static
@@ -208,9 +208,9 @@ def simulate_batch(
     kwargs["solver"] = (type(solver), fixed)
     kwargs["layout"] = (treedef, batched)
     static = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in kwargs.items()))
-    shared = [x for x, b in zip(leaves, batched) if not b]
+    shared = [x for x, b in zip(flat, batched) if not b]
     run = functools.partial(_compiled(), shared=shared, times=times, static=static)
-    per_run = [x for x, b in zip(leaves, batched) if b]
+    per_run = [x for x, b in zip(flat, batched) if b]
     out = map_chunks(CALLER, run, per_run, chunk_size=chunk_size, sharding=sharding, progress=progress)
     if valid.all():
         return out
