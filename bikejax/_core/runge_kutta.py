@@ -70,10 +70,14 @@ def error_norm(tableau: Tableau, y0: Array, y1: Array, h: Array, k: Array, rtol:
 
 
 def interpolate(tableau: Tableau, y0: Array, h: Array, k: Array, theta: Array) -> Array:
-    """The dense output y(t0 + theta h), 0 <= theta <= 1, of a step (`Tableau.p`)."""
-    p = jnp.asarray(tableau.p)
-    powers = theta ** jnp.arange(1, p.shape[1] + 1)
-    return y0 + h * _combine(jnp.sum(p * powers, axis=1), k)
+    """The dense output y(t0 + theta h), 0 <= theta <= 1, of a step (`Tableau.p`): the
+    polynomial's coefficients (degree, n) by one contraction of the stages (independent
+    of theta: under `vmap` over save times it is done once), then Horner's rule in theta."""
+    d = jnp.tensordot(jnp.asarray(tableau.p).T, k, axes=1)
+    acc = d[-1]
+    for d_j in d[-2::-1]:
+        acc = d_j + theta * acc
+    return y0 + h * theta * acc
 
 
 def fixed_scan(
