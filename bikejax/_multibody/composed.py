@@ -12,8 +12,7 @@ A `LeaningRider` in the rider slot is a body of the equations themselves: its up
 (`reduced.Upper`, `upper_body`) is the fifth body of the fast core, on its lean joint, with
 the lean and its rate appended to the state (`docs/rider.md`).
 The tyres part (`Tyres`, slot "tyres") replaces the lateral no-slip conditions: its laws
-go into the rig (`reduced.Rig.tyres`, `docs/tyres.md`). Slipping tyres are not combined
-with a leaning rider or with crowned wheels yet (`nonlinear_base` refuses them).
+go into the rig (`reduced.Rig.tyres`, `docs/tyres.md`), beside any of the other parts.
 """
 
 from __future__ import annotations
@@ -65,8 +64,7 @@ class SteerTerms(NamedTuple):
 def nonlinear_base(caller: str, model: Benchmark | Multibody | Bicycle, *, slip: bool = False) -> Multibody:
     """The base of a model as a `Multibody`; NotImplementedError naming a part that has no
     nonlinear hook (a controller is the integrator's: `_simulate/integrate.py::controller_of`;
-    the tyres part is the rig's, `composed_rig`, accepted where the caller runs it: `slip`,
-    not yet with a leaning rider or crowned wheels)."""
+    the tyres part is the rig's, `composed_rig`, accepted where the caller runs it: `slip`)."""
     if isinstance(model, Bicycle):
         for slot, part in model.parts().items():
             held = slot == "controller" or (slip and slot == "tyres")
@@ -78,13 +76,6 @@ def nonlinear_base(caller: str, model: Benchmark | Multibody | Bicycle, *, slip:
                 raise NotImplementedError(
                     f"{caller}: the {part.slot} part {type(part).__name__} does not support the nonlinear model yet"
                 )
-        if model.tyres is not None:
-            for other in (leaning_rider(model), model.wheels if crowns_of(model) is not None else None):
-                if other is not None:
-                    raise NotImplementedError(
-                        f"{caller}: slipping tyres ({type(model.tyres).__name__}) with {type(other).__name__} "
-                        "are not supported by the nonlinear model yet"
-                    )
         return as_multibody(model.base)
     return as_multibody(model)
 

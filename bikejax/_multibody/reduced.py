@@ -63,8 +63,7 @@ lifts it alone, `F_z = M_c u' - Q_c`.
 **State.** One layout for every part: the Whipple state above (10 driven, 11 coasting
 entries), then a leaning rider's lean and lean rate (`Rig.upper`, `RIDER_LEAN`), then
 slipping tyres' `SLIP_STATES` (`state_size`, `_split`). The core computes a rider with
-knife-edge or crowned wheels, and slipping tyres on knife edges without a rider; the
-entry point (`_multibody/composed.py`) refuses slip with a leaning rider or with crowns.
+knife-edge or crowned wheels and with or without slipping tyres.
 
 **Derivatives.** `derivative` and `rates` are the tuple form with custom JVPs computed by
 the array form of the same source, because XLA compiles the reverse pass of the scalar
@@ -112,10 +111,15 @@ SLIP_STATES: tuple[str, ...] = (
 """The states that slipping tyres add after the rates (module docstring, "Slip"), in the
 global axes' sense (y left, z up): [m/s, m/s, N, N, N m, N m]."""
 _SLIP_RATES = 2  # the lateral slip velocities among them: independent rates of Kane's equations
-_REAR_SLIP, _VERTICAL = 6, 7  # the slip partial velocities after the six angle rates' (`_slip_partials`)
 
 
 RIDER_LEAN = 6  # the rider's lean among the angles (and its rate among the angle rates), after the six
+
+
+def _slip_partial(r: Rig) -> int:
+    """The index of the rear contact's slip partial velocity, after the angle rates' (six,
+    seven with a leaning rider); its normal velocity's follows (`_slip_partials`)."""
+    return RIDER_LEAN + (0 if r.upper is None else 1)
 
 
 def _independent(mode: Mode, rider: bool = False) -> tuple[int, ...]:
@@ -299,19 +303,19 @@ def _front_lateral(ops: Ops, pose: _Pose):
     return ops.scale(jax.lax.rsqrt(ops.dot(horizontal, horizontal)), horizontal)
 
 
-def _slip_partials(ops: Ops, pose: _Pose) -> tuple[tuple[Any, Any, Any], ...]:
-    """With slipping tyres, two partial velocities after the six angle rates' (same
-    layout): every body translated along the rear wheel's lateral direction (the rear
-    contact's slip velocity, index `_REAR_SLIP`) and along the vertical (the rear contact's
-    normal velocity, index `_VERTICAL`, for its normal load only)."""
-    still = ops.collect((ops.ZERO,) * 4)
-    return tuple((ops.collect((d,) * 4), d, still) for d in (_rear_lateral(ops, pose), ops.EZ))
+def _slip_partials(ops: Ops, pose: _Pose, bodies: int) -> tuple[tuple[Any, Any, Any], ...]:
+    """With slipping tyres, two partial velocities after the angle rates' (same layout, of
+    `bodies` bodies): every body translated along the rear wheel's lateral direction (the
+    rear contact's slip velocity, index `_slip_partial`) and along the vertical (the rear
+    contact's normal velocity, the next index, for its normal load only)."""
+    still = ops.collect((ops.ZERO,) * bodies)
+    return tuple((ops.collect((d,) * bodies), d, still) for d in (_rear_lateral(ops, pose), ops.EZ))
 
 
 def _partials(ops: Ops, r: Rig, pose: _Pose, upper: _UpperPose | None = None) -> tuple[tuple[Any, Any, Any], ...]:
     """The partial velocities of the rates (`_partial_velocities`, then `_slip_partials`)."""
     partials = _partial_velocities(ops, pose, upper)
-    return partials + _slip_partials(ops, pose) if slipping(r) else partials
+    return partials + _slip_partials(ops, pose, 4 if upper is None else 5) if slipping(r) else partials
 
 
 def _combine(ops: Ops, partials, weights) -> tuple[Any, Any]:
@@ -344,7 +348,7 @@ def _angle_rates(ops: Ops, partials, u: tuple, spin, mode: Mode, rider: bool = F
     direction) u ends with the rear and front slip velocities, and the rear one and a zero
     follow the six (the weights of `_slip_partials`)."""
     contact, solve = _rate_solver(ops, partials)
-    independent = _independent(mode, rider) + ((_REAR_SLIP,) if front_lateral is not None else ())
+    independent = _independent(mode, rider) + ((RIDER_LEAN + rider,) if front_lateral is not None else ())
     given = dict(zip(independent, u))
     if mode == "driven":
         given[4] = spin
@@ -415,7 +419,8 @@ def _contact_rates(r: Rig, yaw, lean, angle_rates) -> tuple:
     speed = rolling_radius(r, lean) * (angle_rates[3] + angle_rates[4])
     if r.crowns is None and not slipping(r):
         return (speed * jnp.cos(yaw), speed * jnp.sin(yaw))
-    left = angle_rates[_REAR_SLIP] if r.crowns is None else -r.crowns[0] * angle_rates[1]  # along the yawed Y axis
+    left = angle_rates[_slip_partial(r)] if slipping(r) else 0.0  # along the yawed Y axis
+    left = left if r.crowns is None else left - r.crowns[0] * angle_rates[1]
     return (speed * jnp.cos(yaw) - left * jnp.sin(yaw), speed * jnp.sin(yaw) + left * jnp.cos(yaw))
 
 
@@ -477,7 +482,8 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     columns = [column({k: 1.0}, contact[k]) for k in _independent(mode, rider)]
     if slip:  # the slip velocities: the rear translates everything, the front moves its contact sideways
         front_lateral = _front_lateral(ops, pose)
-        columns += [column({_REAR_SLIP: 1.0}, contact[_REAR_SLIP]), column({}, ops.scale(-1.0, front_lateral))]
+        rear_slip = _slip_partial(r)
+        columns += [column({rear_slip: 1.0}, contact[rear_slip]), column({}, ops.scale(-1.0, front_lateral))]
     rotations = ops.collect(
         (
             ops.matmul(pose.rear_frame, ops.rot_y(angles[4])),
@@ -513,8 +519,9 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     reduced_mass = (reduced_mass[0], steer_row, *reduced_mass[2:])
     generalized = tuple(power(ck, force, torque) for ck in columns)
     if r.upper is not None:  # the passive lean torque, on the upper body and reversed on the rear frame
-        passive = -r.upper.stiffness * angles[RIDER_LEAN] - r.upper.damping * u[-1]
-        generalized = (*generalized[:-1], generalized[-1] + passive)
+        lean = len(_independent(mode, rider)) - 1  # the lean rate's column (before the slip velocities')
+        passive = -r.upper.stiffness * angles[RIDER_LEAN] - r.upper.damping * u[lean]
+        generalized = tuple(g + passive if k == lean else g for k, g in enumerate(generalized))
     if not slip:
         return angle_rates, reduced_mass, generalized, None
     loads = tuple(y[i] for i in range(len(y) - 4, len(y)))  # F_y rear, F_y front, M_z rear, M_z front
@@ -527,7 +534,8 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
         g + tyres(c) + (loads[k - n + 2] if k >= n - 2 else 0.0) for k, (g, c) in enumerate(zip(generalized, columns))
     )
     # normal loads: columns lifting the rear contact (all bodies up) or the front one, the other contact kept
-    normal = [column({_VERTICAL: 1.0}, contact[_VERTICAL]), column({}, ops.scale(-1.0, ops.EZ))]
+    vertical = _slip_partial(r) + 1
+    normal = [column({vertical: 1.0}, contact[vertical]), column({}, ops.scale(-1.0, ops.EZ))]
     at_rest = [power(c, force, torque) + tyres(c) for c in normal]
     lifting = [tuple(power(c, *momentum) for momentum in momenta) for c in normal]
 
@@ -567,18 +575,20 @@ def _accelerations_of(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode):
     """(the angle rates, the independent rates' u', the `_TyreTerms` or None) at y."""
     angle_rates, reduced_mass, generalized, terms = _kane(ops, r, y, spin, mode)
     generalized = (generalized[0] + tau[0], generalized[1] + tau[1], *generalized[2:])
-    if r.upper is not None and len(tau) > 2:  # the rider's lean torque
-        generalized = (*generalized[:-1], generalized[-1] + tau[2])
+    if r.upper is not None and len(tau) > 2:  # the rider's lean torque, on the lean rate's column
+        lean = len(_independent(mode, True)) - 1
+        generalized = tuple(g + tau[2] if k == lean else g for k, g in enumerate(generalized))
     return angle_rates, ops.solve(reduced_mass, generalized), terms
 
 
 def _derivative(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
     angle_rates, u_rates, terms = _accelerations_of(ops, r, y, spin, tau, mode)
     contact = _contact_rates(r, y[YAW], y[LEAN], angle_rates)
+    whipple = len(_independent(mode))  # the Whipple rates among u
+    rates = contact + angle_rates[:RIDER_LEAN] + u_rates[:whipple]
     if r.upper is not None:  # the state's order: the Whipple state's rates, then the rider's lean rate and acceleration
-        whipple = contact + angle_rates[:RIDER_LEAN] + u_rates[:-1]
-        return _stack((*whipple, angle_rates[RIDER_LEAN], u_rates[-1]))
-    rates = contact + angle_rates[:6] + u_rates
+        rates = rates + (angle_rates[RIDER_LEAN], u_rates[whipple])
+    rates = rates + u_rates[whipple + (0 if r.upper is None else 1) :]  # the slip velocities' accelerations
     if terms is not None:  # the first-order lag of the tyre loads
         _, _, _, lateral, aligning, relax = _tyre_laws(r, terms, u_rates)
         steady = (*lateral, *aligning)
@@ -684,7 +694,10 @@ def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, A
 def placement(r: Rig, y: Array) -> Array:
     """What `coordinates` takes from a state (an array): (x, y, yaw, lean, steer, pitch,
     rear_spin, front_spin[, rider lean])."""
-    return y[:8] if r.upper is None else jnp.concatenate([y[:8], y[y.shape[0] - 2 :][:1]])
+    if r.upper is None:
+        return y[:8]
+    lean = y.shape[0] - 2 - (len(SLIP_STATES) if slipping(r) else 0)  # the rider's lean, before the slip states
+    return jnp.concatenate([y[:8], y[lean : lean + 1]])
 
 
 def coordinates(r: Rig, p: Array) -> Array:

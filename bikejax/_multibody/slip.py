@@ -101,7 +101,7 @@ def wheel_kinematics(p: bicycle.Parts, q: Array, qdot: Array) -> Array:
     contact point, its lateral velocity v_y, the wheel's yaw rate w_z about down, camber,
     the wheel centre's forward speed); shape (2, 5)."""
     up = jnp.asarray(_UP)
-    qs, vs = q.reshape(4, 6), qdot.reshape(4, 6)
+    qs, vs = q[:24].reshape(4, 6), qdot[:24].reshape(4, 6)  # a leaning rider's upper body (a fifth) is not a wheel
 
     def one(index: int) -> Array:
         body = bicycle.body(p, index)

@@ -61,13 +61,14 @@ def state_size(drive: Drive) -> int:
     return reduced.state_size(drive.mode, drive.rig.upper is not None, reduced.slipping(drive.rig))
 
 
-def observed(y: Array, rider: bool = False) -> Array:
+def observed(y: Array, rider: bool = False, slip: bool = False) -> Array:
     """`x = (roll, steer, roll_rate, steer_rate)`, with a leaning rider (`rider`: the
-    bicycle's state y ends in its lean and lean rate) `(..., lean, lean_rate)`: what torque
-    functions see."""
+    bicycle's state y ends in its lean and lean rate, before slipping tyres' states with
+    `slip`) `(..., lean, lean_rate)`: what torque functions see."""
     x = [y[reduced.LEAN], y[reduced.STEER], y[reduced.LEAN_RATE], y[reduced.STEER_RATE]]
     if rider:
-        x += [y[y.shape[0] - 2], y[y.shape[0] - 1]]
+        n = y.shape[0] - (len(reduced.SLIP_STATES) if slip else 0)
+        x += [y[n - 2], y[n - 1]]
     return jnp.stack(x)
 
 
@@ -83,7 +84,7 @@ def applied_torques(drive: Drive, t: Array, y: Array) -> tuple[Array, ...]:
     """The roll and steer torques [N m] at (t, y), y the bicycle's state: the run's torques
     and the parts' steer terms (a controller's apart), with a leaning rider its lean torque."""
     rider = drive.rig.upper is not None
-    x = observed(y, rider)
+    x = observed(y, rider, reduced.slipping(drive.rig))
     roll = torque_value("roll_torque", drive.roll_torque, drive.torques[0], t, x)
     steer = torque_value("steer_torque", drive.steer_torque, drive.torques[1], t, x)
     if drive.arms is not None:

@@ -209,8 +209,8 @@ def simulate(
       a fifth body on its lean joint, `docs/rider.md`), `PassiveArms` (their torque
       `-k steer - c steer_rate` added to `steer_torque`, their inertia to the steer's),
       `ToroidalWheels` (the crowned contacts, `docs/tyres.md`), `Tyres` (slipping tyres:
-      the lateral no-slip conditions replaced by the tyre loads, `docs/tyres.md`, not yet
-      with a `LeaningRider` or `ToroidalWheels`; `Trajectory.tyres` holds the slip and
+      the lateral no-slip conditions replaced by the tyre loads, `docs/tyres.md`, with any
+      of the other parts; `Trajectory.tyres` holds the slip and
       camber angles, normal loads and tyre loads) and a controller (`bikejax.control`: the
       closed loop, the controller's states integrated with the bicycle's under the same
       error control, its torques added to `roll_torque` and `steer_torque`;
@@ -282,10 +282,8 @@ def simulate(
     law = controller_of(caller, mb)
     model = as_float64(mb, f"{caller}: mb")
     mb = nonlinear_base(caller, model, slip=True)
-    if parts_of(model).get("tyres") is not None and (law is not None or turn is not None):
-        raise NotImplementedError(
-            f"{caller}: slipping tyres (the tyres part) do not combine with a controller or turn= yet"
-        )
+    if parts_of(model).get("tyres") is not None and turn is not None:
+        raise NotImplementedError(f"{caller}: slipping tyres (the tyres part) do not combine with turn= yet")
     model = model.replace(base=mb, controller=None) if isinstance(model, Bicycle) else mb
     start = None
     if turn is not None:

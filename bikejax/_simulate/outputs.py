@@ -87,7 +87,7 @@ def _tyres(drive: Drive, y: Array, t: Array) -> TyreOutputs:
     angles = reduced.tyre_outputs(
         r, tuple(y[i] for i in range(y.shape[0])), drive.spin_rate, applied_torques(drive, t, y), mode
     )
-    k = reduced.state_size(mode)
+    k = reduced.state_size(mode, r.upper is not None)
     return TyreOutputs(
         slip_angle=-angles[0], camber=-angles[1], normal_load=angles[2], lateral_force=-y[k + 2 : k + 4],
         aligning_moment=-y[k + 4 : k + 6], lateral_velocity=-y[k : k + 2],

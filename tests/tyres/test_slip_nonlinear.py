@@ -125,13 +125,3 @@ def test_the_command_line_tyre_option():
     with pytest.raises(CommandError, match="--tyre does not combine with the arms part"):
         with_tyre(bikejax.Bicycle(bikejax.benchmark(), arms=bikejax.PassiveArms.literature("bulsink")), "linear")
 
-
-def test_slip_beside_a_leaning_rider_or_crowns_is_refused_in_one_line():
-    """The fast core does not yet combine slipping tyres with a leaning rider or crowned
-    wheels: `simulate` names both parts before any compile."""
-    tyres = bikejax.Tyres(REAR, FRONT)
-    rider = bikejax.LeaningRider(mass=50.0, x=0.3, z=-1.1, Ixx=1.5, Iyy=1.5, Izz=0.6, Ixz=0.3, axis_z=-0.95)
-    wheels = bikejax.ToroidalWheels(rear=0.01, front=0.01)
-    for part, name in ((dict(rider=rider), "LeaningRider"), (dict(wheels=wheels), "ToroidalWheels")):
-        with pytest.raises(NotImplementedError, match=f"slipping tyres \\(Tyres\\) with {name} are not supported"):
-            bikejax.simulate(bikejax.Bicycle(MB, tyres=tyres, **part), SPEED, 1.0)
