@@ -587,7 +587,7 @@ def _derivative(ops: Ops, r: Rig, y: State, spin, tau, mode: Mode) -> Array:
     whipple = len(_independent(mode))  # the Whipple rates among u
     rates = contact + angle_rates[:RIDER_LEAN] + u_rates[:whipple]
     if r.upper is not None:  # the state's order: the Whipple state's rates, then the rider's lean rate and acceleration
-        rates = rates + (angle_rates[RIDER_LEAN], u_rates[whipple])
+        rates = (*rates, angle_rates[RIDER_LEAN], u_rates[whipple])
     rates = rates + u_rates[whipple + (0 if r.upper is None else 1) :]  # the slip velocities' accelerations
     if terms is not None:  # the first-order lag of the tyre loads
         _, _, _, lateral, aligning, relax = _tyre_laws(r, terms, u_rates)

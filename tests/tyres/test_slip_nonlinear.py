@@ -124,4 +124,3 @@ def test_the_command_line_tyre_option():
     assert with_tyre(bikejax.benchmark(), "linear").tyres.rear.cornering == 11.46
     with pytest.raises(CommandError, match="--tyre does not combine with the arms part"):
         with_tyre(bikejax.Bicycle(bikejax.benchmark(), arms=bikejax.PassiveArms.literature("bulsink")), "linear")
-
