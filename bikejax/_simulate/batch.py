@@ -25,8 +25,9 @@ from .._core.results import RESULTS
 from .._core.trajectory import Trajectory
 from .._multibody.composed import nonlinear_base
 from .._parameters.benchmark import Benchmark
-from .._parameters.composed import Bicycle, parameter_names
+from .._parameters.composed import Bicycle, parameter_names, parts_of
 from .._parameters.multibody import Multibody
+from .._parameters.tyres import MagicFormula89
 from .deprecated import OLD_KEYWORDS, solver_from_keywords
 from .integrate import CPU_COMPILER_OPTIONS, controller_of, simulate
 from .solvers import DOP853, RK4, AdaptiveSolver, Solver
@@ -62,7 +63,9 @@ def _run_chunk(tree: dict[str, Any], times: Any, static: tuple) -> Trajectory:
             solver, t_final = RK4(*fixed[1:]), fixed[0]
         else:
             solver, t_final = kind.tree_unflatten((), member["solver"]), values.pop("t_final")
-        model, law = member["mb"], member["controller"]
+        model, law, tyres = member["mb"], member["controller"], member["tyres"]
+        if tyres is not None:  # held apart from the bicycles' numbers (its laws' arrays are not per-run values)
+            model = Bicycle(model, tyres=tyres) if not isinstance(model, Bicycle) else model.replace(tyres=tyres)
         if law is not None:
             model = model.replace(controller=law) if isinstance(model, Bicycle) else Bicycle(model, controller=law)
         return simulate(model, values.pop("speed"), t_final, solver=solver, saveat=saveat, **values, **options)
@@ -105,8 +108,9 @@ def simulate_batch(
     adaptive `solver` (`DOP853(rtol=np.array([...]))`) may be 1-d arrays with one value per
     run, and `mb` may have array leaves (a batch of bicycles); scalars are shared. The
     other keyword arguments of `simulate` (mode, saveat, events, torque functions,
-    diagnostics) are common to the batch. Every solver works; with `RK4`, `t_final` is one
-    number (it sets the step count).
+    diagnostics) are common to the batch, and so is a tyres part (`Tyres`: slipping tyres,
+    shared by every run). Every solver works; with `RK4`, `t_final` is one number (it sets
+    the step count).
 
     The runs go in chunks of `chunk_size` (the last one padded with copies of the first
     run), so that memory stays bounded and every chunk uses one compiled program; each
@@ -128,8 +132,11 @@ def simulate_batch(
         raise ValueError(f"{CALLER}: throw=True is not supported; check the statuses")
     law = controller_of(CALLER, mb)
     model = as_float64(mb, f"{CALLER}: mb")
-    base = nonlinear_base(CALLER, model)
-    model = model.replace(base=base, controller=None) if isinstance(model, Bicycle) else base
+    base = nonlinear_base(CALLER, model, slip=True)
+    tyres = parts_of(model).get("tyres")
+    if tyres is not None:
+        _check_shared_tyres(tyres)
+    model = model.replace(base=base, controller=None, tyres=None) if isinstance(model, Bicycle) else base
     bikes = jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), model)
     names = parameter_names(bikes)
     numbers = {"speed": speed, "t_final": t_final}
@@ -185,6 +192,7 @@ def simulate_batch(
         "values": {k: v for k, v in arrays.items() if k not in leaves},
         "solver": tuple(arrays[k] for k in leaves),
         "controller": None if law is None else jax.tree.map(lambda x: _per_run(x, n, first, valid, batched_law), law),
+        "tyres": None if tyres is None else jax.tree.map(lambda x: _per_run(x, n, first, valid, False), tyres),
     }
     saveat = kwargs.pop("saveat", None)
     times = None
@@ -199,6 +207,20 @@ def simulate_batch(
     if valid.all():
         return out
     return _flag(out, valid)
+
+
+def _check_shared_tyres(tyres: Any) -> None:
+    """A tyres part is shared by the batch: its laws' numbers one value each (a
+    `MagicFormula89`'s coefficient vectors 1-d), else one line naming it."""
+    for wheel in ("rear", "front"):
+        law = getattr(tyres, wheel)
+        shapes = [np.ndim(x) for x in jax.tree.leaves(law)]
+        expected = [1, 1, 0] if isinstance(law, MagicFormula89) else [0] * len(shapes)
+        if shapes != expected:
+            raise ValueError(
+                f"{CALLER}: the tyres part is shared by the batch: tyres.{wheel} must hold one value per "
+                f"coefficient, got leaves of {shapes} dimensions"
+            )
 
 
 def _per_run(leaf: Any, n: int, first: int, valid: np.ndarray, batched: bool) -> np.ndarray:

@@ -145,3 +145,20 @@ def test_torque_functions_see_the_rider_lean_before_the_slip_states():
     y = jnp.arange(reduced.state_size("driven", rider=True, slip=True), dtype=jnp.float64)
     n = reduced.state_size("driven")
     np.testing.assert_array_equal(field.observed(y, rider=True, slip=True)[4:], [n, n + 1])
+
+
+@pytest.mark.slow
+def test_simulate_batch_runs_slipping_tyres_as_simulate_does():
+    """A batch on slipping tyres (a linear law at the rear, a Magic Formula tyre at the front,
+    shared by the batch) gives each member's `simulate` run and tyre outputs; a tyre law with
+    per-run numbers is refused in one line."""
+    tyre = bikejax.LinearTyre(cornering=20.0, camber=0.573, aligning=0.021, relaxation=0.175)
+    bike = bikejax.Bicycle(MB, tyres=bikejax.Tyres(tyre, bikejax.schwalbe_t03(400)))
+    batch = bikejax.simulate_batch(bike, SPEED, 1.0, roll_rate=np.array([0.3, 0.5]), saveat=11)
+    one = bikejax.simulate(bike, SPEED, 1.0, roll_rate=0.5, saveat=11)
+    np.testing.assert_allclose(batch.roll[1], one.roll, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(batch.tyres.slip_angle[1], one.tyres.slip_angle, rtol=0, atol=1e-13)
+    assert float(np.max(np.abs(batch.tyres.slip_angle[0]))) > 1e-4  # the batch's other member slips too
+    per_run = bikejax.Tyres(tyre.replace(cornering=np.array([11.0, 20.0])))
+    with pytest.raises(ValueError, match="simulate_batch: the tyres part is shared by the batch: tyres.rear"):
+        bikejax.simulate_batch(bikejax.Bicycle(MB, tyres=per_run), SPEED, 1.0, saveat=11)
