@@ -677,7 +677,15 @@ def tyre_outputs(r: Rig, y: State, spin, tau: tuple, mode: Mode) -> Array:
 rates.defjvp(_array_jvp(_rates))
 derivative.defjvp(_array_jvp(_derivative))
 _rates_arrays = functools.partial(_rates, array_ops)  # the array forms alone: tests and benchmarks
-_derivative_arrays = functools.partial(_derivative, array_ops)
+
+
+def derivative_arrays(r: Rig, y: State, spin, tau: tuple, mode: Mode) -> Array:
+    """`derivative` in the array form alone: its value and derivatives compile fast (for
+    solvers that evaluate and differentiate it a few times; `derivative` runs faster)."""
+    return _derivative(array_ops, r, y, spin, tau, mode)
+
+
+_derivative_arrays = derivative_arrays
 
 
 def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, Array]:

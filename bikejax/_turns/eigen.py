@@ -36,7 +36,17 @@ from .._multibody.composed import SteerTerms
 from .._parameters.benchmark import Benchmark
 from .._parameters.composed import Bicycle
 from .._parameters.multibody import Multibody
-from .steady import SteadyTurn, arms_argument, balance, check_broadcast, turn_batch, turn_from_angles
+from .steady import (
+    SteadyTurn,
+    arms_argument,
+    balance,
+    check_broadcast,
+    slip_balanced,
+    slip_newton_step,
+    slip_state,
+    turn_batch,
+    turn_from_angles,
+)
 
 __all__ = ["turn_eigenvalues"]
 
@@ -87,6 +97,43 @@ def _rider_jacobian(r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode
     return jax.jacfwd(field)(z)
 
 
+def _slip_jacobian(r: reduced.Rig, roll, steer, pitch, spin, torque, tyres: Array, mode: Mode, arms) -> Array:
+    """`state_jacobian` on slipping tyres at the turn's six slip states `tyres` (the reduced
+    model's signs): z = (roll, steer, roll rate, steer rate[, spin rate], the six), 10x10 or
+    11x11."""
+    n = reduced.state_size(mode)
+    rows = jnp.array([*_STATES[mode], *range(n, n + len(reduced.SLIP_STATES))])
+    whipple = len(_STATES[mode])
+
+    def field(z):
+        turned, _ = reduced.solve_pitch(r, z[0], z[1], pitch, 1)  # the pitch's implicit tangent
+        rates = (z[2], z[3], z[4]) if mode == "coast" else (z[2], z[3])
+        y = slip_state(z[0], z[1], turned, z[whipple:], rates)
+        held = torque if arms is None else torque + arms.torque(z[1], z[3])
+        return reduced.derivative(r, y, spin, (0.0, held), mode)[rows]
+
+    z = jnp.concatenate([jnp.stack([roll, steer, 0.0 * roll, 0.0 * roll, spin][:whipple]), tyres])
+    return jax.jacfwd(field)(z)
+
+
+def _slip_eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, tyres, mode: Mode, terms) -> tuple:
+    """(the ten eigenvalues, whether the turn balances this bicycle: a Newton step of
+    `steady.slipping_turn` from it below `BALANCE_TOLERANCE` relative, the pitch on the
+    front contact condition) of a turn on slipping tyres; the coasting family's zero (the
+    smallest in modulus) removed; columns as `eigenvalues_by_mode` (the bicycle's four by
+    `MODES`, then the others by decreasing real part)."""
+    x = jnp.concatenate([jnp.stack([spin, torque]), tyres])
+    if terms is not None:  # a turn has no steer rate: of the parts' terms only the stiffness acts, on the torque
+        x = x.at[1].add(terms.torque(steer, 0.0 * steer))
+    bal = balance(r._replace(tyres=None), roll, steer)
+    step = slip_newton_step(x, r, roll, steer, pitch)
+    balanced = slip_balanced(x, step, BALANCE_TOLERANCE) & (jnp.abs(pitch - bal.pitch) <= BALANCE_TOLERANCE)
+    jacobian = _slip_jacobian(r, roll, steer, pitch, spin, torque, tyres, mode, terms)
+    values, vectors = jnp.linalg.eig(jacobian)
+    keep = jnp.argsort(jnp.abs(values))[1:] if mode == "coast" else jnp.arange(values.shape[0])
+    return eigenvalues_by_mode(values[keep], vectors[:, keep], (0, 1, 2, 3), quartic_mode_roots), balanced
+
+
 def _rider_roots(jacobian: Array, mode: Mode) -> Array:
     """The six eigenvalues of a leaning rider's turn (the coasting family's zero removed: the
     smallest in modulus), columns as `eigenvalues` of the linear model gives them
@@ -114,9 +161,19 @@ def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *rest: Array,
     the front contact condition). `rest`: a leaning rider's lean [rad] first, then the
     parts' (inertia, stiffness, damping) about the steer axis, or nothing."""
     rider_lean, arms = (rest[0], rest[1:]) if r.upper is not None else (None, rest)
+    tyres, arms = (jnp.stack(arms[:6]), arms[6:]) if reduced.slipping(r) else (None, arms)
     terms = SteerTerms(*arms) if arms else None
     if terms is not None:
         r = r._replace(steer_inertia=terms.inertia)
+    if tyres is not None:
+        ok = jnp.isfinite(roll + steer + pitch + spin + torque + jnp.sum(tyres))
+        safe_tyres = jnp.where(ok, tyres, 0.0)
+        roll_, steer_, pitch_, spin_ = (
+            jnp.where(ok, x, value) for x, value in ((roll, 0.1), (steer, 0.1), (pitch, 0.0), (spin, 1.0))
+        )
+        torque_ = jnp.where(ok, torque, 0.0)
+        values, balanced = _slip_eigenvalues(r, roll_, steer_, pitch_, spin_, torque_, safe_tyres, mode, terms)
+        return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
     ok = jnp.isfinite(roll + steer + pitch + spin + torque + (0.0 if rider_lean is None else rider_lean))
     rider_lean = None if rider_lean is None else jnp.where(ok, rider_lean, 0.0)
     safe = [jnp.where(ok, x, value) for x, value in ((roll, 0.1), (steer, 0.1), (pitch, 0.0), (spin, 1.0))]
@@ -157,17 +214,30 @@ def turn_eigenvalues(bike: Benchmark | Multibody, turn: SteadyTurn, mode: Mode =
     balance the bicycle given (a single such turn raises ValueError).
     Differentiable with respect to the bicycle and the turn. A `Bicycle` with
     `PassiveArms`: the turn's torque is the rider's (`steady_turn`), the arms' stiffness,
-    damping and inertia act on the perturbations.
+    damping and inertia act on the perturbations. On slipping tyres (`Tyres`) the state
+    has the six slip states too (`reduced.SLIP_STATES`, at the turn's `tyres`): ten
+    eigenvalues, the bicycle's four first, in mode "driven" only (coasting, the slip's
+    dissipation slows the wheel: the turn is not an equilibrium).
     """
     caller = "turn_eigenvalues"
     mode = check_mode(caller, mode)
-    mb, arms = arms_argument(caller, bike, rider=True)
+    mb, arms = arms_argument(caller, bike, rider=True, slip=True)
     names: tuple[str, ...] = ("roll", "steer", "pitch", "spin_rate", "steer_torque")
-    if isinstance(mb, Bicycle):  # a leaning rider: the turn's lean too
+    if isinstance(mb, Bicycle) and mb.rider is not None:  # a leaning rider: the turn's lean too
         names += ("lean",)
-    if not all(getattr(turn, name, None) is not None for name in names):
-        raise TypeError(f"{caller}: turn must be a SteadyTurn, got {type(turn).__name__}")
+    slip = isinstance(mb, Bicycle) and mb.tyres is not None
+    if slip and mode != "driven":
+        raise ValueError(
+            f"{caller}: on slipping tyres a steady turn dissipates (the slip), so only the drive holds it: "
+            f'mode must be "driven", got {mode!r}'
+        )
+    if not all(getattr(turn, name, None) is not None for name in (*names, *(("tyres",) if slip else ()))):
+        raise TypeError(f"{caller}: turn must be a SteadyTurn (with its tyres on slip), got {type(turn).__name__}")
     fields = {name: real_array(caller, f"turn.{name}", getattr(turn, name), check_values=False) for name in names}
+    if slip:  # the six slip states, the reduced model's signs
+        for name in ("lateral_velocity", "lateral_force", "aligning_moment"):
+            value = -real_array(caller, f"turn.tyres.{name}", getattr(turn.tyres, name), check_values=False)
+            fields |= {f"rear {name}": value[..., 0], f"front {name}": value[..., 1]}
     check_broadcast(caller, mb, **fields)
     values, balanced = turn_batch(caller, _eigenvalues, mb, *fields.values(), *arms, mode=mode)
     if not is_traced(balanced) and jnp.ndim(balanced) == 0 and not bool(balanced):

@@ -45,6 +45,7 @@ from jaxtyping import Array, ArrayLike
 from .._core.batching import broadcast_vmap, map_chunks, tree_batch_shape
 from .._core.checks import is_traced, real_array, real_scalar
 from .._core.precision import as_float64
+from .._core.trajectory import TyreOutputs
 from .._multibody import reduced as reduced
 from .._multibody.composed import composed_rig, nonlinear_base, steer_terms
 from .._multibody.pitch import upright_pitch
@@ -58,6 +59,7 @@ __all__ = ["SteadyTurn", "hands_free_turns", "steady_turn", "steady_turn_at_spee
 SECANT_STEPS = 6  # secant steps on the steer per continuation stage of the inverse forms
 STAGES = 4  # continuation stages in roll, from upright to the requested roll
 LEAN_STEPS = 8  # secant steps on a leaning rider's lean in a steady turn
+SLIP_STEPS = 8  # Newton steps on a turn's slip (spin rate, steer torque, slip states) from the rigid-tyre turn
 STRAIGHT = 1e-9  # |yaw rate / spin rate| below which a solution of `steady_turn` is straight running, not a turn
 CHUNK_SIZE = 4096  # turns per compiled call of a concrete batch (bounded memory, one program per chunk shape)
 
@@ -71,7 +73,12 @@ class SteadyTurn(NamedTuple):
     of the rear contact's circle and `radius_wheel_centre` of the rear wheel centre's [m];
     `steer_torque` [N m] (Meijaard's signs); `lateral_acceleration` [g] of the rear contact
     point, positive to the right; `exists` (bool); `lean` [rad] a leaning rider's upper body
-    relative to the rear frame, in equilibrium with its stiffness (None without one).
+    relative to the rear frame, in equilibrium with its stiffness (None without one);
+    `tyres` slipping tyres' constant slip and camber angles, normal loads, lateral forces,
+    aligning moments and lateral contact velocities, rear then front (a `TyreOutputs` with
+    a last axis of 2, Meijaard's signs; None without a tyres part). With slip the rear
+    contact runs at an angle to the heading, so `radius` is that of its circle from its
+    whole velocity.
     """
 
     roll: Array
@@ -86,6 +93,7 @@ class SteadyTurn(NamedTuple):
     lateral_acceleration: Array
     exists: Array
     lean: Array | None = None
+    tyres: TyreOutputs | None = None
 
 
 # --------------------------------------------------------------------------- one turn (a Rig, scalars)
@@ -160,14 +168,21 @@ def _where(ok: Array, x: Array) -> Array:
     return jnp.where(ok, x, jnp.nan)
 
 
-def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin, exists, lean=None) -> SteadyTurn:
+def describe(
+    r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin, exists, lean=None, tyres=None, lateral=None
+) -> SteadyTurn:
     """The `SteadyTurn` from its angles, pitch, spin rate, torque and yaw rate per unit
-    spin rate (NaN where not `exists`), and a leaning rider's lean."""
+    spin rate (NaN where not `exists`), a leaning rider's lean, and with slip the tyres'
+    `TyreOutputs` and the rear contact's `lateral` velocity [m/s] (left of the heading)."""
     speed = reduced.rolling_radius(r, roll) * spin
     lift = reduced.rear_circle_radius(r) * jnp.sin(roll)  # the rear wheel centre's offset to the right
     yaw_rate = yaw_rate_per_spin * spin
     turning = exists & (yaw_rate != 0)
     centre = -speed / jnp.where(turning, yaw_rate, 1.0)  # the turn's centre on the reduced model's Y (left) axis
+    radius, radius_wheel_centre = jnp.abs(centre), jnp.abs(centre + lift)
+    if lateral is not None:  # the centre's offset along the heading, from the contact's sideways velocity
+        ahead = lateral / jnp.where(turning, yaw_rate, 1.0)
+        radius, radius_wheel_centre = jnp.hypot(ahead, centre), jnp.hypot(ahead, centre + lift)
     straight = jnp.where(exists, jnp.inf, jnp.nan)
     return SteadyTurn(
         roll=_where(exists, roll),
@@ -176,12 +191,13 @@ def describe(r: reduced.Rig, roll, steer, pitch, spin, torque, yaw_rate_per_spin
         spin_rate=_where(exists, spin),
         speed=_where(exists, speed),
         yaw_rate=_where(exists, yaw_rate),
-        radius=jnp.where(turning, jnp.abs(centre), straight),
-        radius_wheel_centre=jnp.where(turning, jnp.abs(centre + lift), straight),
+        radius=jnp.where(turning, radius, straight),
+        radius_wheel_centre=jnp.where(turning, radius_wheel_centre, straight),
         steer_torque=_where(exists, torque),
         lateral_acceleration=_where(exists, speed * yaw_rate / r.g),
         exists=exists,
         lean=None if lean is None else _where(exists, lean),
+        tyres=None if tyres is None else jax.tree.map(lambda x: _where(exists[..., None], x), tyres),
     )
 
 
@@ -230,9 +246,62 @@ def _solve_angles(r: reduced.Rig, roll: Array, steer: Array) -> tuple[Balance, A
 
 
 def turn_from_angles(r: reduced.Rig, roll: Array, steer: Array) -> SteadyTurn:
-    """The steady turn at (roll, steer) [rad] (`_solve_angles`)."""
+    """The steady turn at (roll, steer) [rad] (`_solve_angles`; with slipping tyres
+    `slipping_turn`)."""
+    if reduced.slipping(r):
+        return slipping_turn(r, roll, steer)
     bal, spin, torque, exists = _solve_angles(r, roll, steer)
     return describe(r, roll, steer, bal.pitch, spin, torque, bal.yaw_rate_per_spin, exists, bal.lean)
+
+
+def slip_state(roll: Array, steer: Array, pitch: Array, tyres: Array, rates: tuple = (0.0, 0.0)) -> tuple:
+    """The driven state of a turn on slipping tyres (no rider) at (roll, steer, pitch) with
+    `tyres` the six `reduced.SLIP_STATES` (the reduced model's signs) and the roll and steer
+    `rates` (zero in the turn)."""
+    zero = jnp.zeros_like(roll)
+    return (zero, zero, zero, roll, steer, pitch, zero, zero, *rates, *(tyres[i] for i in range(6)))
+
+
+def _slip_residual(x: Array, r: reduced.Rig, roll: Array, steer: Array, pitch: Array) -> Array:
+    """The rates of the rates and of the tyre loads (zero in a turn) at x = (spin rate
+    [rad/s], steer torque [N m], the six `reduced.SLIP_STATES`)."""
+    y = slip_state(roll, steer, pitch, x[2:])
+    return reduced.derivative_arrays(r, y, x[0], (0.0, x[1]), "driven")[reduced.LEAN_RATE :]
+
+
+def slip_newton_step(x: Array, r: reduced.Rig, roll: Array, steer: Array, pitch: Array) -> Array:
+    """The Newton step on `_slip_residual` from x."""
+    jacobian = jax.jacfwd(_slip_residual)(x, r, roll, steer, pitch)
+    return -jnp.linalg.solve(jacobian, _slip_residual(x, r, roll, steer, pitch))
+
+
+def slip_balanced(x: Array, step: Array, tolerance: float) -> Array:
+    """Whether a Newton `step` from x is below `tolerance` relative to x, entry by entry
+    (slip velocities, loads and rates of very different sizes)."""
+    return jnp.all(jnp.abs(step) <= tolerance * (jnp.abs(x) + 1e-12))
+
+
+def slipping_turn(r: reduced.Rig, roll: Array, steer: Array) -> SteadyTurn:
+    """The steady turn at (roll, steer) [rad] on slipping tyres: every rate constant, so the
+    slip velocities and the tyre loads are constant and the loads equal their laws' values.
+    The spin rate, the steer torque and the six slip states by `SLIP_STEPS` Newton steps
+    from the rigid-tyre turn (no slip, no load), implicitly differentiated; the turn exists
+    where the rigid one does and the iteration converged."""
+    bal, spin, torque, exists = _solve_angles(r._replace(tyres=None), roll, steer)
+    x0 = jnp.concatenate([jnp.stack([spin, jnp.where(exists, torque, 0.0)]), jnp.zeros(6)])
+
+    def newton(_, x):
+        return x + slip_newton_step(x, r, roll, steer, bal.pitch)
+
+    x = jax.lax.fori_loop(0, SLIP_STEPS, newton, x0)
+    x = implicit_root(_slip_residual, x, r, roll, steer, bal.pitch)
+    exists = exists & slip_balanced(x, slip_newton_step(x, r, roll, steer, bal.pitch), 1e-9) & (x[0] > 0)
+    y = slip_state(roll, steer, bal.pitch, x[2:])
+    rates = reduced.derivative_arrays(r, y, x[0], (0.0, x[1]), "driven")
+    angles = reduced.tyre_outputs(r, y, x[0], (0.0, x[1]), "driven")
+    tyres = TyreOutputs(-angles[0], -angles[1], angles[2], -x[4:6], -x[6:8], -x[2:4])  # Meijaard's signs
+    yaw_rate_per_spin = -rates[reduced.YAW] / x[0]
+    return describe(r, roll, steer, bal.pitch, x[0], x[1], yaw_rate_per_spin, exists, tyres=tyres, lateral=rates[1])
 
 
 @functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
@@ -357,9 +426,10 @@ def hands_free_turn(r: reduced.Rig, roll) -> SteadyTurn:
 Model = Multibody | Bicycle  # what the kernels take: a Multibody, or a Bicycle on one with a LeaningRider or wheels
 
 
-def bicycle_argument(caller: str, bike: Any, *, rider: bool = False) -> Model:
+def bicycle_argument(caller: str, bike: Any, *, rider: bool = False, slip: bool = False) -> Model:
     """`bike` (a `Benchmark` or `Multibody`, possibly batched, or a `Bicycle` without parts
-    but its wheels and, where `rider`, a `LeaningRider`) as a `Multibody` (in a `Bicycle`
+    but its wheels and, where `rider`, a `LeaningRider`, where `slip`, a tyres part, not both)
+    as a `Multibody` (in a `Bicycle`
     with those parts) with float64 array leaves (one type for every input: no recompilation
     for NumPy or Python numbers), the kernels' model (`composed_rig`); ValueError naming the
     caller for anything else, and NotImplementedError for a `Bicycle` with other parts
@@ -367,8 +437,11 @@ def bicycle_argument(caller: str, bike: Any, *, rider: bool = False) -> Model:
     parts: dict[str, Any] = {}
     if isinstance(bike, Bicycle):
         for part in bike.parts().values():
-            if not (hasattr(part, "crowns") or (rider and isinstance(part, LeaningRider))):
+            held = (rider and isinstance(part, LeaningRider)) or (slip and part.slot == "tyres")
+            if not (hasattr(part, "crowns") or held):
                 raise NotImplementedError(f"{caller}: the {part.slot} part {type(part).__name__} is not supported yet")
+        if bike.tyres is not None and isinstance(bike.rider, LeaningRider):
+            raise NotImplementedError(f"{caller}: slipping tyres with a LeaningRider are not supported yet")
         parts = {slot: as_float64(part, f"{caller}: bike.{slot}") for slot, part in bike.parts().items()}
         bike = bike.base
     if not isinstance(bike, (Benchmark, Multibody)):
@@ -378,16 +451,19 @@ def bicycle_argument(caller: str, bike: Any, *, rider: bool = False) -> Model:
     return jax.tree.map(lambda x: jnp.asarray(x, jnp.float64), model)
 
 
-def arms_argument(caller: str, bike: Any, *, rider: bool = False) -> tuple[Model, tuple[Array, ...]]:
+def arms_argument(
+    caller: str, bike: Any, *, rider: bool = False, slip: bool = False
+) -> tuple[Model, tuple[Array, ...]]:
     """(the bicycle as `bicycle_argument` gives it (a leaning rider kept where `rider`), the
     parts' (inertia, stiffness, damping) about the steer axis as arrays of the bicycle's
     batch shape, or () without such parts)."""
     if not isinstance(bike, Bicycle):
         return bicycle_argument(caller, bike), ()
-    nonlinear_base(caller, bike)
+    nonlinear_base(caller, bike, slip=slip)
     terms = steer_terms(as_float64(bike, f"{caller}: bike"))
     steering = {slot: None for slot, part in bike.parts().items() if hasattr(part, "steer_terms")}
-    return bicycle_argument(caller, bike.replace(**steering), rider=rider), () if terms is None else tuple(terms)
+    model = bicycle_argument(caller, bike.replace(**steering), rider=rider, slip=slip)
+    return model, () if terms is None else tuple(terms)
 
 
 def _with_arms(turn: SteadyTurn, arms: tuple[Array, ...]) -> SteadyTurn:
@@ -456,7 +532,8 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
     `Benchmark` or a `Multibody` (or a `Bicycle` with `PassiveArms`: `steer_torque` is the
     rider's, beyond the arms' `-k steer`; with a `LeaningRider`, `lean` is the upper body's
     lean in equilibrium with its stiffness, the lean torque zero; with `ToroidalWheels`: the
-    crowned contacts), batched by broadcasting the bicycle's batch shape with those of `roll`
+    crowned contacts; with `Tyres`, slipping tyres: their constant slip in `tyres`, not yet
+    beside a `LeaningRider`), batched by broadcasting the bicycle's batch shape with those of `roll`
     and `steer` (or under `jax.vmap`), and is differentiable with respect to the bicycle and
     the angles. Where no turn exists (s^2 <= 0: the bicycle would have to run at an imaginary
     speed; straight running at steer 0 or pi, see the module docstring; |roll| >= 90 degrees;
@@ -472,7 +549,7 @@ def steady_turn(bike: Benchmark | Multibody, roll: ArrayLike, steer: ArrayLike) 
         (6.046, True)
     """
     caller = "steady_turn"
-    mb, arms = arms_argument(caller, bike, rider=True)
+    mb, arms = arms_argument(caller, bike, rider=True, slip=True)
     roll = angle_argument(caller, "roll", roll, below=math.pi / 2)
     steer = angle_argument(caller, "steer", steer)
     check_broadcast(caller, mb, roll=roll, steer=steer)
