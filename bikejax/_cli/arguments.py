@@ -185,8 +185,11 @@ def with_tyre(bike: Benchmark | Bicycle, text: str | None) -> Benchmark | Bicycl
         law = LinearTyre(cornering=11.46, camber=0.573, aligning=0.0, relaxation=0.175)
     else:
         law = schwalbe_t03(int(text.removeprefix("schwalbe-")))
-    if isinstance(bike, Bicycle):
-        raise CommandError(f"--tyre does not combine with the {', '.join(bike.parts())} part(s) yet, got --tyre {text}")
+    if isinstance(bike, Bicycle):  # the linear slip model takes crowned wheels (`--wheels`), not yet the other parts
+        others = [slot for slot in bike.parts() if slot != "wheels"]
+        if others:
+            raise CommandError(f"--tyre does not combine with the {', '.join(others)} part(s) yet, got --tyre {text}")
+        return bike.replace(tyres=Tyres(law))
     return Bicycle(bike, tyres=Tyres(law))
 
 

@@ -116,11 +116,14 @@ def test_stiffening_tyres_converge_to_the_whipple_run():
 
 
 def test_the_command_line_tyre_option():
-    """--tyre names a law for both wheels; with another part it is refused in one line."""
+    """--tyre names a law for both wheels, beside --wheels; with another part it is refused in one line."""
     from bikejax._cli.arguments import CommandError, with_tyre
 
     bike = with_tyre(bikejax.benchmark(), "schwalbe-300")
     np.testing.assert_array_equal(bike.tyres.front.Fy, bikejax.schwalbe_t03(300).Fy)
     assert with_tyre(bikejax.benchmark(), "linear").tyres.rear.cornering == 11.46
+    wheels = bikejax.ToroidalWheels(rear=0.01, front=0.01)
+    crowned = with_tyre(bikejax.Bicycle(bikejax.benchmark(), wheels=wheels), "linear")
+    assert crowned.wheels.rear == 0.01 and crowned.tyres.rear.cornering == 11.46  # beside --wheels
     with pytest.raises(CommandError, match="--tyre does not combine with the arms part"):
         with_tyre(bikejax.Bicycle(bikejax.benchmark(), arms=bikejax.PassiveArms.literature("bulsink")), "linear")
