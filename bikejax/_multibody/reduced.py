@@ -58,7 +58,8 @@ body, the front one the velocity the rate solve gives the front contact, and the
 first-order lag, `SLIP_STATES`. The lateral forces are the generalized forces of their own
 slip rates; the moments enter every column through the wheels' angular velocities. The
 normal loads are the constraint forces of the rigid contacts: per contact a column that
-lifts it alone, `F_z = M_c u' - Q_c`.
+lifts it alone, `F_z = M_c u' - Q_c`. The slip columns translate a leaning rider's upper
+body with the rest; with crowns the rear contact point moves over the tyre besides its slip.
 
 **State.** One layout for every part: the Whipple state above (10 driven, 11 coasting
 entries), then a leaning rider's lean and lean rate (`Rig.upper`, `RIDER_LEAN`), then
