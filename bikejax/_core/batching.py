@@ -130,8 +130,12 @@ def tree_batch_shape(tree: Any) -> tuple[int, ...]:
 def vmap_leading(fn: Callable[..., Any], shape: tuple[int, ...], *trees: Any) -> Any:
     """`fn` applied member by member over the leading `shape` axes, which every leaf of
     `trees` has in front of its own, as one `vmap` over a flattened axis; every output leaf
-    gets `shape` in front of its own. (Traceable: call it inside `jit`.)"""
+    gets `shape` in front of its own; with `shape` () (one member) fn is applied directly,
+    since a `vmap` of one costs a whole batching pass over the traced program. (Traceable:
+    call it inside `jit`.)"""
     shape = tuple(shape)
+    if not shape:
+        return fn(*trees)
     size = int(np.prod(shape, dtype=np.int64))
 
     def flat(x: Any) -> Any:

@@ -11,6 +11,7 @@ Bogdanov-Takens point where c3 turns zero, refining an interior maximum of the r
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -46,6 +47,7 @@ class Point(NamedTuple):
     yaw_rate_per_spin: Array
 
 
+@functools.partial(jax.jit, static_argnames="mode")
 def evaluate(r: reduced.Rig, x: Array, mode: Mode) -> Point:
     """The turn at x = (v, roll, steer) with the least-squares torque (exact where G = 0)."""
     spin = x[0] / r.radii[0]

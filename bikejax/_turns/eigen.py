@@ -24,6 +24,8 @@ turned round, they only name the columns: the complex pair first).
 
 from __future__ import annotations
 
+import functools
+
 import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Complex
@@ -45,6 +47,7 @@ _STATES["coast"] = (*_STATES["driven"], reduced.REAR_SPIN_RATE)
 BALANCE_TOLERANCE = 1e-6  # relative residual of the turn's balance (and [rad] of its pitch) on the bicycle given
 
 
+@functools.partial(jax.jit, static_argnames="mode")
 def state_jacobian(
     r: reduced.Rig, roll, steer, pitch, spin, torque, mode: Mode, arms: SteerTerms | None = None, rider_lean=None
 ) -> Array:

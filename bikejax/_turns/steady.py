@@ -60,6 +60,7 @@ STAGES = 4  # continuation stages in roll, from upright to the requested roll
 LEAN_STEPS = 8  # secant steps on a leaning rider's lean in a steady turn
 STRAIGHT = 1e-9  # |yaw rate / spin rate| below which a solution of `steady_turn` is straight running, not a turn
 CHUNK_SIZE = 4096  # turns per compiled call of a concrete batch (bounded memory, one program per chunk shape)
+SMALLEST_CHUNK = 16  # a smaller concrete batch is padded to a power of two from this, so sizes share programs
 
 
 class SteadyTurn(NamedTuple):
@@ -107,6 +108,7 @@ class Balance(NamedTuple):
     lean: Array | None = None  # a leaning rider's lean [rad] (a0, a1 and b then have its row third)
 
 
+@jax.jit
 def balance(r: reduced.Rig, roll: Array, steer: Array, lean: Array | None = None) -> Balance:
     """The `Balance` at (roll, steer): the pitch by `upright_pitch`, then forward-mode
     derivatives of the reduced equations (driven form) at s = 1, T = 0: with respect to s
@@ -436,13 +438,19 @@ def turn_batch(
     """fn(rig, *scalars[, mode=]) over the broadcast of the bicycle's batch shape and the
     arguments' shapes; outputs get that shape in front. Concrete inputs run flattened in
     chunks of `chunk_size` (default `CHUNK_SIZE`; `map_chunks`: bounded memory, one compiled
-    program per chunk shape); traced ones (under `jit`, `vmap`, `grad`) as one compiled `vmap`."""
+    program per chunk shape; a batch smaller than a chunk is padded to the next power of two
+    from `SMALLEST_CHUNK`, so that batches of 3, 7 or 10 turns share one program); traced ones
+    (under `jit`, `vmap`, `grad`) as one compiled `vmap`."""
     if is_traced((mb, args)):
         return _kernel(fn, mode, mb, *args)
     shape = tuple(np.broadcast_shapes(tree_batch_shape(mb), *(np.shape(a) for a in args)))
+    n, chunk = math.prod(shape), chunk_size or CHUNK_SIZE
     flat = jax.tree.map(lambda x: np.broadcast_to(np.asarray(x), shape).reshape(-1), (mb, *args))
-    out = map_chunks(caller, lambda members: _kernel(fn, mode, *members), flat, chunk_size=chunk_size or CHUNK_SIZE)
-    return jax.tree.map(lambda x: jnp.asarray(x.reshape(shape + x.shape[1:])), out)
+    if 0 < n < chunk:  # one chunk, of a size that other small batches share
+        chunk = min(chunk, max(SMALLEST_CHUNK, 1 << (n - 1).bit_length()))
+        flat = jax.tree.map(lambda x: np.resize(x, chunk), flat)
+    out = map_chunks(caller, lambda members: _kernel(fn, mode, *members), flat, chunk_size=chunk)
+    return jax.tree.map(lambda x: jnp.asarray(x[:n].reshape(shape + x.shape[1:])), out)
 
 
 # --------------------------------------------------------------------------- public API
