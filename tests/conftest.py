@@ -1,5 +1,6 @@
 """Shared fixtures: reference data, the shipped bicycles, numerics pinned to float64."""
 
+import gc
 import json
 import os
 import pathlib
@@ -30,6 +31,22 @@ MEASURED = [
     "Balanceassistv1", "Benchmark", "Browser", "Browserins", "Crescendo", "Fisher", "Pista",
     "Rigid", "Rigidfakeyeadon", "Silver", "Yellow", "Yellowrev",
 ]  # fmt: skip
+
+
+# Every compiled XLA CPU program a process holds keeps its memory maps; a test worker that runs
+# hundreds of tests piles up tens of thousands of them, and at the kernel's vm.max_map_count
+# (65 530 by default) the next program load aborts the worker. So a worker above MAX_MAPS drops
+# JAX's caches after a test (later programs come back from the persistent compilation cache).
+MAX_MAPS = 25_000
+_MAPS = pathlib.Path("/proc/self/maps")
+
+
+@pytest.fixture(autouse=True)
+def _bounded_memory_maps():
+    yield
+    if _MAPS.exists() and _MAPS.read_bytes().count(b"\n") > MAX_MAPS:
+        jax.clear_caches()
+        gc.collect()
 
 
 def reference(name: str) -> dict:

@@ -139,6 +139,7 @@ EXEMPT = {
     "_step": "the optimizer's gradient norm for its stopping test; never differentiated",
     "error_norm": "the adaptive integrator's step-size control (moved to _core with the RK code); never differentiated",
     "_closes": "a validity rule of Moore's geometry (a boolean); never differentiated",
+    "_exact_range_one": "the sqrt of a_0's roots in v^2 only seeds the Newton polish, under stop_gradient (_polish)",
 }
 SUSPECT = {"hypot", "sqrt", "rsqrt", "cbrt", "arctan2", "norm"}
 
