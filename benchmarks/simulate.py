@@ -85,7 +85,7 @@ def rk4_forms(mb, steps, dt):
     spin = SPEED / float(mb.R_r)
     forms = (
         lambda t, y: reduced.derivative(rig, tuple(y[i] for i in range(10)), spin, (0.0, 0.0), "driven"),
-        lambda t, y: reduced._derivative_arrays(rig, y, spin, jnp.zeros(2), "driven"),
+        lambda t, y: reduced.derivative_arrays(rig, y, spin, jnp.zeros(2), "driven"),
     )
     _, y0 = _field(mb)
     times = []

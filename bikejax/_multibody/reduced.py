@@ -686,9 +686,6 @@ def derivative_arrays(r: Rig, y: State, spin, tau: tuple, mode: Mode) -> Array:
     return _derivative(array_ops, r, y, spin, tau, mode)
 
 
-_derivative_arrays = derivative_arrays
-
-
 def mass_matrix_and_forces(r: Rig, y: State, spin, mode: Mode) -> tuple[Array, Array]:
     """(M (n, n) [kg m^2], f (n,) [N m]) of Kane's equations `M u' = f + tau` in the n = 2
     (driven) or 3 (coasting) independent rates u at the state y, one more with a leaning

@@ -90,11 +90,11 @@ def test_tuple_and_array_forms_of_the_one_source_agree(mode):
         return (
             (
                 reduced.derivative(RIG, tuple(y), spin, (tau[0], tau[1]), mode),
-                reduced._derivative_arrays(RIG, y, spin, tau, mode),
+                reduced.derivative_arrays(RIG, y, spin, tau, mode),
             ),
             (reduced.rates(RIG, tuple(y), spin, mode), reduced._rates_arrays(RIG, y, spin, mode)),
             tuple(heights),
-            (jnp.linalg.solve(mass, forces.at[:2].add(tau)), reduced._derivative_arrays(RIG, y, spin, tau, mode)[8:]),
+            (jnp.linalg.solve(mass, forces.at[:2].add(tau)), reduced.derivative_arrays(RIG, y, spin, tau, mode)[8:]),
         )
 
     for name, (fast, array) in zip(("derivative", "rates", "front height", "Kane"), forms(ys, spins)):

@@ -74,7 +74,7 @@ def test_scalar_and_array_forms_agree_and_the_jvp_matches_differences(mode):
     rng = np.random.default_rng(2)
     tau = (jnp.asarray(0.3), jnp.asarray(-0.2))
     scalar = jax.jit(lambda y, spin: reduced.derivative(RIG, tuple(y), spin, tau, mode))
-    array = jax.jit(lambda y, spin: reduced._derivative_arrays(RIG, y, spin, jnp.stack(tau), mode))
+    array = jax.jit(lambda y, spin: reduced.derivative_arrays(RIG, y, spin, jnp.stack(tau), mode))
     rates = jax.jit(lambda y, spin: reduced.rates(RIG, tuple(y), spin, mode))
     rates_array = jax.jit(lambda y, spin: reduced._rates_arrays(RIG, y, spin, mode))
     for _ in range(3):

@@ -72,7 +72,7 @@ def test_both_forms_and_the_reference_kinematics_agree_on_a_slipping_state():
     tau = tuple(rng.normal(size=2))
     tuple_form = jax.jit(lambda s: reduced.derivative(r, s, 0.0, tau, "coast"))(state)
     np.testing.assert_allclose(
-        tuple_form, reduced._derivative_arrays(r, state, 0.0, tau, "coast"), rtol=1e-12, atol=1e-12
+        tuple_form, reduced.derivative_arrays(r, state, 0.0, tau, "coast"), rtol=1e-12, atol=1e-12
     )
     pdot = reduced.rates(r, state, 0.0, "coast")
     q, qdot = jax.jvp(lambda p: reduced.coordinates(r, p), (y[:8],), (pdot,))

@@ -83,7 +83,7 @@ def test_accelerations_with_rider_crowns_and_slip_equal_the_augmented_solve():
 
     @jax.jit
     def check(y):
-        derivative = reduced._derivative_arrays(r, state(y), 0.0, (0.0, 0.0, 0.0), "coast")
+        derivative = reduced.derivative_arrays(r, state(y), 0.0, (0.0, 0.0, 0.0), "coast")
         coordinates = lambda x: outputs.coordinates(r, x, 0.0, "coast")  # noqa: E731
         (q, qdot), (_, qddot) = jax.jvp(coordinates, (y,), (derivative,))
         holonomic, _ = bicycle.constraint_functions(parts, "coast")

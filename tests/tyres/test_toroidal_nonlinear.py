@@ -72,7 +72,7 @@ def test_zero_crowns_are_the_knife_edge():
         tau = jnp.array([0.3, -0.2])
         pdot = reduced._rates_arrays(r, y, y[-1], "coast")
         speed = reduced.rear_centre_speed(r, y[reduced.LEAN], pdot)
-        return jnp.concatenate([reduced._derivative_arrays(r, y, y[-1], tau, "coast"), pdot, speed[None]])
+        return jnp.concatenate([reduced.derivative_arrays(r, y, y[-1], tau, "coast"), pdot, speed[None]])
 
     rng = np.random.default_rng(3)
     for _ in range(3):
