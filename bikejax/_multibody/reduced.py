@@ -117,10 +117,10 @@ _SLIP_RATES = 2  # the lateral slip velocities among them: independent rates of 
 RIDER_LEAN = 6  # the rider's lean among the angles (and its rate among the angle rates), after the six
 
 
-def _slip_partial(r: Rig) -> int:
+def _slip_partial(rider: bool) -> int:
     """The index of the rear contact's slip partial velocity, after the angle rates' (six,
     seven with a leaning rider); its normal velocity's follows (`_slip_partials`)."""
-    return RIDER_LEAN + (0 if r.upper is None else 1)
+    return RIDER_LEAN + int(rider)
 
 
 def _independent(mode: Mode, rider: bool = False) -> tuple[int, ...]:
@@ -349,7 +349,7 @@ def _angle_rates(ops: Ops, partials, u: tuple, spin, mode: Mode, rider: bool = F
     direction) u ends with the rear and front slip velocities, and the rear one and a zero
     follow the six (the weights of `_slip_partials`)."""
     contact, solve = _rate_solver(ops, partials)
-    independent = _independent(mode, rider) + ((RIDER_LEAN + rider,) if front_lateral is not None else ())
+    independent = _independent(mode, rider) + ((_slip_partial(rider),) if front_lateral is not None else ())
     given = dict(zip(independent, u))
     if mode == "driven":
         given[4] = spin
@@ -420,7 +420,7 @@ def _contact_rates(r: Rig, yaw, lean, angle_rates) -> tuple:
     speed = rolling_radius(r, lean) * (angle_rates[3] + angle_rates[4])
     if r.crowns is None and not slipping(r):
         return (speed * jnp.cos(yaw), speed * jnp.sin(yaw))
-    left = angle_rates[_slip_partial(r)] if slipping(r) else 0.0  # along the yawed Y axis
+    left = angle_rates[_slip_partial(r.upper is not None)] if slipping(r) else 0.0  # along the yawed Y axis
     left = left if r.crowns is None else left - r.crowns[0] * angle_rates[1]
     return (speed * jnp.cos(yaw) - left * jnp.sin(yaw), speed * jnp.sin(yaw) + left * jnp.cos(yaw))
 
@@ -483,7 +483,7 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
     columns = [column({k: 1.0}, contact[k]) for k in _independent(mode, rider)]
     if slip:  # the slip velocities: the rear translates everything, the front moves its contact sideways
         front_lateral = _front_lateral(ops, pose)
-        rear_slip = _slip_partial(r)
+        rear_slip = _slip_partial(rider)
         columns += [column({rear_slip: 1.0}, contact[rear_slip]), column({}, ops.scale(-1.0, front_lateral))]
     rotations = ops.collect(
         (
@@ -535,7 +535,7 @@ def _kane(ops: Ops, r: Rig, y: State, spin, mode: Mode):
         g + tyres(c) + (loads[k - n + 2] if k >= n - 2 else 0.0) for k, (g, c) in enumerate(zip(generalized, columns))
     )
     # normal loads: columns lifting the rear contact (all bodies up) or the front one, the other contact kept
-    vertical = _slip_partial(r) + 1
+    vertical = _slip_partial(rider) + 1
     normal = [column({vertical: 1.0}, contact[vertical]), column({}, ops.scale(-1.0, ops.EZ))]
     at_rest = [power(c, force, torque) + tyres(c) for c in normal]
     lifting = [tuple(power(c, *momentum) for momentum in momenta) for c in normal]

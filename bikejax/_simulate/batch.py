@@ -198,7 +198,7 @@ def simulate_batch(
         "values": {k: v for k, v in arrays.items() if k not in leaves},
         "solver": tuple(arrays[k] for k in leaves),
         "controller": None if law is None else jax.tree.map(lambda x: _per_run(x, first, valid, batched_law), law),
-        "tyres": None if tyres is None else jax.tree.map(lambda x: _per_run(x, first, valid, False), tyres),
+        "tyres": None if tyres is None else jax.tree.map(lambda x: np.asarray(x, dtype=np.float64), tyres),
     }
     flat, treedef = jax.tree.flatten(tree)
     per_member = {

@@ -122,8 +122,8 @@ def _slip_jacobian(r: reduced.Rig, roll, steer, pitch, spin, torque, tyres: Arra
 def _slip_eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, tyres, mode: Mode, terms) -> tuple:
     """(the ten eigenvalues, whether the turn balances this bicycle: a Newton step of
     `steady.slipping_turn` from it below `BALANCE_TOLERANCE` relative, the pitch on the
-    front contact condition) of a turn on slipping tyres; the coasting family's zero (the
-    smallest in modulus) removed; columns as `eigenvalues_by_mode` (the bicycle's four by
+    front contact condition) of a turn on slipping tyres (driven: `turn_eigenvalues` refuses
+    coasting); columns as `eigenvalues_by_mode` (the bicycle's four by
     `MODES`, then the others by decreasing real part)."""
     x = jnp.concatenate([jnp.stack([spin, torque]), tyres])
     if terms is not None:  # a turn has no steer rate: of the parts' terms only the stiffness acts, on the torque
@@ -131,10 +131,8 @@ def _slip_eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, tyres, m
     bal = balance(r._replace(tyres=None), roll, steer)
     step = slip_newton_step(x, r, roll, steer, pitch)
     balanced = slip_balanced(x, step, BALANCE_TOLERANCE) & (jnp.abs(pitch - bal.pitch) <= BALANCE_TOLERANCE)
-    jacobian = _slip_jacobian(r, roll, steer, pitch, spin, torque, tyres, mode, terms)
-    values, vectors = jnp.linalg.eig(jacobian)
-    keep = jnp.argsort(jnp.abs(values))[1:] if mode == "coast" else jnp.arange(values.shape[0])
-    return eigenvalues_by_mode(values[keep], vectors[:, keep], (0, 1, 2, 3), quartic_mode_roots), balanced
+    values, vectors = jnp.linalg.eig(_slip_jacobian(r, roll, steer, pitch, spin, torque, tyres, mode, terms))
+    return eigenvalues_by_mode(values, vectors, (0, 1, 2, 3), quartic_mode_roots), balanced
 
 
 def _rider_roots(jacobian: Array, mode: Mode) -> Array:
@@ -168,19 +166,14 @@ def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *rest: Array,
     terms = SteerTerms(*arms) if arms else None
     if terms is not None:
         r = r._replace(steer_inertia=terms.inertia)
-    if tyres is not None:
-        ok = jnp.isfinite(roll + steer + pitch + spin + torque + jnp.sum(tyres))
-        safe_tyres = jnp.where(ok, tyres, 0.0)
-        roll_, steer_, pitch_, spin_ = (
-            jnp.where(ok, x, value) for x, value in ((roll, 0.1), (steer, 0.1), (pitch, 0.0), (spin, 1.0))
-        )
-        torque_ = jnp.where(ok, torque, 0.0)
-        values, balanced = _slip_eigenvalues(r, roll_, steer_, pitch_, spin_, torque_, safe_tyres, mode, terms)
-        return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
-    ok = jnp.isfinite(roll + steer + pitch + spin + torque + (0.0 if rider_lean is None else rider_lean))
-    rider_lean = None if rider_lean is None else jnp.where(ok, rider_lean, 0.0)
+    extra = (0.0 if rider_lean is None else rider_lean) + (0.0 if tyres is None else jnp.sum(tyres))
+    ok = jnp.isfinite(roll + steer + pitch + spin + torque + extra)
     safe = [jnp.where(ok, x, value) for x, value in ((roll, 0.1), (steer, 0.1), (pitch, 0.0), (spin, 1.0))]
     torque = jnp.where(ok, torque, 0.0)
+    if tyres is not None:
+        values, balanced = _slip_eigenvalues(r, *safe, torque, jnp.where(ok, tyres, 0.0), mode, terms)
+        return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
+    rider_lean = None if rider_lean is None else jnp.where(ok, rider_lean, 0.0)
     bal = balance(r, safe[0], safe[1], rider_lean)
     s2 = safe[3] * safe[3]
     applied = torque if terms is None else torque + terms.torque(safe[1], jnp.zeros_like(safe[1]))
