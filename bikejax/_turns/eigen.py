@@ -171,7 +171,10 @@ def _eigenvalues(r: reduced.Rig, roll, steer, pitch, spin, torque, *rest: Array,
     safe = [jnp.where(ok, x, value) for x, value in ((roll, 0.1), (steer, 0.1), (pitch, 0.0), (spin, 1.0))]
     torque = jnp.where(ok, torque, 0.0)
     if tyres is not None:
-        values, balanced = _slip_eigenvalues(r, *safe, torque, jnp.where(ok, tyres, 0.0), mode, terms)
+        roll_, steer_, pitch_, spin_ = safe
+        values, balanced = _slip_eigenvalues(
+            r, roll_, steer_, pitch_, spin_, torque, jnp.where(ok, tyres, 0.0), mode, terms
+        )
         return jnp.where(ok & balanced, values, jnp.nan), ~ok | balanced
     rider_lean = None if rider_lean is None else jnp.where(ok, rider_lean, 0.0)
     bal = balance(r, safe[0], safe[1], rider_lean)
